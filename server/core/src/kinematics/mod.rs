@@ -1,0 +1,8 @@
+//! Robot model, forward kinematics, Jacobian and the pose error.
+
+mod model;
+mod pose;
+mod urdf;
+
+pub use model::{Joint, JointKind, ModelError, ModelSpec, RobotModel};
+pub use pose::{Pose, PoseError, pose_error, pose_from_xyz_quat, pose_from_xyz_rpy};

@@ -1,0 +1,46 @@
+//! The `ilc-console` command line.
+
+mod ik;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "ilc-console",
+    version,
+    about = "Operator console for task-space iterative learning control"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Solve target poses of the tool frame as one trajectory.
+    Ik {
+        /// Robot config (TOML).
+        #[arg(long, default_value = "config/humanoid.toml")]
+        config: PathBuf,
+        /// CSV with header x,y,z,qx,qy,qz,qw (m, unit quaternion), root frame.
+        #[arg(long)]
+        targets: PathBuf,
+        /// Output CSV: joints (config order), status, position_error_m, orientation_error_rad.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Runs a parsed command line; errors are reported by `main`.
+pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
+    match cli.command {
+        Command::Ik { config, targets, out } => ik::run(&config, &targets, &out),
+    }
+}
+
+/// A tiny boxed-error result, enough for a CLI that prints and exits.
+pub mod anyhow_lite {
+    pub type Result<T> = std::result::Result<T, Box<dyn std::error::Error + Send + Sync>>;
+}

@@ -1,0 +1,3 @@
+//! Plain-text file formats read and written by the console.
+
+pub mod csv;
