@@ -12,5 +12,7 @@
 
 pub mod ik;
 pub mod kinematics;
+pub mod random;
+pub mod tasks;
 
 pub use nalgebra;

@@ -4,7 +4,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use ilc_core::ik::{Ik, IkSettings};
-use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, pose_from_xyz_rpy};
+use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, pose_from_xyz_quat, pose_from_xyz_rpy};
+use ilc_core::nalgebra::Vector3;
+use ilc_core::tasks::{GlassTask, LemniscateTask};
 use serde::Deserialize;
 
 /// Why a config could not be loaded. Messages name the file and the key.
@@ -79,15 +81,47 @@ pub struct RobotConfig {
     pub reference: HashMap<String, f64>,
     #[serde(default)]
     pub ik: IkConfig,
+    #[serde(default)]
+    pub tasks: TasksConfig,
 }
 
-/// A loaded robot: the model and the IK settings, ready to use.
+/// `[tasks.lemniscate]`: the writing task.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LemniscateConfig {
+    pub centre_xyz: [f64; 3],
+    pub orientation_xyzw: [f64; 4],
+    pub width_m: f64,
+    pub height_m: f64,
+    pub duration_s: f64,
+}
+
+/// `[tasks.glass]`: the glass task.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GlassConfig {
+    pub start_xyz: [f64; 3],
+    pub end_xyz: [f64; 3],
+    pub orientation_xyzw: [f64; 4],
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TasksConfig {
+    pub lemniscate: Option<LemniscateConfig>,
+    pub glass: Option<GlassConfig>,
+}
+
+/// A loaded robot: the model, the IK settings and its tasks, ready to use.
 #[derive(Debug, Clone)]
 pub struct LoadedRobot {
     pub path: PathBuf,
     pub config: RobotConfig,
     pub model: RobotModel,
     pub ik: IkSettings,
+    pub lemniscate: Option<LemniscateTask>,
+    pub glass: Option<GlassTask>,
 }
 
 impl LoadedRobot {
@@ -155,10 +189,47 @@ pub fn load_robot(path: &Path) -> Result<LoadedRobot, ConfigError> {
         ..IkSettings::default()
     };
     Ik::new(model.clone(), ik.clone()).map_err(|e| ik_err(e.to_string()))?;
+    let task_err = |task: &str, message: String| ConfigError::Parse {
+        path: path.into(),
+        message: format!("[tasks.{task}] {message}"),
+    };
+    let orientation = |task: &str, xyzw: [f64; 4]| {
+        pose_from_xyz_quat([0.0; 3], xyzw)
+            .map(|p| p.rotation)
+            .map_err(|e| task_err(task, e.to_string()))
+    };
+    let positive = |task: &str, key: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(task_err(task, format!("{key} must be > 0, got {v}")))
+        }
+    };
+    let lemniscate = match &config.tasks.lemniscate {
+        None => None,
+        Some(c) => Some(LemniscateTask {
+            centre_m: Vector3::from(c.centre_xyz),
+            orientation: orientation("lemniscate", c.orientation_xyzw)?,
+            width_m: positive("lemniscate", "width_m", c.width_m)?,
+            height_m: positive("lemniscate", "height_m", c.height_m)?,
+            duration_s: positive("lemniscate", "duration_s", c.duration_s)?,
+        }),
+    };
+    let glass = match &config.tasks.glass {
+        None => None,
+        Some(c) => Some(GlassTask {
+            start_m: Vector3::from(c.start_xyz),
+            end_m: Vector3::from(c.end_xyz),
+            orientation: orientation("glass", c.orientation_xyzw)?,
+            duration_s: positive("glass", "duration_s", c.duration_s)?,
+        }),
+    };
     Ok(LoadedRobot {
         path: path.into(),
         config,
         model,
         ik,
+        lemniscate,
+        glass,
     })
 }

@@ -6,6 +6,11 @@ use super::outcome::{ActiveConstraint, IkSample, IkStatus, IkTrajectory};
 use super::qp::{QpPath, TaskQp};
 use crate::kinematics::{Pose, RobotModel, pose_error};
 
+/// Joints closer than this to a bound are put on it (rad or m).
+const BOUND_SNAP: f64 = 1e-8;
+/// Iterations without progress, while slack is needed, before declaring a target unreachable.
+const STALL_ITERATIONS: u32 = 5;
+
 /// Solver settings. Units: metres and radians (pose), seconds (period).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkSettings {
@@ -206,6 +211,9 @@ impl Ik {
         let mut error = pose_error(target, &self.model.forward_with_jacobian(&q, &mut self.jacobian));
         let mut iterations = 0;
         let mut clarabel_solves = 0;
+        let mut needed_slack = false;
+        let mut best_norm = f64::INFINITY;
+        let mut stalled = 0;
         let mut status = IkStatus::IterationLimit;
         while iterations < self.settings.max_iterations {
             iterations += 1;
@@ -232,28 +240,49 @@ impl Ik {
             };
             let mut step_size = 0.0_f64;
             for k in 0..n {
-                let next = (q[k] + step.delta[k]).clamp(lower[k], upper[k]);
+                let mut next = (q[k] + step.delta[k]).clamp(lower[k], upper[k]);
+                // The interior-point solution stops a hair inside an active
+                // bound; put it exactly on the bound.
+                if next - lower[k] < BOUND_SNAP {
+                    next = lower[k];
+                } else if upper[k] - next < BOUND_SNAP {
+                    next = upper[k];
+                }
                 step_size = step_size.max((next - q[k]).abs());
                 q[k] = next;
             }
-            let needed_slack = step.max_slack > 0.01 * eps;
+            needed_slack = step.max_slack > 0.01 * eps;
             error = pose_error(target, &self.model.forward_with_jacobian(&q, &mut self.jacobian));
             let within = error.amax() <= eps;
-            if step_size <= self.settings.step_tolerance {
-                if within {
-                    status = IkStatus::Solved;
+            if within && step_size <= self.settings.step_tolerance {
+                status = IkStatus::Solved;
+                break;
+            }
+            if needed_slack {
+                // The linearised task could not be met: stop once the
+                // residual stops shrinking, the limits keep the tool away.
+                let norm = error.norm();
+                if norm < best_norm * (1.0 - 1e-6) {
+                    best_norm = norm;
+                    stalled = 0;
+                } else {
+                    stalled += 1;
+                }
+                if stalled >= STALL_ITERATIONS || step_size <= 1e-3 * self.settings.step_tolerance {
                     break;
                 }
-                if needed_slack && step_size <= 1e-3 * self.settings.step_tolerance {
-                    // Stationary with the task constraints unmet: the limits
-                    // do not let the tool reach the target.
-                    status = IkStatus::Infeasible;
-                    break;
-                }
+            } else {
+                stalled = 0;
             }
         }
-        if status == IkStatus::IterationLimit && error.amax() <= eps {
-            status = IkStatus::Solved;
+        if status != IkStatus::Solved && status != IkStatus::ToleranceNotMet {
+            status = if error.amax() <= eps {
+                IkStatus::Solved
+            } else if needed_slack {
+                IkStatus::Infeasible
+            } else {
+                IkStatus::IterationLimit
+            };
         }
         let mut active = Vec::new();
         for k in 0..n {
