@@ -12,6 +12,7 @@
 
 pub mod filter;
 pub mod ik;
+pub mod ilc;
 pub mod kinematics;
 pub mod random;
 pub mod tasks;

@@ -1,0 +1,16 @@
+//! Task-space iterative learning control (the paper's §III-D, eqs. 5–6).
+//!
+//! The learner owns the desired trajectory `X_des`, takes a finished trial's
+//! measured tool poses and returns the next `X_des`; the IK maps it to joints.
+//! No I/O and no clock: the headless runner and the server drive the very
+//! same code.
+
+mod gain;
+mod law;
+mod metrics;
+mod stop;
+
+pub use gain::{Gain, GainError};
+pub use law::{LawKind, LearnError, Learner, TrialUpdate, compose, offset_from};
+pub use metrics::{TrialMetrics, e_norm, tracking_errors};
+pub use stop::{StopReason, StopRule, StopTracker};
