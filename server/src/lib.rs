@@ -3,8 +3,18 @@
 //!
 //! - `config`: reading robot and session configuration files.
 //! - `files`: CSV formats for targets and joint commands.
+//! - `robot`: the robot-link trait and its safety wrapper.
+//! - `mocap`: the motion-capture trait and alignment to the command timeline.
+//! - `sim`: the embedded simulated robot and motion capture (the plant).
+//! - `trial`: executing one trial on a link while recording mocap.
+//! - `learning`: a learning session: law + IK + trials + stop rule.
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod cli;
 pub mod config;
 pub mod files;
+pub mod learning;
+pub mod mocap;
+pub mod robot;
+pub mod sim;
+pub mod trial;

@@ -14,6 +14,7 @@ pub mod filter;
 pub mod ik;
 pub mod ilc;
 pub mod kinematics;
+pub mod markers;
 pub mod random;
 pub mod tasks;
 

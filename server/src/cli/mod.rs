@@ -1,6 +1,7 @@
 //! The `ilc-console` command line.
 
 mod ik;
+pub mod learn;
 
 use std::path::PathBuf;
 
@@ -31,12 +32,15 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a whole learning session headless on the simulated robot.
+    Learn(learn::LearnArgs),
 }
 
 /// Runs a parsed command line; errors are reported by `main`.
 pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
     match cli.command {
         Command::Ik { config, targets, out } => ik::run(&config, &targets, &out),
+        Command::Learn(args) => learn::run(&args),
     }
 }
 

@@ -2,5 +2,7 @@
 //! link, mocap and server settings. Paths inside a config are relative to it.
 
 mod robot;
+mod simulation;
 
 pub use robot::{ConfigError, IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot};
+pub use simulation::load_simulation;

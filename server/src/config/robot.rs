@@ -94,6 +94,9 @@ pub struct LemniscateConfig {
     pub width_m: f64,
     pub height_m: f64,
     pub duration_s: f64,
+    /// Mass carried in the hand (kg); only the simulated robot uses it.
+    #[serde(default)]
+    pub payload_kg: f64,
 }
 
 /// `[tasks.glass]`: the glass task.
@@ -104,6 +107,9 @@ pub struct GlassConfig {
     pub end_xyz: [f64; 3],
     pub orientation_xyzw: [f64; 4],
     pub duration_s: f64,
+    /// Mass carried in the hand (kg); only the simulated robot uses it.
+    #[serde(default)]
+    pub payload_kg: f64,
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]

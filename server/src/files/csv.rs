@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 
 use ilc_core::kinematics::{Pose, PoseError, pose_from_xyz_quat};
+use ilc_core::tasks::TimedPose;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CsvError {
@@ -89,6 +90,22 @@ pub fn parse_poses(text: &str) -> Result<Vec<Pose>, CsvError> {
         .map(|(line, r)| {
             pose_from_xyz_quat([r[0], r[1], r[2]], [r[3], r[4], r[5], r[6]])
                 .map_err(|source| CsvError::Pose { line: *line, source })
+        })
+        .collect()
+}
+
+pub const TIMED_POSE_HEADER: [&str; 8] = ["t", "x", "y", "z", "qx", "qy", "qz", "qw"];
+
+/// Reads `t,x,y,z,qx,qy,qz,qw` rows (a custom task).
+pub fn parse_timed_poses(text: &str) -> Result<Vec<TimedPose>, CsvError> {
+    let table = parse_table(text, &TIMED_POSE_HEADER)?;
+    table
+        .rows
+        .iter()
+        .map(|(line, r)| {
+            let pose = pose_from_xyz_quat([r[1], r[2], r[3]], [r[4], r[5], r[6], r[7]])
+                .map_err(|source| CsvError::Pose { line: *line, source })?;
+            Ok(TimedPose { time_s: r[0], pose })
         })
         .collect()
 }

@@ -11,6 +11,11 @@
 //!   consecutive trials is one equation). Before two trials exist Ĝ = I. With
 //!   the filter removing the noise, this allows Γ = 1: a Newton-like step
 //!   that cancels the error the plant actually produces instead of 30 % of it.
+//!   A full step also passes each trial's non-repeatable error (noise,
+//!   drift) straight into the next command, so once a trial improves e_norm
+//!   by less than [`SECANT_FAST_RATIO`] the step is halved, down to
+//!   [`SECANT_MIN_STEP`]: fast while the error is systematic, averaging once
+//!   it is mostly noise.
 
 use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 
@@ -86,12 +91,31 @@ pub struct TrialUpdate {
 
 /// Secant-law memory: the previous trial's offsets and filtered errors, and
 /// the accumulated normal equations of `Δa = G·Δd`.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct SecantState {
     previous: Option<(Vec<Vector6<f64>>, Vec<Vector6<f64>>)>,
     s_ad: Matrix6<f64>,
     s_dd: Matrix6<f64>,
+    step_scale: f64,
+    last_e_norm: Option<f64>,
 }
+
+impl Default for SecantState {
+    fn default() -> Self {
+        SecantState {
+            previous: None,
+            s_ad: Matrix6::zeros(),
+            s_dd: Matrix6::zeros(),
+            step_scale: 1.0,
+            last_e_norm: None,
+        }
+    }
+}
+
+/// A trial that cuts e_norm by less than this factor is near the noise floor.
+pub const SECANT_FAST_RATIO: f64 = 4.0;
+/// Smallest step scale of the secant law (the paper's γ).
+pub const SECANT_MIN_STEP: f64 = 0.3;
 
 /// Ridge towards Ĝ = I, relative to each axis' own excitation.
 const SECANT_RIDGE: f64 = 0.02;
@@ -209,11 +233,21 @@ impl Learner {
     pub fn update(&mut self, measured: &[Pose]) -> Result<TrialUpdate, LearnError> {
         let (metrics, errors) = self.evaluate(measured)?;
         let filtered = self.filtered(&errors)?;
+        let mut gamma = Vector6::from(self.gain.values());
         let model_gain = match self.law {
             LawKind::Paper => None,
-            LawKind::Secant => Some(self.secant_model(&filtered)),
+            LawKind::Secant => {
+                let s = &mut self.secant;
+                if let Some(last) = s.last_e_norm
+                    && metrics.e_norm * SECANT_FAST_RATIO > last
+                {
+                    s.step_scale = (s.step_scale * 0.5).max(SECANT_MIN_STEP);
+                }
+                s.last_e_norm = Some(metrics.e_norm);
+                gamma *= s.step_scale;
+                Some(self.secant_model(&filtered))
+            }
         };
-        let gamma = Vector6::from(self.gain.values());
         let g_inv = model_gain.map(|g| g.try_inverse().expect("checked invertible"));
         let step: Vec<Vector6<f64>> = filtered
             .iter()

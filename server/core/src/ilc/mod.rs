@@ -11,6 +11,6 @@ mod metrics;
 mod stop;
 
 pub use gain::{Gain, GainError};
-pub use law::{LawKind, LearnError, Learner, TrialUpdate, compose, offset_from};
+pub use law::{LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, compose, offset_from};
 pub use metrics::{TrialMetrics, e_norm, tracking_errors};
 pub use stop::{StopReason, StopRule, StopTracker};

@@ -155,6 +155,51 @@ impl RobotModel {
         Ok(())
     }
 
+    /// The constant transform before each controlled joint, in chain order,
+    /// with the controlled joint it precedes (config index).
+    pub fn segments(&self) -> impl Iterator<Item = (&Isometry3<f64>, usize)> {
+        self.segments.iter().map(|s| (&s.parent_from_joint, s.joint))
+    }
+
+    /// `last_joint_from_tool`.
+    pub fn tail(&self) -> &Isometry3<f64> {
+        &self.tail
+    }
+
+    /// A copy with every constant transform passed through `adjust`
+    /// (chain order; the tail last, with `None`) and joint axes replaced by
+    /// `axis(config_index, axis)`. Used to build a robot that differs from
+    /// its model the way real ones do.
+    pub fn with_adjusted_geometry(
+        &self,
+        mut adjust: impl FnMut(Option<usize>, &Isometry3<f64>) -> Isometry3<f64>,
+        mut axis: impl FnMut(usize, &Unit<Vector3<f64>>) -> Unit<Vector3<f64>>,
+    ) -> RobotModel {
+        let mut m = self.clone();
+        for s in &mut m.segments {
+            s.parent_from_joint = adjust(Some(s.joint), &s.parent_from_joint);
+        }
+        m.tail = adjust(None, &m.tail);
+        for (k, j) in m.joints.iter_mut().enumerate() {
+            j.axis = axis(k, &j.axis);
+        }
+        m
+    }
+
+    /// World-frame origin and axis of every controlled joint (chain order,
+    /// with config index) and the tool pose, at configuration `q`.
+    pub fn joint_frames(&self, q: &[f64]) -> (Vec<(usize, Vector3<f64>, Vector3<f64>)>, Pose) {
+        let mut frames = Vec::with_capacity(self.segments.len());
+        let mut root_from = Isometry3::identity();
+        for s in &self.segments {
+            root_from *= s.parent_from_joint;
+            let a = root_from.rotation * self.joints[s.joint].axis.into_inner();
+            frames.push((s.joint, root_from.translation.vector, a));
+            root_from *= self.joint_motion(s.joint, q[s.joint]);
+        }
+        (frames, root_from * self.tail)
+    }
+
     fn joint_motion(&self, joint: usize, q: f64) -> Isometry3<f64> {
         let j = &self.joints[joint];
         match j.kind {

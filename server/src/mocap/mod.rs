@@ -1,0 +1,8 @@
+//! Motion capture: frames of the tool's pose (or its labeled markers) with
+//! capture timestamps, and their alignment to the command timeline.
+
+mod align;
+mod source;
+
+pub use align::{AlignedPoses, align_to_timeline};
+pub use source::{MocapError, MocapFrame, MocapSource};

@@ -1,0 +1,10 @@
+//! The robot link: streaming joint-position commands at the control rate and
+//! reading measured joint positions. One small trait; backends (the embedded
+//! simulator, a UDP controller) implement it, and [`SafeLink`] wraps any of
+//! them with limits.
+
+mod link;
+mod safety;
+
+pub use link::{JointState, LinkError, RobotLink};
+pub use safety::{SafeLink, SafetyLimits};

@@ -1,0 +1,111 @@
+//! Safety limits as a wrapper around any robot link.
+
+use super::link::{JointState, LinkError, RobotLink};
+
+/// Limits checked on every command before it reaches the backend.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyLimits {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Largest joint speed (rad/s or m/s) between consecutive commands.
+    pub max_velocity: Vec<f64>,
+    /// Largest distance between a command and the last measured position.
+    pub max_step_from_measured: f64,
+}
+
+/// A link that refuses commands outside [`SafetyLimits`]: the offending
+/// command never reaches the robot, and the caller decides to hold or abort.
+pub struct SafeLink<L: RobotLink> {
+    inner: L,
+    limits: SafetyLimits,
+    last_command: Option<Vec<f64>>,
+    last_measured: Option<Vec<f64>>,
+}
+
+impl<L: RobotLink> SafeLink<L> {
+    pub fn new(inner: L, limits: SafetyLimits) -> SafeLink<L> {
+        SafeLink {
+            inner,
+            limits,
+            last_command: None,
+            last_measured: None,
+        }
+    }
+    pub fn inner(&self) -> &L {
+        &self.inner
+    }
+    pub fn inner_mut(&mut self) -> &mut L {
+        &mut self.inner
+    }
+
+    fn check(&self, positions: &[f64]) -> Result<(), LinkError> {
+        let n = self.inner.joint_count();
+        if positions.len() != n {
+            return Err(LinkError::JointCount {
+                expected: n,
+                got: positions.len(),
+            });
+        }
+        for (k, &p) in positions.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(LinkError::Safety(format!("joint {k} command is not finite")));
+            }
+            if p < self.limits.lower[k] - 1e-9 || p > self.limits.upper[k] + 1e-9 {
+                return Err(LinkError::Safety(format!(
+                    "joint {k} command {p:.4} outside [{:.4}, {:.4}]",
+                    self.limits.lower[k], self.limits.upper[k]
+                )));
+            }
+        }
+        let dt = self.inner.period_s();
+        if let Some(prev) = &self.last_command {
+            for k in 0..n {
+                let v = (positions[k] - prev[k]).abs() / dt;
+                if v > self.limits.max_velocity[k] * (1.0 + 1e-9) {
+                    return Err(LinkError::Safety(format!(
+                        "joint {k} would move at {v:.3}/s, limit {:.3}/s",
+                        self.limits.max_velocity[k]
+                    )));
+                }
+            }
+        }
+        if let Some(meas) = &self.last_measured {
+            let step = positions
+                .iter()
+                .zip(meas)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if step > self.limits.max_step_from_measured {
+                return Err(LinkError::Safety(format!(
+                    "command is {step:.4} from the measured position, limit {:.4}",
+                    self.limits.max_step_from_measured
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<L: RobotLink> RobotLink for SafeLink<L> {
+    fn joint_count(&self) -> usize {
+        self.inner.joint_count()
+    }
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn send(&mut self, seq: u64, positions: &[f64]) -> Result<(), LinkError> {
+        self.check(positions)?;
+        self.inner.send(seq, positions)?;
+        self.last_command = Some(positions.to_vec());
+        Ok(())
+    }
+    fn state(&mut self) -> Result<JointState, LinkError> {
+        let s = self.inner.state()?;
+        self.last_measured = Some(s.positions.clone());
+        Ok(s)
+    }
+    fn hold(&mut self) -> Result<(), LinkError> {
+        self.last_command = None;
+        self.inner.hold()
+    }
+}
