@@ -26,7 +26,13 @@ fn benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("ilc_iteration");
     group.sample_size(20);
     for law in LawKind::ALL {
-        let learner = Learner::new(reference.clone(), law, Gain::uniform(law.default_gain()).unwrap(), Some(ZeroPhaseFilter::paper())).unwrap();
+        let learner = Learner::new(
+            reference.clone(),
+            law,
+            Gain::uniform(law.default_gain()).unwrap(),
+            Some(ZeroPhaseFilter::paper()),
+        )
+        .unwrap();
         let mut ik = robot.solver();
         group.bench_function(format!("{}_filter_law_ik_1201_samples", law.as_str()), |b| {
             b.iter_batched(

@@ -12,9 +12,11 @@
 
 pub mod cli;
 pub mod config;
+pub mod console;
 pub mod files;
 pub mod learning;
 pub mod mocap;
+pub mod recording;
 pub mod robot;
 pub mod sim;
 pub mod trial;

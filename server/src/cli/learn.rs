@@ -1,15 +1,15 @@
 //! `ilc-console learn`: a whole learning session, headless, on the simulator.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use ilc_core::ilc::{Gain, LawKind, StopRule};
-use ilc_core::tasks::{Trajectory, resample};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
 use crate::config::{LoadedRobot, load_robot, load_simulation};
-use crate::files::csv::{parse_timed_poses, write_rows};
+use crate::files::csv::write_rows;
+pub use crate::learning::load_task;
 use crate::learning::{FilterSettings, Session, SessionSettings, TrialSummary, run_headless};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, FreeRunning};
@@ -84,37 +84,6 @@ fn apply_limits(robot: &mut LoadedRobot, limits: &[String]) -> Result<()> {
         robot.model.set_limits(k, lo, hi).map_err(|e| format!("--limit: {e}"))?;
     }
     Ok(())
-}
-
-/// Resolves `--task` into a reference trajectory and the payload it carries.
-pub fn load_task(robot: &LoadedRobot, task: &str, rate_hz: f64) -> Result<(Trajectory, f64)> {
-    let tasks = &robot.config.tasks;
-    match task {
-        "lemniscate" => {
-            let t = robot
-                .lemniscate
-                .as_ref()
-                .ok_or("the config has no [tasks.lemniscate]")?;
-            Ok((
-                t.trajectory(rate_hz),
-                tasks.lemniscate.as_ref().map_or(0.0, |c| c.payload_kg),
-            ))
-        }
-        "glass" => {
-            let t = robot.glass.as_ref().ok_or("the config has no [tasks.glass]")?;
-            Ok((
-                t.trajectory(rate_hz),
-                tasks.glass.as_ref().map_or(0.0, |c| c.payload_kg),
-            ))
-        }
-        path => {
-            let p = Path::new(path);
-            let text = std::fs::read_to_string(p).map_err(|e| format!("--task: cannot read {path}: {e}"))?;
-            let points = parse_timed_poses(&text).map_err(|e| format!("{path}: {e}"))?;
-            let trajectory = resample(&points, rate_hz).map_err(|e| format!("{path}: {e}"))?;
-            Ok((trajectory, 0.0))
-        }
-    }
 }
 
 fn progress_line(summary: &TrialSummary, budget: usize) {

@@ -4,6 +4,8 @@
 
 mod headless;
 mod session;
+mod tasks;
 
 pub use headless::{HeadlessReport, run_headless};
 pub use session::{FilterSettings, PlanError, PlannedCommand, Session, SessionSettings, TrialSummary};
+pub use tasks::{custom_task, load_task};

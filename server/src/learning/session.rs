@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use ilc_core::filter::{FilterError, ZeroPhaseFilter};
 use ilc_core::ik::{Ik, IkError, IkStatus, IkTrajectory};
-use ilc_core::ilc::{Gain, LawKind, LearnError, Learner, StopReason, StopRule, StopTracker, TrialMetrics};
+use ilc_core::ilc::{Gain, LawKind, LearnError, Learner, StopReason, StopRule, StopTracker, TrialMetrics, TrialUpdate};
 use ilc_core::kinematics::Pose;
 use ilc_core::tasks::Trajectory;
 
@@ -106,6 +106,7 @@ pub struct Session {
     trials: Vec<TrialSummary>,
     commands: Vec<Vec<Vec<f64>>>,
     stopped: Option<StopReason>,
+    last_update: Option<TrialUpdate>,
 }
 
 impl Session {
@@ -130,6 +131,7 @@ impl Session {
             trials: Vec::new(),
             commands: Vec::new(),
             stopped: None,
+            last_update: None,
         })
     }
 
@@ -164,11 +166,23 @@ impl Session {
         self.best().and_then(|(t, _)| self.command(t))
     }
 
+    /// What the last completed trial taught the learner (errors, filtered
+    /// errors, step), when it was learned from.
+    pub fn last_update(&self) -> Option<&TrialUpdate> {
+        self.last_update.as_ref()
+    }
+
     /// Changes law, gain or filter between trials; learning continues from
     /// the current desired trajectory.
     pub fn set_gain(&mut self, gain: Gain) {
         self.settings.gain = gain;
         self.learner.set_gain(gain);
+    }
+    /// A new stop rule; a session that had stopped may go on.
+    pub fn set_stop_rule(&mut self, stop: StopRule) {
+        self.settings.stop = stop;
+        self.stop.set_rule(stop);
+        self.stopped = None;
     }
     pub fn set_law(&mut self, law: LawKind) {
         self.settings.law = law;
@@ -221,10 +235,12 @@ impl Session {
         let full = record.completed() && record.times_s.len() == self.reference.len();
         let usable = full && record.poses.is_some() && (gap_fraction <= self.settings.max_gap_fraction || force_learn);
         let mut metrics = None;
+        self.last_update = None;
         if full && let Some(poses) = &record.poses {
             if usable {
                 let update = self.learner.update(&poses.poses)?;
                 metrics = Some(update.metrics);
+                self.last_update = Some(update);
             } else {
                 metrics = Some(self.learner.evaluate(&poses.poses)?.0);
             }

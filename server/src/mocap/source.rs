@@ -25,4 +25,8 @@ pub trait MocapSource: Send {
     fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError>;
     /// Nominal frame rate (Hz).
     fn rate_hz(&self) -> f64;
+    /// A short name for status displays.
+    fn describe(&self) -> String {
+        "mocap".into()
+    }
 }

@@ -25,6 +25,22 @@ pub enum LinkError {
     Stopped,
 }
 
+/// Transport counters of a link (zero for in-process backends).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct LinkStats {
+    pub commands_sent: u64,
+    pub states_received: u64,
+    /// State datagrams that never arrived (gaps in their sequence numbers).
+    pub lost: u64,
+    /// State datagrams older than one already received.
+    pub out_of_order: u64,
+    /// State datagrams that arrived more than two periods after they were sent.
+    pub late: u64,
+    /// Datagrams that did not decode.
+    pub malformed: u64,
+    pub heartbeats_received: u64,
+}
+
 /// A joint-position robot at the control rate. `send` is called once per
 /// control period; `state` returns the most recent measurement.
 pub trait RobotLink: Send {
@@ -38,4 +54,12 @@ pub trait RobotLink: Send {
     fn state(&mut self) -> Result<JointState, LinkError>;
     /// Holds the current position until told otherwise.
     fn hold(&mut self) -> Result<(), LinkError>;
+    /// Transport counters.
+    fn stats(&self) -> LinkStats {
+        LinkStats::default()
+    }
+    /// A short name for status displays (`simulator`, `udp 10.0.0.2:7400`).
+    fn describe(&self) -> String {
+        "robot".into()
+    }
 }

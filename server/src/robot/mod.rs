@@ -6,5 +6,5 @@
 mod link;
 mod safety;
 
-pub use link::{JointState, LinkError, RobotLink};
+pub use link::{JointState, LinkError, LinkStats, RobotLink};
 pub use safety::{SafeLink, SafetyLimits};

@@ -108,4 +108,10 @@ impl<L: RobotLink> RobotLink for SafeLink<L> {
         self.last_command = None;
         self.inner.hold()
     }
+    fn stats(&self) -> super::LinkStats {
+        self.inner.stats()
+    }
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
 }

@@ -175,6 +175,9 @@ impl RobotLink for SimLink {
         self.world.lock().expect("sim lock").plant.hold();
         Ok(())
     }
+    fn describe(&self) -> String {
+        "simulator (in-process)".into()
+    }
 }
 
 impl SimMocap {

@@ -147,6 +147,17 @@ fn stream(link: &mut dyn RobotLink, pacer: &mut dyn Pacer, seq: &mut u64, q: &[f
     link.send(*seq, q)
 }
 
+/// One executed sample, for live displays.
+#[derive(Debug, Clone)]
+pub struct LiveSample<'a> {
+    pub index: usize,
+    pub time_s: f64,
+    pub commanded: &'a [f64],
+    pub measured: &'a [f64],
+    /// The newest valid mocap pose, if one arrived this period.
+    pub latest_pose: Option<ilc_core::kinematics::Pose>,
+}
+
 /// Runs `commands` (one row per control period) on `link`.
 pub fn run_trial(
     link: &mut dyn RobotLink,
@@ -155,6 +166,20 @@ pub fn run_trial(
     options: &ExecOptions,
     pacer: &mut dyn Pacer,
     abort_requested: &dyn Fn() -> Option<String>,
+) -> TrialRecord {
+    run_trial_observed(link, mocap, commands, options, pacer, abort_requested, &mut |_| {})
+}
+
+/// As [`run_trial`], calling `observer` after every executed sample. The
+/// observer runs on the control thread: it must not block.
+pub fn run_trial_observed(
+    link: &mut dyn RobotLink,
+    mocap: &mut dyn MocapSource,
+    commands: &[Vec<f64>],
+    options: &ExecOptions,
+    pacer: &mut dyn Pacer,
+    abort_requested: &dyn Fn() -> Option<String>,
+    observer: &mut dyn FnMut(LiveSample<'_>),
 ) -> TrialRecord {
     let mut record = TrialRecord {
         times_s: Vec::with_capacity(commands.len()),
@@ -234,13 +259,25 @@ pub fn run_trial(
                 break;
             }
         }
-        match mocap.poll() {
-            Ok(f) => frames.extend(f),
+        let latest_pose = match mocap.poll() {
+            Ok(f) => {
+                let latest = f.iter().rev().find_map(|f| f.pose);
+                frames.extend(f);
+                latest
+            }
             Err(e) => {
                 abort(&mut record, link, e.to_string());
                 break;
             }
-        }
+        };
+        let j = record.commanded.len() - 1;
+        observer(LiveSample {
+            index: j,
+            time_s: record.times_s[j],
+            commanded: &record.commanded[j],
+            measured: &record.measured_joints[j],
+            latest_pose,
+        });
     }
     if record.completed() {
         let last = commands.last().expect("non-empty");

@@ -2,4 +2,6 @@
 
 mod executor;
 
-pub use executor::{ExecOptions, FreeRunning, Pacer, RealTime, TrialOutcome, TrialRecord, run_trial};
+pub use executor::{
+    ExecOptions, FreeRunning, LiveSample, Pacer, RealTime, TrialOutcome, TrialRecord, run_trial, run_trial_observed,
+};

@@ -81,6 +81,12 @@ impl StopTracker {
         }
     }
 
+    /// Changes the rule; the counts so far are kept.
+    pub fn set_rule(&mut self, rule: StopRule) {
+        self.rule = rule;
+        self.since_best = 0;
+    }
+
     /// Best trial so far (1-based) and its e_norm.
     pub fn best(&self) -> Option<(usize, f64)> {
         self.best

@@ -1,0 +1,64 @@
+//! The robot link and mocap source the console drives, and their status.
+
+use serde::Serialize;
+
+use crate::mocap::MocapSource;
+use crate::robot::{LinkStats, RobotLink};
+use crate::trial::{FreeRunning, Pacer, RealTime};
+
+/// How trials are paced in wall-clock time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// One command per control period of real time (real robots, demos).
+    Realtime,
+    /// As fast as the backend allows: only for the in-process simulator,
+    /// whose clock advances with each command.
+    Fast,
+}
+
+pub struct Hardware {
+    pub link: Box<dyn RobotLink>,
+    pub mocap: Box<dyn MocapSource>,
+    pub pacing: Pacing,
+}
+
+impl Hardware {
+    pub fn pacer(&self) -> Box<dyn Pacer> {
+        match self.pacing {
+            Pacing::Realtime => Box::new(RealTime::new()),
+            Pacing::Fast => Box::new(FreeRunning),
+        }
+    }
+}
+
+/// What `/api/status` reports about the hardware.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct HardwareStatus {
+    pub link: String,
+    pub mocap: String,
+    pub control_rate_hz: f64,
+    pub mocap_rate_hz: f64,
+    pub pacing: String,
+    /// Command-period jitter of the last trial (ms): median and 99th percentile.
+    pub jitter_p50_ms: Option<f64>,
+    pub jitter_p99_ms: Option<f64>,
+    pub missed_periods: u64,
+    pub link_stats: LinkStats,
+    pub last_mocap_frames: usize,
+    pub last_mocap_invalid: usize,
+    pub last_mocap_gap_fraction: Option<f64>,
+    pub last_link_error: Option<String>,
+}
+
+/// p50 and p99 of |jitter| in milliseconds, and periods more than one period late.
+pub fn jitter_summary(jitter_s: &[f64], period_s: f64) -> (Option<f64>, Option<f64>, u64) {
+    if jitter_s.is_empty() {
+        return (None, None, 0);
+    }
+    let mut abs: Vec<f64> = jitter_s.iter().map(|j| j.abs() * 1e3).collect();
+    abs.sort_by(f64::total_cmp);
+    let pick = |q: f64| abs[((abs.len() - 1) as f64 * q).round() as usize];
+    let missed = jitter_s.iter().filter(|&&j| j > period_s).count() as u64;
+    (Some(pick(0.5)), Some(pick(0.99)), missed)
+}

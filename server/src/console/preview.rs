@@ -1,0 +1,105 @@
+//! What the operator reviews before approving a command.
+
+use serde::Serialize;
+
+use crate::learning::PlannedCommand;
+use ilc_core::kinematics::RobotModel;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct IkFailure {
+    pub sample: usize,
+    pub status: &'static str,
+    pub position_error_m: f64,
+    pub orientation_error_rad: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Preview {
+    pub trial: usize,
+    pub samples: usize,
+    pub sample_period_s: f64,
+    /// Tool path the nominal model predicts for the command (every `stride`-th sample), `[x, y, z]`.
+    pub predicted_path: Vec<[f64; 3]>,
+    /// The reference path at the same samples.
+    pub reference_path: Vec<[f64; 3]>,
+    pub stride: usize,
+    pub joint_names: Vec<String>,
+    /// Smallest distance to the lower and upper limit over the command, per joint.
+    pub limit_margin_lower: Vec<f64>,
+    pub limit_margin_upper: Vec<f64>,
+    /// Largest |Δθ|/Δt per joint (rad/s).
+    pub peak_speed: Vec<f64>,
+    /// Largest |θ^i − θ^(i−1)| per joint against the previous trial's command.
+    pub change_from_previous: Option<Vec<f64>>,
+    pub ik_failures: Vec<IkFailure>,
+    pub ik_seconds: f64,
+}
+
+impl Preview {
+    pub fn build(
+        model: &RobotModel,
+        planned: &PlannedCommand,
+        reference: &[ilc_core::kinematics::Pose],
+        period_s: f64,
+        previous: Option<&Vec<Vec<f64>>>,
+    ) -> Preview {
+        let joints = planned.joints();
+        let n = model.dof();
+        let stride = (joints.len() / 300).max(1);
+        let xyz = |p: &ilc_core::kinematics::Pose| [p.translation.x, p.translation.y, p.translation.z];
+        let predicted_path = joints.iter().step_by(stride).map(|q| xyz(&model.forward(q))).collect();
+        let reference_path = reference.iter().step_by(stride).map(xyz).collect();
+        let mut lower = vec![f64::INFINITY; n];
+        let mut upper = vec![f64::INFINITY; n];
+        let mut speed = vec![0.0_f64; n];
+        for (j, q) in joints.iter().enumerate() {
+            for k in 0..n {
+                lower[k] = lower[k].min(q[k] - model.joints()[k].lower);
+                upper[k] = upper[k].min(model.joints()[k].upper - q[k]);
+                if j > 0 {
+                    speed[k] = speed[k].max((q[k] - joints[j - 1][k]).abs() / period_s);
+                }
+            }
+        }
+        let change_from_previous = previous.map(|prev| {
+            let mut c = vec![0.0_f64; n];
+            for (a, b) in joints.iter().zip(prev) {
+                for k in 0..n {
+                    c[k] = c[k].max((a[k] - b[k]).abs());
+                }
+            }
+            c
+        });
+        let ik_failures = planned
+            .ik
+            .failures()
+            .into_iter()
+            .map(|i| {
+                let s = &planned.ik.samples[i];
+                IkFailure {
+                    sample: i,
+                    status: s.status.as_str(),
+                    position_error_m: s.position_error_m(),
+                    orientation_error_rad: s.orientation_error_rad(),
+                }
+            })
+            .collect();
+        // JSON cannot carry infinity; unlimited joints report a large margin.
+        let finite = |v: Vec<f64>| v.into_iter().map(|x| if x.is_finite() { x } else { 1e9 }).collect();
+        Preview {
+            trial: planned.trial,
+            samples: joints.len(),
+            sample_period_s: period_s,
+            predicted_path,
+            reference_path,
+            stride,
+            joint_names: model.joint_names().map(String::from).collect(),
+            limit_margin_lower: finite(lower),
+            limit_margin_upper: finite(upper),
+            peak_speed: speed,
+            change_from_previous,
+            ik_failures,
+            ik_seconds: planned.ik_seconds,
+        }
+    }
+}
