@@ -11,9 +11,11 @@
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod cli;
+pub mod clock;
 pub mod config;
 pub mod console;
 pub mod files;
+pub mod http;
 pub mod learning;
 pub mod mocap;
 pub mod recording;

@@ -2,6 +2,7 @@
 
 mod ik;
 pub mod learn;
+pub mod serve;
 
 use std::path::PathBuf;
 
@@ -15,7 +16,7 @@ use clap::{Parser, Subcommand};
 )]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -34,11 +35,22 @@ pub enum Command {
     },
     /// Run a whole learning session headless on the simulated robot.
     Learn(learn::LearnArgs),
+    /// Run the operator console server (the default command).
+    Serve(serve::ServeArgs),
+    /// Run the simulated robot as its own process (UDP robot link, NatNet mocap).
+    RobotSim(serve::RobotSimArgs),
 }
 
 /// Runs a parsed command line; errors are reported by `main`.
 pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
-    match cli.command {
+    let command = cli.command.unwrap_or(Command::Serve(serve::ServeArgs {
+        config: "config/humanoid.toml".into(),
+        bind: None,
+        data_dir: None,
+    }));
+    match command {
+        Command::Serve(args) => serve::serve(&args),
+        Command::RobotSim(args) => serve::robot_sim(&args),
         Command::Ik { config, targets, out } => ik::run(&config, &targets, &out),
         Command::Learn(args) => learn::run(&args),
     }

@@ -2,6 +2,7 @@
 //! capture timestamps, and their alignment to the command timeline.
 
 mod align;
+pub mod natnet;
 mod source;
 
 pub use align::{AlignedPoses, align_to_timeline};

@@ -90,6 +90,11 @@ impl SessionStore {
     }
 
     pub fn save_trial(&self, id: u64, data: &TrialData) -> Result<(), StoreError> {
+        let dir = self.session_dir(id);
+        std::fs::create_dir_all(&dir).map_err(|source| StoreError::Io {
+            path: dir.clone(),
+            source,
+        })?;
         let bytes = serde_json::to_vec(data).expect("trial data serialises");
         write_atomic(&self.trial_json(id, data.trial), &bytes)
     }

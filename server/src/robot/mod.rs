@@ -4,7 +4,10 @@
 //! them with limits.
 
 mod link;
+pub mod protocol;
 mod safety;
+mod udp;
 
 pub use link::{JointState, LinkError, LinkStats, RobotLink};
 pub use safety::{SafeLink, SafetyLimits};
+pub use udp::UdpLink;

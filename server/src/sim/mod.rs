@@ -7,6 +7,7 @@
 
 mod config;
 mod plant;
+pub mod remote;
 mod world;
 
 pub use config::{MocapSimConfig, PotMiscalibration, Scenario, SimConfig};

@@ -202,4 +202,7 @@ impl MocapSource for SimMocap {
     fn rate_hz(&self) -> f64 {
         self.rate_hz
     }
+    fn describe(&self) -> String {
+        "simulator (in-process)".into()
+    }
 }

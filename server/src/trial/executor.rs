@@ -228,7 +228,9 @@ pub fn run_trial_observed(
             abort(&mut record, link, reason);
             return record;
         }
-        if let Err(e) = stream(link, pacer, &mut seq, &q) {
+        // Reading the state each period keeps the safety wrapper's view of
+        // the robot current and notices a silent link during the approach.
+        if let Err(e) = stream(link, pacer, &mut seq, &q).and_then(|_| link.state().map(|_| ())) {
             abort(&mut record, link, e.to_string());
             return record;
         }
@@ -282,7 +284,10 @@ pub fn run_trial_observed(
     if record.completed() {
         let last = commands.last().expect("non-empty");
         for _ in 0..(options.tail_s / period).ceil() as usize {
-            if stream(link, pacer, &mut seq, last).is_err() {
+            if stream(link, pacer, &mut seq, last)
+                .and_then(|_| link.state().map(|_| ()))
+                .is_err()
+            {
                 break;
             }
         }

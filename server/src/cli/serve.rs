@@ -1,0 +1,289 @@
+//! `ilc-console serve` and `ilc-console robot-sim`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use super::anyhow_lite::Result;
+use crate::config::{LinkConfig, LoadedRobot, MocapConfig, ServerConfig, load_robot, load_server, load_simulation};
+use crate::console::{Console, ConsoleOptions, Hardware, Principal, Role, TokenStore, generate_token, sha256_hex};
+use crate::http::{AppState, app};
+use crate::mocap::natnet::NatNetClient;
+use crate::mocap::natnet::packet::Version;
+use crate::robot::{SafeLink, SafetyLimits, UdpLink};
+use crate::sim::remote::{NatNetStream, serve_robot};
+use crate::sim::{Scenario, simulate};
+use crate::trial::ExecOptions;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    #[arg(long, default_value = "config/humanoid.toml")]
+    pub config: PathBuf,
+    /// Address to listen on (overrides `[server] bind`).
+    #[arg(long)]
+    pub bind: Option<String>,
+    /// Where sessions are stored (overrides `[server] data_dir`).
+    #[arg(long)]
+    pub data_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RobotSimArgs {
+    #[arg(long, default_value = "config/humanoid.toml")]
+    pub config: PathBuf,
+    /// UDP address for the robot-link protocol.
+    #[arg(long, default_value = "127.0.0.1:7400")]
+    pub bind: String,
+    /// Also stream the simulated mocap as NatNet from this command address.
+    #[arg(long)]
+    pub natnet: Option<String>,
+    /// NatNet version to stream ("3.1", "4.0", "4.1").
+    #[arg(long, default_value = "4.1")]
+    pub natnet_version: String,
+    /// Also send NatNet frames to this multicast group:port.
+    #[arg(long)]
+    pub natnet_multicast: Option<String>,
+    #[arg(long, default_value = "identified")]
+    pub scenario: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The task whose payload the simulated hand carries.
+    #[arg(long, default_value = "glass")]
+    pub payload_task: String,
+}
+
+/// Safety limits around any link: joint limits, twice the URDF speeds, and
+/// at most 0.25 rad between a command and the measured position.
+pub fn safety_limits(robot: &LoadedRobot) -> SafetyLimits {
+    let j = robot.model.joints();
+    SafetyLimits {
+        lower: j.iter().map(|j| j.lower).collect(),
+        upper: j.iter().map(|j| j.upper).collect(),
+        max_velocity: j.iter().map(|j| j.velocity_limit.map_or(3.0, |v| 2.0 * v)).collect(),
+        max_step_from_measured: 0.25,
+    }
+}
+
+fn payload_for(robot: &LoadedRobot, task: &str) -> f64 {
+    match task {
+        "lemniscate" => robot.config.tasks.lemniscate.as_ref().map_or(0.0, |t| t.payload_kg),
+        "glass" => robot.config.tasks.glass.as_ref().map_or(0.0, |t| t.payload_kg),
+        _ => 0.0,
+    }
+}
+
+/// Builds the hardware the config names.
+pub fn build_hardware(config_path: &Path, robot: &LoadedRobot, server: &ServerConfig) -> Result<Hardware> {
+    let period = 1.0 / server.control_rate_hz;
+    match (&server.robot_link, &server.mocap) {
+        (LinkConfig::Sim, MocapConfig::Sim) => {
+            let mut sim = load_simulation(config_path)?;
+            sim.payload_kg = payload_for(robot, "glass");
+            let scenario = Scenario::parse(&server.scenario).ok_or_else(|| {
+                format!(
+                    "[server] scenario `{}` is not `identified` or `pot-miscalibration`",
+                    server.scenario
+                )
+            })?;
+            let (link, mocap) = simulate(&robot.model, &sim, scenario, server.seed, period);
+            Ok(Hardware {
+                link: Box::new(SafeLink::new(link, safety_limits(robot))),
+                mocap: Box::new(mocap),
+                pacing: server.pacing,
+            })
+        }
+        (
+            LinkConfig::Udp {
+                address,
+                local,
+                silence_timeout_ms,
+            },
+            MocapConfig::Natnet(natnet),
+        ) => {
+            let mut link = UdpLink::connect(
+                address,
+                local,
+                robot.model.dof(),
+                period,
+                Duration::from_secs_f64(silence_timeout_ms / 1e3),
+            )?;
+            link.wait_connected(Duration::from_secs(5))
+                .map_err(|e| format!("robot at {address}: {e}"))?;
+            let mocap = NatNetClient::connect(natnet)?;
+            Ok(Hardware {
+                link: Box::new(SafeLink::new(link, safety_limits(robot))),
+                mocap: Box::new(mocap),
+                pacing: crate::console::Pacing::Realtime,
+            })
+        }
+        _ => Err("the simulated robot and simulated mocap go together; a UDP robot needs NatNet mocap".into()),
+    }
+}
+
+/// Tokens from the config, from ILC_OPERATOR_TOKEN / ILC_VIEWER_TOKEN, or,
+/// when there are none, generated once (hashes kept in `<data>/tokens.json`).
+pub fn tokens(server: &ServerConfig, data_dir: &Path) -> Result<(TokenStore, Vec<String>)> {
+    let mut store = TokenStore::default();
+    let mut notes = Vec::new();
+    for t in &server.tokens {
+        store.add_hash(
+            &t.sha256,
+            Principal {
+                name: t.name.clone(),
+                role: t.role,
+            },
+        );
+    }
+    for (var, name, role) in [
+        ("ILC_OPERATOR_TOKEN", "operator", Role::Operator),
+        ("ILC_VIEWER_TOKEN", "viewer", Role::Viewer),
+    ] {
+        if let Ok(token) = std::env::var(var)
+            && !token.is_empty()
+        {
+            store.add_token(
+                &token,
+                Principal {
+                    name: name.into(),
+                    role,
+                },
+            );
+            notes.push(format!("{name} token from {var}"));
+        }
+    }
+    if !store.is_empty() {
+        return Ok((store, notes));
+    }
+    let path = data_dir.join("tokens.json");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let saved: Vec<(String, Role, String)> =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        for (name, role, hash) in saved {
+            store.add_hash(&hash, Principal { name, role });
+        }
+        notes.push(format!(
+            "tokens generated on first start; their hashes are in {}",
+            path.display()
+        ));
+        return Ok((store, notes));
+    }
+    std::fs::create_dir_all(data_dir)?;
+    let operator = generate_token();
+    let viewer = generate_token();
+    let saved = vec![
+        ("operator".to_string(), Role::Operator, sha256_hex(&operator)),
+        ("viewer".to_string(), Role::Viewer, sha256_hex(&viewer)),
+    ];
+    crate::recording::write_atomic(&path, serde_json::to_string_pretty(&saved)?.as_bytes())?;
+    store.add_token(
+        &operator,
+        Principal {
+            name: "operator".into(),
+            role: Role::Operator,
+        },
+    );
+    store.add_token(
+        &viewer,
+        Principal {
+            name: "viewer".into(),
+            role: Role::Viewer,
+        },
+    );
+    notes.push(format!("operator token: {operator}"));
+    notes.push(format!("viewer token:   {viewer}"));
+    notes.push(format!(
+        "(shown once; only their hashes are kept, in {})",
+        path.display()
+    ));
+    Ok((store, notes))
+}
+
+pub fn serve(args: &ServeArgs) -> Result<()> {
+    let robot = load_robot(&args.config)?;
+    let mut server = load_server(&args.config)?;
+    if let Some(b) = &args.bind {
+        server.bind = b.clone();
+    }
+    if let Some(d) = &args.data_dir {
+        server.data_dir = d.clone();
+    }
+    let (tokens, notes) = tokens(&server, &server.data_dir)?;
+    let hardware = build_hardware(&args.config, &robot, &server)?;
+    let options = ConsoleOptions {
+        robot,
+        data_dir: server.data_dir.clone(),
+        tokens,
+        control_rate_hz: server.control_rate_hz,
+        exec: ExecOptions::default(),
+    };
+    let console = Console::new(options, hardware)?;
+    for w in console.load_warnings() {
+        eprintln!("warning: {w}");
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(&server.bind)
+            .await
+            .map_err(|e| format!("cannot listen on {}: {e}", server.bind))?;
+        let addr = listener.local_addr()?;
+        println!("ILC console listening on http://{addr}/");
+        println!("authenticate with `Authorization: Bearer <token>` (or ?token=<token> on the WebSocket)");
+        for n in &notes {
+            println!("  {n}");
+        }
+        println!("sessions are stored in {}", server.data_dir.display());
+        let state = AppState {
+            console: console.clone(),
+        };
+        axum::serve(listener, app(state))
+            .with_graceful_shutdown(async {
+                let _ = tokio::signal::ctrl_c().await;
+                eprintln!("shutting down: stopping any trial, robot holding");
+            })
+            .await?;
+        let c = console.clone();
+        tokio::task::spawn_blocking(move || c.shutdown()).await?;
+        Ok::<(), Box<dyn std::error::Error + Send + Sync>>(())
+    })
+}
+
+pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
+    let robot = load_robot(&args.config)?;
+    let mut sim = load_simulation(&args.config)?;
+    sim.payload_kg = payload_for(&robot, &args.payload_task);
+    let scenario = Scenario::parse(&args.scenario).ok_or_else(|| {
+        format!(
+            "--scenario `{}` is not `identified` or `pot-miscalibration`",
+            args.scenario
+        )
+    })?;
+    let (link, mocap) = simulate(&robot.model, &sim, scenario, args.seed, 1.0 / 120.0);
+    let natnet = match &args.natnet {
+        Some(bind) => Some(NatNetStream {
+            bind: bind.clone(),
+            version: Version::parse(&args.natnet_version)
+                .ok_or_else(|| format!("bad --natnet-version `{}`", args.natnet_version))?,
+            rigid_body_id: 1,
+            multicast: args
+                .natnet_multicast
+                .as_ref()
+                .map(|m| m.parse())
+                .transpose()
+                .map_err(|_| "bad --natnet-multicast address")?,
+            markers_in_tool_m: sim.mocap.markers_in_tool_m.clone(),
+        }),
+        None => None,
+    };
+    println!(
+        "robot-sim: robot link on udp://{}{}",
+        args.bind,
+        args.natnet
+            .as_ref()
+            .map(|n| format!(", NatNet {} on udp://{n}", args.natnet_version))
+            .unwrap_or_default()
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    serve_robot(link, mocap, &args.bind, natnet, &|| stop.load(Ordering::Relaxed))?;
+    Ok(())
+}

@@ -1,0 +1,106 @@
+//! The `[server]` section: bind address, data folder, tokens and backends.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::robot::ConfigError;
+use crate::console::{Pacing, Role};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TokenConfig {
+    pub name: String,
+    pub role: Role,
+    /// SHA-256 of the token, hex (`printf %s TOKEN | sha256sum`).
+    pub sha256: String,
+}
+
+/// Which robot the console drives.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum LinkConfig {
+    /// The embedded simulator (default).
+    Sim,
+    /// A controller speaking the UDP protocol of `docs/robot-link-protocol.md`.
+    Udp {
+        /// The controller's address.
+        address: String,
+        /// Local address to bind (default an ephemeral port on all interfaces).
+        #[serde(default = "default_local")]
+        local: String,
+        /// No state datagram for this long aborts a trial (ms).
+        #[serde(default = "default_silence_ms")]
+        silence_timeout_ms: f64,
+    },
+}
+
+fn default_local() -> String {
+    "0.0.0.0:0".into()
+}
+fn default_silence_ms() -> f64 {
+    50.0
+}
+
+/// Which motion capture the console reads.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum MocapConfig {
+    /// The embedded simulator's cameras (default; needs the simulated link).
+    Sim,
+    /// OptiTrack Motive over NatNet.
+    Natnet(crate::mocap::natnet::NatNetConfig),
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerConfig {
+    pub bind: String,
+    /// Where sessions are stored, relative to the config file.
+    pub data_dir: PathBuf,
+    pub pacing: Pacing,
+    /// The simulated robot's scenario and seed.
+    pub scenario: String,
+    pub seed: u64,
+    pub control_rate_hz: f64,
+    pub tokens: Vec<TokenConfig>,
+    pub robot_link: LinkConfig,
+    pub mocap: MocapConfig,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            bind: "127.0.0.1:8080".into(),
+            data_dir: PathBuf::from("../data"),
+            pacing: Pacing::Realtime,
+            scenario: "identified".into(),
+            seed: 1,
+            control_rate_hz: 120.0,
+            tokens: Vec::new(),
+            robot_link: LinkConfig::Sim,
+            mocap: MocapConfig::Sim,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct WithServer {
+    #[serde(default)]
+    server: ServerConfig,
+}
+
+/// Reads `[server]`; `data_dir` comes back resolved against the config's folder.
+pub fn load_server(path: &Path) -> Result<ServerConfig, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.into(),
+        source,
+    })?;
+    let parsed: WithServer = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let mut s = parsed.server;
+    s.data_dir = path.parent().unwrap_or(Path::new(".")).join(&s.data_dir);
+    Ok(s)
+}

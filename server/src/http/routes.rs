@@ -1,0 +1,269 @@
+//! REST handlers: parse, call the console, serialise.
+
+use axum::Json;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use super::AppState;
+use super::error::ApiError;
+use super::extract::{Body, Caller, OptionalBody, Params};
+use crate::console::{CreateSession, SettingsPatch};
+use axum::extract::State;
+use ilc_core::kinematics::pose_error;
+
+type ApiResult<T> = Result<T, ApiError>;
+
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|_| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "worker failed"))
+}
+
+pub async fn not_found() -> ApiError {
+    ApiError::not_found("no such endpoint; see /api/openapi.json")
+}
+
+pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
+    let c = &s.console;
+    Json(json!({
+        "caller": p,
+        "hardware": c.hardware_status(),
+        "control_holder": c.control_holder(),
+        "estop_latched": c.estop_latched(),
+        "trial_running": c.trial_running(),
+        "sessions": c.sessions().len(),
+        "viewers": c.events().subscribers(),
+        "version": env!("CARGO_PKG_VERSION"),
+    }))
+}
+
+pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+    let r = s.console.robot();
+    let joints: Vec<Value> = r
+        .model
+        .joints()
+        .iter()
+        .zip(r.model.reference())
+        .zip(r.model.weights())
+        .map(|((j, reference), w)| {
+            let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+            json!({"name": j.name, "lower": finite(j.lower), "upper": finite(j.upper), "velocity_limit": j.velocity_limit, "reference": reference, "weight": w})
+        })
+        .collect();
+    Json(json!({
+        "config": r.path.display().to_string(),
+        "root_link": r.model.root_link(),
+        "end_effector_link": r.model.end_effector_link(),
+        "joints": joints,
+        "ik_tolerance": r.ik.tolerance,
+    }))
+}
+
+pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+    let r = s.console.robot();
+    let mut out = vec![];
+    if let Some(t) = &r.lemniscate {
+        out.push(json!({"name": "lemniscate", "description": "writing task: figure eight in the drawing plane", "duration_s": t.duration_s}));
+    }
+    if let Some(t) = &r.glass {
+        out.push(json!({"name": "glass", "description": "glass task: straight fore-aft line, level", "duration_s": t.duration_s}));
+    }
+    out.push(json!({"name": "custom", "description": "timed poses [t, x, y, z, qx, qy, qz, qw] in `points`"}));
+    Json(json!(out))
+}
+
+pub async fn take_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+    s.console.take_control(&p)?;
+    Ok(Json(json!({"control_holder": p.name})))
+}
+
+pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+    s.console.release_control(&p)?;
+    Ok(Json(json!({"control_holder": null})))
+}
+
+pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
+    s.console.emergency_stop(&p);
+    Json(json!({"estop_latched": true, "by": p.name}))
+}
+
+pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+    s.console.reset_emergency_stop(&p)?;
+    Ok(Json(json!({"estop_latched": false})))
+}
+
+pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+    Json(json!(s.console.sessions()))
+}
+
+pub async fn create_session(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Body(req): Body<CreateSession>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let view = blocking(move || c.create_session(&p, req)).await??;
+    Ok((StatusCode::CREATED, Json(json!(view))).into_response())
+}
+
+pub async fn get_session(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<u64>,
+) -> ApiResult<Json<Value>> {
+    Ok(Json(json!(s.console.session(id)?)))
+}
+
+pub async fn update_settings(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<u64>,
+    Body(patch): Body<SettingsPatch>,
+) -> ApiResult<Json<Value>> {
+    let c = s.console.clone();
+    Ok(Json(json!(blocking(move || c.update_settings(&p, id, patch)).await??)))
+}
+
+pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+    let c = s.console.clone();
+    Ok(Json(json!(blocking(move || c.plan(&p, id)).await??)))
+}
+
+pub async fn pending(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+    Ok(Json(json!(s.console.pending(id)?)))
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApproveBody {
+    /// The trial the operator reviewed; refused if the pending plan is another.
+    pub trial: Option<usize>,
+    /// Learn from the trial even if mocap lost too many samples.
+    #[serde(default)]
+    pub learn_despite_gaps: bool,
+}
+
+pub async fn approve(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<u64>,
+    OptionalBody(body): OptionalBody<ApproveBody>,
+) -> ApiResult<Response> {
+    s.console.approve(&p, id, body.trial, body.learn_despite_gaps)?;
+    Ok((StatusCode::ACCEPTED, Json(json!({"state": "executing"}))).into_response())
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RejectBody {
+    pub reason: Option<String>,
+}
+
+pub async fn reject(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<u64>,
+    OptionalBody(body): OptionalBody<RejectBody>,
+) -> ApiResult<Json<Value>> {
+    Ok(Json(json!(s.console.reject(&p, id, body.reason)?)))
+}
+
+pub async fn abort(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+    Ok(Json(json!(s.console.abort(&p, id)?)))
+}
+
+pub async fn trials(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+    Ok(Json(json!(s.console.trials(id)?)))
+}
+
+pub async fn trial_json(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params((id, trial)): Params<(u64, usize)>,
+) -> ApiResult<Json<Value>> {
+    let c = s.console.clone();
+    let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
+    let n = data.times_s.len();
+    let reference_rows: Vec<[f64; 7]> = reference[..n.min(reference.len())]
+        .iter()
+        .map(|p| {
+            let t = p.translation.vector;
+            let q = p.rotation.coords;
+            [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+        })
+        .collect();
+    Ok(Json(
+        json!({"joint_names": names, "reference_poses": reference_rows, "data": data}),
+    ))
+}
+
+pub async fn trial_csv(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params((id, trial)): Params<(u64, usize)>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
+    let mut header: Vec<String> = vec!["t".into()];
+    header.extend(names.iter().map(|n| format!("cmd_{n}")));
+    header.extend(names.iter().map(|n| format!("meas_{n}")));
+    for prefix in ["ref", "act"] {
+        header.extend(
+            ["x", "y", "z", "qx", "qy", "qz", "qw"]
+                .iter()
+                .map(|c| format!("{prefix}_{c}")),
+        );
+    }
+    header.extend(
+        ["e_x", "e_y", "e_z", "e_rx", "e_ry", "e_rz", "mocap_gap"]
+            .iter()
+            .map(|s| s.to_string()),
+    );
+    let mut out = header.join(",");
+    out.push('\n');
+    for j in 0..data.times_s.len() {
+        let mut row: Vec<String> = vec![format!("{:.6}", data.times_s[j])];
+        row.extend(data.commanded[j].iter().map(|v| v.to_string()));
+        row.extend(data.measured_joints[j].iter().map(|v| v.to_string()));
+        let r = &reference[j];
+        let t = r.translation.vector;
+        let q = r.rotation.coords;
+        row.extend([t.x, t.y, t.z, q.x, q.y, q.z, q.w].iter().map(|v| v.to_string()));
+        match &data.measured_poses {
+            Some(poses) => {
+                let a = poses[j];
+                row.extend(a.iter().map(|v| v.to_string()));
+                let act = ilc_core::kinematics::pose_from_xyz_quat([a[0], a[1], a[2]], [a[3], a[4], a[5], a[6]])
+                    .unwrap_or(*r);
+                row.extend(pose_error(r, &act).iter().map(|v| v.to_string()));
+                row.push(data.mocap_gap.as_ref().map(|g| g[j]).unwrap_or(true).to_string());
+            }
+            None => row.extend(std::iter::repeat_n(String::new(), 13).chain(["true".to_string()])),
+        }
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response())
+}
+
+pub async fn trial_mcap(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params((id, trial)): Params<(u64, usize)>,
+) -> ApiResult<Response> {
+    let path = s.console.trial_recording(id, trial)?;
+    let bytes = tokio::fs::read(&path)
+        .await
+        .map_err(|_| ApiError::not_found(format!("trial {trial} of session {id} has no recording")))?;
+    let name = format!("attachment; filename=\"session-{id}-trial-{trial:03}.mcap\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_DISPOSITION, name),
+        ],
+        bytes,
+    )
+        .into_response())
+}

@@ -1,0 +1,355 @@
+//! OptiTrack Motive streaming over NatNet 3.x/4.x: the console's client.
+//!
+//! Unicast: the client sends NAT_CONNECT to the server's command port, learns
+//! the NatNet version and clock from NAT_SERVERINFO, receives frames on the
+//! same socket, and sends NAT_KEEPALIVE every second. Multicast: frames are
+//! read from the data port joined to the group. The pose comes from one rigid
+//! body (its tracking-valid flag respected) or from three labeled markers by
+//! a least-squares fit, then `base_from_world · world_from_body · body_from_tool`.
+//! Capture time = arrival − (transmit − mid-exposure) on the console clock.
+
+pub mod packet;
+
+use std::net::{Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ilc_core::kinematics::{Pose, pose_from_xyz_quat, pose_from_xyz_rpy};
+use ilc_core::markers::fit_rigid;
+use ilc_core::nalgebra::Vector3;
+use serde::Deserialize;
+
+use super::source::{MocapError, MocapFrame, MocapSource};
+use packet::{
+    Frame, NAT_FRAMEOFDATA, NAT_SERVERINFO, Version, decode_frame, decode_server_info, encode_connect,
+    encode_keepalive, message_id,
+};
+
+#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Offset {
+    #[serde(default)]
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+impl Offset {
+    pub fn pose(&self) -> Pose {
+        pose_from_xyz_rpy(self.xyz, self.rpy)
+    }
+}
+
+fn default_command_port() -> u16 {
+    1510
+}
+fn default_data_port() -> u16 {
+    1511
+}
+fn default_rate() -> f64 {
+    120.0
+}
+
+/// `[server.mocap]` with `kind = "natnet"`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NatNetConfig {
+    /// Motive's address.
+    pub server: String,
+    #[serde(default = "default_command_port")]
+    pub command_port: u16,
+    /// Multicast group (e.g. "239.255.42.99"); unicast when absent.
+    #[serde(default)]
+    pub multicast_group: Option<String>,
+    #[serde(default = "default_data_port")]
+    pub data_port: u16,
+    /// Force a NatNet version ("3.1", "4.1"); by default the server's.
+    #[serde(default)]
+    pub version: Option<String>,
+    /// Take the pose from this rigid body ...
+    #[serde(default)]
+    pub rigid_body_id: Option<i32>,
+    /// ... or fit it to these labeled markers, at these body-frame positions (m).
+    #[serde(default)]
+    pub marker_ids: Option<Vec<i32>>,
+    #[serde(default)]
+    pub marker_positions_m: Option<Vec<[f64; 3]>>,
+    /// The tool frame in the rigid-body frame.
+    #[serde(default)]
+    pub body_from_tool: Offset,
+    /// Registration: the mocap world frame in the robot base frame.
+    #[serde(default)]
+    pub base_from_world: Offset,
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    frames: u64,
+    malformed: u64,
+    last_error: Option<String>,
+}
+
+struct Shared {
+    frames: Vec<MocapFrame>,
+    counters: Counters,
+    last_arrival: Option<Instant>,
+}
+
+enum Source {
+    RigidBody(i32),
+    Markers { ids: Vec<i32>, body: Vec<Vector3<f64>> },
+}
+
+/// The console's NatNet client.
+pub struct NatNetClient {
+    shared: Arc<Mutex<Shared>>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    rate_hz: f64,
+    description: String,
+    pub version: Version,
+}
+
+fn io(e: std::io::Error) -> MocapError {
+    MocapError::Io(e.to_string())
+}
+
+impl NatNetClient {
+    pub fn connect(config: &NatNetConfig) -> Result<NatNetClient, MocapError> {
+        let source = match (&config.rigid_body_id, &config.marker_ids, &config.marker_positions_m) {
+            (Some(id), None, _) => Source::RigidBody(*id),
+            (None, Some(ids), Some(pos)) if ids.len() == pos.len() && ids.len() >= 3 => Source::Markers {
+                ids: ids.clone(),
+                body: pos.iter().map(|p| Vector3::from(*p)).collect(),
+            },
+            _ => {
+                return Err(MocapError::Io(
+                    "give either rigid_body_id, or marker_ids with as many (≥ 3) marker_positions_m".into(),
+                ));
+            }
+        };
+        let server: SocketAddr = (config.server.as_str(), config.command_port)
+            .to_socket_addrs()
+            .map_err(io)?
+            .next()
+            .ok_or_else(|| MocapError::Io(format!("cannot resolve {}", config.server)))?;
+        let command = UdpSocket::bind("0.0.0.0:0").map_err(io)?;
+        command.set_read_timeout(Some(Duration::from_millis(200))).map_err(io)?;
+        let wanted = config
+            .version
+            .as_deref()
+            .map(|v| Version::parse(v).ok_or_else(|| MocapError::Io(format!("bad NatNet version `{v}`"))))
+            .transpose()?;
+        // Handshake: learn the server's version and clock.
+        let mut buf = vec![0u8; 65536];
+        let mut info = None;
+        for _ in 0..10 {
+            command
+                .send_to(&encode_connect("ilc-console", wanted.unwrap_or(Version(4, 1))), server)
+                .map_err(io)?;
+            if let Ok((n, _)) = command.recv_from(&mut buf)
+                && message_id(&buf[..n]) == Some(NAT_SERVERINFO)
+            {
+                info = Some(decode_server_info(&buf[..n]).map_err(|e| MocapError::Io(e.to_string()))?);
+                break;
+            }
+        }
+        let info = info.ok_or_else(|| MocapError::Io(format!("no NatNet server answered at {server}")))?;
+        let version = wanted.unwrap_or(Version(info.natnet_version[0], info.natnet_version[1]));
+        if version < Version(3, 0) {
+            return Err(MocapError::Io(format!(
+                "NatNet {}.{} is too old; 3.0 or later is needed",
+                version.0, version.1
+            )));
+        }
+        let clock_hz = info.clock_frequency_hz;
+        let shared = Arc::new(Mutex::new(Shared {
+            frames: Vec::new(),
+            counters: Counters::default(),
+            last_arrival: None,
+        }));
+        let stop = Arc::new(AtomicBool::new(false));
+        let convert = Converter {
+            source,
+            body_from_tool: config.body_from_tool.pose(),
+            base_from_world: config.base_from_world.pose(),
+            clock_hz,
+            version,
+        };
+        let data = match &config.multicast_group {
+            None => command.try_clone().map_err(io)?,
+            Some(group) => {
+                let g: Ipv4Addr = group
+                    .parse()
+                    .map_err(|_| MocapError::Io(format!("bad multicast group `{group}`")))?;
+                let s = UdpSocket::bind(("0.0.0.0", config.data_port)).map_err(io)?;
+                s.join_multicast_v4(&g, &Ipv4Addr::UNSPECIFIED).map_err(io)?;
+                s.set_read_timeout(Some(Duration::from_millis(200))).map_err(io)?;
+                s
+            }
+        };
+        let mut threads = Vec::new();
+        {
+            let shared = shared.clone();
+            let stop = stop.clone();
+            threads.push(
+                std::thread::Builder::new()
+                    .name("natnet-rx".into())
+                    .spawn(move || receive(data, convert, shared, stop))
+                    .map_err(io)?,
+            );
+        }
+        {
+            let stop = stop.clone();
+            threads.push(
+                std::thread::Builder::new()
+                    .name("natnet-keepalive".into())
+                    .spawn(move || {
+                        while !stop.load(Ordering::Relaxed) {
+                            let _ = command.send_to(&encode_keepalive(), server);
+                            for _ in 0..10 {
+                                if stop.load(Ordering::Relaxed) {
+                                    return;
+                                }
+                                std::thread::sleep(Duration::from_millis(100));
+                            }
+                        }
+                    })
+                    .map_err(io)?,
+            );
+        }
+        let mode = config
+            .multicast_group
+            .as_ref()
+            .map(|g| format!("multicast {g}:{}", config.data_port))
+            .unwrap_or_else(|| "unicast".into());
+        Ok(NatNetClient {
+            shared,
+            stop,
+            threads,
+            rate_hz: config.rate_hz,
+            description: format!(
+                "natnet {}.{} {} from {server} ({})",
+                version.0, version.1, mode, info.app_name
+            ),
+            version,
+        })
+    }
+
+    /// Frames received and datagrams that did not decode.
+    pub fn counters(&self) -> (u64, u64) {
+        let s = self.shared.lock().expect("natnet lock");
+        (s.counters.frames, s.counters.malformed)
+    }
+}
+
+struct Converter {
+    source: Source,
+    body_from_tool: Pose,
+    base_from_world: Pose,
+    clock_hz: u64,
+    version: Version,
+}
+
+impl Converter {
+    fn pose(&self, f: &Frame) -> Option<Pose> {
+        let world_from_body = match &self.source {
+            Source::RigidBody(id) => {
+                let rb = f.rigid_bodies.iter().find(|b| b.id == *id)?;
+                if !rb.tracking_valid {
+                    return None;
+                }
+                let p = rb.position.map(f64::from);
+                let q = rb.orientation.map(f64::from);
+                let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+                if !(norm > 0.5) {
+                    return None;
+                }
+                pose_from_xyz_quat(p, [q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm]).ok()?
+            }
+            Source::Markers { ids, body } => {
+                let measured: Option<Vec<Vector3<f64>>> = ids
+                    .iter()
+                    .map(|id| {
+                        f.labeled_markers
+                            .iter()
+                            .find(|m| m.id == *id && !m.occluded)
+                            .map(|m| Vector3::from(m.position.map(f64::from)))
+                    })
+                    .collect();
+                fit_rigid(body, &measured?).ok()?.world_from_body
+            }
+        };
+        Some(self.base_from_world * world_from_body * self.body_from_tool)
+    }
+
+    fn latency_s(&self, f: &Frame) -> f64 {
+        if self.clock_hz == 0 || f.transmit < f.camera_mid_exposure {
+            return 0.0;
+        }
+        (f.transmit - f.camera_mid_exposure) as f64 / self.clock_hz as f64
+    }
+}
+
+fn receive(socket: UdpSocket, convert: Converter, shared: Arc<Mutex<Shared>>, stop: Arc<AtomicBool>) {
+    let mut buf = vec![0u8; 65536];
+    while !stop.load(Ordering::Relaxed) {
+        let Ok((n, _)) = socket.recv_from(&mut buf) else {
+            continue;
+        };
+        let arrival = Instant::now();
+        if message_id(&buf[..n]) != Some(NAT_FRAMEOFDATA) {
+            continue;
+        }
+        let mut s = shared.lock().expect("natnet lock");
+        match decode_frame(&buf[..n], convert.version) {
+            Ok(f) => {
+                let capture_time_s = crate::clock::seconds_at(arrival) - convert.latency_s(&f);
+                // Between trials nobody polls: keep the last few seconds only.
+                if s.frames.len() > 8192 {
+                    s.frames.drain(..4096);
+                }
+                s.frames.push(MocapFrame {
+                    capture_time_s,
+                    pose: convert.pose(&f),
+                });
+                s.counters.frames += 1;
+                s.last_arrival = Some(arrival);
+            }
+            Err(e) => {
+                s.counters.malformed += 1;
+                s.counters.last_error = Some(e.to_string());
+            }
+        }
+    }
+}
+
+impl MocapSource for NatNetClient {
+    fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
+        let mut s = self.shared.lock().expect("natnet lock");
+        if let Some(t) = s.last_arrival
+            && t.elapsed() > Duration::from_millis(500)
+        {
+            return Err(MocapError::Silent);
+        }
+        Ok(std::mem::take(&mut s.frames))
+    }
+    fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+    fn describe(&self) -> String {
+        self.description.clone()
+    }
+}
+
+impl Drop for NatNetClient {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}

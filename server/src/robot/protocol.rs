@@ -1,0 +1,241 @@
+//! The UDP robot-link wire format (documented in docs/robot-link-protocol.md).
+//!
+//! Every datagram: `magic "ILC1" | type u8 | flags u8 | reserved u16 | seq u64 | send_time_ns u64 | payload`,
+//! little-endian. Decoding never panics: short, oversized or inconsistent
+//! datagrams are errors that the receiver counts and drops.
+
+pub const MAGIC: &[u8; 4] = b"ILC1";
+pub const HEADER_BYTES: usize = 24;
+/// More joints than any robot the console drives: refuses absurd counts.
+pub const MAX_JOINTS: usize = 256;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Kind {
+    Command = 1,
+    State = 2,
+    Heartbeat = 3,
+    Hold = 4,
+}
+
+/// Robot status carried by state datagrams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum RobotStatus {
+    Tracking = 0,
+    Holding = 1,
+    Fault = 2,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Payload {
+    /// Console → robot: joint-position command for one control period.
+    Command { positions: Vec<f64> },
+    /// Robot → console: measured joints and the last command applied.
+    State {
+        ack_seq: u64,
+        status: RobotStatus,
+        positions: Vec<f64>,
+    },
+    /// Either way, at ≥ 10 Hz while nothing else flows.
+    Heartbeat,
+    /// Console → robot: hold the current position.
+    Hold,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Datagram {
+    pub seq: u64,
+    pub send_time_ns: u64,
+    pub payload: Payload,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("datagram of {0} bytes is shorter than the header")]
+    Short(usize),
+    #[error("bad magic")]
+    BadMagic,
+    #[error("unknown datagram type {0}")]
+    UnknownKind(u8),
+    #[error("payload length {got} does not match {expected} for {joints} joints")]
+    Length { got: usize, expected: usize, joints: usize },
+    #[error("{0} joints is more than {MAX_JOINTS}")]
+    TooManyJoints(usize),
+    #[error("unknown robot status {0}")]
+    UnknownStatus(u8),
+    #[error("non-finite joint position")]
+    NotFinite,
+}
+
+fn put_header(out: &mut Vec<u8>, kind: Kind, seq: u64, send_time_ns: u64) {
+    out.extend_from_slice(MAGIC);
+    out.push(kind as u8);
+    out.push(0);
+    out.extend_from_slice(&0u16.to_le_bytes());
+    out.extend_from_slice(&seq.to_le_bytes());
+    out.extend_from_slice(&send_time_ns.to_le_bytes());
+}
+
+pub fn encode(d: &Datagram) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER_BYTES + 16 + 8 * MAX_JOINTS.min(32));
+    match &d.payload {
+        Payload::Command { positions } => {
+            put_header(&mut out, Kind::Command, d.seq, d.send_time_ns);
+            out.extend_from_slice(&(positions.len() as u16).to_le_bytes());
+            for p in positions {
+                out.extend_from_slice(&p.to_le_bytes());
+            }
+        }
+        Payload::State {
+            ack_seq,
+            status,
+            positions,
+        } => {
+            put_header(&mut out, Kind::State, d.seq, d.send_time_ns);
+            out.extend_from_slice(&ack_seq.to_le_bytes());
+            out.push(*status as u8);
+            out.extend_from_slice(&(positions.len() as u16).to_le_bytes());
+            for p in positions {
+                out.extend_from_slice(&p.to_le_bytes());
+            }
+        }
+        Payload::Heartbeat => put_header(&mut out, Kind::Heartbeat, d.seq, d.send_time_ns),
+        Payload::Hold => put_header(&mut out, Kind::Hold, d.seq, d.send_time_ns),
+    }
+    out
+}
+
+fn u16_at(b: &[u8], i: usize) -> u16 {
+    u16::from_le_bytes([b[i], b[i + 1]])
+}
+fn u64_at(b: &[u8], i: usize) -> u64 {
+    u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"))
+}
+
+fn positions(b: &[u8], at: usize, n: usize) -> Result<Vec<f64>, DecodeError> {
+    if n > MAX_JOINTS {
+        return Err(DecodeError::TooManyJoints(n));
+    }
+    let expected = at + 8 * n;
+    if b.len() != expected {
+        return Err(DecodeError::Length {
+            got: b.len(),
+            expected,
+            joints: n,
+        });
+    }
+    let v: Vec<f64> = (0..n)
+        .map(|k| f64::from_le_bytes(b[at + 8 * k..at + 8 * k + 8].try_into().expect("8 bytes")))
+        .collect();
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(DecodeError::NotFinite);
+    }
+    Ok(v)
+}
+
+pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
+    if b.len() < HEADER_BYTES {
+        return Err(DecodeError::Short(b.len()));
+    }
+    if &b[..4] != MAGIC {
+        return Err(DecodeError::BadMagic);
+    }
+    let seq = u64_at(b, 8);
+    let send_time_ns = u64_at(b, 16);
+    let h = HEADER_BYTES;
+    let payload = match b[4] {
+        1 => {
+            if b.len() < h + 2 {
+                return Err(DecodeError::Short(b.len()));
+            }
+            Payload::Command {
+                positions: positions(b, h + 2, u16_at(b, h) as usize)?,
+            }
+        }
+        2 => {
+            if b.len() < h + 11 {
+                return Err(DecodeError::Short(b.len()));
+            }
+            let ack_seq = u64_at(b, h);
+            let status = match b[h + 8] {
+                0 => RobotStatus::Tracking,
+                1 => RobotStatus::Holding,
+                2 => RobotStatus::Fault,
+                s => return Err(DecodeError::UnknownStatus(s)),
+            };
+            Payload::State {
+                ack_seq,
+                status,
+                positions: positions(b, h + 11, u16_at(b, h + 9) as usize)?,
+            }
+        }
+        3 | 4 => {
+            if b.len() != h {
+                return Err(DecodeError::Length {
+                    got: b.len(),
+                    expected: h,
+                    joints: 0,
+                });
+            }
+            if b[4] == 3 { Payload::Heartbeat } else { Payload::Hold }
+        }
+        k => return Err(DecodeError::UnknownKind(k)),
+    };
+    Ok(Datagram {
+        seq,
+        send_time_ns,
+        payload,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_refuses_garbage() {
+        for payload in [
+            Payload::Command {
+                positions: vec![0.1, -0.2, 3.0],
+            },
+            Payload::State {
+                ack_seq: 41,
+                status: RobotStatus::Holding,
+                positions: vec![1.0; 15],
+            },
+            Payload::Heartbeat,
+            Payload::Hold,
+        ] {
+            let d = Datagram {
+                seq: 42,
+                send_time_ns: 123_456_789,
+                payload,
+            };
+            let bytes = encode(&d);
+            assert_eq!(decode(&bytes).unwrap(), d);
+            for cut in 0..bytes.len() {
+                assert!(decode(&bytes[..cut]).is_err(), "truncated at {cut}");
+            }
+        }
+        let mut bad = encode(&Datagram {
+            seq: 1,
+            send_time_ns: 0,
+            payload: Payload::Command {
+                positions: vec![f64::NAN],
+            },
+        });
+        assert_eq!(decode(&bad), Err(DecodeError::NotFinite));
+        bad[0] = b'X';
+        assert_eq!(decode(&bad), Err(DecodeError::BadMagic));
+        let mut huge = encode(&Datagram {
+            seq: 1,
+            send_time_ns: 0,
+            payload: Payload::Command { positions: vec![] },
+        });
+        huge[24] = 0xff;
+        huge[25] = 0xff;
+        assert_eq!(decode(&huge), Err(DecodeError::TooManyJoints(65535)));
+        assert_eq!(decode(&[0u8; 7]), Err(DecodeError::Short(7)));
+    }
+}

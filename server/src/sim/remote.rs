@@ -1,0 +1,231 @@
+//! `ilc-console robot-sim`: the simulated robot as its own process, speaking
+//! the UDP robot-link protocol and (optionally) streaming its motion capture
+//! as NatNet, so the console's real-hardware paths run end to end. It is also
+//! the reference for robot-side implementers.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+use ilc_core::nalgebra::Point3;
+
+use super::world::{SimLink, SimMocap};
+use crate::mocap::MocapSource;
+use crate::mocap::natnet::packet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
+use crate::robot::RobotLink;
+use crate::robot::protocol::{Datagram, Payload, RobotStatus, decode, encode};
+use crate::trial::{Pacer, RealTime};
+
+/// The robot holds if the console is silent for this long.
+const CONSOLE_TIMEOUT: Duration = Duration::from_millis(100);
+/// Unicast NatNet clients are dropped without a keep-alive for this long.
+const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
+
+pub struct NatNetStream {
+    pub bind: String,
+    pub version: Version,
+    pub rigid_body_id: i32,
+    pub multicast: Option<SocketAddr>,
+    /// Marker positions in the tool frame, streamed as labeled markers 1..n.
+    pub markers_in_tool_m: Vec<[f64; 3]>,
+}
+
+struct NatNetServer {
+    socket: UdpSocket,
+    config: NatNetStream,
+    clients: Vec<(SocketAddr, Instant)>,
+    frame_number: i32,
+}
+
+impl NatNetServer {
+    fn poll_requests(&mut self) {
+        let mut buf = [0u8; 2048];
+        while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
+            match packet::message_id(&buf[..n]) {
+                Some(packet::NAT_CONNECT) => {
+                    let info = ServerInfo {
+                        app_name: "ilc-console robot-sim".into(),
+                        app_version: [0, 1, 0, 0],
+                        natnet_version: [self.config.version.0, self.config.version.1, 0, 0],
+                        clock_frequency_hz: 1_000_000_000,
+                        data_port: self.socket.local_addr().map(|a| a.port()).unwrap_or(0),
+                        multicast: self.config.multicast.is_some(),
+                        multicast_group: match self.config.multicast {
+                            Some(SocketAddr::V4(a)) => a.ip().octets(),
+                            _ => [0; 4],
+                        },
+                    };
+                    let _ = self.socket.send_to(&packet::encode_server_info(&info), from);
+                    self.touch(from);
+                }
+                Some(packet::NAT_KEEPALIVE) => self.touch(from),
+                _ => {}
+            }
+        }
+        self.clients.retain(|(_, seen)| seen.elapsed() < CLIENT_TIMEOUT);
+    }
+
+    fn touch(&mut self, from: SocketAddr) {
+        match self.clients.iter_mut().find(|(a, _)| *a == from) {
+            Some(c) => c.1 = Instant::now(),
+            None => self.clients.push((from, Instant::now())),
+        }
+    }
+
+    fn send(&mut self, frame: &crate::mocap::MocapFrame, now_s: f64) {
+        self.frame_number += 1;
+        let ns = |s: f64| (s.max(0.0) * 1e9) as u64;
+        let (rigid_bodies, labeled_markers) = match frame.pose {
+            Some(p) => {
+                let t = p.translation.vector;
+                let q = p.rotation.coords;
+                let rb = RigidBody {
+                    id: self.config.rigid_body_id,
+                    position: [t.x as f32, t.y as f32, t.z as f32],
+                    orientation: [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
+                    mean_error: 0.0001,
+                    tracking_valid: true,
+                };
+                let markers = self
+                    .config
+                    .markers_in_tool_m
+                    .iter()
+                    .enumerate()
+                    .map(|(i, m)| {
+                        let w = p * Point3::from(*m);
+                        LabeledMarker {
+                            id: (self.config.rigid_body_id << 16) | (i as i32 + 1),
+                            position: [w.x as f32, w.y as f32, w.z as f32],
+                            size: 0.012,
+                            occluded: false,
+                            residual: 0.0001,
+                        }
+                    })
+                    .collect();
+                (vec![rb], markers)
+            }
+            None => (
+                vec![RigidBody {
+                    id: self.config.rigid_body_id,
+                    position: [0.0; 3],
+                    orientation: [0.0, 0.0, 0.0, 1.0],
+                    mean_error: 0.0,
+                    tracking_valid: false,
+                }],
+                Vec::new(),
+            ),
+        };
+        let f = Frame {
+            frame_number: self.frame_number,
+            rigid_bodies,
+            labeled_markers,
+            timestamp_s: frame.capture_time_s,
+            camera_mid_exposure: ns(frame.capture_time_s),
+            camera_data_received: ns(frame.capture_time_s),
+            transmit: ns(now_s),
+            params: 0,
+        };
+        let bytes = packet::encode_frame(&f, self.config.version);
+        for (addr, _) in &self.clients {
+            let _ = self.socket.send_to(&bytes, addr);
+        }
+        if let Some(m) = self.config.multicast {
+            let _ = self.socket.send_to(&bytes, m);
+        }
+    }
+}
+
+/// Runs the simulated robot in real time until `stop` returns true.
+pub fn serve_robot(
+    mut link: SimLink,
+    mut mocap: SimMocap,
+    bind: &str,
+    natnet: Option<NatNetStream>,
+    stop: &dyn Fn() -> bool,
+) -> std::io::Result<()> {
+    let socket = UdpSocket::bind(bind)?;
+    socket.set_nonblocking(true)?;
+    let mut natnet = match natnet {
+        Some(config) => {
+            let s = UdpSocket::bind(&config.bind)?;
+            s.set_nonblocking(true)?;
+            if let Some(SocketAddr::V4(_)) = config.multicast {
+                s.set_multicast_loop_v4(true)?;
+            }
+            Some(NatNetServer {
+                socket: s,
+                config,
+                clients: Vec::new(),
+                frame_number: 0,
+            })
+        }
+        None => None,
+    };
+    let period = link.period_s();
+    let mut pacer = RealTime::new();
+    let mut peer: Option<SocketAddr> = None;
+    let mut last_heard = Instant::now() - CONSOLE_TIMEOUT * 2;
+    let mut last_command: Option<(u64, Vec<f64>)> = None;
+    let mut holding = true;
+    let mut state_seq = 0u64;
+    let mut sim_time_s = 0.0;
+    let mut buf = [0u8; 4096];
+    while !stop() {
+        pacer.wait_period(period);
+        while let Ok((n, from)) = socket.recv_from(&mut buf) {
+            let Ok(d) = decode(&buf[..n]) else { continue };
+            peer = Some(from);
+            last_heard = Instant::now();
+            match d.payload {
+                Payload::Command { positions } if positions.len() == link.joint_count() => {
+                    if last_command.as_ref().is_none_or(|(s, _)| d.seq > *s) {
+                        last_command = Some((d.seq, positions));
+                        holding = false;
+                    }
+                }
+                Payload::Hold => {
+                    holding = true;
+                    let _ = link.hold();
+                }
+                _ => {}
+            }
+        }
+        if last_heard.elapsed() > CONSOLE_TIMEOUT && !holding {
+            holding = true;
+            let _ = link.hold();
+        }
+        match (&last_command, holding) {
+            (Some((seq, q)), false) => {
+                let _ = link.send(*seq, q);
+            }
+            _ => mocap.wait(period),
+        }
+        sim_time_s += period;
+        let state = link.state().expect("the simulator always has a state");
+        if let Some(p) = peer {
+            state_seq += 1;
+            let d = Datagram {
+                seq: state_seq,
+                send_time_ns: (sim_time_s * 1e9) as u64,
+                payload: Payload::State {
+                    ack_seq: last_command.as_ref().map_or(0, |c| c.0),
+                    status: if holding {
+                        RobotStatus::Holding
+                    } else {
+                        RobotStatus::Tracking
+                    },
+                    positions: state.positions,
+                },
+            };
+            let _ = socket.send_to(&encode(&d), p);
+        }
+        if let Some(n) = &mut natnet {
+            n.poll_requests();
+            if let Ok(frames) = mocap.poll() {
+                for f in frames {
+                    n.send(&f, state.time_s);
+                }
+            }
+        }
+    }
+    Ok(())
+}
