@@ -66,3 +66,82 @@ pub fn write_temp(dir: &Path, name: &str, text: &str) -> PathBuf {
     std::fs::write(&p, text).unwrap();
     p
 }
+
+pub mod server {
+    //! A console on the simulated robot with known tokens, for API tests.
+    use std::path::Path;
+    use std::sync::Arc;
+
+    use ilc_console::cli::serve::safety_limits;
+    use ilc_console::config::load_simulation;
+    use ilc_console::console::{Console, ConsoleOptions, Hardware, Pacing, Principal, Role, TokenStore};
+    use ilc_console::http::{AppState, app};
+    use ilc_console::robot::SafeLink;
+    use ilc_console::sim::{Scenario, simulate};
+    use ilc_console::trial::ExecOptions;
+
+    pub const OPERATOR: &str = "operator-token";
+    pub const OPERATOR_2: &str = "second-operator-token";
+    pub const VIEWER: &str = "viewer-token";
+
+    pub fn tokens() -> TokenStore {
+        let mut t = TokenStore::default();
+        t.add_token(
+            OPERATOR,
+            Principal {
+                name: "alice".into(),
+                role: Role::Operator,
+            },
+        );
+        t.add_token(
+            OPERATOR_2,
+            Principal {
+                name: "bob".into(),
+                role: Role::Operator,
+            },
+        );
+        t.add_token(
+            VIEWER,
+            Principal {
+                name: "victor".into(),
+                role: Role::Viewer,
+            },
+        );
+        t
+    }
+
+    pub fn sim_hardware(pacing: Pacing) -> Hardware {
+        let robot = super::humanoid();
+        let mut sim = load_simulation(&robot.path).unwrap();
+        sim.payload_kg = robot.config.tasks.glass.as_ref().unwrap().payload_kg;
+        let (link, mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
+        Hardware {
+            link: Box::new(SafeLink::new(link, safety_limits(&robot))),
+            mocap: Box::new(mocap),
+            pacing,
+        }
+    }
+
+    pub fn console_with(data_dir: &Path, hardware: Hardware) -> Arc<Console> {
+        let options = ConsoleOptions {
+            robot: super::humanoid(),
+            data_dir: data_dir.to_path_buf(),
+            tokens: tokens(),
+            control_rate_hz: 120.0,
+            exec: ExecOptions::default(),
+        };
+        Console::new(options, hardware).unwrap()
+    }
+
+    pub fn console(data_dir: &Path) -> Arc<Console> {
+        console_with(data_dir, sim_hardware(Pacing::Fast))
+    }
+
+    /// Serves `console` on 127.0.0.1:0 and returns its base URL.
+    pub async fn spawn(console: Arc<Console>) -> String {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        tokio::spawn(async move { axum::serve(listener, app(AppState { console })).await.unwrap() });
+        format!("http://{addr}")
+    }
+}

@@ -8,7 +8,8 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use ilc_core::filter::ZeroPhaseFilter;
 use ilc_core::ilc::{Gain, LawKind, StopRule};
-use ilc_core::kinematics::{Pose, pose_from_xyz_quat};
+use ilc_core::kinematics::Pose;
+use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use ilc_core::tasks::Trajectory;
 use serde::Serialize;
 
@@ -218,7 +219,11 @@ fn record_from(data: &TrialData) -> TrialRecord {
         poses: p
             .iter()
             .map(|r| {
-                pose_from_xyz_quat([r[0], r[1], r[2]], [r[3], r[4], r[5], r[6]]).unwrap_or_else(|_| Pose::identity())
+                // Rebuilt bit for bit (no renormalisation), so that replay is exact.
+                Pose::from_parts(
+                    Translation3::new(r[0], r[1], r[2]),
+                    UnitQuaternion::new_unchecked(Quaternion::new(r[6], r[3], r[4], r[5])),
+                )
             })
             .collect(),
         gap: data.mocap_gap.clone().unwrap_or_else(|| vec![false; p.len()]),

@@ -1,0 +1,297 @@
+//! Router tests with `oneshot`: authentication, roles and input validation.
+
+mod common;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use common::server::*;
+use ilc_console::http::{AppState, app};
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+async fn call(
+    router: &axum::Router,
+    method: &str,
+    uri: &str,
+    token: Option<&str>,
+    body: Option<&str>,
+) -> (StatusCode, Value) {
+    let mut req = Request::builder().method(method).uri(uri);
+    if let Some(t) = token {
+        req = req.header("authorization", format!("Bearer {t}"));
+    }
+    let req = match body {
+        Some(b) => req
+            .header("content-type", "application/json")
+            .body(Body::from(b.to_string()))
+            .unwrap(),
+        None => req.body(Body::empty()).unwrap(),
+    };
+    let resp = router.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 24).await.unwrap();
+    let v = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
+    (status, v)
+}
+
+fn error_message(v: &Value) -> String {
+    assert!(v["error"]["code"].is_string(), "error shape: {v}");
+    v["error"]["message"].as_str().unwrap().to_string()
+}
+
+const PROTECTED: [(&str, &str); 19] = [
+    ("GET", "/api/status"),
+    ("GET", "/api/robot"),
+    ("GET", "/api/tasks"),
+    ("POST", "/api/control/take"),
+    ("POST", "/api/control/release"),
+    ("POST", "/api/estop"),
+    ("POST", "/api/estop/reset"),
+    ("GET", "/api/sessions"),
+    ("POST", "/api/sessions"),
+    ("GET", "/api/sessions/1"),
+    ("PATCH", "/api/sessions/1/settings"),
+    ("POST", "/api/sessions/1/plan"),
+    ("GET", "/api/sessions/1/pending"),
+    ("POST", "/api/sessions/1/approve"),
+    ("POST", "/api/sessions/1/reject"),
+    ("POST", "/api/sessions/1/abort"),
+    ("GET", "/api/sessions/1/trials"),
+    ("GET", "/api/sessions/1/trials/1"),
+    ("GET", "/api/sessions/1/trials/1/recording.mcap"),
+];
+
+const OPERATOR_ONLY: [(&str, &str, Option<&str>); 9] = [
+    ("POST", "/api/control/take", None),
+    ("POST", "/api/control/release", None),
+    ("POST", "/api/estop/reset", None),
+    ("POST", "/api/sessions", Some(r#"{"task":"glass"}"#)),
+    ("PATCH", "/api/sessions/1/settings", Some(r#"{"gamma":0.5}"#)),
+    ("POST", "/api/sessions/1/plan", None),
+    ("POST", "/api/sessions/1/approve", None),
+    ("POST", "/api/sessions/1/reject", None),
+    ("POST", "/api/sessions/1/abort", None),
+];
+
+#[tokio::test]
+async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState {
+        console: console(dir.path()),
+    });
+    for (m, uri) in PROTECTED {
+        for token in [None, Some("wrong-token")] {
+            let (status, v) = call(&router, m, uri, token, None).await;
+            assert_eq!(status, StatusCode::UNAUTHORIZED, "{m} {uri} with {token:?}");
+            error_message(&v);
+        }
+    }
+    // A session so that per-session endpoints exist.
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    let (s, _) = call(
+        &router,
+        "POST",
+        "/api/sessions",
+        Some(OPERATOR),
+        Some(r#"{"task":"glass"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED);
+    for (m, uri, body) in OPERATOR_ONLY {
+        let (status, v) = call(&router, m, uri, Some(VIEWER), body).await;
+        assert_eq!(status, StatusCode::FORBIDDEN, "viewer {m} {uri}: {v}");
+        assert!(error_message(&v).contains("read-only"));
+    }
+    // Viewers read, and may trigger the emergency stop.
+    let (s, v) = call(&router, "GET", "/api/sessions/1", Some(VIEWER), None).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    let (s, _) = call(&router, "POST", "/api/estop", Some(VIEWER), None).await;
+    assert_eq!(s, StatusCode::OK);
+    let (_, v) = call(&router, "GET", "/api/status", Some(VIEWER), None).await;
+    assert_eq!(v["estop_latched"], true);
+    // The OpenAPI document needs no token and lists every route.
+    let (s, doc) = call(&router, "GET", "/api/openapi.json", None, None).await;
+    assert_eq!(s, StatusCode::OK);
+    for (_, uri) in PROTECTED {
+        let templ = uri
+            .replace("/1/trials/1", "/{id}/trials/{trial}")
+            .replace("/sessions/1", "/sessions/{id}");
+        assert!(
+            doc["paths"].get(&templ).is_some(),
+            "{templ} missing from the OpenAPI document"
+        );
+    }
+}
+
+#[tokio::test]
+async fn only_one_operator_holds_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState {
+        console: console(dir.path()),
+    });
+    let (s, _) = call(
+        &router,
+        "POST",
+        "/api/sessions",
+        Some(OPERATOR),
+        Some(r#"{"task":"glass"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT, "operating without control is refused");
+    assert_eq!(
+        call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await.0,
+        StatusCode::OK
+    );
+    let (s, v) = call(&router, "POST", "/api/control/take", Some(OPERATOR_2), None).await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    assert!(error_message(&v).contains("alice holds control"));
+    assert_eq!(
+        call(
+            &router,
+            "POST",
+            "/api/sessions",
+            Some(OPERATOR_2),
+            Some(r#"{"task":"glass"}"#)
+        )
+        .await
+        .0,
+        StatusCode::CONFLICT
+    );
+    assert_eq!(
+        call(&router, "POST", "/api/control/release", Some(OPERATOR), None)
+            .await
+            .0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        call(&router, "POST", "/api/control/take", Some(OPERATOR_2), None)
+            .await
+            .0,
+        StatusCode::OK
+    );
+    let (_, v) = call(&router, "GET", "/api/status", Some(VIEWER), None).await;
+    assert_eq!(v["control_holder"], "bob");
+}
+
+#[tokio::test]
+async fn bad_input_gets_clear_4xx_and_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState {
+        console: console(dir.path()),
+    });
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    let cases: Vec<(&str, &str, &str, StatusCode, &str)> = vec![
+        ("POST", "/api/sessions", "{not json", StatusCode::BAD_REQUEST, ""),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": 3}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "task",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "gamma": 1.5}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "out of range",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "gamma": [0.3, 0.3]}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "one gain or six",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "gamma": "high"}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "law": "magic"}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "law must be",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "dance"}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "task must be",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "filter_cutoff_hz": 90}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "Nyquist",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "glass", "colour": "red"}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "colour",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "custom", "points": [[0, 0.45, -0.22, 1.3, 0.7071068, 0, 0.7071068, 0], [0, 0.45, -0.22, 1.3, 0.7071068, 0, 0.7071068, 0]]}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "time must increase",
+        ),
+        (
+            "POST",
+            "/api/sessions",
+            r#"{"task": "custom", "points": [[0, 3.0, -0.22, 1.3, 0.7071068, 0, 0.7071068, 0], [3, 3.0, -0.22, 1.3, 0.7071068, 0, 0.7071068, 0]]}"#,
+            StatusCode::CREATED,
+            "",
+        ),
+    ];
+    for (m, uri, body, expected, needle) in cases {
+        let (s, v) = call(&router, m, uri, Some(OPERATOR), Some(body)).await;
+        assert_eq!(s, expected, "{body}: {v}");
+        if s.is_client_error() {
+            assert!(error_message(&v).contains(needle), "{body}: {v}");
+        }
+    }
+    // Session 1 exists now (an unreachable custom path); planning it is refused clearly.
+    let (s, v) = call(&router, "POST", "/api/sessions/1/plan", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    assert!(error_message(&v).contains("unreachable"));
+    // Unknown ids and malformed ids.
+    for uri in [
+        "/api/sessions/99",
+        "/api/sessions/99/pending",
+        "/api/sessions/1/trials/5",
+        "/api/nothing",
+    ] {
+        let (s, v) = call(&router, "GET", uri, Some(OPERATOR), None).await;
+        assert_eq!(s, StatusCode::NOT_FOUND, "{uri}: {v}");
+        error_message(&v);
+    }
+    let (s, v) = call(&router, "GET", "/api/sessions/abc", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+    // A refused settings patch changes nothing.
+    let (s, _) = call(
+        &router,
+        "PATCH",
+        "/api/sessions/1/settings",
+        Some(OPERATOR),
+        Some(r#"{"gamma": 0.5, "law": "magic"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    let (_, v) = call(&router, "GET", "/api/sessions/1", Some(OPERATOR), None).await;
+    assert_eq!(v["settings"]["gamma"], json!([0.3, 0.3, 0.3, 0.3, 0.3, 0.3]));
+    assert_eq!(v["changes"], json!([]));
+    // Approving without a plan.
+    let (s, v) = call(&router, "POST", "/api/sessions/1/approve", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    assert!(error_message(&v).contains("plan first"));
+}

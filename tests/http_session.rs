@@ -1,0 +1,352 @@
+//! Whole sessions over real sockets: REST to convergence with a WebSocket
+//! viewer, approval gating, e-stop mid-trial, recordings, restart.
+
+mod common;
+
+use std::time::Duration;
+
+use common::server::*;
+use futures_util::StreamExt;
+use ilc_console::console::Pacing;
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+
+struct Api {
+    base: String,
+    http: reqwest::Client,
+}
+
+impl Api {
+    async fn call(&self, method: &str, path: &str, token: &str, body: Option<Value>) -> (u16, Value) {
+        let url = format!("{}{path}", self.base);
+        let mut req = self.http.request(method.parse().unwrap(), &url).bearer_auth(token);
+        if let Some(b) = body {
+            req = req.json(&b);
+        }
+        let resp = req.send().await.unwrap();
+        let status = resp.status().as_u16();
+        let bytes = resp.bytes().await.unwrap();
+        (status, serde_json::from_slice(&bytes).unwrap_or(Value::Null))
+    }
+    async fn bytes(&self, path: &str, token: &str) -> (u16, Vec<u8>) {
+        let resp = self
+            .http
+            .get(format!("{}{path}", self.base))
+            .bearer_auth(token)
+            .send()
+            .await
+            .unwrap();
+        (resp.status().as_u16(), resp.bytes().await.unwrap().to_vec())
+    }
+}
+
+type Ws = tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn viewer(base: &str, token: &str) -> Ws {
+    let url = format!("{}/api/ws?token={token}", base.replace("http://", "ws://"));
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let hello = next_event(&mut ws).await;
+    assert_eq!(hello["type"], "hello");
+    ws
+}
+
+async fn next_event(ws: &mut Ws) -> Value {
+    loop {
+        let msg = tokio::time::timeout(Duration::from_secs(60), ws.next())
+            .await
+            .expect("event within 60 s")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = msg {
+            return serde_json::from_str(&t).unwrap();
+        }
+    }
+}
+
+/// Events until one of type `kind` arrives; returns them all.
+async fn until(ws: &mut Ws, kind: &str) -> Vec<Value> {
+    let mut seen = Vec::new();
+    loop {
+        let e = next_event(ws).await;
+        let done = e["type"] == kind;
+        seen.push(e);
+        if done {
+            return seen;
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let api = Api {
+        base: spawn(console.clone()).await,
+        http: reqwest::Client::new(),
+    };
+    let mut ws = viewer(&api.base, VIEWER).await;
+
+    assert_eq!(api.call("POST", "/api/control/take", OPERATOR, None).await.0, 200);
+    let (s, session) = api
+        .call(
+            "POST",
+            "/api/sessions",
+            OPERATOR,
+            Some(json!({"task": "glass", "law": "secant", "patience": 2, "max_trials": 12})),
+        )
+        .await;
+    assert_eq!(s, 201, "{session}");
+    let id = session["id"].as_u64().unwrap();
+
+    // Planning alone moves nothing: the command waits for approval.
+    let (s, preview) = api
+        .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+        .await;
+    assert_eq!(s, 200, "{preview}");
+    assert_eq!(preview["trial"], 1);
+    assert_eq!(preview["samples"], 721);
+    assert!(preview["predicted_path"].as_array().unwrap().len() > 100);
+    assert_eq!(preview["joint_names"].as_array().unwrap().len(), 15);
+    assert!(preview["ik_failures"].as_array().unwrap().is_empty());
+    let (_, pending) = api
+        .call("GET", &format!("/api/sessions/{id}/pending"), VIEWER, None)
+        .await;
+    assert_eq!(pending["trial"], 1);
+    let (_, st) = api.call("GET", &format!("/api/sessions/{id}"), VIEWER, None).await;
+    assert_eq!(st["state"], "pending_approval");
+    assert!(
+        api.call("GET", &format!("/api/sessions/{id}/trials"), VIEWER, None)
+            .await
+            .1
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+    assert!(!console.trial_running());
+    // Approving a stale trial number is refused; rejecting discards the plan.
+    assert_eq!(
+        api.call(
+            "POST",
+            &format!("/api/sessions/{id}/approve"),
+            OPERATOR,
+            Some(json!({"trial": 2}))
+        )
+        .await
+        .0,
+        409
+    );
+    assert_eq!(
+        api.call(
+            "POST",
+            &format!("/api/sessions/{id}/reject"),
+            OPERATOR,
+            Some(json!({"reason": "checking"}))
+        )
+        .await
+        .0,
+        200
+    );
+    assert_eq!(
+        api.call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, None)
+            .await
+            .0,
+        409
+    );
+
+    let mut e_norms = Vec::new();
+    let mut samples_seen = 0;
+    loop {
+        let (s, p) = api
+            .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+            .await;
+        assert_eq!(s, 200, "{p}");
+        let trial = p["trial"].as_u64().unwrap();
+        let (s, _) = api
+            .call(
+                "POST",
+                &format!("/api/sessions/{id}/approve"),
+                OPERATOR,
+                Some(json!({"trial": trial})),
+            )
+            .await;
+        assert_eq!(s, 202);
+        let events = until(&mut ws, "trial_completed").await;
+        assert!(
+            events
+                .iter()
+                .any(|e| e["type"] == "trial_started" && e["approved_by"] == "alice")
+        );
+        samples_seen += events.iter().filter(|e| e["type"] == "sample").count();
+        let done = events.last().unwrap();
+        assert_eq!(done["outcome"], "completed");
+        e_norms.push(done["e_norm"].as_f64().unwrap());
+        console.wait_idle();
+        let (_, st) = api.call("GET", &format!("/api/sessions/{id}"), VIEWER, None).await;
+        if st["state"] == "converged" {
+            assert!(st["stopped_because"].is_string());
+            break;
+        }
+        assert_eq!(st["state"], "ready");
+        assert!(e_norms.len() < 12, "did not converge: {e_norms:?}");
+    }
+    assert!(
+        samples_seen > 100,
+        "the viewer saw the trials live ({samples_seen} samples)"
+    );
+    assert!(
+        e_norms[0] / e_norms.iter().cloned().fold(f64::INFINITY, f64::min) > 100.0,
+        "{e_norms:?}"
+    );
+
+    // Trials with metrics, data as JSON and CSV, and an MCAP recording.
+    let (_, trials) = api
+        .call("GET", &format!("/api/sessions/{id}/trials"), VIEWER, None)
+        .await;
+    let trials = trials.as_array().unwrap().clone();
+    assert_eq!(trials.len(), e_norms.len());
+    assert_eq!(trials[0]["approved_by"], "alice");
+    let (s, data) = api
+        .call("GET", &format!("/api/sessions/{id}/trials/1"), VIEWER, None)
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(data["data"]["times_s"].as_array().unwrap().len(), 721);
+    let (s, csv) = api
+        .bytes(&format!("/api/sessions/{id}/trials/1/data.csv"), VIEWER)
+        .await;
+    assert_eq!(s, 200);
+    let csv = String::from_utf8(csv).unwrap();
+    assert!(csv.starts_with("t,cmd_j01_hip_pitch,"));
+    assert_eq!(csv.lines().count(), 722);
+    let (s, mcap) = api
+        .bytes(&format!("/api/sessions/{id}/trials/1/recording.mcap"), VIEWER)
+        .await;
+    assert_eq!(s, 200);
+    let summary = mcap::Summary::read(&mcap).unwrap().expect("indexed summary");
+    let topics: Vec<String> = summary.channels.values().map(|c| c.topic.clone()).collect();
+    for t in [
+        "/tool/reference",
+        "/tool/measured",
+        "/tool/desired",
+        "/joints/commanded",
+        "/joints/measured",
+        "/error/raw",
+        "/error/filtered",
+        "/trial/metrics",
+        "/tf",
+    ] {
+        assert!(topics.iter().any(|x| x == t), "{t} missing: {topics:?}");
+    }
+    let schemas: Vec<String> = summary.schemas.values().map(|s| s.name.clone()).collect();
+    assert!(
+        schemas.contains(&"foxglove.PoseInFrame".to_string())
+            && schemas.contains(&"foxglove.FrameTransform".to_string())
+    );
+    assert!(!summary.chunk_indexes.is_empty());
+    assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
+    let messages = mcap::MessageStream::new(&mcap).unwrap().count();
+    assert!(messages > 721 * 8, "{messages} messages");
+
+    // A settings change is recorded; then the console restarts on the same data.
+    let (s, _) = api
+        .call(
+            "PATCH",
+            &format!("/api/sessions/{id}/settings"),
+            OPERATOR,
+            Some(json!({"gamma": 0.5, "max_trials": 20})),
+        )
+        .await;
+    assert_eq!(s, 200);
+    let (_, before) = api
+        .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+        .await;
+    drop(console);
+    let restarted = common::server::console(dir.path());
+    assert!(restarted.load_warnings().is_empty(), "{:?}", restarted.load_warnings());
+    let api2 = Api {
+        base: spawn(restarted.clone()).await,
+        http: reqwest::Client::new(),
+    };
+    let (_, st) = api2.call("GET", &format!("/api/sessions/{id}"), VIEWER, None).await;
+    assert_eq!(st["trials"].as_array().unwrap().len(), trials.len());
+    assert_eq!(st["changes"].as_array().unwrap().len(), 2);
+    assert_eq!(st["settings"]["gamma"][0], 0.5);
+    assert_eq!(st["state"], "ready", "a plan pending at shutdown is not kept");
+    for (a, b) in st["trials"].as_array().unwrap().iter().zip(&trials) {
+        assert_eq!(a["e_norm"], b["e_norm"]);
+    }
+    // The learner was rebuilt exactly: the same next command as before the restart.
+    assert_eq!(api2.call("POST", "/api/control/take", OPERATOR, None).await.0, 200);
+    let (_, after) = api2
+        .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+        .await;
+    assert_eq!(before["predicted_path"], after["predicted_path"]);
+    assert_eq!(before["trial"], after["trial"]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), sim_hardware(Pacing::Realtime));
+    let api = Api {
+        base: spawn(console.clone()).await,
+        http: reqwest::Client::new(),
+    };
+    let mut ws = viewer(&api.base, VIEWER).await;
+    api.call("POST", "/api/control/take", OPERATOR, None).await;
+    let (_, session) = api
+        .call("POST", "/api/sessions", OPERATOR, Some(json!({"task": "glass"})))
+        .await;
+    let id = session["id"].as_u64().unwrap();
+    api.call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+        .await;
+    assert_eq!(
+        api.call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, None)
+            .await
+            .0,
+        202
+    );
+    // Wait until the trial itself streams samples, then stop from the viewer.
+    let mut samples = 0;
+    while samples < 20 {
+        if next_event(&mut ws).await["type"] == "sample" {
+            samples += 1;
+        }
+    }
+    assert_eq!(api.call("POST", "/api/estop", VIEWER, None).await.0, 200);
+    let events = until(&mut ws, "trial_completed").await;
+    let done = events.last().unwrap();
+    assert_eq!(done["outcome"], "aborted");
+    console.wait_idle();
+    let (_, trials) = api
+        .call("GET", &format!("/api/sessions/{id}/trials"), VIEWER, None)
+        .await;
+    let t = &trials[0];
+    assert_eq!(t["abort_reason"], "emergency stop");
+    let kept = t["samples"].as_u64().unwrap();
+    assert!(kept > 0 && kept < 721, "partial trial kept: {kept} samples");
+    assert_eq!(t["learned_from"], false);
+    let (s, data) = api
+        .call("GET", &format!("/api/sessions/{id}/trials/1"), VIEWER, None)
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(data["data"]["times_s"].as_array().unwrap().len() as u64, kept);
+    // Latched: nothing runs until the operator resets it; then the session goes on.
+    api.call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+        .await;
+    let (s, v) = api
+        .call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, None)
+        .await;
+    assert_eq!(s, 409, "{v}");
+    assert!(v["error"]["message"].as_str().unwrap().contains("emergency stop"));
+    assert_eq!(api.call("POST", "/api/estop/reset", OPERATOR, None).await.0, 200);
+    let (_, p) = api
+        .call("GET", &format!("/api/sessions/{id}/pending"), VIEWER, None)
+        .await;
+    assert_eq!(p["trial"], 2, "the session continues with the next trial");
+    // Abort in the pending state drops the plan.
+    let (s, v) = api
+        .call("POST", &format!("/api/sessions/{id}/abort"), OPERATOR, None)
+        .await;
+    assert_eq!(s, 200);
+    assert_eq!(v["state"], "ready");
+}
