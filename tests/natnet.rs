@@ -1,0 +1,426 @@
+//! NatNet: frames built by hand to the published layout (PacketClient), for
+//! 3.x, 4.0 and 4.1, including the sections the console skips; truncated and
+//! malformed datagrams; and the client against a fake Motive on loopback.
+
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+use ilc_console::mocap::MocapSource;
+use ilc_console::mocap::natnet::packet::{
+    self, Frame, LabeledMarker, PacketError, RigidBody, ServerInfo, Version, decode_frame, encode_frame,
+};
+use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset};
+use ilc_core::kinematics::pose_from_xyz_quat;
+
+/// A frame of data written field by field, independent of the console's encoder.
+fn handmade(v: Version) -> Vec<u8> {
+    let sized = v >= Version(4, 1);
+    let mut b: Vec<u8> = Vec::new();
+    let i32_ = |b: &mut Vec<u8>, x: i32| b.extend_from_slice(&x.to_le_bytes());
+    let f32_ = |b: &mut Vec<u8>, x: f32| b.extend_from_slice(&x.to_le_bytes());
+    // A section: count, [byte size], body.
+    let section = |b: &mut Vec<u8>, count: i32, body: Vec<u8>| {
+        b.extend_from_slice(&count.to_le_bytes());
+        if sized {
+            b.extend_from_slice(&(body.len() as i32).to_le_bytes());
+        }
+        b.extend_from_slice(&body);
+    };
+    let rigid = |id: i32, valid: bool| {
+        let mut r = Vec::new();
+        r.extend_from_slice(&id.to_le_bytes());
+        for x in [0.5f32, -0.2, 1.1, 0.0, 0.0, 0.0, 1.0, 0.0002] {
+            r.extend_from_slice(&x.to_le_bytes());
+        }
+        r.extend_from_slice(&(u16::from(valid)).to_le_bytes());
+        r
+    };
+    i32_(&mut b, 4242); // frame number
+    // Marker sets: "glass" with two markers, "all" with one.
+    let mut ms = Vec::new();
+    for (name, n) in [("glass", 2), ("all", 1)] {
+        ms.extend_from_slice(name.as_bytes());
+        ms.push(0);
+        ms.extend_from_slice(&(n as i32).to_le_bytes());
+        for k in 0..n * 3 {
+            ms.extend_from_slice(&(k as f32).to_le_bytes());
+        }
+    }
+    section(&mut b, 2, ms);
+    // Legacy unlabeled markers: one.
+    let mut um = Vec::new();
+    for x in [9.0f32, 9.0, 9.0] {
+        um.extend_from_slice(&x.to_le_bytes());
+    }
+    section(&mut b, 1, um);
+    // Rigid bodies: id 7 untracked, id 1 tracked.
+    let mut rb = rigid(7, false);
+    rb.extend(rigid(1, true));
+    section(&mut b, 2, rb);
+    // One skeleton with one bone.
+    let mut sk = Vec::new();
+    sk.extend_from_slice(&3i32.to_le_bytes());
+    sk.extend_from_slice(&1i32.to_le_bytes());
+    sk.extend(rigid(301, true));
+    section(&mut b, 1, sk);
+    if sized {
+        // One asset with one rigid body and one marker.
+        let mut a = Vec::new();
+        a.extend_from_slice(&5i32.to_le_bytes());
+        a.extend_from_slice(&1i32.to_le_bytes());
+        a.extend(rigid(501, true));
+        a.extend_from_slice(&1i32.to_le_bytes());
+        a.extend_from_slice(&77i32.to_le_bytes());
+        for x in [1.0f32, 2.0, 3.0, 0.01] {
+            a.extend_from_slice(&x.to_le_bytes());
+        }
+        a.extend_from_slice(&0u16.to_le_bytes());
+        a.extend_from_slice(&0.0f32.to_le_bytes());
+        section(&mut b, 1, a);
+    }
+    // Labeled markers: two, the second occluded.
+    let mut lm = Vec::new();
+    for (id, occluded) in [((1 << 16) | 1, false), ((1 << 16) | 2, true)] {
+        lm.extend_from_slice(&(id as i32).to_le_bytes());
+        for x in [0.1f32, 0.2, 0.3, 0.014] {
+            lm.extend_from_slice(&x.to_le_bytes());
+        }
+        lm.extend_from_slice(&(u16::from(occluded)).to_le_bytes());
+        lm.extend_from_slice(&0.0003f32.to_le_bytes());
+    }
+    section(&mut b, 2, lm);
+    // One force plate (2 channels of 3 frames) and one device (1 channel of 1 frame).
+    for (channels, frames) in [(2, 3), (1, 1)] {
+        let mut d = Vec::new();
+        d.extend_from_slice(&9i32.to_le_bytes());
+        d.extend_from_slice(&(channels as i32).to_le_bytes());
+        for _ in 0..channels {
+            d.extend_from_slice(&(frames as i32).to_le_bytes());
+            for k in 0..frames {
+                d.extend_from_slice(&(k as f32).to_le_bytes());
+            }
+        }
+        section(&mut b, 1, d);
+    }
+    b.extend_from_slice(&0x01020304u32.to_le_bytes()); // timecode
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(&12.5f64.to_le_bytes()); // timestamp
+    b.extend_from_slice(&1_000_000u64.to_le_bytes()); // mid-exposure
+    b.extend_from_slice(&1_002_000u64.to_le_bytes()); // data received
+    b.extend_from_slice(&1_006_000u64.to_le_bytes()); // transmit
+    if sized {
+        b.extend_from_slice(&0u32.to_le_bytes());
+        b.extend_from_slice(&0u32.to_le_bytes());
+    }
+    b.extend_from_slice(&1u16.to_le_bytes()); // params: recording
+    i32_(&mut b, 0); // end of data
+    let _ = f32_;
+    let mut out = Vec::with_capacity(b.len() + 4);
+    out.extend_from_slice(&packet::NAT_FRAMEOFDATA.to_le_bytes());
+    out.extend_from_slice(&(b.len() as u16).to_le_bytes());
+    out.extend(b);
+    out
+}
+
+const VERSIONS: [Version; 4] = [Version(3, 0), Version(3, 1), Version(4, 0), Version(4, 1)];
+
+#[test]
+fn decodes_frames_built_to_the_published_layout() {
+    for v in VERSIONS {
+        let bytes = handmade(v);
+        let f = decode_frame(&bytes, v).unwrap_or_else(|e| panic!("{v:?}: {e}"));
+        assert_eq!(f.frame_number, 4242);
+        assert_eq!(f.rigid_bodies.len(), 2);
+        assert!(!f.rigid_bodies[0].tracking_valid && f.rigid_bodies[1].tracking_valid);
+        assert_eq!(f.rigid_bodies[1].id, 1);
+        assert_eq!(f.rigid_bodies[1].position, [0.5, -0.2, 1.1]);
+        assert_eq!(f.rigid_bodies[1].orientation, [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(f.labeled_markers.len(), 2);
+        assert!(f.labeled_markers[1].occluded && !f.labeled_markers[0].occluded);
+        assert_eq!(f.timestamp_s, 12.5);
+        assert_eq!(f.transmit - f.camera_mid_exposure, 6000);
+        assert_eq!(f.params, 1);
+    }
+}
+
+#[test]
+fn truncated_and_malformed_datagrams_are_errors_not_panics() {
+    for v in VERSIONS {
+        let bytes = handmade(v);
+        for cut in 0..bytes.len() {
+            let mut short = bytes[..cut].to_vec();
+            if short.len() >= 4 {
+                // Keep the header consistent so the body itself is truncated.
+                let n = (short.len() - 4) as u16;
+                short[2..4].copy_from_slice(&n.to_le_bytes());
+            }
+            assert!(decode_frame(&short, v).is_err(), "{v:?} cut at {cut}");
+        }
+        // Header length that lies.
+        let mut lying = bytes.clone();
+        lying[2] ^= 0x01;
+        assert!(matches!(
+            decode_frame(&lying, v),
+            Err(PacketError::LengthMismatch { .. })
+        ));
+        // A rigid-body count far beyond the datagram.
+        let mut huge = bytes.clone();
+        let at = rigid_count_offset(&bytes, v);
+        huge[at..at + 4].copy_from_slice(&i32::MAX.to_le_bytes());
+        assert!(
+            matches!(decode_frame(&huge, v), Err(PacketError::Truncated { .. })),
+            "{v:?}"
+        );
+        huge[at..at + 4].copy_from_slice(&(-5i32).to_le_bytes());
+        assert!(decode_frame(&huge, v).is_err());
+    }
+    // Wrong message, and versions before 3.0.
+    let mut other = handmade(Version(3, 1));
+    other[0] = 8;
+    assert_eq!(
+        decode_frame(&other, Version(3, 1)),
+        Err(PacketError::UnexpectedMessage(8))
+    );
+    assert_eq!(
+        decode_frame(&handmade(Version(3, 1)), Version(2, 9)),
+        Err(PacketError::UnsupportedVersion(2, 9))
+    );
+    // 4.1 declares section sizes: a wrong one is caught.
+    let mut bad_size = handmade(Version(4, 1));
+    let at = rigid_count_offset(&bad_size, Version(4, 1)) + 4;
+    let declared = i32::from_le_bytes(bad_size[at..at + 4].try_into().unwrap());
+    bad_size[at..at + 4].copy_from_slice(&(declared - 2).to_le_bytes());
+    assert!(decode_frame(&bad_size, Version(4, 1)).is_err());
+    // Random garbage never panics.
+    let mut rng = ilc_core::random::Rng::new(17);
+    for _ in 0..2000 {
+        let n = (rng.next_u64() % 600) as usize;
+        let mut g: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
+        if g.len() >= 4 {
+            g[0] = 7;
+            g[1] = 0;
+        }
+        let _ = decode_frame(&g, Version(4, 1));
+        let _ = decode_frame(&g, Version(3, 1));
+    }
+}
+
+/// Offset of the rigid-body count in `handmade` (after marker sets and legacy markers).
+fn rigid_count_offset(bytes: &[u8], v: Version) -> usize {
+    let sized = v >= Version(4, 1);
+    let marker_sets = (b"glass\0".len() + 4 + 24) + (b"all\0".len() + 4 + 12);
+    let mut at = 4 + 4 + 4 + if sized { 4 } else { 0 } + marker_sets;
+    at += 4 + if sized { 4 } else { 0 } + 12;
+    assert!(at < bytes.len());
+    at
+}
+
+#[test]
+fn the_encoder_round_trips_every_version() {
+    let f = Frame {
+        frame_number: 9,
+        rigid_bodies: vec![RigidBody {
+            id: 1,
+            position: [0.1, 0.2, 0.3],
+            orientation: [0.0, 0.7071068, 0.0, 0.7071068],
+            mean_error: 0.001,
+            tracking_valid: true,
+        }],
+        labeled_markers: vec![LabeledMarker {
+            id: 65537,
+            position: [1.0, 2.0, 3.0],
+            size: 0.01,
+            occluded: false,
+            residual: 0.0,
+        }],
+        timestamp_s: 3.25,
+        camera_mid_exposure: 10,
+        camera_data_received: 11,
+        transmit: 20,
+        params: 0,
+    };
+    for v in VERSIONS {
+        assert_eq!(decode_frame(&encode_frame(&f, v), v).unwrap(), f);
+    }
+    let info = ServerInfo {
+        app_name: "Motive".into(),
+        app_version: [3, 1, 0, 0],
+        natnet_version: [4, 1, 0, 0],
+        clock_frequency_hz: 10_000_000,
+        data_port: 1511,
+        multicast: true,
+        multicast_group: [239, 255, 42, 99],
+    };
+    assert_eq!(
+        packet::decode_server_info(&packet::encode_server_info(&info)).unwrap(),
+        info
+    );
+    assert!(packet::decode_server_info(&packet::encode_server_info(&info)[..100]).is_err());
+}
+
+/// A fake Motive: answers NAT_CONNECT, then streams `frames` to the client.
+fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinHandle<usize>) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let port = socket.local_addr().unwrap().port();
+    let handle = std::thread::spawn(move || {
+        let mut buf = [0u8; 2048];
+        let (_, client) = loop {
+            let (n, from) = socket.recv_from(&mut buf).unwrap();
+            if packet::message_id(&buf[..n]) == Some(packet::NAT_CONNECT) {
+                break (n, from);
+            }
+        };
+        let info = ServerInfo {
+            app_name: "Motive".into(),
+            app_version: [3, 1, 0, 0],
+            natnet_version: [version.0, version.1, 0, 0],
+            clock_frequency_hz: 1_000_000,
+            data_port: port,
+            multicast: false,
+            multicast_group: [0; 4],
+        };
+        socket.send_to(&packet::encode_server_info(&info), client).unwrap();
+        let mut keepalives = 0;
+        socket.set_nonblocking(true).unwrap();
+        for f in &frames {
+            socket.send_to(&encode_frame(f, version), client).unwrap();
+            // A garbage datagram between frames must not disturb the client.
+            socket.send_to(&[7, 0, 200, 0, 1, 2, 3], client).unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let deadline = Instant::now() + Duration::from_millis(1500);
+        while Instant::now() < deadline {
+            if let Ok((n, _)) = socket.recv_from(&mut buf)
+                && packet::message_id(&buf[..n]) == Some(packet::NAT_KEEPALIVE)
+            {
+                keepalives += 1;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        keepalives
+    });
+    (port, handle)
+}
+
+fn frame(n: i32, valid: bool, x: f32) -> Frame {
+    Frame {
+        frame_number: n,
+        rigid_bodies: vec![RigidBody {
+            id: 1,
+            position: [x, 0.0, 1.0],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            mean_error: 0.0,
+            tracking_valid: valid,
+        }],
+        labeled_markers: vec![],
+        timestamp_s: n as f64 / 100.0,
+        camera_mid_exposure: 1000,
+        camera_data_received: 2000,
+        transmit: 5000, // 4 ms of latency at 1 MHz
+        params: 0,
+    }
+}
+
+#[test]
+fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
+    for version in [Version(3, 1), Version(4, 1)] {
+        let frames = vec![frame(1, true, 0.5), frame(2, false, 0.6), frame(3, true, 0.7)];
+        let (port, motive) = fake_motive(version, frames);
+        let config = NatNetConfig {
+            server: "127.0.0.1".into(),
+            command_port: port,
+            multicast_group: None,
+            data_port: 0,
+            version: None,
+            rigid_body_id: Some(1),
+            marker_ids: None,
+            marker_positions_m: None,
+            body_from_tool: Offset {
+                xyz: [0.0, 0.0, 0.1],
+                rpy: [0.0; 3],
+            },
+            base_from_world: Offset {
+                xyz: [-1.0, 0.0, 0.0],
+                rpy: [0.0; 3],
+            },
+            rate_hz: 100.0,
+        };
+        let mut client = NatNetClient::connect(&config).unwrap();
+        assert_eq!(client.version, version);
+        assert!(client.describe().contains("unicast"));
+        let mut got = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while got.len() < 3 && Instant::now() < deadline {
+            got.extend(client.poll().unwrap());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(got.len(), 3, "{version:?}");
+        let expected = pose_from_xyz_quat([0.5 - 1.0, 0.0, 1.1], [0.0, 0.0, 0.0, 1.0]).unwrap();
+        let p = got[0].pose.expect("tracked frame has a pose");
+        assert!(
+            (p.translation.vector - expected.translation.vector).norm() < 1e-6,
+            "{p:?}"
+        );
+        assert!(got[1].pose.is_none(), "tracking-invalid rigid body gives no pose");
+        assert!(got[2].pose.is_some());
+        // Capture time = arrival − 4 ms, on the console clock.
+        let now = ilc_console::clock::now_s();
+        assert!(got[0].capture_time_s < now && now - got[0].capture_time_s < 5.0);
+        let (frames_rx, malformed) = client.counters();
+        assert_eq!(frames_rx, 3);
+        assert_eq!(malformed, 3, "the garbage datagrams were counted");
+        let keepalives = motive.join().unwrap();
+        assert!(keepalives >= 1, "the client keeps the unicast stream alive");
+    }
+}
+
+#[test]
+fn client_can_fit_the_pose_to_three_labeled_markers() {
+    let body = [[0.0, 0.06, 0.02], [0.04, -0.04, 0.02], [-0.05, -0.03, 0.02]];
+    let truth = pose_from_xyz_quat([0.4, -0.2, 1.2], [0.0, 0.7071068, 0.0, 0.7071068]).unwrap();
+    let markers: Vec<LabeledMarker> = body
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let w = truth * ilc_core::nalgebra::Point3::from(*b);
+            LabeledMarker {
+                id: 65537 + i as i32,
+                position: [w.x as f32, w.y as f32, w.z as f32],
+                size: 0.01,
+                occluded: false,
+                residual: 0.0,
+            }
+        })
+        .collect();
+    let mut f = frame(1, false, 0.0);
+    f.labeled_markers = markers.clone();
+    let mut occluded = frame(2, false, 0.0);
+    occluded.labeled_markers = markers;
+    occluded.labeled_markers[2].occluded = true;
+    let (port, motive) = fake_motive(Version(4, 0), vec![f, occluded]);
+    let config = NatNetConfig {
+        server: "127.0.0.1".into(),
+        command_port: port,
+        multicast_group: None,
+        data_port: 0,
+        version: None,
+        rigid_body_id: None,
+        marker_ids: Some(vec![65537, 65538, 65539]),
+        marker_positions_m: Some(body.to_vec()),
+        body_from_tool: Offset::default(),
+        base_from_world: Offset::default(),
+        rate_hz: 100.0,
+    };
+    let mut client = NatNetClient::connect(&config).unwrap();
+    let mut got = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while got.len() < 2 && Instant::now() < deadline {
+        got.extend(client.poll().unwrap());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let p = got[0].pose.expect("three visible markers give a pose");
+    assert!(ilc_core::kinematics::pose_error(&truth, &p).amax() < 1e-5, "{p:?}");
+    assert!(got[1].pose.is_none(), "an occluded marker gives no pose");
+    motive.join().unwrap();
+}
