@@ -190,9 +190,12 @@ impl RobotLink for UdpLink {
                 got: positions.len(),
             });
         }
-        self.seq = self.seq.max(seq);
+        // Wire sequence numbers belong to the link and never repeat, even
+        // though each trial numbers its own commands from 1.
+        let _ = seq;
+        self.seq += 1;
         self.send_payload(
-            seq,
+            self.seq,
             Payload::Command {
                 positions: positions.to_vec(),
             },

@@ -62,8 +62,8 @@ impl Pacer for RealTime {
                 break;
             }
             let left = next - now;
-            if left > Duration::from_micros(1500) {
-                std::thread::sleep(left - Duration::from_micros(1000));
+            if left > Duration::from_micros(400) {
+                std::thread::sleep(left - Duration::from_micros(250));
             } else {
                 std::hint::spin_loop();
             }

@@ -1,0 +1,257 @@
+//! The whole chain over real sockets: `ilc-console robot-sim` as its own
+//! process (UDP robot link + NatNet mocap), the console's UDP and NatNet
+//! clients, and trials driven through the HTTP API; then the link dies mid-trial.
+
+mod common;
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::server::*;
+use common::*;
+use ilc_console::cli::serve::safety_limits;
+use ilc_console::console::{Hardware, Pacing};
+use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset};
+use ilc_console::robot::{RobotLink, SafeLink, UdpLink};
+use serde_json::{Value, json};
+
+fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Sim(Child);
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
+    let child = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
+        .current_dir(repo())
+        .args([
+            "robot-sim",
+            "--bind",
+            &format!("127.0.0.1:{link}"),
+            "--natnet",
+            &format!("127.0.0.1:{natnet}"),
+            "--natnet-version",
+            version,
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    Sim(child)
+}
+
+fn connect(link: u16, natnet: u16) -> Hardware {
+    let robot = humanoid();
+    let mut udp = UdpLink::connect(
+        &format!("127.0.0.1:{link}"),
+        "127.0.0.1:0",
+        15,
+        1.0 / 120.0,
+        Duration::from_millis(50),
+    )
+    .unwrap();
+    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    let config = NatNetConfig {
+        server: "127.0.0.1".into(),
+        command_port: natnet,
+        multicast_group: None,
+        data_port: 0,
+        version: None,
+        rigid_body_id: Some(1),
+        marker_ids: None,
+        marker_positions_m: None,
+        body_from_tool: Offset::default(),
+        base_from_world: Offset::default(),
+        rate_hz: 100.0,
+    };
+    let mocap = NatNetClient::connect(&config).unwrap();
+    Hardware {
+        link: Box::new(SafeLink::new(udp, safety_limits(&robot))),
+        mocap: Box::new(mocap),
+        pacing: Pacing::Realtime,
+    }
+}
+
+/// A 2.5 s custom task near the glass task's start, sent as timed poses.
+fn short_task() -> Value {
+    let robot = humanoid();
+    let glass = robot.glass.as_ref().unwrap();
+    let q = glass.orientation.coords;
+    let points: Vec<[f64; 8]> = (0..=10)
+        .map(|i| {
+            let t = i as f64 * 0.25;
+            let s = ilc_core::tasks::minimum_jerk(t / 2.5);
+            let p = glass.start_m + (glass.end_m - glass.start_m) * 0.3 * s;
+            [t, p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+        })
+        .collect();
+    json!({"task": "custom", "points": points, "law": "secant"})
+}
+
+async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+    let mut req = http
+        .request(method.parse().unwrap(), format!("{base}{path}"))
+        .bearer_auth(OPERATOR);
+    if let Some(b) = body {
+        req = req.json(&b);
+    }
+    let resp = req.send().await.unwrap();
+    let s = resp.status().as_u16();
+    (s, resp.json().await.unwrap_or(Value::Null))
+}
+
+async fn wait_trials(http: &reqwest::Client, base: &str, id: u64, n: usize) -> Vec<Value> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, st) = call(http, base, "GET", &format!("/api/sessions/{id}"), None).await;
+        let trials = st["trials"].as_array().cloned().unwrap_or_default();
+        if trials.len() >= n && st["state"] != "executing" {
+            return trials;
+        }
+        assert!(Instant::now() < deadline, "trial {n} did not finish: {st}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_its_death() {
+    let (link_port, natnet_port) = (free_udp_port(), free_udp_port());
+    let sim = start_robot_sim(link_port, natnet_port, "4.1");
+    let hardware = connect(link_port, natnet_port);
+    assert!(
+        hardware.mocap.describe().contains("natnet 4.1"),
+        "{}",
+        hardware.mocap.describe()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware);
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    call(&http, &base, "POST", "/api/control/take", None).await;
+    let (s, session) = call(&http, &base, "POST", "/api/sessions", Some(short_task())).await;
+    assert_eq!(s, 201, "{session}");
+    let id = session["id"].as_u64().unwrap();
+
+    for trial in 1..=2 {
+        let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+        assert_eq!(s, 200, "{p}");
+        assert_eq!(
+            call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), None)
+                .await
+                .0,
+            202
+        );
+        let trials = wait_trials(&http, &base, id, trial).await;
+        let t = &trials[trial - 1];
+        assert_eq!(t["outcome"], "completed", "{t}");
+        assert_eq!(t["learned_from"], true, "{t}");
+        assert!(t["mocap_gap_fraction"].as_f64().unwrap() < 0.05, "{t}");
+    }
+    let trials = wait_trials(&http, &base, id, 2).await;
+    let (e1, e2) = (
+        trials[0]["e_norm"].as_f64().unwrap(),
+        trials[1]["e_norm"].as_f64().unwrap(),
+    );
+    assert!(e1 > 1e-3 && e2 < e1 / 10.0, "learning over the wire: {e1:e} -> {e2:e}");
+    let (_, status) = call(&http, &base, "GET", "/api/status", None).await;
+    let hw = &status["hardware"];
+    assert!(hw["link"].as_str().unwrap().starts_with("udp"));
+    assert!(hw["link_stats"]["states_received"].as_u64().unwrap() > 500, "{hw}");
+    assert!(hw["link_stats"]["commands_sent"].as_u64().unwrap() > 500, "{hw}");
+    assert!(hw["jitter_p99_ms"].as_f64().unwrap() < 8.3, "{hw}");
+
+    // Kill the robot mid-trial: the trial aborts within a few periods, its
+    // samples are kept, and the session stays usable.
+    let (s, _) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+    assert_eq!(s, 200);
+    assert_eq!(
+        call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), None)
+            .await
+            .0,
+        202
+    );
+    tokio::time::sleep(Duration::from_millis(2500)).await; // into the trial itself, past the approach
+    drop(sim);
+    let killed_at = Instant::now();
+    let trials = wait_trials(&http, &base, id, 3).await;
+    let t = &trials[2];
+    assert_eq!(t["outcome"], "aborted", "{t}");
+    assert!(t["abort_reason"].as_str().unwrap().contains("silent"), "{t}");
+    assert!(killed_at.elapsed() < Duration::from_secs(5));
+    let (_, st) = call(&http, &base, "GET", &format!("/api/sessions/{id}"), None).await;
+    assert_eq!(st["state"], "ready");
+    let (s, data) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials/3"), None).await;
+    assert_eq!(s, 200);
+    assert_eq!(
+        data["data"]["times_s"].as_array().unwrap().len() as u64,
+        t["samples"].as_u64().unwrap()
+    );
+    // The next plan is still the one after trial 2 (the aborted trial taught nothing).
+    let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+    assert_eq!(s, 200);
+    assert_eq!(p["trial"], 4);
+}
+
+#[test]
+fn the_udp_link_counts_garbage_and_reports_silence() {
+    // A fake robot that answers with garbage, a wrong joint count, and then
+    // a valid state, so every counter moves.
+    use ilc_console::robot::protocol::{Datagram, Payload, RobotStatus, encode};
+    let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = robot.local_addr().unwrap().port();
+    let mut link = UdpLink::connect(
+        &format!("127.0.0.1:{port}"),
+        "127.0.0.1:0",
+        3,
+        1.0 / 120.0,
+        Duration::from_millis(50),
+    )
+    .unwrap();
+    let mut buf = [0u8; 1024];
+    let (_, console_addr) = robot.recv_from(&mut buf).unwrap();
+    assert!(matches!(
+        link.state(),
+        Err(ilc_console::robot::LinkError::Silent { .. })
+    ));
+    let state = |seq: u64, n: usize| {
+        encode(&Datagram {
+            seq,
+            send_time_ns: seq * 8_333_333,
+            payload: Payload::State {
+                ack_seq: 0,
+                status: RobotStatus::Tracking,
+                positions: vec![0.1; n],
+            },
+        })
+    };
+    robot.send_to(b"garbage", console_addr).unwrap();
+    robot.send_to(&state(1, 5), console_addr).unwrap();
+    robot.send_to(&state(2, 3), console_addr).unwrap();
+    robot.send_to(&state(5, 3), console_addr).unwrap(); // 3 and 4 lost
+    robot.send_to(&state(4, 3), console_addr).unwrap(); // out of order
+    link.wait_connected(Duration::from_secs(2)).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while link.stats().out_of_order == 0 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let stats = link.stats();
+    assert_eq!(stats.malformed, 2, "{stats:?}");
+    assert_eq!(stats.lost, 2, "{stats:?}");
+    assert_eq!(stats.out_of_order, 1, "{stats:?}");
+    assert_eq!(link.state().unwrap().positions, vec![0.1; 3]);
+    std::thread::sleep(Duration::from_millis(80));
+    assert!(
+        matches!(link.state(), Err(ilc_console::robot::LinkError::Silent { .. })),
+        "silent after the timeout"
+    );
+}
