@@ -32,11 +32,27 @@ fn udp_jitter(config: &Path) {
     let robot = load_robot(config).unwrap();
     let sim = load_simulation(config).unwrap();
     let (link, mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
-    let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
-    let server = std::thread::spawn(move || serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, &|| s2.load(Ordering::Relaxed)).unwrap());
-    let mut udp = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", robot.model.dof(), 1.0 / 120.0, Duration::from_millis(50)).unwrap();
+    let server = std::thread::spawn(move || {
+        serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, &|| {
+            s2.load(Ordering::Relaxed)
+        })
+        .unwrap()
+    });
+    let mut udp = UdpLink::connect(
+        &format!("127.0.0.1:{port}"),
+        "127.0.0.1:0",
+        robot.model.dof(),
+        1.0 / 120.0,
+        Duration::from_millis(50),
+    )
+    .unwrap();
     udp.wait_connected(Duration::from_secs(5)).unwrap();
     let q = robot.model.reference().to_vec();
     let mut pacer = RealTime::new();
@@ -70,13 +86,43 @@ fn fan_out(config: &Path) {
     let mut sim = load_simulation(config).unwrap();
     sim.payload_kg = 0.45;
     let (link, mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
-    let hardware = Hardware { link: Box::new(SafeLink::new(link, safety_limits(&robot))), mocap: Box::new(mocap), pacing: Pacing::Realtime };
+    let hardware = Hardware {
+        link: Box::new(SafeLink::new(link, safety_limits(&robot))),
+        mocap: Box::new(mocap),
+        pacing: Pacing::Realtime,
+    };
     let mut tokens = TokenStore::default();
-    tokens.add_token("op", Principal { name: "op".into(), role: Role::Operator });
-    tokens.add_token("view", Principal { name: "view".into(), role: Role::Viewer });
+    tokens.add_token(
+        "op",
+        Principal {
+            name: "op".into(),
+            role: Role::Operator,
+        },
+    );
+    tokens.add_token(
+        "view",
+        Principal {
+            name: "view".into(),
+            role: Role::Viewer,
+        },
+    );
     let dir = tempfile::tempdir().unwrap();
-    let console = Console::new(ConsoleOptions { robot, data_dir: dir.path().into(), tokens, control_rate_hz: 120.0, exec: ExecOptions::default() }, hardware).unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let console = Console::new(
+        ConsoleOptions {
+            robot,
+            data_dir: dir.path().into(),
+            tokens,
+            control_rate_hz: 120.0,
+            exec: ExecOptions::default(),
+        },
+        hardware,
+    )
+    .unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
