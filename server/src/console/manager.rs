@@ -37,6 +37,9 @@ pub enum ConsoleError {
     Conflict(String),
     #[error("{0}")]
     Internal(String),
+    /// A facility this machine lacks (e.g. any graphics adapter for plots).
+    #[error("{0}")]
+    Unavailable(String),
 }
 
 type Result<T> = std::result::Result<T, ConsoleError>;
@@ -190,6 +193,8 @@ pub struct Console {
     next_id: AtomicU64,
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
     load_warnings: Vec<String>,
+    /// Created on the first plot request and kept warm; `Err` says why not.
+    renderer: Mutex<Option<std::result::Result<Arc<ilc_plot::Renderer>, String>>>,
 }
 
 fn settings_from(spec: &SettingsSpec) -> Result<SessionSettings> {
@@ -280,6 +285,7 @@ impl Console {
             next_id: AtomicU64::new(1),
             threads: Mutex::new(Vec::new()),
             load_warnings: Vec::new(),
+            renderer: Mutex::new(None),
         };
         let (manifests, errors) = console.store.load_manifests::<Manifest>();
         console.load_warnings.extend(errors.iter().map(|e| e.to_string()));
@@ -1042,6 +1048,91 @@ impl Console {
             return Err(ConsoleError::NotFound(format!("session {id} has no trial {trial}")));
         }
         Ok(self.store.trial_mcap(id, trial))
+    }
+
+    /// The warm plot renderer (created on first use).
+    pub fn renderer(&self) -> Result<Arc<ilc_plot::Renderer>> {
+        let mut r = lock(&self.renderer);
+        if r.is_none() {
+            *r = Some(ilc_plot::Renderer::new().map(Arc::new).map_err(|e| e.to_string()));
+        }
+        match r.as_ref().expect("just set") {
+            Ok(renderer) => Ok(renderer.clone()),
+            Err(e) => Err(ConsoleError::Unavailable(e.clone())),
+        }
+    }
+
+    /// Recorded data for the session's plots: trial 1 against `trial` (by
+    /// default the best trial, else the latest evaluated one).
+    pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<crate::plots::PlotData> {
+        let entry = self.entry(id)?;
+        let (meta, reference, period, best, names, limits) = {
+            let s = lock(&entry);
+            let model = s.learning.ik().model();
+            (
+                s.manifest.trials.clone(),
+                s.learning.reference().poses.clone(),
+                s.learning.reference().sample_period_s,
+                s.learning.best().map(|b| b.0),
+                model.joint_names().map(String::from).collect::<Vec<_>>(),
+                model.joints().iter().map(|j| (j.lower, j.upper)).collect::<Vec<_>>(),
+            )
+        };
+        if let Some(t) = trial
+            && !meta.iter().any(|m| m.trial == t)
+        {
+            return Err(ConsoleError::NotFound(format!("session {id} has no trial {t}")));
+        }
+        let poses = |t: usize| -> Result<Option<(usize, Vec<Pose>)>> {
+            let data = self
+                .store
+                .load_trial(id, t)
+                .map_err(|e| ConsoleError::Internal(e.to_string()))?;
+            Ok(data.measured_poses.map(|rows| {
+                (
+                    t,
+                    rows.iter()
+                        .map(|r| {
+                            Pose::from_parts(
+                                Translation3::new(r[0], r[1], r[2]),
+                                UnitQuaternion::new_normalize(Quaternion::new(r[6], r[3], r[4], r[5])),
+                            )
+                        })
+                        .collect(),
+                )
+            }))
+        };
+        let evaluated: Vec<usize> = meta.iter().filter(|m| m.e_norm.is_some()).map(|m| m.trial).collect();
+        let shown = trial.or(best).or(evaluated.last().copied());
+        let first = if meta.iter().any(|m| m.trial == 1) {
+            poses(1)?
+        } else {
+            None
+        };
+        let latest = match shown {
+            Some(t) => poses(t)?,
+            None => None,
+        };
+        let command = match shown.or(meta.last().map(|m| m.trial)) {
+            Some(t) => Some((
+                t,
+                self.store
+                    .load_trial(id, t)
+                    .map_err(|e| ConsoleError::Internal(e.to_string()))?
+                    .commanded,
+            )),
+            None => None,
+        };
+        Ok(crate::plots::PlotData {
+            sample_period_s: period,
+            reference,
+            first,
+            latest,
+            e_norms: meta.iter().filter_map(|m| m.e_norm.map(|e| (m.trial, e))).collect(),
+            command,
+            joint_names: names,
+            limits,
+        })
     }
 
     pub fn hardware_status(&self) -> HardwareStatus {

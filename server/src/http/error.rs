@@ -44,6 +44,7 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::Forbidden(m) => ApiError::new(StatusCode::FORBIDDEN, "forbidden", m),
             ConsoleError::NotFound(m) => ApiError::not_found(m),
             ConsoleError::Conflict(m) => ApiError::new(StatusCode::CONFLICT, "conflict", m),
+            ConsoleError::Unavailable(m) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", m),
             ConsoleError::Internal(m) => {
                 // Details go to the log, not to the caller.
                 eprintln!("internal error: {m}");

@@ -50,6 +50,9 @@ pub fn app(state: AppState) -> Router {
             "/api/sessions/{id}/trials/{trial}/recording.mcap",
             get(routes::trial_mcap),
         )
+        .route("/api/sessions/{id}/plots/{file}", get(routes::plot_png))
+        .route("/api/sessions/{id}/report.html", get(routes::report_html))
+        .route("/api/sessions/{id}/bundle.zip", get(routes::bundle_zip))
         .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)
         .with_state(state)

@@ -267,3 +267,83 @@ pub async fn trial_mcap(
     )
         .into_response())
 }
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlotQuery {
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub dpi: Option<f32>,
+    /// Trial to show against trial 1 (default: the best).
+    pub trial: Option<usize>,
+}
+
+pub async fn plot_png(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params((id, file)): Params<(u64, String)>,
+    query: Result<axum::extract::Query<PlotQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let name = file
+        .strip_suffix(".png")
+        .ok_or_else(|| ApiError::not_found("plots are served as <kind>.png"))?;
+    let kind = crate::plots::PlotKind::parse(name).ok_or_else(|| {
+        ApiError::not_found(format!(
+            "no plot `{name}`; kinds: path-xy, path-xz, convergence, errors, joints"
+        ))
+    })?;
+    let (w, h, dpi) = (q.width.unwrap_or(1200), q.height.unwrap_or(800), q.dpi.unwrap_or(96.0));
+    if !(64..=4096).contains(&w) || !(64..=4096).contains(&h) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "width and height must be between 64 and 4096 px",
+        ));
+    }
+    if !(48.0..=600.0).contains(&dpi) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "dpi must be between 48 and 600",
+        ));
+    }
+    let c = s.console.clone();
+    let png = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
+        let data = c.plot_data(id, q.trial)?;
+        let renderer = c.renderer()?;
+        let fig = crate::plots::figure(kind, &data, w, h, dpi);
+        let img = renderer
+            .render(&fig)
+            .map_err(|e| crate::console::ConsoleError::Unavailable(e.to_string()))?;
+        Ok(img.to_png(dpi))
+    })
+    .await??;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let built = blocking(move || crate::report::build(&c, id)).await??;
+    Ok(([(header::CONTENT_TYPE, "text/html; charset=utf-8")], built.html).into_response())
+}
+
+pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let zip = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
+        let built = crate::report::build(&c, id)?;
+        let mut entries = vec![("report.html".to_string(), built.html.into_bytes())];
+        entries.extend(built.files);
+        Ok(crate::report::zip(&entries))
+    })
+    .await??;
+    let name = format!("attachment; filename=\"session-{id}.zip\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/zip".to_string()),
+            (header::CONTENT_DISPOSITION, name),
+        ],
+        zip,
+    )
+        .into_response())
+}

@@ -1,0 +1,295 @@
+//! Session reports: a self-contained HTML page (plots embedded, prints to
+//! PDF cleanly) and a ZIP bundle with the report, `summary.json`, the learned
+//! joint command and every trial's MCAP recording.
+
+mod zip;
+
+use std::fmt::Write as _;
+
+pub use zip::zip;
+
+use crate::console::SessionView;
+
+fn base64(data: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
+    for c in data.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
+        for k in 0..4 {
+            if k <= c.len() {
+                out.push(T[((n >> (18 - 6 * k)) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn sci(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.3e}")).unwrap_or_else(|| "–".into())
+}
+
+/// What the report says about the learned command.
+pub struct CommandSummary {
+    pub trial: usize,
+    pub samples: usize,
+    /// (joint, min, max, peak speed rad/s)
+    pub joints: Vec<(String, f64, f64, f64)>,
+}
+
+/// The report as one HTML document.
+pub fn html(view: &SessionView, robot: &str, plots: &[(String, Vec<u8>)], command: Option<&CommandSummary>) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>ILC session {id} report</title>
+<style>
+body{{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;color:#1b1d22;margin:2rem auto;max-width:1100px;padding:0 1rem}}
+h1{{font-size:1.6rem;margin-bottom:.2rem}} h2{{font-size:1.15rem;margin-top:2rem;border-bottom:1px solid #ccd;padding-bottom:.2rem}}
+table{{border-collapse:collapse;width:100%;font-variant-numeric:tabular-nums}} th,td{{border-bottom:1px solid #e3e5ea;padding:.3rem .5rem;text-align:left}}
+th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-inside:avoid}} figure img{{width:100%;border:1px solid #e3e5ea}}
+.aborted{{color:#a33}} dl{{display:grid;grid-template-columns:max-content 1fr;gap:.2rem 1rem}} dt{{color:#556}}
+@media print{{body{{margin:0;max-width:none}} h2{{page-break-after:avoid}} table{{page-break-inside:auto}} tr{{page-break-inside:avoid}}}}
+</style></head><body>
+<h1>Session {id}: {task}</h1><p class="muted">Task-space iterative learning control · robot config {robot}</p>
+<dl><dt>Created</dt><dd>{created} by {by}</dd><dt>State</dt><dd>{state}{stopped}</dd><dt>Best trial</dt><dd>{best}</dd>
+<dt>Law</dt><dd>{law}</dd><dt>Γ</dt><dd>{gamma:?}</dd><dt>Filter</dt><dd>{filter}</dd><dt>Stop rule</dt><dd>patience {patience}, budget {budget} trials</dd></dl>
+"#,
+        id = view.id,
+        task = esc(&view.task),
+        robot = esc(robot),
+        created = view.created_unix_s as u64,
+        by = esc(&view.created_by),
+        state = esc(&view.state),
+        stopped = view
+            .stopped_because
+            .as_ref()
+            .map(|s| format!(" ({})", esc(s)))
+            .unwrap_or_default(),
+        best = view
+            .best_trial
+            .map(|t| format!("trial {t}, e_norm {}", sci(view.best_e_norm)))
+            .unwrap_or_else(|| "–".into()),
+        law = esc(&view.settings.law),
+        gamma = view.settings.gamma,
+        filter = if view.settings.filter_enabled {
+            format!(
+                "Butterworth order {}, {} Hz, zero phase, {} samples of padding",
+                view.settings.filter_order, view.settings.filter_cutoff_hz, view.settings.filter_padlen
+            )
+        } else {
+            "off".into()
+        },
+        patience = view.settings.patience,
+        budget = view.settings.max_trials,
+    );
+    h.push_str("<h2>Trials</h2><table id=\"trials\"><thead><tr><th>trial</th><th>e_norm</th><th>max position error (m)</th><th>max orientation error (rad)</th><th>approved by</th><th>outcome</th><th>learned from</th><th>mocap gaps</th></tr></thead><tbody>");
+    for t in &view.trials {
+        let _ = write!(
+            h,
+            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1} %</td></tr>",
+            t.trial,
+            sci(t.e_norm),
+            sci(t.max_position_error_m),
+            sci(t.max_orientation_error_rad),
+            esc(&t.approved_by),
+            esc(&t.outcome),
+            if t.learned_from { "yes" } else { "no" },
+            t.mocap_gap_fraction * 100.0,
+            cls = if t.outcome == "aborted" { "aborted" } else { "" },
+        );
+    }
+    h.push_str("</tbody></table>");
+    let notes: Vec<String> = view
+        .trials
+        .iter()
+        .filter_map(|t| {
+            let mut n = Vec::new();
+            if let Some(r) = &t.abort_reason {
+                n.push(format!("aborted after {} samples: {}", t.samples, esc(r)));
+            }
+            if t.mocap_gap_fraction > 0.0 {
+                n.push(format!(
+                    "{:.1} % of samples without motion capture{}",
+                    t.mocap_gap_fraction * 100.0,
+                    if t.learned_from { "" } else { ", not learned from" }
+                ));
+            }
+            (!n.is_empty()).then(|| format!("<li>Trial {}: {}</li>", t.trial, n.join("; ")))
+        })
+        .collect();
+    if !notes.is_empty() {
+        let _ = write!(h, "<h2>Aborted trials and mocap gaps</h2><ul>{}</ul>", notes.join(""));
+    }
+    h.push_str("<h2>Parameter changes</h2>");
+    if view.changes.is_empty() && view.rejected.is_empty() {
+        h.push_str("<p class=\"muted\">None: the session ran with its initial settings.</p>");
+    } else {
+        h.push_str("<table id=\"changes\"><thead><tr><th>from trial</th><th>what</th><th>value</th><th>by</th></tr></thead><tbody>");
+        for c in &view.changes {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                c.before_trial,
+                esc(&c.field),
+                esc(&c.value.to_string()),
+                esc(&c.by)
+            );
+        }
+        for r in &view.rejected {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>plan rejected</td><td>{}</td><td>{}</td></tr>",
+                r.trial,
+                esc(r.reason.as_deref().unwrap_or("")),
+                esc(&r.by)
+            );
+        }
+        h.push_str("</tbody></table>");
+    }
+    h.push_str("<h2>Plots</h2>");
+    for (title, png) in plots {
+        let _ = write!(
+            h,
+            "<figure><img alt=\"{t}\" src=\"data:image/png;base64,{}\"><figcaption>{t}</figcaption></figure>",
+            base64(png),
+            t = esc(title)
+        );
+    }
+    h.push_str("<h2>Learned command</h2>");
+    match command {
+        Some(c) => {
+            let _ = write!(
+                h,
+                "<p>The command of trial {} ({} samples). Per joint: range and peak speed.</p><table id=\"command\"><thead><tr><th>joint</th><th>min (rad)</th><th>max (rad)</th><th>peak speed (rad/s)</th></tr></thead><tbody>",
+                c.trial, c.samples
+            );
+            for (n, lo, hi, v) in &c.joints {
+                let _ = write!(
+                    h,
+                    "<tr><td>{}</td><td>{lo:.4}</td><td>{hi:.4}</td><td>{v:.3}</td></tr>",
+                    esc(n)
+                );
+            }
+            h.push_str("</tbody></table>");
+        }
+        None => h.push_str("<p class=\"muted\">No trial has been evaluated yet.</p>"),
+    }
+    h.push_str("</body></html>\n");
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_matches_rfc4648() {
+        assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
+        assert_eq!(super::base64(b"fooba"), "Zm9vYmE=");
+        assert_eq!(super::base64(b"foob"), "Zm9vYg==");
+    }
+}
+
+/// Everything a report needs, gathered from the console.
+pub struct Built {
+    pub html: String,
+    /// Extra files of the bundle: (name, bytes).
+    pub files: Vec<(String, Vec<u8>)>,
+}
+
+/// Builds the report and the bundle's files for session `id`.
+pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate::console::ConsoleError> {
+    use crate::console::ConsoleError;
+    use crate::plots::{PlotKind, figure};
+    let view = console.session(id)?;
+    let data = console.plot_data(id, None)?;
+    let renderer = console.renderer()?;
+    let mut plots = Vec::new();
+    for kind in PlotKind::ALL {
+        let fig = figure(
+            kind,
+            &data,
+            1100,
+            if kind == PlotKind::Joints { 900 } else { 620 },
+            96.0,
+        );
+        let img = renderer
+            .render(&fig)
+            .map_err(|e| ConsoleError::Unavailable(e.to_string()))?;
+        plots.push((kind.title().to_string(), img.to_png(96.0)));
+    }
+    let names = data.joint_names.clone();
+    let learned = view
+        .best_trial
+        .and_then(|t| console.trial_data(id, t).ok().map(|(d, _, _)| (t, d)));
+    let summary = learned.as_ref().map(|(t, d)| {
+        let n = names.len();
+        let period = view.sample_period_s;
+        let joints = (0..n)
+            .map(|k| {
+                let col: Vec<f64> = d.commanded.iter().map(|q| q[k]).collect();
+                let lo = col.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = col.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                let v = col.windows(2).map(|w| (w[1] - w[0]).abs() / period).fold(0.0, f64::max);
+                (names[k].clone(), lo, hi, v)
+            })
+            .collect();
+        CommandSummary {
+            trial: *t,
+            samples: d.commanded.len(),
+            joints,
+        }
+    });
+    let robot = console.robot().path.display().to_string();
+    let html = html(&view, &robot, &plots, summary.as_ref());
+    let mut files = Vec::new();
+    let json = serde_json::json!({
+        "task": view.task,
+        "law": view.settings.law,
+        "gamma": view.settings.gamma,
+        "trials": view.trials.iter().map(|t| serde_json::json!({
+            "trial": t.trial, "e_norm": t.e_norm, "max_position_error_m": t.max_position_error_m,
+            "max_orientation_error_rad": t.max_orientation_error_rad, "ik_seconds": t.ik_seconds,
+            "outcome": t.outcome, "approved_by": t.approved_by, "learned_from": t.learned_from,
+        })).collect::<Vec<_>>(),
+        "best_trial": view.best_trial,
+        "stopped_because": view.stopped_because,
+        "changes": view.changes,
+    });
+    files.push((
+        "summary.json".to_string(),
+        serde_json::to_vec_pretty(&json).expect("serialises"),
+    ));
+    if let Some((_, d)) = &learned {
+        let mut csv = std::iter::once("t".to_string())
+            .chain(names.iter().cloned())
+            .collect::<Vec<_>>()
+            .join(",");
+        csv.push('\n');
+        for (j, q) in d.commanded.iter().enumerate() {
+            let _ = writeln!(
+                csv,
+                "{:.6},{}",
+                j as f64 * view.sample_period_s,
+                q.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+            );
+        }
+        files.push(("learned_command.csv".to_string(), csv.into_bytes()));
+    }
+    for t in &view.trials {
+        if let Ok(path) = console.trial_recording(id, t.trial)
+            && let Ok(bytes) = std::fs::read(&path)
+        {
+            files.push((format!("trials/trial-{:03}.mcap", t.trial), bytes));
+        }
+    }
+    Ok(Built { html, files })
+}

@@ -1,0 +1,157 @@
+//! Every plot type and the session report, from a real (simulated) session,
+//! against committed reference images (`UPDATE_REFERENCE=1` rewrites them).
+
+mod common;
+
+use std::path::PathBuf;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use common::server::*;
+use ilc_console::console::{Console, Principal, Role};
+use ilc_console::http::{AppState, app};
+use ilc_plot::Image;
+use tower::ServiceExt;
+
+fn run_session(console: &std::sync::Arc<Console>, trials: usize) -> u64 {
+    let op = Principal {
+        name: "alice".into(),
+        role: Role::Operator,
+    };
+    console.take_control(&op).unwrap();
+    let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": trials})).unwrap();
+    let id = console.create_session(&op, req).unwrap().id;
+    for _ in 0..trials {
+        console.plan(&op, id).unwrap();
+        console.approve(&op, id, None, false).unwrap();
+        console.wait_idle();
+    }
+    id
+}
+
+async fn get(router: &axum::Router, uri: &str) -> (StatusCode, Vec<u8>, String) {
+    let req = Request::builder()
+        .uri(uri)
+        .header("authorization", format!("Bearer {VIEWER}"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = router.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let ct = resp
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string())
+        .unwrap_or_default();
+    (
+        status,
+        axum::body::to_bytes(resp.into_body(), 1 << 28).await.unwrap().to_vec(),
+        ct,
+    )
+}
+
+fn check_reference(name: &str, img: &Image) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/reference")
+        .join(format!("{name}.png"));
+    if std::env::var_os("UPDATE_REFERENCE").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, img.to_png(96.0)).unwrap();
+        return;
+    }
+    let reference = Image::from_png(
+        &std::fs::read(&path).unwrap_or_else(|_| panic!("missing {}; run with UPDATE_REFERENCE=1", path.display())),
+    )
+    .unwrap();
+    let (mean, off) = img.difference(&reference, 64).expect("same size");
+    if mean > 1.5 || off > 0.01 {
+        let out = std::env::temp_dir().join(format!("{name}-actual.png"));
+        std::fs::write(&out, img.to_png(96.0)).unwrap();
+        panic!(
+            "{name}: mean difference {mean:.3}, {:.2} % pixels off (actual in {})",
+            off * 100.0,
+            out.display()
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_plot_type_renders_as_png_and_matches_its_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let c = console.clone();
+    let id = tokio::task::spawn_blocking(move || run_session(&c, 3)).await.unwrap();
+    let router = app(AppState { console });
+    for kind in ["path-xy", "path-xz", "convergence", "errors", "joints"] {
+        let (s, png, ct) = get(
+            &router,
+            &format!("/api/sessions/{id}/plots/{kind}.png?width=900&height=600"),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "{kind}: {}", String::from_utf8_lossy(&png));
+        assert_eq!(ct, "image/png");
+        let img = Image::from_png(&png).unwrap();
+        assert_eq!((img.width, img.height), (900, 600));
+        check_reference(&format!("plot-{kind}"), &img);
+    }
+    // Sizes and resolutions are selectable; bad ones are refused.
+    let (s, png, _) = get(
+        &router,
+        &format!("/api/sessions/{id}/plots/convergence.png?width=400&height=300&dpi=192&trial=2"),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(Image::from_png(&png).unwrap().width, 400);
+    assert_eq!(
+        get(&router, &format!("/api/sessions/{id}/plots/convergence.png?width=9"))
+            .await
+            .0,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    assert_eq!(
+        get(&router, &format!("/api/sessions/{id}/plots/pie.png")).await.0,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        get(&router, &format!("/api/sessions/{id}/plots/convergence.png?trial=9"))
+            .await
+            .0,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        get(&router, &format!("/api/sessions/{id}/plots/convergence.png?colour=red"))
+            .await
+            .0,
+        StatusCode::BAD_REQUEST
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let c = console.clone();
+    let id = tokio::task::spawn_blocking(move || run_session(&c, 2)).await.unwrap();
+    let router = app(AppState { console });
+    let (s, html, ct) = get(&router, &format!("/api/sessions/{id}/report.html")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(ct.starts_with("text/html"));
+    let html = String::from_utf8(html).unwrap();
+    assert_eq!(html.matches("<img ").count(), 5, "five plots embedded");
+    assert_eq!(html.matches("data:image/png;base64,").count(), 5);
+    assert!(!html.contains("src=\"http"), "no external resources");
+    assert!(html.contains("id=\"trials\"") && html.contains("<td>alice</td>"));
+    assert!(html.contains("@media print"));
+    let (s, zip, _) = get(&router, &format!("/api/sessions/{id}/bundle.zip")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(&zip[..4], b"PK\x03\x04");
+    let text = String::from_utf8_lossy(&zip);
+    for name in [
+        "report.html",
+        "summary.json",
+        "learned_command.csv",
+        "trials/trial-001.mcap",
+        "trials/trial-002.mcap",
+    ] {
+        assert!(text.contains(name), "{name} missing from the bundle");
+    }
+}
