@@ -47,6 +47,7 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
         config: "config/humanoid.toml".into(),
         bind: None,
         data_dir: None,
+        pacing: None,
     }));
     match command {
         Command::Serve(args) => serve::serve(&args),

@@ -26,6 +26,9 @@ pub struct ServeArgs {
     /// Where sessions are stored (overrides `[server] data_dir`).
     #[arg(long)]
     pub data_dir: Option<PathBuf>,
+    /// `realtime` or `fast` (the in-process simulator only; overrides `[server] pacing`).
+    #[arg(long)]
+    pub pacing: Option<String>,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -207,6 +210,12 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     }
     if let Some(d) = &args.data_dir {
         server.data_dir = d.clone();
+    }
+    match args.pacing.as_deref() {
+        None => {}
+        Some("realtime") => server.pacing = crate::console::Pacing::Realtime,
+        Some("fast") => server.pacing = crate::console::Pacing::Fast,
+        Some(other) => return Err(format!("--pacing must be `realtime` or `fast`, not `{other}`").into()),
     }
     let (tokens, notes) = tokens(&server, &server.data_dir)?;
     let hardware = build_hardware(&args.config, &robot, &server)?;

@@ -7,6 +7,7 @@ mod error;
 mod extract;
 mod openapi;
 mod routes;
+mod web;
 mod ws;
 
 use std::sync::Arc;
@@ -27,6 +28,9 @@ pub struct AppState {
 /// The console's whole HTTP surface.
 pub fn app(state: AppState) -> Router {
     Router::new()
+        .route("/", get(web::index))
+        .route("/app.js", get(web::app_js))
+        .route("/style.css", get(web::style))
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/status", get(routes::status))
         .route("/api/robot", get(routes::robot))
