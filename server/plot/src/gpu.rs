@@ -84,11 +84,10 @@ fn fs(i: VsOut) -> @location(0) vec4<f32> {
 
 @group(0) @binding(1) var mask: texture_2d<f32>;
 
+// Text: quads over each label's box, sampling the coverage mask.
 @vertex
-fn vs_text(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-    let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
-    let y = f32(i & 2u) * 2.0 - 1.0;
-    return vec4<f32>(x, y, 0.0, 1.0);
+fn vs_text(@location(0) pos: vec2<f32>) -> @builtin(position) vec4<f32> {
+    return vec4<f32>(pos.x / view.size.x * 2.0 - 1.0, 1.0 - pos.y / view.size.y * 2.0, 0.0, 1.0);
 }
 
 @fragment
@@ -99,8 +98,20 @@ fn fs_text(@builtin(position) p: vec4<f32>) -> @location(0) vec4<f32> {
 }
 "#;
 
+/// Size-dependent resources, kept between figures of the same size: new
+/// textures and buffers are zero-filled by wgpu, which costs more than the
+/// drawing itself on a software adapter.
+struct Targets {
+    size: (u32, u32),
+    target: wgpu::Texture,
+    mask: wgpu::Texture,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
 /// A warm wgpu device with the plot pipelines. Create once, render many.
 pub struct Renderer {
+    targets: std::sync::Mutex<Option<Targets>>,
     device: wgpu::Device,
     queue: wgpu::Queue,
     shapes: wgpu::RenderPipeline,
@@ -243,7 +254,7 @@ impl Renderer {
             entries: &[
                 wgpu::BindGroupLayoutEntry {
                     binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
                     ty: wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
@@ -307,7 +318,11 @@ impl Renderer {
                 module: &module,
                 entry_point: Some("vs_text"),
                 compilation_options: Default::default(),
-                buffers: &[],
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: 8,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x2],
+                })],
             },
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: None,
@@ -322,6 +337,7 @@ impl Renderer {
             cache: None,
         });
         Ok(Renderer {
+            targets: std::sync::Mutex::new(None),
             device,
             queue,
             shapes,
@@ -364,8 +380,11 @@ impl Renderer {
             ranges.push((g.clip, start..vertices.len() as u32));
         }
         let mut mask = vec![0u8; (w * h) as usize];
+        let mut text_quads: Vec<[f32; 2]> = Vec::new();
         for t in &scene.texts {
-            self.text_rasterizer.draw(t, &mut mask, w, h);
+            if let Some([x0, y0, x1, y1]) = self.text_rasterizer.draw(t, &mut mask, w, h) {
+                text_quads.extend([[x0, y0], [x1, y0], [x0, y1], [x0, y1], [x1, y0], [x1, y1]]);
+            }
         }
         let d = &self.device;
         let size = wgpu::Extent3d {
@@ -373,26 +392,45 @@ impl Renderer {
             height: h,
             depth_or_array_layers: 1,
         };
-        let target = d.create_texture(&wgpu::TextureDescriptor {
-            label: Some("figure"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let mask_tex = d.create_texture(&wgpu::TextureDescriptor {
-            label: Some("text mask"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R8Unorm,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        let mut cache = self.targets.lock().unwrap_or_else(|e| e.into_inner());
+        if cache.as_ref().is_none_or(|t| t.size != (w, h)) {
+            let texture = |label, format, usage| {
+                d.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+            };
+            let padded_row = w * 4 + (256 - (w * 4) % 256) % 256;
+            *cache = Some(Targets {
+                size: (w, h),
+                target: texture(
+                    "figure",
+                    FORMAT,
+                    wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                ),
+                mask: texture(
+                    "text mask",
+                    wgpu::TextureFormat::R8Unorm,
+                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                ),
+                readback: d.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("readback"),
+                    size: (padded_row * h) as u64,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }),
+                padded_row,
+            });
+        }
+        let targets = cache.as_ref().expect("just set");
+        let (target, mask_tex, readback, padded) =
+            (&targets.target, &targets.mask, &targets.readback, targets.padded_row);
         self.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &mask_tex,
@@ -424,6 +462,15 @@ impl Renderer {
         });
         if !vertices.is_empty() {
             self.queue.write_buffer(&vbuf, 0, bytemuck::cast_slice(&vertices));
+        }
+        let tbuf = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("text quads"),
+            size: (text_quads.len().max(1) * 8) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        if !text_quads.is_empty() {
+            self.queue.write_buffer(&tbuf, 0, bytemuck::cast_slice(&text_quads));
         }
         let mask_view = mask_tex.create_view(&Default::default());
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -477,16 +524,12 @@ impl Renderer {
                 pass.draw(range, 0..1);
             }
             pass.set_scissor_rect(0, 0, w, h);
-            pass.set_pipeline(&self.text);
-            pass.draw(0..3, 0..1);
+            if !text_quads.is_empty() {
+                pass.set_pipeline(&self.text);
+                pass.set_vertex_buffer(0, tbuf.slice(..));
+                pass.draw(0..text_quads.len() as u32, 0..1);
+            }
         }
-        let padded = w * 4 + (256 - (w * 4) % 256) % 256;
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: (padded * h) as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         enc.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &target,
@@ -525,6 +568,7 @@ impl Renderer {
         }
         drop(data);
         readback.unmap();
+
         Ok(Image {
             width: w,
             height: h,

@@ -21,6 +21,8 @@ impl Image {
             let mut enc = png::Encoder::new(&mut out, self.width, self.height);
             enc.set_color(png::ColorType::Rgba);
             enc.set_depth(png::BitDepth::Eight);
+            // Plots are flat colour: fast deflate with the Sub filter is small enough.
+            enc.set_compression(png::Compression::Fast);
             let ppm = (dpi / 0.0254).round() as u32;
             enc.set_pixel_dims(Some(png::PixelDimensions {
                 xppu: ppm,

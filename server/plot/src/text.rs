@@ -29,8 +29,10 @@ impl TextRasterizer {
         w
     }
 
-    /// Draws `item` into `mask` (`width` × `height`, one byte per pixel, max-combined).
-    pub fn draw(&self, item: &TextItem, mask: &mut [u8], width: u32, height: u32) {
+    /// Draws `item` into `mask` (`width` × `height`, one byte per pixel,
+    /// max-combined) and returns the pixel box it touched, if any.
+    pub fn draw(&self, item: &TextItem, mask: &mut [u8], width: u32, height: u32) -> Option<[f32; 4]> {
+        let mut touched = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
         let f = self.font.as_scaled(PxScale::from(item.size_px));
         let text_w = self.measure(&item.text, item.size_px);
         let ascent = f.ascent();
@@ -74,8 +76,15 @@ impl TextRasterizer {
                     let i = py as usize * width as usize + px as usize;
                     let v = (coverage.clamp(0.0, 1.0) * 255.0).round() as u8;
                     mask[i] = mask[i].max(v);
+                    touched = [
+                        touched[0].min(px as f32),
+                        touched[1].min(py as f32),
+                        touched[2].max(px as f32 + 1.0),
+                        touched[3].max(py as f32 + 1.0),
+                    ];
                 }
             });
         }
+        touched[0].is_finite().then_some(touched)
     }
 }
