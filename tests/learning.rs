@@ -11,6 +11,20 @@ use ilc_console::sim::{Scenario, SimConfig, simulate};
 use ilc_console::trial::{ExecOptions, FreeRunning};
 use ilc_core::ilc::{Gain, LawKind, StopRule};
 
+fn settings(law: LawKind, max_trials: usize) -> SessionSettings {
+    SessionSettings {
+        law,
+        gain: Gain::uniform(law.default_gain()).unwrap(),
+        filter: FilterSettings::default(),
+        stop: StopRule {
+            patience: 3,
+            max_trials,
+            min_relative_improvement: 0.0,
+        },
+        max_gap_fraction: 0.05,
+    }
+}
+
 struct Outcome {
     e_norms: Vec<f64>,
     best: f64,
@@ -38,17 +52,7 @@ fn learn(
     let (reference, payload) = load_task(&robot, task, 120.0).unwrap();
     sim.payload_kg = payload;
     tweak(&mut sim);
-    let settings = SessionSettings {
-        law,
-        gain: Gain::uniform(law.default_gain()).unwrap(),
-        filter: FilterSettings::default(),
-        stop: StopRule {
-            patience: 3,
-            max_trials,
-            min_relative_improvement: 0.0,
-        },
-        max_gap_fraction: 0.05,
-    };
+    let settings = settings(law, max_trials);
     let mut session = Session::new(robot.solver(), reference, settings).unwrap();
     let (mut link, mut mocap) = simulate(&robot.model, &sim, scenario, 1, 1.0 / 120.0);
     run_headless(
@@ -132,17 +136,7 @@ fn mocap_dropouts_are_counted_and_heavy_gaps_are_not_learned_from() {
     let mut sim = load_simulation(&robot.path).unwrap();
     sim.mocap.dropout_probability = 0.2;
     let (reference, _) = load_task(&robot, "glass", 120.0).unwrap();
-    let settings = SessionSettings {
-        law: LawKind::Paper,
-        gain: Gain::uniform(0.3).unwrap(),
-        filter: FilterSettings::default(),
-        stop: StopRule {
-            patience: 3,
-            max_trials: 2,
-            min_relative_improvement: 0.0,
-        },
-        max_gap_fraction: 0.05,
-    };
+    let settings = settings(LawKind::Paper, 2);
     let mut session = Session::new(robot.solver(), reference, settings).unwrap();
     let (mut link, mut mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
     run_headless(
@@ -175,17 +169,7 @@ fn learning_converges_with_joints_held_at_their_limits() {
     let mut sim = load_simulation(&robot.path).unwrap();
     let (reference, payload) = load_task(&robot, "glass", 120.0).unwrap();
     sim.payload_kg = payload;
-    let settings = SessionSettings {
-        law: LawKind::Paper,
-        gain: Gain::uniform(0.3).unwrap(),
-        filter: FilterSettings::default(),
-        stop: StopRule {
-            patience: 3,
-            max_trials: 12,
-            min_relative_improvement: 0.0,
-        },
-        max_gap_fraction: 0.05,
-    };
+    let settings = settings(LawKind::Paper, 12);
     let mut session = Session::new(robot.solver(), reference, settings).unwrap();
     let (mut link, mut mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
     run_headless(

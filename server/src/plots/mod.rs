@@ -63,14 +63,13 @@ fn xyz(p: &Pose) -> [f64; 3] {
     [p.translation.x, p.translation.y, p.translation.z]
 }
 
-fn path_panel(d: &PlotData, a: usize, b: usize, names: (&str, &str)) -> Panel {
-    let pts = |poses: &[Pose]| poses.iter().map(|p| [xyz(p)[a], xyz(p)[b]]).collect::<Vec<_>>();
-    let mut series =
-        vec![Series::line("reference", pts(&d.reference), palette::BLACK, LineStyle::Solid).with_width(1.8)];
+/// Trial 1 (dash-dot, blue) and the shown trial (red, `latest_style`), if they exist and differ.
+fn trial_series(d: &PlotData, values: &dyn Fn(&[Pose]) -> Vec<[f64; 2]>, latest_style: LineStyle) -> Vec<Series> {
+    let mut series = Vec::new();
     if let Some((t, poses)) = &d.first {
         series.push(Series::line(
             format!("trial {t}"),
-            pts(poses),
+            values(poses),
             palette::BLUE,
             LineStyle::DashDot,
         ));
@@ -80,11 +79,19 @@ fn path_panel(d: &PlotData, a: usize, b: usize, names: (&str, &str)) -> Panel {
     {
         series.push(Series::line(
             format!("trial {t}"),
-            pts(poses),
+            values(poses),
             palette::RED,
-            LineStyle::Dashed,
+            latest_style,
         ));
     }
+    series
+}
+
+fn path_panel(d: &PlotData, a: usize, b: usize, names: (&str, &str)) -> Panel {
+    let pts = |poses: &[Pose]| poses.iter().map(|p| [xyz(p)[a], xyz(p)[b]]).collect::<Vec<_>>();
+    let mut series =
+        vec![Series::line("reference", pts(&d.reference), palette::BLACK, LineStyle::Solid).with_width(1.8)];
+    series.extend(trial_series(d, &pts, LineStyle::Dashed));
     Panel {
         x_label: format!("{} (m)", names.0),
         y_label: format!("{} (m)", names.1),
@@ -129,25 +136,7 @@ pub fn figure(kind: PlotKind, d: &PlotData, width_px: u32, height_px: u32, dpi: 
                         .map(|(j, (r, m))| [j as f64 * d.sample_period_s, pose_error(r, m)[k] * scale])
                         .collect()
                 };
-                let mut series = Vec::new();
-                if let Some((t, poses)) = &d.first {
-                    series.push(Series::line(
-                        format!("trial {t}"),
-                        err(poses),
-                        palette::BLUE,
-                        LineStyle::DashDot,
-                    ));
-                }
-                if let Some((t, poses)) = &d.latest
-                    && d.first.as_ref().is_none_or(|f| f.0 != *t)
-                {
-                    series.push(Series::line(
-                        format!("trial {t}"),
-                        err(poses),
-                        palette::RED,
-                        LineStyle::Solid,
-                    ));
-                }
+                let series = trial_series(d, &err, LineStyle::Solid);
                 fig.panels.push(Panel {
                     title: format!("error in {}", &label[..label.find(' ').unwrap_or(label.len())]),
                     x_label: "time (s)".into(),
