@@ -804,7 +804,7 @@ impl Console {
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
         let commands = planned.joints();
-        let (record, jitter) = {
+        let record = {
             let mut hw = lock(&self.hardware);
             let mut pacer = hw.pacer();
             let estop = self.estop.clone();
@@ -857,9 +857,8 @@ impl Console {
                 TrialOutcome::Aborted { reason, .. } if reason.contains("link") => Some(reason.clone()),
                 _ => st.last_link_error.clone(),
             };
-            (record, jitter)
+            record
         };
-        let _ = jitter;
         let mut s = lock(&entry);
         let outcome = self.finish_trial(
             id,
