@@ -40,20 +40,20 @@ impl Outcome {
     }
 }
 
-fn learn(
+/// A whole headless session on the simulated humanoid (seed 1).
+fn run_session(
+    robot: &ilc_console::config::LoadedRobot,
     task: &str,
     scenario: Scenario,
     law: LawKind,
     max_trials: usize,
     tweak: impl FnOnce(&mut SimConfig),
-) -> Outcome {
-    let robot = humanoid();
+) -> Session {
     let mut sim = load_simulation(&robot.path).unwrap();
-    let (reference, payload) = load_task(&robot, task, 120.0).unwrap();
+    let (reference, payload) = load_task(robot, task, 120.0).unwrap();
     sim.payload_kg = payload;
     tweak(&mut sim);
-    let settings = settings(law, max_trials);
-    let mut session = Session::new(robot.solver(), reference, settings).unwrap();
+    let mut session = Session::new(robot.solver(), reference, settings(law, max_trials)).unwrap();
     let (mut link, mut mocap) = simulate(&robot.model, &sim, scenario, 1, 1.0 / 120.0);
     run_headless(
         &mut session,
@@ -64,6 +64,17 @@ fn learn(
         &mut |_| {},
     )
     .unwrap();
+    session
+}
+
+fn learn(
+    task: &str,
+    scenario: Scenario,
+    law: LawKind,
+    max_trials: usize,
+    tweak: impl FnOnce(&mut SimConfig),
+) -> Outcome {
+    let session = run_session(&humanoid(), task, scenario, law, max_trials, tweak);
     let e_norms: Vec<f64> = session.trials().iter().map(|t| t.metrics.unwrap().e_norm).collect();
     Outcome {
         best: session.best().unwrap().1,
@@ -132,22 +143,9 @@ fn sessions_replay_exactly_from_their_seed() {
 
 #[test]
 fn mocap_dropouts_are_counted_and_heavy_gaps_are_not_learned_from() {
-    let robot = humanoid();
-    let mut sim = load_simulation(&robot.path).unwrap();
-    sim.mocap.dropout_probability = 0.2;
-    let (reference, _) = load_task(&robot, "glass", 120.0).unwrap();
-    let settings = settings(LawKind::Paper, 2);
-    let mut session = Session::new(robot.solver(), reference, settings).unwrap();
-    let (mut link, mut mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
-    run_headless(
-        &mut session,
-        &mut link,
-        &mut mocap,
-        &mut FreeRunning,
-        &ExecOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let session = run_session(&humanoid(), "glass", Scenario::Identified, LawKind::Paper, 2, |sim| {
+        sim.mocap.dropout_probability = 0.2
+    });
     let t = &session.trials()[0];
     assert!(t.mocap_gap_fraction > 0.05, "gap fraction {}", t.mocap_gap_fraction);
     assert!(
@@ -166,21 +164,7 @@ fn learning_converges_with_joints_held_at_their_limits() {
         let k = robot.model.joint_index(name).unwrap();
         robot.model.set_limits(k, lo, hi).unwrap();
     }
-    let mut sim = load_simulation(&robot.path).unwrap();
-    let (reference, payload) = load_task(&robot, "glass", 120.0).unwrap();
-    sim.payload_kg = payload;
-    let settings = settings(LawKind::Paper, 12);
-    let mut session = Session::new(robot.solver(), reference, settings).unwrap();
-    let (mut link, mut mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
-    run_headless(
-        &mut session,
-        &mut link,
-        &mut mocap,
-        &mut FreeRunning,
-        &ExecOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let session = run_session(&robot, "glass", Scenario::Identified, LawKind::Paper, 12, |_| {});
     let k = robot.model.joint_index("j21_r_shoulder_abd").unwrap();
     let w = robot.model.joint_index("j06_waist_yaw").unwrap();
     let (best, e_best) = session.best().unwrap();
