@@ -66,6 +66,21 @@ fn ik_command_solves_a_csv_and_reports_failures() {
     }
 }
 
+/// Runs `ik` with a config and returns what it printed on stderr.
+fn ik_with_config(config: &std::path::Path, targets: &std::path::Path, out: &std::path::Path) -> String {
+    let run = ilc()
+        .args(["ik", "--config"])
+        .arg(config)
+        .arg("--targets")
+        .arg(targets)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    String::from_utf8_lossy(&run.stderr).into_owned()
+}
+
 #[test]
 fn ik_command_refuses_bad_files_clearly() {
     let dir = tempfile::tempdir().unwrap();
@@ -104,36 +119,17 @@ fn ik_command_refuses_bad_files_clearly() {
     }
 
     // Broken configs and URDFs.
-    let urdf = write_temp(dir.path(), "broken.urdf", "<robot name=\"x\"><link name=");
+    write_temp(dir.path(), "broken.urdf", "<robot name=\"x\"><link name=");
     let cfg = write_temp(
         dir.path(),
         "robot.toml",
         "urdf = \"broken.urdf\"\nend_effector_link = \"a\"\ncontrolled_joints = [\"j\"]\nweights = [1]\n",
     );
-    let _ = urdf;
     let input = write_temp(dir.path(), "ok.csv", "x,y,z,qx,qy,qz,qw\n0.5,0,1,0,0,0,1\n");
-    let run = ilc()
-        .args(["ik", "--config"])
-        .arg(&cfg)
-        .arg("--targets")
-        .arg(&input)
-        .arg("--out")
-        .arg(dir.path().join("o.csv"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stderr = ik_with_config(&cfg, &input, &dir.path().join("o.csv"));
     assert!(stderr.contains("broken.urdf: URDF does not parse"), "{stderr}");
 
     let cfg = write_temp(dir.path(), "bad.toml", "urdf = 3\n");
-    let run = ilc()
-        .args(["ik", "--config"])
-        .arg(&cfg)
-        .arg("--targets")
-        .arg(&input)
-        .arg("--out")
-        .arg(dir.path().join("o.csv"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stderr = ik_with_config(&cfg, &input, &dir.path().join("o.csv"));
     assert!(stderr.contains("bad.toml") && stderr.contains("urdf"), "{stderr}");
 }

@@ -328,14 +328,6 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         let frames = vec![frame(1, true, 0.5), frame(2, false, 0.6), frame(3, true, 0.7)];
         let (port, motive) = fake_motive(version, frames);
         let config = NatNetConfig {
-            server: "127.0.0.1".into(),
-            command_port: port,
-            multicast_group: None,
-            data_port: 0,
-            version: None,
-            rigid_body_id: Some(1),
-            marker_ids: None,
-            marker_positions_m: None,
             body_from_tool: Offset {
                 xyz: [0.0, 0.0, 0.1],
                 rpy: [0.0; 3],
@@ -345,6 +337,7 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
                 rpy: [0.0; 3],
             },
             rate_hz: 100.0,
+            ..NatNetConfig::rigid_body("127.0.0.1", port, 1)
         };
         let mut client = NatNetClient::connect(&config).unwrap();
         assert_eq!(client.version, version);
@@ -400,17 +393,11 @@ fn client_can_fit_the_pose_to_three_labeled_markers() {
     occluded.labeled_markers[2].occluded = true;
     let (port, motive) = fake_motive(Version(4, 0), vec![f, occluded]);
     let config = NatNetConfig {
-        server: "127.0.0.1".into(),
-        command_port: port,
-        multicast_group: None,
-        data_port: 0,
-        version: None,
         rigid_body_id: None,
         marker_ids: Some(vec![65537, 65538, 65539]),
         marker_positions_m: Some(body.to_vec()),
-        body_from_tool: Offset::default(),
-        base_from_world: Offset::default(),
         rate_hz: 100.0,
+        ..NatNetConfig::rigid_body("127.0.0.1", port, 1)
     };
     let mut client = NatNetClient::connect(&config).unwrap();
     let mut got = Vec::new();

@@ -11,7 +11,7 @@ use common::server::*;
 use common::*;
 use ilc_console::cli::serve::safety_limits;
 use ilc_console::console::{Hardware, Pacing};
-use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset};
+use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{RobotLink, SafeLink, UdpLink};
 use serde_json::{Value, json};
 
@@ -62,17 +62,8 @@ fn connect(link: u16, natnet: u16) -> Hardware {
     .unwrap();
     udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
     let config = NatNetConfig {
-        server: "127.0.0.1".into(),
-        command_port: natnet,
-        multicast_group: None,
-        data_port: 0,
-        version: None,
-        rigid_body_id: Some(1),
-        marker_ids: None,
-        marker_positions_m: None,
-        body_from_tool: Offset::default(),
-        base_from_world: Offset::default(),
         rate_hz: 100.0,
+        ..NatNetConfig::rigid_body("127.0.0.1", natnet, 1)
     };
     let mocap = NatNetClient::connect(&config).unwrap();
     Hardware {

@@ -85,6 +85,26 @@ pub struct NatNetConfig {
     pub rate_hz: f64,
 }
 
+impl NatNetConfig {
+    /// Unicast from `server:command_port`, pose from rigid body `id`, no
+    /// offsets, the server's own NatNet version.
+    pub fn rigid_body(server: &str, command_port: u16, id: i32) -> NatNetConfig {
+        NatNetConfig {
+            server: server.into(),
+            command_port,
+            multicast_group: None,
+            data_port: default_data_port(),
+            version: None,
+            rigid_body_id: Some(id),
+            marker_ids: None,
+            marker_positions_m: None,
+            body_from_tool: Offset::default(),
+            base_from_world: Offset::default(),
+            rate_hz: default_rate(),
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 struct Counters {
     frames: u64,
