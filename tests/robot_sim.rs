@@ -57,7 +57,8 @@ fn connect(link: u16, natnet: u16) -> Hardware {
         "127.0.0.1:0",
         15,
         1.0 / 120.0,
-        Duration::from_millis(50),
+        // Twelve periods: the console, robot-sim and the test share two cores.
+        Duration::from_millis(100),
     )
     .unwrap();
     udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
