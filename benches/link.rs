@@ -14,14 +14,16 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
+use ilc_console::access::{Principal, Role, TokenStore};
 use ilc_console::cli::serve::safety_limits;
 use ilc_console::config::{load_robot, load_simulation};
-use ilc_console::console::{Console, ConsoleOptions, Hardware, Pacing, Principal, Role, TokenStore};
+use ilc_console::console::{Console, ConsoleOptions, Hardware};
 use ilc_console::http::{AppState, app};
-use ilc_console::robot::{RobotLink, SafeLink, UdpLink};
+use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
 use ilc_console::sim::remote::serve_robot;
 use ilc_console::sim::{Scenario, simulate};
-use ilc_console::trial::{ExecOptions, Pacer, RealTime};
+use ilc_console::trial::Pacing;
+use ilc_console::trial::{Pacer, RealTime};
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -40,19 +42,19 @@ fn udp_jitter(config: &Path) {
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     let server = std::thread::spawn(move || {
-        serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, &|| {
+        serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, None, &|| {
             s2.load(Ordering::Relaxed)
         })
         .unwrap()
     });
-    let mut udp = UdpLink::connect(
-        &format!("127.0.0.1:{port}"),
-        "127.0.0.1:0",
-        robot.model.dof(),
-        1.0 / 120.0,
-        Duration::from_millis(50),
-    )
-    .unwrap();
+    let options = UdpLinkOptions {
+        joints: robot.model.dof(),
+        period_s: 1.0 / 120.0,
+        silence: Duration::from_millis(50),
+        ack_periods: 6,
+        key: None,
+    };
+    let mut udp = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", options).unwrap();
     udp.wait_connected(Duration::from_secs(5)).unwrap();
     let q = robot.model.reference().to_vec();
     let mut pacer = RealTime::new();
@@ -107,17 +109,9 @@ fn fan_out(config: &Path) {
         },
     );
     let dir = tempfile::tempdir().unwrap();
-    let console = Console::new(
-        ConsoleOptions {
-            robot,
-            data_dir: dir.path().into(),
-            tokens,
-            control_rate_hz: 120.0,
-            exec: ExecOptions::default(),
-        },
-        hardware,
-    )
-    .unwrap();
+    let mut options = ConsoleOptions::new(robot, dir.path().into(), tokens);
+    options.realtime.lock_memory = false;
+    let console = Console::new(options, hardware).unwrap();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -148,9 +142,9 @@ fn fan_out(config: &Path) {
         let session = console.create_session(&op, serde_json::from_value(serde_json::json!({"task": "glass"})).unwrap()).unwrap();
         let c = console.clone();
         let op2 = op.clone();
-        tokio::task::spawn_blocking(move || c.plan(&op2, session.id).unwrap()).await.unwrap();
+        let preview = tokio::task::spawn_blocking(move || c.plan(&op2, session.id).unwrap()).await.unwrap();
         let started = Instant::now();
-        console.approve(&op, session.id, None, false).unwrap();
+        console.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
         for v in viewers {
             v.await.unwrap();
         }
@@ -167,7 +161,7 @@ fn fan_out(config: &Path) {
             status.jitter_p99_ms.unwrap_or(f64::NAN),
             received.load(Ordering::Relaxed),
             received.load(Ordering::Relaxed) / 50,
-            trial.outcome
+            trial.outcome.as_str()
         );
     });
 }

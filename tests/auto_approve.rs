@@ -4,7 +4,7 @@
 mod common;
 
 use common::server::*;
-use ilc_console::console::{Principal, Role};
+use ilc_console::access::{Principal, Role};
 
 #[test]
 fn auto_approval_applies_only_within_its_bounds() {
@@ -18,9 +18,9 @@ fn auto_approval_applies_only_within_its_bounds() {
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "law": "paper", "auto_approve": {"max_change_rad": 0.5, "max_speed_rad_s": 3.0}})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     // Trial 1 has no previous command to compare with: it waits for a person.
-    console.plan(&op, id).unwrap();
+    let preview = console.plan(&op, id).unwrap();
     assert_eq!(console.session(id).unwrap().state, "pending_approval");
-    console.approve(&op, id, None, false).unwrap();
+    console.approve(&op, id, Some(&preview.plan_id), false).unwrap();
     console.wait_idle();
     // Trial 2 is within the bounds: approved and executed without anyone.
     console.plan(&op, id).unwrap();

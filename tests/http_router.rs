@@ -215,14 +215,14 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
             "/api/sessions",
             r#"{"task": "glass", "law": "magic"}"#,
             StatusCode::UNPROCESSABLE_ENTITY,
-            "law must be",
+            "law: unknown variant `magic`, expected `paper` or `secant`",
         ),
         (
             "POST",
             "/api/sessions",
             r#"{"task": "dance"}"#,
             StatusCode::UNPROCESSABLE_ENTITY,
-            "task must be",
+            "task: must be",
         ),
         (
             "POST",

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use common::server::*;
 use futures_util::StreamExt;
-use ilc_console::console::Pacing;
+use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -123,18 +123,16 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .is_empty()
     );
     assert!(!console.trial_running());
-    // Approving a stale trial number is refused; rejecting discards the plan.
-    assert_eq!(
-        api.call(
-            "POST",
-            &format!("/api/sessions/{id}/approve"),
-            OPERATOR,
-            Some(json!({"trial": 2}))
-        )
-        .await
-        .0,
-        409
-    );
+    // An approval must name the exact plan: a wrong or missing id is refused.
+    assert_eq!(preview["plan_id"].as_str().unwrap().len(), 64);
+    for body in [Some(json!({"plan_id": "0".repeat(64)})), None] {
+        let (s, v) = api
+            .call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, body)
+            .await;
+        assert_eq!(s, 409, "{v}");
+        assert_eq!(v["error"]["code"], "stale_plan", "{v}");
+    }
+    // Rejecting discards the plan.
     assert_eq!(
         api.call(
             "POST",
@@ -160,13 +158,12 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
             .await;
         assert_eq!(s, 200, "{p}");
-        let trial = p["trial"].as_u64().unwrap();
         let (s, _) = api
             .call(
                 "POST",
                 &format!("/api/sessions/{id}/approve"),
                 OPERATOR,
-                Some(json!({"trial": trial})),
+                Some(json!({"plan_id": p["plan_id"]})),
             )
             .await;
         assert_eq!(s, 202);
@@ -261,7 +258,11 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
         .await;
     drop(console);
     let restarted = common::server::console(dir.path());
-    assert!(restarted.load_warnings().is_empty(), "{:?}", restarted.load_warnings());
+    assert!(
+        restarted.restore_failures().is_empty(),
+        "{:?}",
+        restarted.restore_failures()
+    );
     let api2 = Api {
         base: spawn(restarted.clone()).await,
         http: reqwest::Client::new(),
@@ -297,12 +298,18 @@ async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
         .call("POST", "/api/sessions", OPERATOR, Some(json!({"task": "glass"})))
         .await;
     let id = session["id"].as_u64().unwrap();
-    api.call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+    let (_, p) = api
+        .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
         .await;
     assert_eq!(
-        api.call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, None)
-            .await
-            .0,
+        api.call(
+            "POST",
+            &format!("/api/sessions/{id}/approve"),
+            OPERATOR,
+            Some(json!({"plan_id": p["plan_id"]}))
+        )
+        .await
+        .0,
         202
     );
     // Wait until the trial itself streams samples, then stop from the viewer.
@@ -331,10 +338,16 @@ async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
     assert_eq!(s, 200);
     assert_eq!(data["data"]["times_s"].as_array().unwrap().len() as u64, kept);
     // Latched: nothing runs until the operator resets it; then the session goes on.
-    api.call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
+    let (_, p) = api
+        .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
         .await;
     let (s, v) = api
-        .call("POST", &format!("/api/sessions/{id}/approve"), OPERATOR, None)
+        .call(
+            "POST",
+            &format!("/api/sessions/{id}/approve"),
+            OPERATOR,
+            Some(json!({"plan_id": p["plan_id"]})),
+        )
         .await;
     assert_eq!(s, 409, "{v}");
     assert!(v["error"]["message"].as_str().unwrap().contains("emergency stop"));

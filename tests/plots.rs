@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use common::server::*;
-use ilc_console::console::{Console, Principal, Role};
+use ilc_console::access::{Principal, Role};
+use ilc_console::console::Console;
 use ilc_console::http::{AppState, app};
 use ilc_plot::Image;
 use tower::ServiceExt;
@@ -22,8 +23,8 @@ fn run_session(console: &std::sync::Arc<Console>, trials: usize) -> u64 {
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": trials})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     for _ in 0..trials {
-        console.plan(&op, id).unwrap();
-        console.approve(&op, id, None, false).unwrap();
+        let preview = console.plan(&op, id).unwrap();
+        console.approve(&op, id, Some(&preview.plan_id), false).unwrap();
         console.wait_idle();
     }
     id

@@ -10,9 +10,10 @@ use std::time::{Duration, Instant};
 use common::server::*;
 use common::*;
 use ilc_console::cli::serve::safety_limits;
-use ilc_console::console::{Hardware, Pacing};
+use ilc_console::console::Hardware;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
-use ilc_console::robot::{RobotLink, SafeLink, UdpLink};
+use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
+use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 
 fn free_udp_port() -> u16 {
@@ -52,15 +53,8 @@ fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
 
 fn connect(link: u16, natnet: u16) -> Hardware {
     let robot = humanoid();
-    let mut udp = UdpLink::connect(
-        &format!("127.0.0.1:{link}"),
-        "127.0.0.1:0",
-        15,
-        1.0 / 120.0,
-        // Twelve periods: the console, robot-sim and the test share two cores.
-        Duration::from_millis(100),
-    )
-    .unwrap();
+    // Twelve periods: the console, robot-sim and the test share two cores.
+    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
     udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
     let config = NatNetConfig {
         rate_hz: 100.0,
@@ -137,10 +131,17 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
     for trial in 1..=2 {
         let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
         assert_eq!(s, 200, "{p}");
+        let approval = json!({"plan_id": p["plan_id"]});
         assert_eq!(
-            call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), None)
-                .await
-                .0,
+            call(
+                &http,
+                &base,
+                "POST",
+                &format!("/api/sessions/{id}/approve"),
+                Some(approval)
+            )
+            .await
+            .0,
             202
         );
         let trials = wait_trials(&http, &base, id, trial).await;
@@ -164,12 +165,19 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
 
     // Kill the robot mid-trial: the trial aborts within a few periods, its
     // samples are kept, and the session stays usable.
-    let (s, _) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+    let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
     assert_eq!(s, 200);
+    let approval = json!({"plan_id": p["plan_id"]});
     assert_eq!(
-        call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), None)
-            .await
-            .0,
+        call(
+            &http,
+            &base,
+            "POST",
+            &format!("/api/sessions/{id}/approve"),
+            Some(approval)
+        )
+        .await
+        .0,
         202
     );
     tokio::time::sleep(Duration::from_millis(2500)).await; // into the trial itself, past the approach
@@ -194,6 +202,17 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
     assert_eq!(p["trial"], 4);
 }
 
+fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {
+    UdpLinkOptions {
+        joints,
+        period_s: 1.0 / 120.0,
+        silence: Duration::from_millis(silence_ms),
+        // Generous on a shared 2-core machine; the product's default is 6.
+        ack_periods: 24,
+        key: None,
+    }
+}
+
 #[test]
 fn the_udp_link_counts_garbage_and_reports_silence() {
     // A fake robot that answers with garbage, a wrong joint count, and then
@@ -201,14 +220,7 @@ fn the_udp_link_counts_garbage_and_reports_silence() {
     use ilc_console::robot::protocol::{Datagram, Payload, RobotStatus, encode};
     let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = robot.local_addr().unwrap().port();
-    let mut link = UdpLink::connect(
-        &format!("127.0.0.1:{port}"),
-        "127.0.0.1:0",
-        3,
-        1.0 / 120.0,
-        Duration::from_millis(50),
-    )
-    .unwrap();
+    let mut link = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", udp_options(3, 50)).unwrap();
     let mut buf = [0u8; 1024];
     let (_, console_addr) = robot.recv_from(&mut buf).unwrap();
     assert!(matches!(

@@ -313,7 +313,7 @@ window.addEventListener("DOMContentLoaded", () => {
   $("gamma-slider").oninput = () => { $("gamma").value = $("gamma-slider").value; };
   $("gamma").oninput = () => { $("gamma-slider").value = $("gamma").value; };
   $("plan").onclick = () => act(async () => { await api("POST", `/api/sessions/${state.session.id}/plan`); await selectSession(state.session.id); });
-  $("approve").onclick = () => act(async () => { await api("POST", `/api/sessions/${state.session.id}/approve`, { trial: state.pending ? state.pending.trial : undefined }); $("preview").hidden = true; });
+  $("approve").onclick = () => act(async () => { await api("POST", `/api/sessions/${state.session.id}/approve`, { plan_id: state.pending ? state.pending.plan_id : undefined }); $("preview").hidden = true; });
   $("reject").onclick = () => act(async () => { await api("POST", `/api/sessions/${state.session.id}/reject`, {}); await selectSession(state.session.id); });
   $("abort").onclick = () => act(async () => { await api("POST", `/api/sessions/${state.session.id}/abort`); });
   $("apply").onclick = () => act(async () => {

@@ -10,6 +10,7 @@
 //! - `learning`: a learning session: law + IK + trials + stop rule.
 //! - `cli`: the `ilc-console` subcommands.
 
+pub mod access;
 pub mod cli;
 pub mod clock;
 pub mod config;

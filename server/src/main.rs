@@ -1,6 +1,13 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    // Structured logs on stderr; `RUST_LOG` overrides the level (default info).
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,tower_http=warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
     let cli = ilc_console::cli::Cli::parse();
     match ilc_console::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,

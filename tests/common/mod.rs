@@ -72,13 +72,14 @@ pub mod server {
     use std::path::Path;
     use std::sync::Arc;
 
+    use ilc_console::access::{Principal, Role, TokenStore};
     use ilc_console::cli::serve::safety_limits;
     use ilc_console::config::load_simulation;
-    use ilc_console::console::{Console, ConsoleOptions, Hardware, Pacing, Principal, Role, TokenStore};
+    use ilc_console::console::{Console, ConsoleOptions, Hardware};
     use ilc_console::http::{AppState, app};
     use ilc_console::robot::SafeLink;
     use ilc_console::sim::{Scenario, simulate};
-    use ilc_console::trial::ExecOptions;
+    use ilc_console::trial::Pacing;
 
     pub const OPERATOR: &str = "operator-token";
     pub const OPERATOR_2: &str = "second-operator-token";
@@ -123,14 +124,15 @@ pub mod server {
     }
 
     pub fn console_with(data_dir: &Path, hardware: Hardware) -> Arc<Console> {
-        let options = ConsoleOptions {
-            robot: super::humanoid(),
-            data_dir: data_dir.to_path_buf(),
-            tokens: tokens(),
-            control_rate_hz: 120.0,
-            exec: ExecOptions::default(),
-        };
-        Console::new(options, hardware).unwrap()
+        Console::new(options(data_dir), hardware).unwrap()
+    }
+
+    /// Options for a test console: real-time scheduling where permitted, but
+    /// no memory locking (many consoles share one test process).
+    pub fn options(data_dir: &Path) -> ConsoleOptions {
+        let mut o = ConsoleOptions::new(super::humanoid(), data_dir.to_path_buf(), tokens());
+        o.realtime.lock_memory = false;
+        o
     }
 
     pub fn console(data_dir: &Path) -> Arc<Console> {

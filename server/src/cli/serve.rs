@@ -6,15 +6,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use super::anyhow_lite::Result;
+use crate::access::{Principal, Role, TokenStore, generate_token, sha256_hex};
 use crate::config::{LinkConfig, LoadedRobot, MocapConfig, ServerConfig, load_robot, load_server, load_simulation};
-use crate::console::{Console, ConsoleOptions, Hardware, Principal, Role, TokenStore, generate_token, sha256_hex};
+use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::NatNetClient;
 use crate::mocap::natnet::packet::Version;
-use crate::robot::{SafeLink, SafetyLimits, UdpLink};
+use crate::robot::protocol::LinkKey;
+use crate::robot::{SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::{Scenario, simulate};
-use crate::trial::ExecOptions;
+use crate::trial::{ExecOptions, Pacing};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeArgs {
@@ -54,6 +56,10 @@ pub struct RobotSimArgs {
     /// The task whose payload the simulated hand carries.
     #[arg(long, default_value = "glass")]
     pub payload_task: String,
+    /// Shared HMAC-SHA256 key (hex, at least 16 bytes): only datagrams with
+    /// its tag are accepted, and every datagram sent carries one.
+    #[arg(long)]
+    pub link_key: Option<String>,
 }
 
 /// Safety limits around any link: joint limits, twice the URDF speeds, and
@@ -101,23 +107,32 @@ pub fn build_hardware(config_path: &Path, robot: &LoadedRobot, server: &ServerCo
                 address,
                 local,
                 silence_timeout_ms,
+                ack_periods,
+                key_hex,
             },
             MocapConfig::Natnet(natnet),
         ) => {
-            let mut link = UdpLink::connect(
-                address,
-                local,
-                robot.model.dof(),
-                period,
-                Duration::from_secs_f64(silence_timeout_ms / 1e3),
-            )?;
+            let key = match key_hex {
+                Some(hex) => {
+                    Some(LinkKey::from_hex(hex).ok_or("[server.robot_link] key_hex must be hex of at least 16 bytes")?)
+                }
+                None => None,
+            };
+            let options = UdpLinkOptions {
+                joints: robot.model.dof(),
+                period_s: period,
+                silence: Duration::from_secs_f64(silence_timeout_ms / 1e3),
+                ack_periods: *ack_periods,
+                key,
+            };
+            let mut link = UdpLink::connect(address, local, options)?;
             link.wait_connected(Duration::from_secs(5))
                 .map_err(|e| format!("robot at {address}: {e}"))?;
             let mocap = NatNetClient::connect(natnet)?;
             Ok(Hardware {
                 link: Box::new(SafeLink::new(link, safety_limits(robot))),
                 mocap: Box::new(mocap),
-                pacing: crate::console::Pacing::Realtime,
+                pacing: Pacing::Realtime,
             })
         }
         _ => Err("the simulated robot and simulated mocap go together; a UDP robot needs NatNet mocap".into()),
@@ -213,23 +228,26 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     }
     match args.pacing.as_deref() {
         None => {}
-        Some("realtime") => server.pacing = crate::console::Pacing::Realtime,
-        Some("fast") => server.pacing = crate::console::Pacing::Fast,
+        Some("realtime") => server.pacing = Pacing::Realtime,
+        Some("fast") => server.pacing = Pacing::Fast,
         Some(other) => return Err(format!("--pacing must be `realtime` or `fast`, not `{other}`").into()),
     }
     let (tokens, notes) = tokens(&server, &server.data_dir)?;
     let hardware = build_hardware(&args.config, &robot, &server)?;
     let options = ConsoleOptions {
-        robot,
-        data_dir: server.data_dir.clone(),
-        tokens,
         control_rate_hz: server.control_rate_hz,
-        exec: ExecOptions::default(),
+        exec: ExecOptions {
+            start_tolerance: server.start_tolerance,
+            ..ExecOptions::default()
+        },
+        realtime: server.realtime,
+        ..ConsoleOptions::new(robot, server.data_dir.clone(), tokens)
     };
     let console = Console::new(options, hardware)?;
-    for w in console.load_warnings() {
-        eprintln!("warning: {w}");
+    for f in console.restore_failures() {
+        eprintln!("warning: session {} not restored: {}", f.session, f.reason);
     }
+    let grace = Duration::from_secs_f64(server.shutdown_grace_s.max(0.0));
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(&server.bind)
@@ -245,16 +263,79 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         let state = AppState {
             console: console.clone(),
         };
-        axum::serve(listener, app(state))
-            .with_graceful_shutdown(async {
-                let _ = tokio::signal::ctrl_c().await;
-                eprintln!("shutting down: stopping any trial, robot holding");
-            })
-            .await?;
+        let (close_http, http_closed) = tokio::sync::oneshot::channel::<()>();
+        let http = tokio::spawn(
+            axum::serve(listener, app(state))
+                .with_graceful_shutdown(async {
+                    let _ = http_closed.await;
+                })
+                .into_future(),
+        );
+        let mut signals = Signals::new()?;
+        let first = signals.next().await;
+        // The robot first: hold, flush the recording and the journal. HTTP
+        // stays up meanwhile, so the e-stop keeps answering.
+        tracing::warn!(signal = first, "stopping: robot holding, records flushing");
         let c = console.clone();
-        tokio::task::spawn_blocking(move || c.shutdown()).await?;
+        let stopped = tokio::task::spawn_blocking(move || c.shutdown(grace.max(Duration::from_secs(10))));
+        tokio::select! {
+            r = stopped => r?,
+            s = signals.next() => exit_now(s),
+        }
+        let _ = close_http.send(());
+        tokio::select! {
+            r = tokio::time::timeout(grace, http) => match r {
+                Ok(served) => served??,
+                Err(_) => tracing::warn!(grace_s = grace.as_secs_f64(), "HTTP requests still open at the deadline; closing"),
+            },
+            s = signals.next() => exit_now(s),
+        }
         Ok::<(), Box<dyn std::error::Error + Send + Sync>>(())
     })
+}
+
+/// A second signal: the robot already had its hold request; exit at once.
+fn exit_now(signal: &'static str) -> ! {
+    eprintln!("{signal} again: exiting at once");
+    std::process::exit(130)
+}
+
+/// SIGINT and SIGTERM (systemd, `docker stop`) as one stream.
+struct Signals {
+    #[cfg(unix)]
+    term: tokio::signal::unix::Signal,
+    #[cfg(unix)]
+    int: tokio::signal::unix::Signal,
+}
+
+impl Signals {
+    fn new() -> std::io::Result<Signals> {
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{SignalKind, signal};
+            Ok(Signals {
+                term: signal(SignalKind::terminate())?,
+                int: signal(SignalKind::interrupt())?,
+            })
+        }
+        #[cfg(not(unix))]
+        Ok(Signals {})
+    }
+
+    async fn next(&mut self) -> &'static str {
+        #[cfg(unix)]
+        {
+            tokio::select! {
+                _ = self.term.recv() => "SIGTERM",
+                _ = self.int.recv() => "SIGINT",
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = tokio::signal::ctrl_c().await;
+            "Ctrl-C"
+        }
+    }
 }
 
 pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
@@ -292,7 +373,11 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
             .map(|n| format!(", NatNet {} on udp://{n}", args.natnet_version))
             .unwrap_or_default()
     );
+    let key = match &args.link_key {
+        Some(hex) => Some(LinkKey::from_hex(hex).ok_or("--link-key must be hex of at least 16 bytes")?),
+        None => None,
+    };
     let stop = Arc::new(AtomicBool::new(false));
-    serve_robot(link, mocap, &args.bind, natnet, &|| stop.load(Ordering::Relaxed))?;
+    serve_robot(link, mocap, &args.bind, natnet, key, &|| stop.load(Ordering::Relaxed))?;
     Ok(())
 }

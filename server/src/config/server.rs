@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::robot::ConfigError;
-use crate::console::{Pacing, Role};
+use crate::access::Role;
+use crate::trial::{Pacing, RealtimeRequest};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -32,6 +33,14 @@ pub enum LinkConfig {
         /// No state datagram for this long aborts a trial (ms).
         #[serde(default = "default_silence_ms")]
         silence_timeout_ms: f64,
+        /// A command not acknowledged (`ack_seq`) within this many control
+        /// periods aborts the trial.
+        #[serde(default = "default_ack_periods")]
+        ack_periods: usize,
+        /// Shared HMAC-SHA256 key, hex (at least 16 bytes), or `None` for
+        /// unauthenticated datagrams. Both ends must agree.
+        #[serde(default)]
+        key_hex: Option<String>,
     },
 }
 
@@ -40,6 +49,9 @@ fn default_local() -> String {
 }
 fn default_silence_ms() -> f64 {
     50.0
+}
+fn default_ack_periods() -> usize {
+    6
 }
 
 /// Which motion capture the console reads.
@@ -66,6 +78,14 @@ pub struct ServerConfig {
     pub tokens: Vec<TokenConfig>,
     pub robot_link: LinkConfig,
     pub mocap: MocapConfig,
+    /// Real-time scheduling of the control thread.
+    pub realtime: RealtimeRequest,
+    /// Largest difference between the measured start and the last held
+    /// position before a trial moves (rad or m).
+    pub start_tolerance: f64,
+    /// Seconds SIGTERM/SIGINT waits for HTTP requests to finish after the
+    /// robot is holding and the records are flushed.
+    pub shutdown_grace_s: f64,
 }
 
 impl Default for ServerConfig {
@@ -80,6 +100,9 @@ impl Default for ServerConfig {
             tokens: Vec::new(),
             robot_link: LinkConfig::Sim,
             mocap: MocapConfig::Sim,
+            realtime: RealtimeRequest::default(),
+            start_tolerance: 0.05,
+            shutdown_grace_s: 5.0,
         }
     }
 }

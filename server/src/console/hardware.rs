@@ -3,33 +3,13 @@
 use serde::Serialize;
 
 use crate::mocap::MocapSource;
-use crate::robot::{LinkStats, RobotLink};
-use crate::trial::{FreeRunning, Pacer, RealTime};
-
-/// How trials are paced in wall-clock time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Pacing {
-    /// One command per control period of real time (real robots, demos).
-    Realtime,
-    /// As fast as the backend allows: only for the in-process simulator,
-    /// whose clock advances with each command.
-    Fast,
-}
+use crate::robot::{LinkStats, RobotLink, RobotStatus};
+use crate::trial::{Pacing, RealtimeStatus};
 
 pub struct Hardware {
     pub link: Box<dyn RobotLink>,
     pub mocap: Box<dyn MocapSource>,
     pub pacing: Pacing,
-}
-
-impl Hardware {
-    pub fn pacer(&self) -> Box<dyn Pacer> {
-        match self.pacing {
-            Pacing::Realtime => Box::new(RealTime::new()),
-            Pacing::Fast => Box::new(FreeRunning),
-        }
-    }
 }
 
 /// What `/api/status` reports about the hardware.
@@ -40,10 +20,19 @@ pub struct HardwareStatus {
     pub control_rate_hz: f64,
     pub mocap_rate_hz: f64,
     pub pacing: String,
+    /// The control thread's scheduling (SCHED_FIFO or the fallback and why).
+    pub realtime: RealtimeStatus,
+    /// The robot answered the last idle heartbeat.
+    pub link_alive: bool,
+    /// What the robot said last (between trials).
+    pub robot_status: Option<RobotStatus>,
     /// Command-period jitter of the last trial (ms): median and 99th percentile.
     pub jitter_p50_ms: Option<f64>,
     pub jitter_p99_ms: Option<f64>,
+    /// Periods more than one period late, over every trial since start.
     pub missed_periods: u64,
+    /// The same for the last trial.
+    pub trial_missed_periods: Option<u64>,
     pub link_stats: LinkStats,
     pub last_mocap_frames: usize,
     pub last_mocap_invalid: usize,

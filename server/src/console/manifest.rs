@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::settings::{LawName, SettingChange};
+
 /// Which reference trajectory a session learns.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -24,7 +26,7 @@ impl TaskSpec {
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SettingsSpec {
-    pub law: String,
+    pub law: LawName,
     pub gamma: [f64; 6],
     pub filter_enabled: bool,
     pub filter_order: usize,
@@ -51,8 +53,44 @@ pub struct Change {
     pub before_trial: usize,
     pub by: String,
     pub at_unix_s: f64,
-    pub field: String,
-    pub value: serde_json::Value,
+    #[serde(flatten)]
+    pub change: SettingChange,
+}
+
+/// How a trial ended.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Completed,
+    /// Stopped early by the operator, the e-stop, the link or the robot.
+    Aborted,
+    /// Ended by a fault: a panic, a non-finite measurement, a failed recording.
+    Failed,
+    /// The console stopped (crash, kill) while it ran; recovered on restart.
+    Interrupted,
+}
+
+impl Outcome {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Aborted => "aborted",
+            Outcome::Failed => "failed",
+            Outcome::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// An approved trial whose end is not yet recorded. Written before the
+/// first command leaves the console; still present after a restart, it
+/// means the console died during the trial.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct InFlight {
+    pub trial: usize,
+    pub plan_id: String,
+    pub approved_by: String,
+    pub approved_at_unix_s: f64,
+    pub learn_despite_gaps: bool,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -60,12 +98,15 @@ pub struct TrialMeta {
     pub trial: usize,
     pub approved_by: String,
     pub approved_at_unix_s: f64,
-    /// `completed` or `aborted`.
-    pub outcome: String,
+    /// The hash of the exact joint command that was approved.
+    #[serde(default)]
+    pub plan_id: Option<String>,
+    pub outcome: Outcome,
     pub abort_reason: Option<String>,
     pub learned_from: bool,
     /// The operator chose to learn despite mocap gaps.
-    pub forced: bool,
+    #[serde(alias = "forced")]
+    pub learn_despite_gaps: bool,
     pub e_norm: Option<f64>,
     pub max_position_error_m: Option<f64>,
     pub max_orientation_error_rad: Option<f64>,
@@ -73,6 +114,9 @@ pub struct TrialMeta {
     pub ik_failures: usize,
     pub mocap_gap_fraction: f64,
     pub samples: usize,
+    /// The recording could not be closed (the trial's data file still holds it all).
+    #[serde(default)]
+    pub recording_error: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -88,11 +132,15 @@ pub struct Manifest {
     pub trials: Vec<TrialMeta>,
     /// Rejected plans, for the session report.
     pub rejected: Vec<Rejection>,
+    #[serde(default)]
+    pub in_flight: Option<InFlight>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Rejection {
     pub trial: usize,
+    #[serde(default)]
+    pub plan_id: Option<String>,
     pub by: String,
     pub at_unix_s: f64,
     pub reason: Option<String>,

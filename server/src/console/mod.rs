@@ -1,17 +1,38 @@
-//! The operator console's application state: who may do what, the learning
-//! sessions, the robot hardware and the event stream. The HTTP layer
-//! (`crate::http`) is a thin adapter over this.
+//! The operator console's application state, in parts with one job each:
+//!
+//! - `phase`: a session's pure state machine (ready → planning → awaiting
+//!   approval → executing → ready or converged) and the plan id an approval
+//!   is bound to.
+//! - `interlock`: the e-stop latch and stop requests, atomics only.
+//! - `runner`: the control thread that owns the hardware.
+//! - `journal`: the durable record (SQLite, WAL) of sessions and events.
+//! - `core`: sessions, approvals and trial bookkeeping over those parts.
+//! - `queries`: read models for plots, CSV and reports.
+//! - `settings`, `manifest`, `preview`, `events`, `hardware`: the types they share.
+//!
+//! Who may do what lives in `crate::access`; the HTTP layer (`crate::http`)
+//! is a thin adapter over this.
 
-mod auth;
+mod core;
+mod error;
 mod events;
 mod hardware;
-mod manager;
+mod interlock;
+mod journal;
 mod manifest;
+mod phase;
 mod preview;
+mod queries;
+mod runner;
+pub mod settings;
 
-pub use auth::{Principal, Role, TokenStore, generate_token, sha256_hex};
+pub use self::core::{Console, ConsoleOptions, RestoreFailure, SessionView, TrialView};
+pub use error::ConsoleError;
 pub use events::{Event, EventBus};
-pub use hardware::{Hardware, HardwareStatus, Pacing};
-pub use manager::{Console, ConsoleError, ConsoleOptions, CreateSession, SessionView, SettingsPatch, TrialView};
-pub use manifest::{TaskSpec, TrialMeta};
+pub use hardware::{Hardware, HardwareStatus};
+pub use interlock::StopRequest;
+pub use journal::{EntryKind, JournalRow};
+pub use manifest::{AutoApprove, Outcome, TaskSpec, TrialMeta};
+pub use phase::PlanId;
 pub use preview::Preview;
+pub use settings::{CreateSession, SettingsPatch};

@@ -16,6 +16,8 @@ pub struct IkFailure {
 #[derive(Debug, Clone, Serialize)]
 pub struct Preview {
     pub trial: usize,
+    /// The hash of the exact joint command; `approve` must quote it.
+    pub plan_id: String,
     pub samples: usize,
     pub sample_period_s: f64,
     /// Tool path the nominal model predicts for the command (every `stride`-th sample), `[x, y, z]`.
@@ -88,6 +90,7 @@ impl Preview {
         let finite = |v: Vec<f64>| v.into_iter().map(|x| if x.is_finite() { x } else { 1e9 }).collect();
         Preview {
             trial: planned.trial,
+            plan_id: super::phase::PlanId::of(planned.trial, &joints).0,
             samples: joints.len(),
             sample_period_s: period_s,
             predicted_path,
@@ -101,5 +104,19 @@ impl Preview {
             ik_failures,
             ik_seconds: planned.ik_seconds,
         }
+    }
+
+    /// What the journal keeps of the preview an operator approved.
+    pub fn summary(&self) -> serde_json::Value {
+        let max = |v: &[f64]| v.iter().cloned().fold(0.0_f64, f64::max);
+        let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+        serde_json::json!({
+            "trial": self.trial,
+            "samples": self.samples,
+            "peak_speed_rad_s": max(&self.peak_speed),
+            "largest_change_rad": self.change_from_previous.as_deref().map(max),
+            "smallest_limit_margin": min(&self.limit_margin_lower).min(min(&self.limit_margin_upper)),
+            "ik_failures": self.ik_failures.len(),
+        })
     }
 }

@@ -37,24 +37,41 @@ impl ApiError {
     }
 }
 
+/// The one place console outcomes become status codes.
 impl From<ConsoleError> for ApiError {
     fn from(e: ConsoleError) -> ApiError {
-        match e {
-            ConsoleError::BadRequest(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid", m),
-            ConsoleError::Forbidden(m) => ApiError::new(StatusCode::FORBIDDEN, "forbidden", m),
-            ConsoleError::NotFound(m) => ApiError::not_found(m),
-            ConsoleError::Conflict(m) => ApiError::new(StatusCode::CONFLICT, "conflict", m),
-            ConsoleError::Unavailable(m) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", m),
-            ConsoleError::Internal(m) => {
-                // Details go to the log, not to the caller.
-                eprintln!("internal error: {m}");
-                ApiError::new(
+        use crate::access::LeaseError;
+        let message = e.to_string();
+        let (status, code) = match &e {
+            ConsoleError::Invalid { .. } | ConsoleError::PlanRefused(_) => {
+                (StatusCode::UNPROCESSABLE_ENTITY, "invalid")
+            }
+            ConsoleError::Access(LeaseError::NotOperator) => (StatusCode::FORBIDDEN, "forbidden"),
+            ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
+            ConsoleError::NoSession(_) | ConsoleError::NoTrial { .. } | ConsoleError::NoPendingPlan(_) => {
+                (StatusCode::NOT_FOUND, "not_found")
+            }
+            ConsoleError::WrongPhase { .. }
+            | ConsoleError::Converged
+            | ConsoleError::TrialStopping
+            | ConsoleError::NothingPending(_) => (StatusCode::CONFLICT, "conflict"),
+            ConsoleError::StalePlan { .. } | ConsoleError::MissingPlanId { .. } => (StatusCode::CONFLICT, "stale_plan"),
+            ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
+            ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
+            ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
+            ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
+            ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
+            ConsoleError::Storage(_) | ConsoleError::Internal(_) => {
+                // Details go to the log (once, here), not to the caller.
+                tracing::error!(error = %message, "request failed inside the console");
+                return ApiError::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
                     "internal",
                     "the console failed to complete the request; see its log",
-                )
+                );
             }
-        }
+        };
+        ApiError::new(status, code, message)
     }
 }
 

@@ -7,7 +7,7 @@ use serde::de::DeserializeOwned;
 
 use super::AppState;
 use super::error::ApiError;
-use crate::console::Principal;
+use crate::access::Principal;
 
 /// The authenticated caller: `Authorization: Bearer <token>`, or
 /// `?token=` for WebSockets (browsers cannot set headers on them).

@@ -57,7 +57,10 @@ pub fn app(state: AppState) -> Router {
         .route("/api/sessions/{id}/plots/{file}", get(routes::plot_png))
         .route("/api/sessions/{id}/report.html", get(routes::report_html))
         .route("/api/sessions/{id}/bundle.zip", get(routes::bundle_zip))
+        .route("/api/journal", get(routes::journal))
+        .route("/api/restore-failures", get(routes::restore_failures))
         .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)
+        .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

@@ -32,8 +32,10 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Value>
         "hardware": c.hardware_status(),
         "control_holder": c.control_holder(),
         "estop_latched": c.estop_latched(),
+        "estop_to_hold_ms": c.last_estop_to_hold_ms(),
         "trial_running": c.trial_running(),
-        "sessions": c.sessions().len(),
+        "sessions": c.session_count(),
+        "restore_failures": c.restore_failures(),
         "viewers": c.events().subscribers(),
         "version": env!("CARGO_PKG_VERSION"),
     }))
@@ -75,6 +77,7 @@ pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> 
 }
 
 pub async fn take_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+    // Only the lease's small lock; the journal entry is written on a thread of its own.
     s.console.take_control(&p)?;
     Ok(Json(json!({"control_holder": p.name})))
 }
@@ -138,8 +141,9 @@ pub async fn pending(State(s): State<AppState>, Caller(_): Caller, Params(id): P
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ApproveBody {
-    /// The trial the operator reviewed; refused if the pending plan is another.
-    pub trial: Option<usize>,
+    /// The `plan_id` of the preview the operator reviewed: the hash of the
+    /// exact joint command. Missing or stale (another plan is pending): 409.
+    pub plan_id: Option<String>,
     /// Learn from the trial even if mocap lost too many samples.
     #[serde(default)]
     pub learn_despite_gaps: bool,
@@ -151,7 +155,8 @@ pub async fn approve(
     Params(id): Params<u64>,
     OptionalBody(body): OptionalBody<ApproveBody>,
 ) -> ApiResult<Response> {
-    s.console.approve(&p, id, body.trial, body.learn_despite_gaps)?;
+    let c = s.console.clone();
+    blocking(move || c.approve(&p, id, body.plan_id.as_deref(), body.learn_despite_gaps)).await??;
     Ok((StatusCode::ACCEPTED, Json(json!({"state": "executing"}))).into_response())
 }
 
@@ -161,17 +166,52 @@ pub struct RejectBody {
     pub reason: Option<String>,
 }
 
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JournalQuery {
+    pub session: Option<u64>,
+    /// At most this many entries (default 1000, at most 10000).
+    pub limit: Option<usize>,
+}
+
+/// The durable journal: approvals, trials, e-stops, control changes.
+pub async fn journal(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    query: Result<axum::extract::Query<JournalQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Json<Value>> {
+    let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let limit = q.limit.unwrap_or(1000);
+    if !(1..=10_000).contains(&limit) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "limit: must be between 1 and 10000",
+        ));
+    }
+    let c = s.console.clone();
+    Ok(Json(json!(
+        blocking(move || c.journal_entries(q.session, limit)).await??
+    )))
+}
+
+pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+    Json(json!(s.console.restore_failures()))
+}
+
 pub async fn reject(
     State(s): State<AppState>,
     Caller(p): Caller,
     Params(id): Params<u64>,
     OptionalBody(body): OptionalBody<RejectBody>,
 ) -> ApiResult<Json<Value>> {
-    Ok(Json(json!(s.console.reject(&p, id, body.reason)?)))
+    let c = s.console.clone();
+    Ok(Json(json!(blocking(move || c.reject(&p, id, body.reason)).await??)))
 }
 
 pub async fn abort(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!(s.console.abort(&p, id)?)))
+    let c = s.console.clone();
+    Ok(Json(json!(blocking(move || c.abort(&p, id)).await??)))
 }
 
 pub async fn trials(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {

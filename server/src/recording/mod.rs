@@ -1,8 +1,13 @@
-//! Recording trials: MCAP files that Foxglove opens directly, and the
-//! on-disk session store (atomic manifests plus per-trial data).
+//! Recording trials: MCAP files that Foxglove opens directly, written while
+//! the trial runs and recovered after a crash, and the per-trial data files
+//! replay reads.
 
-mod mcap_writer;
+mod live;
+mod schemas;
 mod store;
 
-pub use mcap_writer::{TrialRecording, write_trial_mcap};
+pub use live::{
+    FLUSH_INTERVAL, LiveRecording, OpenRecording, RecordingFile, RecordingHeader, RecordingTail, Recovered, open_file,
+    recover,
+};
 pub use store::{SessionStore, StoreError, TrialData, write_atomic};

@@ -1,7 +1,6 @@
-//! Sessions on disk: `<data>/sessions/<id>/manifest.json` (written
-//! atomically: temp file, fsync, rename) plus `trial-NNN.json` and
-//! `trial-NNN.mcap` per executed trial. A crash leaves either the old or the
-//! new manifest, never half of one.
+//! Trial data on disk: `<data>/sessions/<id>/trial-NNN.json` (written
+//! atomically: temp file, fsync, rename) and `trial-NNN.mcap` per executed
+//! trial. Session manifests live in the journal (`console::journal`).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -79,16 +78,6 @@ impl SessionStore {
         self.session_dir(id).join(format!("trial-{trial:03}.json"))
     }
 
-    pub fn save_manifest<T: Serialize>(&self, id: u64, manifest: &T) -> Result<(), StoreError> {
-        let dir = self.session_dir(id);
-        std::fs::create_dir_all(&dir).map_err(|source| StoreError::Io {
-            path: dir.clone(),
-            source,
-        })?;
-        let bytes = serde_json::to_vec_pretty(manifest).expect("manifests serialise");
-        write_atomic(&dir.join("manifest.json"), &bytes)
-    }
-
     pub fn save_trial(&self, id: u64, data: &TrialData) -> Result<(), StoreError> {
         let dir = self.session_dir(id);
         std::fs::create_dir_all(&dir).map_err(|source| StoreError::Io {
@@ -109,32 +98,5 @@ impl SessionStore {
             path,
             message: e.to_string(),
         })
-    }
-
-    /// Every session's manifest, in id order. Unreadable ones are reported, not fatal.
-    pub fn load_manifests<T: for<'de> Deserialize<'de>>(&self) -> (Vec<(u64, T)>, Vec<StoreError>) {
-        let mut found = Vec::new();
-        let mut errors = Vec::new();
-        let Ok(entries) = std::fs::read_dir(&self.root) else {
-            return (found, errors);
-        };
-        for entry in entries.flatten() {
-            let Some(id) = entry.file_name().to_str().and_then(|n| n.parse::<u64>().ok()) else {
-                continue;
-            };
-            let path = entry.path().join("manifest.json");
-            match std::fs::read(&path) {
-                Ok(bytes) => match serde_json::from_slice(&bytes) {
-                    Ok(m) => found.push((id, m)),
-                    Err(e) => errors.push(StoreError::Corrupt {
-                        path,
-                        message: e.to_string(),
-                    }),
-                },
-                Err(source) => errors.push(StoreError::Io { path, source }),
-            }
-        }
-        found.sort_by_key(|(id, _)| *id);
-        (found, errors)
     }
 }

@@ -79,7 +79,7 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
             .best_trial
             .map(|t| format!("trial {t}, e_norm {}", sci(view.best_e_norm)))
             .unwrap_or_else(|| "–".into()),
-        law = esc(&view.settings.law),
+        law = esc(view.settings.law.kind().as_str()),
         gamma = view.settings.gamma,
         filter = if view.settings.filter_enabled {
             format!(
@@ -102,10 +102,14 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
             sci(t.max_position_error_m),
             sci(t.max_orientation_error_rad),
             esc(&t.approved_by),
-            esc(&t.outcome),
+            esc(t.outcome.as_str()),
             if t.learned_from { "yes" } else { "no" },
             t.mocap_gap_fraction * 100.0,
-            cls = if t.outcome == "aborted" { "aborted" } else { "" },
+            cls = if t.outcome == crate::console::Outcome::Completed {
+                ""
+            } else {
+                "aborted"
+            },
         );
     }
     h.push_str("</tbody></table>");
@@ -140,8 +144,8 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
                 h,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
                 c.before_trial,
-                esc(&c.field),
-                esc(&c.value.to_string()),
+                esc(c.change.field()),
+                esc(&c.change.value().to_string()),
                 esc(&c.by)
             );
         }

@@ -1,5 +1,19 @@
 //! The robot link trait.
 
+/// What the robot says it is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u8)]
+pub enum RobotStatus {
+    /// Following the console's commands.
+    #[default]
+    Tracking = 0,
+    /// Holding its position (told to, or on its own).
+    Holding = 1,
+    /// Stopped by a fault of its own.
+    Fault = 2,
+}
+
 /// Measured joint positions at one instant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointState {
@@ -9,6 +23,7 @@ pub struct JointState {
     pub command_seq: u64,
     /// Controlled joints, config order (rad or m), as the robot's sensors report them.
     pub positions: Vec<f64>,
+    pub status: RobotStatus,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -23,6 +38,8 @@ pub enum LinkError {
     Io(String),
     #[error("the robot is stopped")]
     Stopped,
+    #[error("the robot acknowledged command {acked}, {periods} periods behind command {sent}")]
+    NotAcknowledged { sent: u64, acked: u64, periods: usize },
 }
 
 /// Transport counters of a link (zero for in-process backends).
@@ -39,6 +56,12 @@ pub struct LinkStats {
     /// Datagrams that did not decode.
     pub malformed: u64,
     pub heartbeats_received: u64,
+    /// Datagrams from other addresses than the robot's (dropped).
+    pub stray: u64,
+    /// Datagrams whose authentication tag was missing or wrong (dropped).
+    pub unauthenticated: u64,
+    /// Controller restarts seen (its state seq went back after silence).
+    pub reconnects: u64,
 }
 
 /// A joint-position robot at the control rate. `send` is called once per
@@ -54,6 +77,10 @@ pub trait RobotLink: Send {
     fn state(&mut self) -> Result<JointState, LinkError>;
     /// Holds the current position until told otherwise.
     fn hold(&mut self) -> Result<(), LinkError>;
+    /// Tells an idle robot the console is alive (and where to send states).
+    fn heartbeat(&mut self) -> Result<(), LinkError> {
+        Ok(())
+    }
     /// Transport counters.
     fn stats(&self) -> LinkStats {
         LinkStats::default()

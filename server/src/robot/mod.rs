@@ -8,6 +8,6 @@ pub mod protocol;
 mod safety;
 mod udp;
 
-pub use link::{JointState, LinkError, LinkStats, RobotLink};
+pub use link::{JointState, LinkError, LinkStats, RobotLink, RobotStatus};
 pub use safety::{SafeLink, SafetyLimits};
-pub use udp::UdpLink;
+pub use udp::{UdpLink, UdpLinkOptions};

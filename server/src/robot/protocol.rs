@@ -18,14 +18,11 @@ pub enum Kind {
     Hold = 4,
 }
 
-/// Robot status carried by state datagrams.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum RobotStatus {
-    Tracking = 0,
-    Holding = 1,
-    Fault = 2,
-}
+pub use super::link::RobotStatus;
+
+/// Flag bit: the datagram ends with a 32-byte HMAC-SHA256 tag.
+pub const FLAG_AUTHENTICATED: u8 = 1;
+pub const TAG_BYTES: usize = 32;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Payload {
@@ -66,6 +63,91 @@ pub enum DecodeError {
     UnknownStatus(u8),
     #[error("non-finite joint position")]
     NotFinite,
+    #[error("the datagram carries no authentication tag")]
+    Unauthenticated,
+    #[error("the datagram's authentication tag is wrong")]
+    BadTag,
+}
+
+/// A shared key for HMAC-SHA256 on every datagram.
+#[derive(Clone, PartialEq, Eq)]
+pub struct LinkKey(Vec<u8>);
+
+impl std::fmt::Debug for LinkKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LinkKey(..)")
+    }
+}
+
+impl LinkKey {
+    /// At least 16 bytes: shorter keys are guessable.
+    pub fn new(bytes: &[u8]) -> Option<LinkKey> {
+        (bytes.len() >= 16).then(|| LinkKey(bytes.to_vec()))
+    }
+    /// A key given as hex (`openssl rand -hex 32`).
+    pub fn from_hex(hex: &str) -> Option<LinkKey> {
+        let hex = hex.trim();
+        if hex.len() % 2 != 0 {
+            return None;
+        }
+        let bytes: Option<Vec<u8>> = (0..hex.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(hex.get(i..i + 2)?, 16).ok())
+            .collect();
+        LinkKey::new(&bytes?)
+    }
+
+    /// HMAC-SHA256 (RFC 2104) of `message`.
+    pub fn tag(&self, message: &[u8]) -> [u8; TAG_BYTES] {
+        use sha2::{Digest, Sha256};
+        const BLOCK: usize = 64;
+        let mut key = [0u8; BLOCK];
+        if self.0.len() > BLOCK {
+            key[..32].copy_from_slice(&Sha256::digest(&self.0));
+        } else {
+            key[..self.0.len()].copy_from_slice(&self.0);
+        }
+        let pad = |byte: u8| key.map(|k| k ^ byte);
+        let inner = Sha256::new().chain_update(pad(0x36)).chain_update(message).finalize();
+        Sha256::new()
+            .chain_update(pad(0x5c))
+            .chain_update(inner)
+            .finalize()
+            .into()
+    }
+}
+
+/// Encodes `d`, with an authentication tag when `key` is given.
+pub fn encode_with(d: &Datagram, key: Option<&LinkKey>) -> Vec<u8> {
+    let mut out = encode(d);
+    if let Some(key) = key {
+        out[5] |= FLAG_AUTHENTICATED;
+        let tag = key.tag(&out);
+        out.extend_from_slice(&tag);
+    }
+    out
+}
+
+/// Decodes `b`; with a key, only datagrams carrying its correct tag.
+pub fn decode_with(b: &[u8], key: Option<&LinkKey>) -> Result<Datagram, DecodeError> {
+    let Some(key) = key else {
+        return decode(b);
+    };
+    if b.len() < HEADER_BYTES + TAG_BYTES {
+        return Err(DecodeError::Short(b.len()));
+    }
+    if b[5] & FLAG_AUTHENTICATED == 0 {
+        return Err(DecodeError::Unauthenticated);
+    }
+    let (body, tag) = b.split_at(b.len() - TAG_BYTES);
+    let expected = key.tag(body);
+    // Constant-time comparison: no early exit on the first differing byte.
+    if expected.iter().zip(tag).fold(0u8, |acc, (a, b)| acc | (a ^ b)) != 0 {
+        return Err(DecodeError::BadTag);
+    }
+    let mut plain = body.to_vec();
+    plain[5] &= !FLAG_AUTHENTICATED;
+    decode(&plain)
 }
 
 fn put_header(out: &mut Vec<u8>, kind: Kind, seq: u64, send_time_ns: u64) {
@@ -192,6 +274,34 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn hmac_matches_rfc_4231_and_guards_datagrams() {
+        // RFC 4231 test case 2 uses a 4-byte key, below our minimum; case 1's
+        // 20-byte key is long enough.
+        let key = LinkKey::new(&[0x0b; 20]).unwrap();
+        let tag = key.tag(b"Hi There");
+        let hex: String = tag.iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(hex, "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7");
+        let d = Datagram {
+            seq: 7,
+            send_time_ns: 9,
+            payload: Payload::Hold,
+        };
+        let bytes = encode_with(&d, Some(&key));
+        assert_eq!(decode_with(&bytes, Some(&key)).unwrap(), d);
+        let other = LinkKey::new(&[0x0c; 20]).unwrap();
+        assert_eq!(decode_with(&bytes, Some(&other)), Err(DecodeError::BadTag));
+        assert_eq!(
+            decode_with(&encode(&d), Some(&key)).unwrap_err(),
+            DecodeError::Short(24)
+        );
+        let mut tampered = bytes.clone();
+        tampered[8] ^= 1;
+        assert_eq!(decode_with(&tampered, Some(&key)), Err(DecodeError::BadTag));
+        assert!(LinkKey::new(b"short").is_none());
+        assert!(LinkKey::from_hex("00112233445566778899aabbccddeeff").is_some());
+    }
 
     #[test]
     fn round_trips_and_refuses_garbage() {

@@ -108,6 +108,9 @@ impl<L: RobotLink> RobotLink for SafeLink<L> {
         self.last_command = None;
         self.inner.hold()
     }
+    fn heartbeat(&mut self) -> Result<(), LinkError> {
+        self.inner.heartbeat()
+    }
     fn stats(&self) -> super::LinkStats {
         self.inner.stats()
     }

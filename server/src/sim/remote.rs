@@ -12,7 +12,7 @@ use super::world::{SimLink, SimMocap};
 use crate::mocap::MocapSource;
 use crate::mocap::natnet::packet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 use crate::robot::RobotLink;
-use crate::robot::protocol::{Datagram, Payload, RobotStatus, decode, encode};
+use crate::robot::protocol::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
 use crate::trial::{Pacer, RealTime};
 
 /// The robot holds if the console is silent for this long.
@@ -140,6 +140,7 @@ pub fn serve_robot(
     mut mocap: SimMocap,
     bind: &str,
     natnet: Option<NatNetStream>,
+    key: Option<LinkKey>,
     stop: &dyn Fn() -> bool,
 ) -> std::io::Result<()> {
     let socket = UdpSocket::bind(bind)?;
@@ -172,7 +173,9 @@ pub fn serve_robot(
     while !stop() {
         pacer.wait_period(period);
         while let Ok((n, from)) = socket.recv_from(&mut buf) {
-            let Ok(d) = decode(&buf[..n]) else { continue };
+            let Ok(d) = decode_with(&buf[..n], key.as_ref()) else {
+                continue;
+            };
             peer = Some(from);
             last_heard = Instant::now();
             match d.payload {
@@ -216,7 +219,7 @@ pub fn serve_robot(
                     positions: state.positions,
                 },
             };
-            let _ = socket.send_to(&encode(&d), p);
+            let _ = socket.send_to(&encode_with(&d, key.as_ref()), p);
         }
         if let Some(n) = &mut natnet {
             n.poll_requests();

@@ -12,7 +12,7 @@ use ilc_core::random::Rng;
 use super::config::{Scenario, SimConfig};
 use super::plant::Plant;
 use crate::mocap::{MocapError, MocapFrame, MocapSource};
-use crate::robot::{JointState, LinkError, RobotLink};
+use crate::robot::{JointState, LinkError, RobotLink, RobotStatus};
 
 struct MocapSim {
     period_s: f64,
@@ -34,6 +34,8 @@ struct World {
     steps: u64,
     commands: u64,
     last_seq: u64,
+    /// Told to hold and not commanded since.
+    holding: bool,
     period_s: f64,
 }
 
@@ -125,6 +127,7 @@ pub fn simulate(
         steps: 0,
         commands: 0,
         last_seq: 0,
+        holding: true,
         period_s,
     };
     let world = Arc::new(Mutex::new(world));
@@ -158,6 +161,7 @@ impl RobotLink for SimLink {
         w.plant.set_target(positions);
         w.commands += 1;
         w.last_seq = seq;
+        w.holding = false;
         let until = w.now_s() + w.period_s;
         w.advance_to(until);
         Ok(())
@@ -169,10 +173,17 @@ impl RobotLink for SimLink {
             time_s: w.now_s(),
             command_seq: w.last_seq,
             positions,
+            status: if w.holding {
+                RobotStatus::Holding
+            } else {
+                RobotStatus::Tracking
+            },
         })
     }
     fn hold(&mut self) -> Result<(), LinkError> {
-        self.world.lock().expect("sim lock").plant.hold();
+        let mut w = self.world.lock().expect("sim lock");
+        w.plant.hold();
+        w.holding = true;
         Ok(())
     }
     fn describe(&self) -> String {

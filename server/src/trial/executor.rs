@@ -1,89 +1,16 @@
 //! Streams a joint trajectory at the control rate: approach, settle, the
 //! trial itself, then a short hold while the last mocap frames arrive.
-//! Any link error or an abort request stops streaming at once and tells the
-//! robot to hold; the samples recorded so far are kept.
+//! Any link error, robot fault, non-finite measurement or abort request stops
+//! streaming at once and tells the robot to hold; the samples recorded so far
+//! are kept.
 
-use std::time::{Duration, Instant};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use ilc_core::tasks::minimum_jerk;
 
+use super::pacing::Pacer;
 use crate::mocap::{AlignedPoses, MocapFrame, MocapSource, align_to_timeline};
-use crate::robot::{LinkError, RobotLink};
-
-/// Decides how long each control period lasts in wall-clock time.
-pub trait Pacer: Send {
-    /// Called before each command; returns once the period has started.
-    fn wait_period(&mut self, period_s: f64);
-    /// Measured period jitter so far (s): command-to-command interval minus nominal.
-    fn jitter_s(&self) -> &[f64] {
-        &[]
-    }
-}
-
-/// For simulated robots whose clock advances with each command: no waiting.
-pub struct FreeRunning;
-
-impl Pacer for FreeRunning {
-    fn wait_period(&mut self, _period_s: f64) {}
-}
-
-/// Wall-clock pacing for real robots and the live simulator.
-pub struct RealTime {
-    next: Option<Instant>,
-    last: Option<Instant>,
-    jitter: Vec<f64>,
-}
-
-impl RealTime {
-    pub fn new() -> RealTime {
-        RealTime {
-            next: None,
-            last: None,
-            jitter: Vec::new(),
-        }
-    }
-}
-
-impl Default for RealTime {
-    fn default() -> Self {
-        RealTime::new()
-    }
-}
-
-impl Pacer for RealTime {
-    fn wait_period(&mut self, period_s: f64) {
-        let period = Duration::from_secs_f64(period_s);
-        let next = *self.next.get_or_insert_with(Instant::now);
-        // Sleep most of the way, then spin for the last bit: sleep alone
-        // overshoots by the scheduler's granularity.
-        loop {
-            let now = Instant::now();
-            if now >= next {
-                break;
-            }
-            let left = next - now;
-            if left > Duration::from_micros(400) {
-                std::thread::sleep(left - Duration::from_micros(250));
-            } else {
-                std::hint::spin_loop();
-            }
-        }
-        let now = Instant::now();
-        if let Some(last) = self.last {
-            self.jitter.push((now - last).as_secs_f64() - period_s);
-        }
-        self.last = Some(now);
-        // Keep the schedule; if we fell behind by more than a period, restart it.
-        let mut n = next + period;
-        if now > n {
-            n = now + period;
-        }
-        self.next = Some(n);
-    }
-    fn jitter_s(&self) -> &[f64] {
-        &self.jitter
-    }
-}
+use crate::robot::{JointState, LinkError, RobotLink, RobotStatus};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExecOptions {
@@ -97,6 +24,14 @@ pub struct ExecOptions {
     pub tail_s: f64,
     /// Interpolation between mocap frames further apart than this is a gap (s).
     pub max_mocap_bracket_s: f64,
+    /// Largest difference between the measured start and the position the
+    /// robot was last held at (rad or m, any joint), like MoveIt's allowed
+    /// start tolerance: beyond it the robot moved while nobody commanded it,
+    /// and the trial is refused.
+    pub start_tolerance: f64,
+    /// Periods a robot may keep reporting `holding` after commands began
+    /// before the trial aborts (it refused to track).
+    pub holding_grace_periods: usize,
 }
 
 impl Default for ExecOptions {
@@ -107,8 +42,52 @@ impl Default for ExecOptions {
             settle_s: 0.5,
             tail_s: 0.1,
             max_mocap_bracket_s: 0.035,
+            start_tolerance: 0.05,
+            holding_grace_periods: 12,
         }
     }
+}
+
+/// Why a trial stopped before its end, as a value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StopCause {
+    /// The operator's stop, the e-stop or a shutdown (text from the interlock).
+    #[error("{0}")]
+    Requested(String),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    #[error("the robot reports a fault")]
+    RobotFault,
+    #[error("the robot kept holding instead of tracking the command")]
+    RobotHolding,
+    #[error("motion capture failed: {0}")]
+    Mocap(String),
+    #[error(
+        "start refused: joint {joint} measured {measured:.4}, held at {held:.4} (tolerance {tolerance:.4}); the robot moved while held"
+    )]
+    StartMismatch {
+        joint: usize,
+        measured: f64,
+        held: f64,
+        tolerance: f64,
+    },
+    #[error("empty command")]
+    EmptyCommand,
+    /// A reason recorded earlier, read back for replay.
+    #[error("{0}")]
+    Recorded(String),
+}
+
+/// A fault: the trial ends as `failed` (not merely aborted).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    #[error("non-finite {what} at sample {sample}")]
+    NonFinite { what: &'static str, sample: usize },
+    #[error("the trial thread panicked: {0}")]
+    Panic(String),
+    /// A reason recorded earlier, read back for replay.
+    #[error("{0}")]
+    Recorded(String),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -116,9 +95,25 @@ pub enum TrialOutcome {
     Completed,
     /// Stopped early; `samples` of the trial had been executed.
     Aborted {
-        reason: String,
+        cause: StopCause,
         samples: usize,
     },
+    /// Ended by a fault.
+    Failed {
+        fault: Fault,
+        samples: usize,
+    },
+}
+
+impl TrialOutcome {
+    /// Why it ended early, as text for records; `None` when completed.
+    pub fn reason(&self) -> Option<String> {
+        match self {
+            TrialOutcome::Completed => None,
+            TrialOutcome::Aborted { cause, .. } => Some(cause.to_string()),
+            TrialOutcome::Failed { fault, .. } => Some(fault.to_string()),
+        }
+    }
 }
 
 /// Everything measured during one trial, on the command timeline.
@@ -132,6 +127,9 @@ pub struct TrialRecord {
     pub poses: Option<AlignedPoses>,
     pub mocap_frames: usize,
     pub invalid_mocap_frames: usize,
+    /// Wall-clock start of the trial's first command period (ns since the
+    /// Unix epoch); 0 if it never started.
+    pub started_unix_ns: u64,
     pub outcome: TrialOutcome,
 }
 
@@ -139,6 +137,31 @@ impl TrialRecord {
     pub fn completed(&self) -> bool {
         self.outcome == TrialOutcome::Completed
     }
+    fn empty(capacity: usize) -> TrialRecord {
+        TrialRecord {
+            times_s: Vec::with_capacity(capacity),
+            commanded: Vec::with_capacity(capacity),
+            measured_joints: Vec::with_capacity(capacity),
+            poses: None,
+            mocap_frames: 0,
+            invalid_mocap_frames: 0,
+            started_unix_ns: 0,
+            outcome: TrialOutcome::Completed,
+        }
+    }
+    /// A record for a trial that never produced data (a panic before the first sample).
+    pub fn failed(fault: Fault) -> TrialRecord {
+        let mut r = TrialRecord::empty(0);
+        r.outcome = TrialOutcome::Failed { fault, samples: 0 };
+        r
+    }
+}
+
+pub fn unix_ns_now() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
 }
 
 fn stream(link: &mut dyn RobotLink, pacer: &mut dyn Pacer, seq: &mut u64, q: &[f64]) -> Result<(), LinkError> {
@@ -147,15 +170,25 @@ fn stream(link: &mut dyn RobotLink, pacer: &mut dyn Pacer, seq: &mut u64, q: &[f
     link.send(*seq, q)
 }
 
-/// One executed sample, for live displays.
+/// One executed sample, for live displays and the streaming recording.
 #[derive(Debug, Clone)]
 pub struct LiveSample<'a> {
     pub index: usize,
     pub time_s: f64,
+    /// The sample's instant on the trial timeline (ns since the Unix epoch).
+    pub unix_ns: u64,
     pub commanded: &'a [f64],
     pub measured: &'a [f64],
     /// The newest valid mocap pose, if one arrived this period.
     pub latest_pose: Option<ilc_core::kinematics::Pose>,
+}
+
+/// What one trial needs besides the hardware.
+pub struct TrialPlan<'a> {
+    /// One row per control period.
+    pub commands: &'a [Vec<f64>],
+    /// Where the robot was last held, for the start-state check.
+    pub held: Option<&'a [f64]>,
 }
 
 /// Runs `commands` (one row per control period) on `link`.
@@ -167,7 +200,35 @@ pub fn run_trial(
     pacer: &mut dyn Pacer,
     abort_requested: &dyn Fn() -> Option<String>,
 ) -> TrialRecord {
-    run_trial_observed(link, mocap, commands, options, pacer, abort_requested, &mut |_| {})
+    let plan = TrialPlan { commands, held: None };
+    run_trial_observed(link, mocap, &plan, options, pacer, abort_requested, &mut |_| {})
+}
+
+enum Stop {
+    Abort(StopCause),
+    Fail(Fault),
+}
+
+impl From<LinkError> for Stop {
+    fn from(e: LinkError) -> Stop {
+        Stop::Abort(StopCause::Link(e))
+    }
+}
+
+/// Checks one state read during streaming: faults always stop; `holding`
+/// stops once the robot had `grace` periods to start tracking.
+fn check_state(s: &JointState, streamed: usize, grace: usize, sample: usize) -> Result<(), Stop> {
+    if s.positions.iter().any(|p| !p.is_finite()) {
+        return Err(Stop::Fail(Fault::NonFinite {
+            what: "joint measurement",
+            sample,
+        }));
+    }
+    match s.status {
+        RobotStatus::Fault => Err(Stop::Abort(StopCause::RobotFault)),
+        RobotStatus::Holding if streamed > grace => Err(Stop::Abort(StopCause::RobotHolding)),
+        _ => Ok(()),
+    }
 }
 
 /// As [`run_trial`], calling `observer` after every executed sample. The
@@ -175,131 +236,149 @@ pub fn run_trial(
 pub fn run_trial_observed(
     link: &mut dyn RobotLink,
     mocap: &mut dyn MocapSource,
-    commands: &[Vec<f64>],
+    plan: &TrialPlan<'_>,
     options: &ExecOptions,
     pacer: &mut dyn Pacer,
     abort_requested: &dyn Fn() -> Option<String>,
     observer: &mut dyn FnMut(LiveSample<'_>),
 ) -> TrialRecord {
-    let mut record = TrialRecord {
-        times_s: Vec::with_capacity(commands.len()),
-        commanded: Vec::with_capacity(commands.len()),
-        measured_joints: Vec::with_capacity(commands.len()),
-        poses: None,
-        mocap_frames: 0,
-        invalid_mocap_frames: 0,
-        outcome: TrialOutcome::Completed,
-    };
+    let commands = plan.commands;
+    let mut record = TrialRecord::empty(commands.len());
     let mut frames: Vec<MocapFrame> = Vec::new();
-    let abort = |record: &mut TrialRecord, link: &mut dyn RobotLink, reason: String| {
-        let _ = link.hold();
-        record.outcome = TrialOutcome::Aborted {
-            reason,
-            samples: record.commanded.len(),
-        };
-    };
-    let Some(first) = commands.first() else {
-        record.outcome = TrialOutcome::Aborted {
-            reason: "empty command".into(),
-            samples: 0,
-        };
-        return record;
-    };
-    let period = link.period_s();
-    let mut seq = 0;
-
-    // Approach and settle: not part of the trial's data.
-    let start = match link.state() {
-        Ok(s) => s.positions,
-        Err(e) => {
-            abort(&mut record, link, e.to_string());
-            return record;
-        }
-    };
-    let distance = start.iter().zip(first).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    // Minimum-jerk peak speed is 1.875 × the mean speed.
-    let approach_s = (1.875 * distance / options.approach_speed).max(options.min_approach_s);
-    let approach_n = (approach_s / period).ceil() as usize;
-    let settle_n = (options.settle_s / period).ceil() as usize;
-    for i in 1..=approach_n + settle_n {
-        let s = minimum_jerk(i as f64 / approach_n as f64);
-        let q: Vec<f64> = start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect();
-        if let Some(reason) = abort_requested() {
-            abort(&mut record, link, reason);
-            return record;
-        }
-        // Reading the state each period keeps the safety wrapper's view of
-        // the robot current and notices a silent link during the approach.
-        if let Err(e) = stream(link, pacer, &mut seq, &q).and_then(|_| link.state().map(|_| ())) {
-            abort(&mut record, link, e.to_string());
-            return record;
-        }
+    let result = stream_trial(
+        link,
+        mocap,
+        plan,
+        options,
+        pacer,
+        abort_requested,
+        observer,
+        &mut record,
+        &mut frames,
+    );
+    if let Err(e) = link.hold() {
+        // Handled once, here: the caller sees the abort reason, the log the hold failure.
+        tracing::error!(error = %e, "hold after the trial failed");
     }
-    // Frames from before the trial are not the trial's.
-    if let Err(e) = mocap.poll() {
-        abort(&mut record, link, e.to_string());
-        return record;
+    let samples = record.commanded.len();
+    match result {
+        Ok(()) => {}
+        Err(Stop::Abort(cause)) => record.outcome = TrialOutcome::Aborted { cause, samples },
+        Err(Stop::Fail(fault)) => record.outcome = TrialOutcome::Failed { fault, samples },
     }
-
-    for q in commands {
-        if let Some(reason) = abort_requested() {
-            abort(&mut record, link, reason);
-            break;
-        }
-        if let Err(e) = stream(link, pacer, &mut seq, q) {
-            abort(&mut record, link, e.to_string());
-            break;
-        }
-        match link.state() {
-            Ok(s) => {
-                record.times_s.push(s.time_s);
-                record.commanded.push(q.clone());
-                record.measured_joints.push(s.positions);
-            }
-            Err(e) => {
-                abort(&mut record, link, e.to_string());
-                break;
-            }
-        }
-        let latest_pose = match mocap.poll() {
-            Ok(f) => {
-                let latest = f.iter().rev().find_map(|f| f.pose);
-                frames.extend(f);
-                latest
-            }
-            Err(e) => {
-                abort(&mut record, link, e.to_string());
-                break;
-            }
-        };
-        let j = record.commanded.len() - 1;
-        observer(LiveSample {
-            index: j,
-            time_s: record.times_s[j],
-            commanded: &record.commanded[j],
-            measured: &record.measured_joints[j],
-            latest_pose,
-        });
-    }
-    if record.completed() {
-        let last = commands.last().expect("non-empty");
-        for _ in 0..(options.tail_s / period).ceil() as usize {
-            if stream(link, pacer, &mut seq, last)
-                .and_then(|_| link.state().map(|_| ()))
-                .is_err()
-            {
-                break;
-            }
-        }
-        if let Ok(f) = mocap.poll() {
-            frames.extend(f);
-        }
-    }
-    let _ = link.hold();
     record.mocap_frames = frames.len();
     record.invalid_mocap_frames = frames.iter().filter(|f| f.pose.is_none()).count();
     if !record.times_s.is_empty() {
         record.poses = align_to_timeline(&frames, &record.times_s, options.max_mocap_bracket_s);
     }
     record
+}
+
+#[allow(clippy::too_many_arguments)]
+fn stream_trial(
+    link: &mut dyn RobotLink,
+    mocap: &mut dyn MocapSource,
+    plan: &TrialPlan<'_>,
+    options: &ExecOptions,
+    pacer: &mut dyn Pacer,
+    abort_requested: &dyn Fn() -> Option<String>,
+    observer: &mut dyn FnMut(LiveSample<'_>),
+    record: &mut TrialRecord,
+    frames: &mut Vec<MocapFrame>,
+) -> Result<(), Stop> {
+    let commands = plan.commands;
+    let requested = || abort_requested().map(|r| Stop::Abort(StopCause::Requested(r)));
+    let Some(first) = commands.first() else {
+        return Err(Stop::Abort(StopCause::EmptyCommand));
+    };
+    let period = link.period_s();
+    let mut seq = 0;
+
+    // The start-state check: nothing moves if the robot is not where it was held.
+    let start_state = link.state()?;
+    check_state(&start_state, 0, usize::MAX, 0)?;
+    let start = start_state.positions;
+    if let Some(held) = plan.held {
+        for (joint, (&measured, &held)) in start.iter().zip(held).enumerate() {
+            if (measured - held).abs() > options.start_tolerance {
+                return Err(Stop::Abort(StopCause::StartMismatch {
+                    joint,
+                    measured,
+                    held,
+                    tolerance: options.start_tolerance,
+                }));
+            }
+        }
+    }
+
+    // Approach and settle: not part of the trial's data.
+    let distance = start.iter().zip(first).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    // Minimum-jerk peak speed is 1.875 × the mean speed.
+    let approach_s = (1.875 * distance / options.approach_speed).max(options.min_approach_s);
+    let approach_n = (approach_s / period).ceil() as usize;
+    let settle_n = (options.settle_s / period).ceil() as usize;
+    let grace = options.holding_grace_periods;
+    for i in 1..=approach_n + settle_n {
+        let s = minimum_jerk(i as f64 / approach_n as f64);
+        let q: Vec<f64> = start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect();
+        if let Some(stop) = requested() {
+            return Err(stop);
+        }
+        // Reading the state each period keeps the safety wrapper's view of
+        // the robot current and notices a silent link during the approach.
+        stream(link, pacer, &mut seq, &q)?;
+        check_state(&link.state()?, i, grace, 0)?;
+    }
+    // Frames from before the trial are not the trial's.
+    mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+
+    let streamed_before = approach_n + settle_n;
+    for (j, q) in commands.iter().enumerate() {
+        if let Some(stop) = requested() {
+            return Err(stop);
+        }
+        stream(link, pacer, &mut seq, q)?;
+        if j == 0 {
+            record.started_unix_ns = unix_ns_now();
+        }
+        let s = link.state()?;
+        check_state(&s, streamed_before + j + 1, grace, j)?;
+        record.times_s.push(s.time_s);
+        record.commanded.push(q.clone());
+        record.measured_joints.push(s.positions);
+        let f = mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+        if f.iter().any(|f| f.pose.is_some_and(|p| !pose_is_finite(&p))) {
+            return Err(Stop::Fail(Fault::NonFinite {
+                what: "mocap pose",
+                sample: j,
+            }));
+        }
+        let latest_pose = f.iter().rev().find_map(|f| f.pose);
+        frames.extend(f);
+        observer(LiveSample {
+            index: j,
+            time_s: record.times_s[j],
+            unix_ns: record.started_unix_ns + (j as f64 * period * 1e9) as u64,
+            commanded: &record.commanded[j],
+            measured: &record.measured_joints[j],
+            latest_pose,
+        });
+    }
+    let last = commands.last().expect("non-empty");
+    for _ in 0..(options.tail_s / period).ceil() as usize {
+        if stream(link, pacer, &mut seq, last)
+            .and_then(|_| link.state().map(|_| ()))
+            .is_err()
+        {
+            break;
+        }
+    }
+    if let Ok(f) = mocap.poll() {
+        frames.extend(f.into_iter().filter(|f| f.pose.is_none_or(|p| pose_is_finite(&p))));
+    }
+    Ok(())
+}
+
+fn pose_is_finite(p: &ilc_core::kinematics::Pose) -> bool {
+    p.translation.vector.iter().all(|v| v.is_finite()) && p.rotation.coords.iter().all(|v| v.is_finite())
 }

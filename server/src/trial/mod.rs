@@ -1,7 +1,13 @@
-//! Executing one trial on a robot link while recording motion capture.
+//! Executing one trial on a robot link while recording motion capture, and
+//! the wall-clock pacing of the control loop.
 
 mod executor;
+mod pacing;
+mod realtime;
 
 pub use executor::{
-    ExecOptions, FreeRunning, LiveSample, Pacer, RealTime, TrialOutcome, TrialRecord, run_trial, run_trial_observed,
+    ExecOptions, Fault, LiveSample, StopCause, TrialOutcome, TrialPlan, TrialRecord, run_trial, run_trial_observed,
+    unix_ns_now,
 };
+pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
+pub use realtime::{RealtimeRequest, RealtimeStatus, enter_realtime};

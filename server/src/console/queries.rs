@@ -1,0 +1,112 @@
+//! Read models: what plots, CSV, reports and downloads read. They copy what
+//! they need under the session's short lock, then read files without it.
+//! Every index into stored data is checked.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use ilc_core::kinematics::Pose;
+use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
+
+use super::core::{Console, Result, lock};
+use super::error::ConsoleError;
+use crate::recording::TrialData;
+
+impl Console {
+    pub fn trials(&self, id: u64) -> Result<Vec<super::TrialView>> {
+        let entry = self.entry(id)?;
+        Ok(lock(&entry.core).manifest.trials.clone())
+    }
+
+    fn has_trial(&self, id: u64, trial: usize) -> Result<Arc<super::core::SessionEntry>> {
+        let entry = self.entry(id)?;
+        if !lock(&entry.core).manifest.trials.iter().any(|t| t.trial == trial) {
+            return Err(ConsoleError::NoTrial { session: id, trial });
+        }
+        Ok(entry)
+    }
+
+    /// A trial's data, the joint names and the reference poses.
+    pub fn trial_data(&self, id: u64, trial: usize) -> Result<(TrialData, Vec<String>, Vec<Pose>)> {
+        let entry = self.has_trial(id, trial)?;
+        let names = self.robot.model.joint_names().map(String::from).collect();
+        let data = self.store.load_trial(id, trial)?;
+        Ok((data, names, entry.reference.poses.clone()))
+    }
+
+    pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
+        self.has_trial(id, trial)?;
+        Ok(self.store.trial_mcap(id, trial))
+    }
+
+    /// The warm plot renderer (created on first use).
+    pub fn renderer(&self) -> Result<Arc<ilc_plot::Renderer>> {
+        let mut r = lock(&self.renderer);
+        if r.is_none() {
+            *r = Some(ilc_plot::Renderer::new().map(Arc::new).map_err(|e| e.to_string()));
+        }
+        match r.as_ref().expect("just set") {
+            Ok(renderer) => Ok(renderer.clone()),
+            Err(e) => Err(ConsoleError::Unavailable(e.clone())),
+        }
+    }
+
+    /// Recorded data for the session's plots: trial 1 against `trial` (by
+    /// default the best trial, else the latest evaluated one).
+    pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<crate::plots::PlotData> {
+        let entry = self.entry(id)?;
+        let (meta, best) = {
+            let core = lock(&entry.core);
+            (core.manifest.trials.clone(), core.learned.best.map(|b| b.0))
+        };
+        let model = &self.robot.model;
+        let names: Vec<String> = model.joint_names().map(String::from).collect();
+        let limits: Vec<(f64, f64)> = model.joints().iter().map(|j| (j.lower, j.upper)).collect();
+        if let Some(t) = trial
+            && !meta.iter().any(|m| m.trial == t)
+        {
+            return Err(ConsoleError::NoTrial { session: id, trial: t });
+        }
+        let poses = |t: usize| -> Result<Option<(usize, Vec<Pose>)>> {
+            let data = self.store.load_trial(id, t)?;
+            Ok(data.measured_poses.map(|rows| {
+                (
+                    t,
+                    rows.iter()
+                        .map(|r| {
+                            Pose::from_parts(
+                                Translation3::new(r[0], r[1], r[2]),
+                                UnitQuaternion::new_normalize(Quaternion::new(r[6], r[3], r[4], r[5])),
+                            )
+                        })
+                        .collect(),
+                )
+            }))
+        };
+        let evaluated: Vec<usize> = meta.iter().filter(|m| m.e_norm.is_some()).map(|m| m.trial).collect();
+        let shown = trial.or(best).or(evaluated.last().copied());
+        let first = if meta.iter().any(|m| m.trial == 1) {
+            poses(1)?
+        } else {
+            None
+        };
+        let latest = match shown {
+            Some(t) => poses(t)?,
+            None => None,
+        };
+        let command = match shown.or(meta.last().map(|m| m.trial)) {
+            Some(t) => Some((t, self.store.load_trial(id, t)?.commanded)),
+            None => None,
+        };
+        Ok(crate::plots::PlotData {
+            sample_period_s: entry.reference.sample_period_s,
+            reference: entry.reference.poses.clone(),
+            first,
+            latest,
+            e_norms: meta.iter().filter_map(|m| m.e_norm.map(|e| (m.trial, e))).collect(),
+            command,
+            joint_names: names,
+            limits,
+        })
+    }
+}

@@ -1,0 +1,277 @@
+//! Session settings: the request to create a session, the patch between
+//! trials, the typed change each patch field becomes, and their validation.
+
+use ilc_core::filter::ZeroPhaseFilter;
+use ilc_core::ilc::{Gain, LawKind, StopRule};
+use serde::{Deserialize, Serialize};
+
+use super::error::ConsoleError;
+use super::manifest::{AutoApprove, SettingsSpec};
+use crate::learning::{FilterSettings, Session, SessionSettings};
+
+type Result<T> = std::result::Result<T, ConsoleError>;
+
+/// A learning law by name, as requests and manifests spell it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LawName {
+    Paper,
+    Secant,
+}
+
+impl LawName {
+    pub fn kind(self) -> LawKind {
+        match self {
+            LawName::Paper => LawKind::Paper,
+            LawName::Secant => LawKind::Secant,
+        }
+    }
+}
+
+/// A request to start a session.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSession {
+    /// `lemniscate`, `glass`, or `custom` with `points`.
+    pub task: String,
+    /// Custom task rows `[t, x, y, z, qx, qy, qz, qw]`.
+    #[serde(default)]
+    pub points: Option<Vec<[f64; 8]>>,
+    #[serde(default)]
+    pub law: Option<LawName>,
+    /// One value or six.
+    #[serde(default)]
+    pub gamma: Option<GammaInput>,
+    #[serde(default)]
+    pub filter_cutoff_hz: Option<f64>,
+    #[serde(default)]
+    pub filter_enabled: Option<bool>,
+    #[serde(default)]
+    pub patience: Option<usize>,
+    #[serde(default)]
+    pub max_trials: Option<usize>,
+    #[serde(default)]
+    pub auto_approve: Option<AutoApprove>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum GammaInput {
+    One(f64),
+    Six(Vec<f64>),
+}
+
+impl GammaInput {
+    pub fn gain(&self) -> Result<Gain> {
+        let r = match self {
+            GammaInput::One(v) => Gain::uniform(*v),
+            GammaInput::Six(v) => Gain::from_slice(v),
+        };
+        r.map_err(|e| ConsoleError::invalid("gamma", e))
+    }
+}
+
+/// Settings an operator may change between trials.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SettingsPatch {
+    pub law: Option<LawName>,
+    pub gamma: Option<GammaInput>,
+    pub filter_cutoff_hz: Option<f64>,
+    pub filter_enabled: Option<bool>,
+    pub patience: Option<usize>,
+    pub max_trials: Option<usize>,
+    /// `null` turns auto-approval off.
+    #[serde(default, with = "double_option")]
+    pub auto_approve: Option<Option<AutoApprove>>,
+}
+
+mod double_option {
+    use serde::{Deserialize, Deserializer};
+    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<Option<Option<T>>, D::Error> {
+        Option::<T>::deserialize(d).map(Some)
+    }
+}
+
+/// One recorded settings change. Stored as `{"field": …, "value": …}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "field", content = "value", rename_all = "snake_case")]
+pub enum SettingChange {
+    Law(LawName),
+    Gamma([f64; 6]),
+    FilterCutoffHz(f64),
+    FilterEnabled(bool),
+    Patience(usize),
+    MaxTrials(usize),
+    AutoApprove(Option<AutoApprove>),
+}
+
+impl SettingChange {
+    pub fn field(&self) -> &'static str {
+        match self {
+            SettingChange::Law(_) => "law",
+            SettingChange::Gamma(_) => "gamma",
+            SettingChange::FilterCutoffHz(_) => "filter_cutoff_hz",
+            SettingChange::FilterEnabled(_) => "filter_enabled",
+            SettingChange::Patience(_) => "patience",
+            SettingChange::MaxTrials(_) => "max_trials",
+            SettingChange::AutoApprove(_) => "auto_approve",
+        }
+    }
+
+    pub fn value(&self) -> serde_json::Value {
+        serde_json::to_value(self)
+            .map(|mut v| v["value"].take())
+            .unwrap_or_default()
+    }
+
+    pub fn apply_to(&self, spec: &mut SettingsSpec) {
+        match *self {
+            SettingChange::Law(l) => spec.law = l,
+            SettingChange::Gamma(g) => spec.gamma = g,
+            SettingChange::FilterCutoffHz(c) => spec.filter_cutoff_hz = c,
+            SettingChange::FilterEnabled(e) => spec.filter_enabled = e,
+            SettingChange::Patience(p) => spec.patience = p,
+            SettingChange::MaxTrials(m) => spec.max_trials = m,
+            SettingChange::AutoApprove(a) => spec.auto_approve = a,
+        }
+    }
+
+    /// Applies the change to the spec and to the live learner.
+    pub fn apply(&self, spec: &mut SettingsSpec, learning: &mut Session) -> Result<()> {
+        self.apply_to(spec);
+        let settings = settings_from(spec)?;
+        match self {
+            SettingChange::Law(_) => learning.set_law(settings.law),
+            SettingChange::Gamma(_) => learning.set_gain(settings.gain),
+            SettingChange::FilterCutoffHz(_) | SettingChange::FilterEnabled(_) => learning
+                .set_filter(settings.filter)
+                .map_err(|e| ConsoleError::invalid("filter_cutoff_hz", e))?,
+            SettingChange::Patience(_) | SettingChange::MaxTrials(_) => learning.set_stop_rule(settings.stop),
+            SettingChange::AutoApprove(_) => {}
+        }
+        Ok(())
+    }
+}
+
+impl SettingsPatch {
+    /// The patch as typed changes, in a fixed order.
+    pub fn changes(&self) -> Result<Vec<SettingChange>> {
+        let mut out = Vec::new();
+        if let Some(l) = self.law {
+            out.push(SettingChange::Law(l));
+        }
+        if let Some(g) = &self.gamma {
+            out.push(SettingChange::Gamma(g.gain()?.values()));
+        }
+        if let Some(c) = self.filter_cutoff_hz {
+            out.push(SettingChange::FilterCutoffHz(c));
+        }
+        if let Some(e) = self.filter_enabled {
+            out.push(SettingChange::FilterEnabled(e));
+        }
+        if let Some(v) = self.patience {
+            out.push(SettingChange::Patience(v));
+        }
+        if let Some(v) = self.max_trials {
+            out.push(SettingChange::MaxTrials(v));
+        }
+        if let Some(a) = self.auto_approve {
+            out.push(SettingChange::AutoApprove(a));
+        }
+        if out.is_empty() {
+            return Err(ConsoleError::invalid("settings", "nothing to change"));
+        }
+        Ok(out)
+    }
+}
+
+/// The learner's settings for a stored spec.
+pub fn settings_from(spec: &SettingsSpec) -> Result<SessionSettings> {
+    let gain = Gain::new(spec.gamma).map_err(|e| ConsoleError::invalid("gamma", e))?;
+    Ok(SessionSettings {
+        law: spec.law.kind(),
+        gain,
+        filter: FilterSettings {
+            enabled: spec.filter_enabled,
+            order: spec.filter_order,
+            cutoff_hz: spec.filter_cutoff_hz,
+            padlen: spec.filter_padlen,
+        },
+        stop: StopRule {
+            patience: spec.patience,
+            max_trials: spec.max_trials,
+            min_relative_improvement: 0.0,
+        },
+        max_gap_fraction: spec.max_gap_fraction,
+    })
+}
+
+/// The spec a create request asks for, with defaults filled in.
+pub fn spec_for(req: &CreateSession) -> Result<SettingsSpec> {
+    let law = req.law.unwrap_or(LawName::Paper);
+    let gain = match &req.gamma {
+        Some(g) => g.gain()?,
+        None => Gain::uniform(law.kind().default_gain()).expect("valid default"),
+    };
+    let defaults = FilterSettings::default();
+    Ok(SettingsSpec {
+        law,
+        gamma: gain.values(),
+        filter_enabled: req.filter_enabled.unwrap_or(true),
+        filter_order: defaults.order,
+        filter_cutoff_hz: req.filter_cutoff_hz.unwrap_or(defaults.cutoff_hz),
+        filter_padlen: defaults.padlen,
+        patience: req.patience.unwrap_or(3),
+        max_trials: req.max_trials.unwrap_or(30),
+        max_gap_fraction: 0.05,
+        auto_approve: req.auto_approve,
+    })
+}
+
+/// Checks a whole spec; a refused spec names its field.
+pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64) -> Result<()> {
+    Gain::new(spec.gamma).map_err(|e| ConsoleError::invalid("gamma", e))?;
+    if spec.filter_enabled {
+        ZeroPhaseFilter::new(spec.filter_order, spec.filter_cutoff_hz, rate_hz, spec.filter_padlen)
+            .map_err(|e| ConsoleError::invalid("filter_cutoff_hz", e))?;
+    }
+    if spec.max_trials == 0 || spec.max_trials > 1000 {
+        return Err(ConsoleError::invalid(
+            "max_trials",
+            format!("must be between 1 and 1000, got {}", spec.max_trials),
+        ));
+    }
+    if spec.patience == 0 || spec.patience > 1000 {
+        return Err(ConsoleError::invalid(
+            "patience",
+            format!("must be between 1 and 1000, got {}", spec.patience),
+        ));
+    }
+    if let Some(a) = spec.auto_approve
+        && !(a.max_change_rad > 0.0 && a.max_speed_rad_s > 0.0)
+    {
+        return Err(ConsoleError::invalid("auto_approve", "bounds must be > 0"));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn changes_store_as_field_and_value() {
+        let c = SettingChange::Gamma([0.5; 6]);
+        let v = serde_json::to_value(&c).unwrap();
+        assert_eq!(v["field"], "gamma");
+        assert_eq!(v["value"][0], 0.5);
+        assert_eq!(c.value(), serde_json::json!([0.5, 0.5, 0.5, 0.5, 0.5, 0.5]));
+        let back: SettingChange =
+            serde_json::from_value(serde_json::json!({"field": "law", "value": "secant"})).unwrap();
+        assert_eq!(back, SettingChange::Law(LawName::Secant));
+        let off: SettingChange =
+            serde_json::from_value(serde_json::json!({"field": "auto_approve", "value": null})).unwrap();
+        assert_eq!(off, SettingChange::AutoApprove(None));
+    }
+}

@@ -1,0 +1,486 @@
+//! A trial's MCAP written while the trial runs.
+//!
+//! The control thread hands each sample to a recorder thread through a
+//! bounded channel (never blocking: a full channel drops the sample from the
+//! recording and counts it). The recorder writes zstd chunks and closes one
+//! at least every [`FLUSH_INTERVAL`], flushing and fsyncing the file, so a
+//! kill -9 loses at most the last second. When the trial ends the learner's
+//! results (aligned poses, errors, metrics) are appended and the file gets
+//! its summary. A file left without a summary is repaired by [`recover`].
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ilc_core::ilc::TrialMetrics;
+use ilc_core::kinematics::Pose;
+use ilc_core::nalgebra::Vector6;
+use mcap::records::MessageHeader;
+use serde_json::{Value, json};
+
+use super::schemas::{self, pose_json, stamp};
+
+/// The longest a written sample waits in memory before it is on disk.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+/// Samples in flight between the control thread and the recorder (10 s at 120 Hz).
+const QUEUE: usize = 1200;
+
+/// A file a recording can be written to: [`std::fs::File`], or a test double
+/// that fails.
+pub trait RecordingFile: Write + Seek + Send {
+    /// Makes written bytes durable (fsync).
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl RecordingFile for std::fs::File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_data()
+    }
+}
+
+/// Opens the file a recording goes to.
+pub type OpenRecording = Arc<dyn Fn(&Path) -> std::io::Result<Box<dyn RecordingFile>> + Send + Sync>;
+
+/// Creates plain files.
+pub fn open_file() -> OpenRecording {
+    Arc::new(|path: &Path| Ok(Box::new(std::fs::File::create(path)?) as Box<dyn RecordingFile>))
+}
+
+/// Flushing this writer also makes the bytes durable.
+struct Durable(BufWriter<Box<dyn RecordingFile>>);
+
+impl Write for Durable {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()?;
+        self.0.get_mut().sync()
+    }
+}
+
+impl Seek for Durable {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
+    }
+}
+
+/// What is known before the trial moves.
+pub struct RecordingHeader {
+    pub session_id: u64,
+    pub trial: usize,
+    pub joint_names: Vec<String>,
+    pub reference: Arc<Vec<Pose>>,
+    pub desired: Arc<Vec<Pose>>,
+    /// Written as the MCAP metadata record `trial`: who approved, the plan id, settings.
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// What the trial's end adds.
+pub struct RecordingTail {
+    pub times_unix_ns: Vec<u64>,
+    pub measured: Option<Vec<Pose>>,
+    pub gap: Option<Vec<bool>>,
+    pub errors: Option<Vec<Vector6<f64>>>,
+    pub filtered_errors: Option<Vec<Vector6<f64>>>,
+    pub metrics: Option<TrialMetrics>,
+    pub outcome: String,
+}
+
+enum Msg {
+    Sample {
+        index: usize,
+        unix_ns: u64,
+        commanded: Vec<f64>,
+        measured: Vec<f64>,
+    },
+    Finish(Box<RecordingTail>),
+}
+
+/// The recorder's side that the trial holds.
+pub struct LiveRecording {
+    tx: Option<SyncSender<Msg>>,
+    handle: Option<std::thread::JoinHandle<Result<(), String>>>,
+    dropped: Arc<AtomicU64>,
+    error: Arc<Mutex<Option<String>>>,
+    path: PathBuf,
+}
+
+impl LiveRecording {
+    /// Starts the recorder thread; the file is created there.
+    pub fn start(path: &Path, header: RecordingHeader, open: OpenRecording) -> std::io::Result<LiveRecording> {
+        let (tx, rx) = std::sync::mpsc::sync_channel(QUEUE);
+        let error = Arc::new(Mutex::new(None));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let handle = {
+            let path = path.to_path_buf();
+            let error = error.clone();
+            std::thread::Builder::new()
+                .name(format!("record-{}-{}", header.session_id, header.trial))
+                .spawn(move || {
+                    let r = record(&path, &header, open, rx).map_err(|e| e.to_string());
+                    if let Err(e) = &r {
+                        *error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.clone());
+                    }
+                    r
+                })?
+        };
+        Ok(LiveRecording {
+            tx: Some(tx),
+            handle: Some(handle),
+            dropped,
+            error,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Never blocks (called on the control thread).
+    pub fn sample(&self, index: usize, unix_ns: u64, commanded: &[f64], measured: &[f64]) {
+        let Some(tx) = &self.tx else { return };
+        let msg = Msg::Sample {
+            index,
+            unix_ns,
+            commanded: commanded.to_vec(),
+            measured: measured.to_vec(),
+        };
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(msg) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The recorder's failure, if it failed (the trial then stops).
+    pub fn failure(&self) -> Option<String> {
+        self.error.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    /// Samples the recorder could not keep up with.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends the trial's results and writes the summary; blocks until done.
+    pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
+        if let Some(tx) = self.tx.take() {
+            // A send failure means the recorder already stopped; join tells why.
+            let _ = tx.send(Msg::Finish(Box::new(tail)));
+        }
+        self.join()
+    }
+
+    fn join(&mut self) -> Result<(), String> {
+        match self.handle.take() {
+            Some(h) => h.join().unwrap_or_else(|_| Err("the recorder thread panicked".into())),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for LiveRecording {
+    /// Without `finish` the file is left flushed but without a summary:
+    /// exactly what a crash leaves, and what [`recover`] repairs.
+    fn drop(&mut self) {
+        self.tx.take();
+        let _ = self.join();
+    }
+}
+
+struct Channels {
+    reference: u16,
+    desired: u16,
+    measured: u16,
+    tf: u16,
+    commanded: u16,
+    measured_joints: u16,
+    raw: u16,
+    filtered: u16,
+    metrics: u16,
+}
+
+fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Channels> {
+    let meta = BTreeMap::new();
+    let pose = w.add_schema(
+        "foxglove.PoseInFrame",
+        "jsonschema",
+        schemas::pose_in_frame().as_bytes(),
+    )?;
+    let tf = w.add_schema(
+        "foxglove.FrameTransform",
+        "jsonschema",
+        schemas::frame_transform().as_bytes(),
+    )?;
+    let joints = w.add_schema("ilc.JointPositions", "jsonschema", schemas::joints().as_bytes())?;
+    let error = w.add_schema("ilc.PoseError", "jsonschema", schemas::pose_error().as_bytes())?;
+    let metrics = w.add_schema("ilc.TrialMetrics", "jsonschema", schemas::metrics().as_bytes())?;
+    Ok(Channels {
+        reference: w.add_channel(pose, "/tool/reference", "json", &meta)?,
+        desired: w.add_channel(pose, "/tool/desired", "json", &meta)?,
+        measured: w.add_channel(pose, "/tool/measured", "json", &meta)?,
+        tf: w.add_channel(tf, "/tf", "json", &meta)?,
+        commanded: w.add_channel(joints, "/joints/commanded", "json", &meta)?,
+        measured_joints: w.add_channel(joints, "/joints/measured", "json", &meta)?,
+        raw: w.add_channel(error, "/error/raw", "json", &meta)?,
+        filtered: w.add_channel(error, "/error/filtered", "json", &meta)?,
+        metrics: w.add_channel(metrics, "/trial/metrics", "json", &meta)?,
+    })
+}
+
+struct Out<W: Write + Seek> {
+    w: mcap::Writer<W>,
+    seq: u32,
+}
+
+impl<W: Write + Seek> Out<W> {
+    fn put(&mut self, channel: u16, log_ns: u64, v: &Value) -> mcap::McapResult<()> {
+        self.seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.seq,
+            log_time: log_ns,
+            // When the console wrote it down.
+            publish_time: crate::trial::unix_ns_now(),
+        };
+        self.w.write_to_known_channel(&header, v.to_string().as_bytes())
+    }
+}
+
+fn frame(ns: u64, p: &Pose) -> Value {
+    json!({"timestamp": stamp(ns), "frame_id": "base", "pose": pose_json(p)})
+}
+
+fn error_json(ns: u64, j: usize, e: &Vector6<f64>, gap: bool) -> Value {
+    json!({"timestamp": stamp(ns), "sample": j, "position_m": {"x": e[0], "y": e[1], "z": e[2]}, "rotation_rad": {"x": e[3], "y": e[4], "z": e[5]}, "mocap_gap": gap})
+}
+
+fn close(mut out: Out<Durable>) -> mcap::McapResult<()> {
+    out.w.finish()?;
+    out.w.into_inner().flush()?;
+    Ok(())
+}
+
+fn record(path: &Path, h: &RecordingHeader, open: OpenRecording, rx: Receiver<Msg>) -> mcap::McapResult<()> {
+    let file = Durable(BufWriter::new(open(path)?));
+    let w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .library("ilc-console")
+        .create(file)?;
+    let mut out = Out { w, seq: 0 };
+    let ch = add_channels(&mut out.w)?;
+    out.w.write_metadata(&mcap::records::Metadata {
+        name: "trial".into(),
+        metadata: h.metadata.clone(),
+    })?;
+    out.w.flush()?;
+    let mut last_flush = Instant::now();
+    let mut dirty = false;
+    loop {
+        let wait = FLUSH_INTERVAL.saturating_sub(last_flush.elapsed());
+        match rx.recv_timeout(wait) {
+            Ok(Msg::Sample {
+                index,
+                unix_ns,
+                commanded,
+                measured,
+            }) => {
+                let names = &h.joint_names;
+                if let Some(r) = h.reference.get(index) {
+                    out.put(ch.reference, unix_ns, &frame(unix_ns, r))?;
+                }
+                if let Some(d) = h.desired.get(index) {
+                    out.put(ch.desired, unix_ns, &frame(unix_ns, d))?;
+                }
+                out.put(
+                    ch.commanded,
+                    unix_ns,
+                    &json!({"timestamp": stamp(unix_ns), "sample": index, "names": names, "positions": commanded}),
+                )?;
+                out.put(
+                    ch.measured_joints,
+                    unix_ns,
+                    &json!({"timestamp": stamp(unix_ns), "sample": index, "names": names, "positions": measured}),
+                )?;
+                dirty = true;
+            }
+            Ok(Msg::Finish(tail)) => {
+                write_tail(&mut out, &ch, h, &tail)?;
+                return close(out);
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            // Abandoned (the console is going away): close what was written.
+            Err(RecvTimeoutError::Disconnected) => return close(out),
+        }
+        if last_flush.elapsed() >= FLUSH_INTERVAL {
+            if dirty {
+                out.w.flush()?;
+                dirty = false;
+            }
+            last_flush = Instant::now();
+        }
+    }
+}
+
+fn write_tail<W: Write + Seek>(
+    out: &mut Out<W>,
+    ch: &Channels,
+    h: &RecordingHeader,
+    t: &RecordingTail,
+) -> mcap::McapResult<()> {
+    for (j, &ns) in t.times_unix_ns.iter().enumerate() {
+        let gap = t.gap.as_ref().and_then(|g| g.get(j).copied()).unwrap_or(true);
+        if let Some(m) = t.measured.as_ref().and_then(|m| m.get(j))
+            && !gap
+        {
+            out.put(ch.measured, ns, &frame(ns, m))?;
+            let p = pose_json(m);
+            out.put(
+                ch.tf,
+                ns,
+                &json!({"timestamp": stamp(ns), "parent_frame_id": "base", "child_frame_id": "tool_measured", "translation": p["position"], "rotation": p["orientation"]}),
+            )?;
+        }
+        if let Some(e) = t.errors.as_ref().and_then(|e| e.get(j)) {
+            out.put(ch.raw, ns, &error_json(ns, j, e, gap))?;
+        }
+        if let Some(e) = t.filtered_errors.as_ref().and_then(|e| e.get(j)) {
+            out.put(ch.filtered, ns, &error_json(ns, j, e, gap))?;
+        }
+    }
+    let end = t
+        .times_unix_ns
+        .last()
+        .copied()
+        .unwrap_or_else(crate::trial::unix_ns_now);
+    out.put(
+        ch.metrics,
+        end,
+        &json!({
+            "session_id": h.session_id, "trial": h.trial, "outcome": t.outcome,
+            "e_norm": t.metrics.map(|m| m.e_norm),
+            "max_position_error_m": t.metrics.map(|m| m.max_position_error_m),
+            "max_orientation_error_rad": t.metrics.map(|m| m.max_orientation_error_rad),
+            "samples": t.times_unix_ns.len(),
+        }),
+    )
+}
+
+/// What [`recover`] found in an unfinished recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered {
+    pub messages: usize,
+    /// Per trial sample, in order: (log time ns, commanded, measured joints).
+    pub samples: Vec<(u64, Vec<f64>, Vec<f64>)>,
+    /// The file already had its summary; nothing was rewritten.
+    pub was_complete: bool,
+}
+
+/// Reads back every message of a recording that a crash left without a
+/// summary, and rewrites it as a complete file (same channels, schemas and
+/// metadata) through a temporary file and an atomic rename.
+pub fn recover(path: &Path) -> Result<Recovered, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let complete = mcap::Summary::read(&bytes).ok().flatten().is_some();
+    let options = mcap::read::Options::IgnoreEndMagic.into();
+    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| e.to_string())?;
+    let mut messages = Vec::new();
+    for m in stream {
+        match m {
+            Ok(m) => messages.push(m),
+            // The torn end of the file: everything before it is kept.
+            Err(_) => break,
+        }
+    }
+    let metadata = read_metadata(&bytes);
+    let mut commanded = BTreeMap::new();
+    let mut measured = BTreeMap::new();
+    for m in &messages {
+        let topic = m.channel.topic.as_str();
+        if topic != "/joints/commanded" && topic != "/joints/measured" {
+            continue;
+        }
+        let Ok(v) = serde_json::from_slice::<Value>(&m.data) else {
+            continue;
+        };
+        let (Some(index), Some(positions)) = (v["sample"].as_u64(), v["positions"].as_array()) else {
+            continue;
+        };
+        let q: Vec<f64> = positions.iter().filter_map(Value::as_f64).collect();
+        let target = if topic == "/joints/commanded" {
+            &mut commanded
+        } else {
+            &mut measured
+        };
+        target.insert(index as usize, (m.log_time, q));
+    }
+    // Only samples with both halves, contiguous from 0: what the learner could replay.
+    let mut samples = Vec::new();
+    for (i, (ns, c)) in &commanded {
+        if *i != samples.len() {
+            break;
+        }
+        let Some((_, m)) = measured.get(i) else { break };
+        samples.push((*ns, c.clone(), m.clone()));
+    }
+    let found = Recovered {
+        messages: messages.len(),
+        samples,
+        was_complete: complete,
+    };
+    if complete {
+        return Ok(found);
+    }
+    let tmp = path.with_extension("mcap.recovering");
+    {
+        let file = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| e.to_string())?);
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library("ilc-console (recovered)")
+            .create(file)
+            .map_err(|e| e.to_string())?;
+        for md in metadata {
+            w.write_metadata(&md).map_err(|e| e.to_string())?;
+        }
+        let mut recovered = BTreeMap::new();
+        recovered.insert("recovered".to_string(), "true".to_string());
+        recovered.insert("messages".to_string(), messages.len().to_string());
+        w.write_metadata(&mcap::records::Metadata {
+            name: "recovery".into(),
+            metadata: recovered,
+        })
+        .map_err(|e| e.to_string())?;
+        for m in &messages {
+            w.write(m).map_err(|e| e.to_string())?;
+        }
+        w.finish().map_err(|e| e.to_string())?;
+        let mut file = w.into_inner();
+        file.flush().map_err(|e| e.to_string())?;
+        file.get_ref().sync_all().map_err(|e| e.to_string())?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
+    Ok(found)
+}
+
+/// Metadata records from the start of a (possibly torn) file.
+fn read_metadata(bytes: &[u8]) -> Vec<mcap::records::Metadata> {
+    let Ok(reader) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+    else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for record in reader {
+        match record {
+            Ok(mcap::records::Record::Metadata(m)) => out.push(m),
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    out
+}

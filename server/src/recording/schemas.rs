@@ -1,0 +1,49 @@
+//! JSON schemas of the recorded messages (Foxglove's where one exists) and
+//! their encoders.
+
+use ilc_core::kinematics::Pose;
+use serde_json::{Value, json};
+
+const TIME: &str =
+    r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}}"#;
+const VEC3: &str =
+    r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+const QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+
+pub fn pose_in_frame() -> String {
+    format!(
+        r#"{{"title":"foxglove.PoseInFrame","description":"A timestamped pose for an object or reference frame in 3D space","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"pose":{{"type":"object","properties":{{"position":{VEC3},"orientation":{QUAT}}}}}}}}}"#
+    )
+}
+
+pub fn frame_transform() -> String {
+    format!(
+        r#"{{"title":"foxglove.FrameTransform","description":"A transform between two reference frames in 3D space","type":"object","properties":{{"timestamp":{TIME},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{VEC3},"rotation":{QUAT}}}}}"#
+    )
+}
+
+pub fn joints() -> String {
+    format!(
+        r#"{{"title":"ilc.JointPositions","description":"Controlled joint positions in config order (rad or m)","type":"object","properties":{{"timestamp":{TIME},"sample":{{"type":"integer"}},"names":{{"type":"array","items":{{"type":"string"}}}},"positions":{{"type":"array","items":{{"type":"number"}}}}}}}}"#
+    )
+}
+
+pub fn pose_error() -> String {
+    format!(
+        r#"{{"title":"ilc.PoseError","description":"Tracking error X_ref - X_act in the base frame: position (m) and rotation vector (rad)","type":"object","properties":{{"timestamp":{TIME},"sample":{{"type":"integer"}},"position_m":{VEC3},"rotation_rad":{VEC3},"mocap_gap":{{"type":"boolean"}}}}}}"#
+    )
+}
+
+pub fn metrics() -> &'static str {
+    r#"{"title":"ilc.TrialMetrics","description":"Per-trial metrics (eq. 5 of Bhounsule and Yamane)","type":"object","properties":{"session_id":{"type":"integer"},"trial":{"type":"integer"},"outcome":{"type":"string"},"e_norm":{"type":["number","null"]},"max_position_error_m":{"type":["number","null"]},"max_orientation_error_rad":{"type":["number","null"]},"samples":{"type":"integer"}}}"#
+}
+
+pub fn stamp(ns: u64) -> Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+pub fn pose_json(p: &Pose) -> Value {
+    let t = p.translation.vector;
+    let q = p.rotation.coords;
+    json!({"position": {"x": t.x, "y": t.y, "z": t.z}, "orientation": {"x": q.x, "y": q.y, "z": q.z, "w": q.w}})
+}
