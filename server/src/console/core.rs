@@ -1107,7 +1107,7 @@ impl Console {
             approved_at_unix_s: ctx.approved_at_unix_s,
             plan_id: Some(ctx.plan_id.0.clone()),
             outcome,
-            abort_reason: data.aborted.clone(),
+            abort_reason: fault.or(data.aborted),
             learned_from: summary.learned_from,
             learn_despite_gaps: ctx.learn_despite_gaps,
             e_norm: summary.metrics.map(|m| m.e_norm),

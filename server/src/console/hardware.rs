@@ -24,6 +24,8 @@ pub struct HardwareStatus {
     pub realtime: RealtimeStatus,
     /// The robot answered the last idle heartbeat.
     pub link_alive: bool,
+    /// Heartbeats the control thread sent between trials.
+    pub idle_ticks: u64,
     /// What the robot said last (between trials).
     pub robot_status: Option<RobotStatus>,
     /// Command-period jitter of the last trial (ms): median and 99th percentile.

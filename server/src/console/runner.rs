@@ -14,13 +14,11 @@ use super::hardware::{Hardware, HardwareStatus, jitter_summary};
 use super::interlock::Interlock;
 use crate::robot::RobotLink;
 use crate::trial::{
-    ExecOptions, Fault, LiveSample, RealtimeRequest, TrialPlan, TrialRecord, enter_realtime, run_trial_observed,
+    ExecOptions, Fault, LiveSample, RealtimeRequest, TrialPlan, TrialRecord, enter_realtime, run_trial_into,
 };
 
 /// Heartbeats while idle: the protocol asks for at least 10 Hz.
 const HEARTBEAT: Duration = Duration::from_millis(100);
-/// After a hold the robot settles; its position is taken as "held" until then.
-const SETTLE: Duration = Duration::from_millis(1500);
 
 /// One approved trial for the control thread.
 pub struct TrialJob {
@@ -185,23 +183,24 @@ fn control_loop(
                 interlock.note_hold();
                 return;
             }
-            Err(RecvTimeoutError::Timeout) => idle_tick(&mut hw, &status, &mut held),
+            Err(RecvTimeoutError::Timeout) => idle_tick(&mut hw, &status, &mut held, exec.held_settle_s),
         }
     }
 }
 
-fn idle_tick(hw: &mut Hardware, status: &Mutex<HardwareStatus>, held: &mut Held) {
+fn idle_tick(hw: &mut Hardware, status: &Mutex<HardwareStatus>, held: &mut Held, settle_s: f64) {
     if let Err(e) = hw.link.heartbeat() {
         tracing::debug!(error = %e, "heartbeat not sent");
     }
     let state = hw.link.state();
     let mut st = guard(status);
     st.link_stats = hw.link.stats();
+    st.idle_ticks += 1;
     match state {
         Ok(s) => {
             st.link_alive = true;
             st.robot_status = Some(s.status);
-            if held.since.elapsed() < SETTLE || held.positions.is_none() {
+            if held.since.elapsed().as_secs_f64() < settle_s || held.positions.is_none() {
                 held.positions = Some(s.positions);
             }
         }
@@ -252,8 +251,10 @@ fn run_job(
                 .map(|r| r.describe().to_string())
                 .or_else(|| stop_check())
         };
+        let mut record = TrialRecord::empty(commands.len());
         let result = catch_unwind(AssertUnwindSafe(|| {
-            run_trial_observed(
+            run_trial_into(
+                &mut record,
                 link.as_mut(),
                 mocap.as_mut(),
                 &plan,
@@ -263,15 +264,25 @@ fn run_job(
                 &mut *observer,
             )
         }));
-        let record = match result {
-            Ok(r) => r,
-            Err(p) => {
-                let text = panic_text(p.as_ref());
-                tracing::error!(panic = %text, "the trial panicked; holding");
-                hold(link.as_mut(), "trial panicked");
-                TrialRecord::failed(Fault::Panic(text))
-            }
-        };
+        if let Err(p) = result {
+            let text = panic_text(p.as_ref());
+            tracing::error!(panic = %text, "the trial panicked; holding");
+            hold(link.as_mut(), "trial panicked");
+            // Keep what was executed; a half-pushed sample is cut off.
+            let n = record
+                .times_s
+                .len()
+                .min(record.commanded.len())
+                .min(record.measured_joints.len());
+            record.times_s.truncate(n);
+            record.commanded.truncate(n);
+            record.measured_joints.truncate(n);
+            record.poses = None;
+            record.outcome = crate::trial::TrialOutcome::Failed {
+                fault: Fault::Panic(text),
+                samples: n,
+            };
+        }
         if interlock.latched() {
             interlock.note_hold();
         }

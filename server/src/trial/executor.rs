@@ -32,6 +32,10 @@ pub struct ExecOptions {
     /// Periods a robot may keep reporting `holding` after commands began
     /// before the trial aborts (it refused to track).
     pub holding_grace_periods: usize,
+    /// After a hold the robot settles for this long (s); its measured
+    /// position until then becomes the "held" position the next start is
+    /// checked against. Later motion is drift, which the check catches.
+    pub held_settle_s: f64,
 }
 
 impl Default for ExecOptions {
@@ -44,6 +48,7 @@ impl Default for ExecOptions {
             max_mocap_bracket_s: 0.035,
             start_tolerance: 0.05,
             holding_grace_periods: 12,
+            held_settle_s: 1.5,
         }
     }
 }
@@ -137,7 +142,7 @@ impl TrialRecord {
     pub fn completed(&self) -> bool {
         self.outcome == TrialOutcome::Completed
     }
-    fn empty(capacity: usize) -> TrialRecord {
+    pub fn empty(capacity: usize) -> TrialRecord {
         TrialRecord {
             times_s: Vec::with_capacity(capacity),
             commanded: Vec::with_capacity(capacity),
@@ -242,8 +247,33 @@ pub fn run_trial_observed(
     abort_requested: &dyn Fn() -> Option<String>,
     observer: &mut dyn FnMut(LiveSample<'_>),
 ) -> TrialRecord {
-    let commands = plan.commands;
-    let mut record = TrialRecord::empty(commands.len());
+    let mut record = TrialRecord::empty(plan.commands.len());
+    run_trial_into(
+        &mut record,
+        link,
+        mocap,
+        plan,
+        options,
+        pacer,
+        abort_requested,
+        observer,
+    );
+    record
+}
+
+/// As [`run_trial_observed`], filling `record` as it goes: if anything
+/// below panics, the samples executed so far are still in `record`.
+#[allow(clippy::too_many_arguments)]
+pub fn run_trial_into(
+    record: &mut TrialRecord,
+    link: &mut dyn RobotLink,
+    mocap: &mut dyn MocapSource,
+    plan: &TrialPlan<'_>,
+    options: &ExecOptions,
+    pacer: &mut dyn Pacer,
+    abort_requested: &dyn Fn() -> Option<String>,
+    observer: &mut dyn FnMut(LiveSample<'_>),
+) {
     let mut frames: Vec<MocapFrame> = Vec::new();
     let result = stream_trial(
         link,
@@ -253,7 +283,7 @@ pub fn run_trial_observed(
         pacer,
         abort_requested,
         observer,
-        &mut record,
+        record,
         &mut frames,
     );
     if let Err(e) = link.hold() {
@@ -271,7 +301,6 @@ pub fn run_trial_observed(
     if !record.times_s.is_empty() {
         record.poses = align_to_timeline(&frames, &record.times_s, options.max_mocap_bracket_s);
     }
-    record
 }
 
 #[allow(clippy::too_many_arguments)]

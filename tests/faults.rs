@@ -1,0 +1,523 @@
+//! Faults injected through test doubles around the simulated robot: a panic
+//! in the trial thread, a disk that refuses writes, non-finite measurements,
+//! a robot reporting a fault, a robot moved while held, stale approvals and
+//! the e-stop in every phase. Each ends the trial with a reason, leaves the
+//! robot holding, and the console usable.
+
+mod common;
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::server::*;
+use ilc_console::access::{Principal, Role};
+use ilc_console::console::{Console, Hardware};
+use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
+use ilc_console::recording::{OpenRecording, RecordingFile};
+use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
+use ilc_console::trial::Pacing;
+
+/// What a test tells the doubles to do, and what they saw.
+#[derive(Default)]
+struct Faults {
+    /// Panic on this send (1-based; 0: never). Cleared once it fired.
+    panic_at_send: AtomicU64,
+    /// Report `fault` status from this send on (0: never).
+    fault_from_send: AtomicU64,
+    /// Report a NaN joint from this send on (0: never).
+    nan_joint_from_send: AtomicU64,
+    /// Offset every measured joint by this much (the robot drifted while held).
+    drift: Mutex<f64>,
+    /// Deliver a NaN mocap pose from this poll on (0: never).
+    nan_pose_from_poll: AtomicU64,
+    sends: AtomicU64,
+    holds: AtomicU64,
+    polls: AtomicU64,
+    /// When each hold arrived.
+    hold_times: Mutex<Vec<Instant>>,
+}
+
+struct FaultyLink {
+    inner: Box<dyn RobotLink>,
+    faults: Arc<Faults>,
+}
+
+impl RobotLink for FaultyLink {
+    fn joint_count(&self) -> usize {
+        self.inner.joint_count()
+    }
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+    fn send(&mut self, seq: u64, positions: &[f64]) -> Result<(), LinkError> {
+        let n = self.faults.sends.fetch_add(1, Ordering::SeqCst) + 1;
+        if self.faults.panic_at_send.load(Ordering::SeqCst) == n {
+            self.faults.panic_at_send.store(0, Ordering::SeqCst);
+            panic!("injected panic at send {n}");
+        }
+        self.inner.send(seq, positions)
+    }
+    fn state(&mut self) -> Result<JointState, LinkError> {
+        let mut s = self.inner.state()?;
+        let n = self.faults.sends.load(Ordering::SeqCst);
+        let from = |a: &AtomicU64| {
+            let v = a.load(Ordering::SeqCst);
+            v > 0 && n >= v
+        };
+        if from(&self.faults.fault_from_send) {
+            s.status = RobotStatus::Fault;
+        }
+        if from(&self.faults.nan_joint_from_send) {
+            s.positions[3] = f64::NAN;
+        }
+        let d = *self.faults.drift.lock().unwrap();
+        for p in &mut s.positions {
+            *p += d;
+        }
+        Ok(s)
+    }
+    fn hold(&mut self) -> Result<(), LinkError> {
+        self.faults.holds.fetch_add(1, Ordering::SeqCst);
+        self.faults.hold_times.lock().unwrap().push(Instant::now());
+        self.inner.hold()
+    }
+}
+
+struct FaultyMocap {
+    inner: Box<dyn MocapSource>,
+    faults: Arc<Faults>,
+}
+
+impl MocapSource for FaultyMocap {
+    fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
+        let n = self.faults.polls.fetch_add(1, Ordering::SeqCst) + 1;
+        let mut frames = self.inner.poll()?;
+        let from = self.faults.nan_pose_from_poll.load(Ordering::SeqCst);
+        if from > 0 && n >= from {
+            for f in &mut frames {
+                if let Some(p) = &mut f.pose {
+                    p.translation.vector.x = f64::NAN;
+                }
+            }
+        }
+        Ok(frames)
+    }
+    fn rate_hz(&self) -> f64 {
+        self.inner.rate_hz()
+    }
+}
+
+/// A file that takes `budget` bytes and then refuses every write.
+struct FailingFile {
+    file: std::fs::File,
+    budget: Arc<AtomicU64>,
+}
+
+impl std::io::Write for FailingFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let left = self.budget.load(Ordering::SeqCst);
+        if left < buf.len() as u64 {
+            return Err(std::io::Error::other("injected: no space left on device"));
+        }
+        self.budget.fetch_sub(buf.len() as u64, Ordering::SeqCst);
+        self.file.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl std::io::Seek for FailingFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.file.seek(pos)
+    }
+}
+
+impl RecordingFile for FailingFile {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.file.sync_data()
+    }
+}
+
+fn faulty_hardware(pacing: Pacing) -> (Hardware, Arc<Faults>) {
+    let faults = Arc::new(Faults::default());
+    let sim = sim_hardware(pacing);
+    (
+        Hardware {
+            link: Box::new(FaultyLink {
+                inner: sim.link,
+                faults: faults.clone(),
+            }),
+            mocap: Box::new(FaultyMocap {
+                inner: sim.mocap,
+                faults: faults.clone(),
+            }),
+            pacing,
+        },
+        faults,
+    )
+}
+
+fn alice() -> Principal {
+    Principal {
+        name: "alice".into(),
+        role: Role::Operator,
+    }
+}
+
+fn viewer() -> Principal {
+    Principal {
+        name: "victor".into(),
+        role: Role::Viewer,
+    }
+}
+
+/// A glass session with control taken.
+fn session(console: &Arc<Console>) -> u64 {
+    console.take_control(&alice()).unwrap();
+    let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": 30})).unwrap();
+    console.create_session(&alice(), req).unwrap().id
+}
+
+/// Plans and approves the next trial, waits for it to be booked, returns its row.
+fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::console::TrialMeta {
+    let preview = console.plan(&alice(), id).unwrap();
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    assert!(console.wait_idle(), "the trial was booked");
+    console.trials(id).unwrap().last().unwrap().clone()
+}
+
+/// Blocks until the trial streams sample `index` (seen on the event bus).
+fn wait_for_sample(events: &mut tokio::sync::broadcast::Receiver<Arc<str>>, index: u64) {
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        assert!(Instant::now() < end, "no live sample {index} within 30 s");
+        match events.try_recv() {
+            Ok(text) => {
+                let e: serde_json::Value = serde_json::from_str(&text).unwrap();
+                if e["type"] == "sample" && e["index"].as_u64().unwrap() >= index {
+                    return;
+                }
+            }
+            Err(tokio::sync::broadcast::error::TryRecvError::Empty) => std::thread::sleep(Duration::from_millis(2)),
+            Err(e) => panic!("event bus: {e}"),
+        }
+    }
+}
+
+fn wait_until(what: &str, deadline: Duration, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + deadline;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    // From where trial 1 left the robot (the end of the glass line), trial
+    // 2's approach back to its start and the settle take about 450 sends
+    // (deterministic: seeded simulator, fast pacing): panic inside the trial.
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+    let sends = faults.sends.load(Ordering::SeqCst);
+    faults.panic_at_send.store(sends + 900, Ordering::SeqCst);
+    let holds_before = faults.holds.load(Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "failed");
+    assert!(t.abort_reason.as_deref().unwrap().contains("injected panic"), "{t:?}");
+    assert!(!t.learned_from);
+    assert!(t.samples > 100 && t.samples < 721, "{}", t.samples);
+    assert!(
+        faults.holds.load(Ordering::SeqCst) > holds_before,
+        "the robot was told to hold"
+    );
+    assert!(!console.trial_running());
+    assert_eq!(console.session(id).unwrap().state, "ready");
+    // The e-stop still works and resets; the next trial runs normally.
+    console.emergency_stop(&viewer());
+    console.reset_emergency_stop(&alice()).unwrap();
+    let t3 = run_trial(&console, id);
+    assert_eq!(t3.trial, 3);
+    assert_eq!(t3.outcome.as_str(), "completed");
+    let kinds: Vec<String> = console
+        .journal_entries(Some(id), 100)
+        .unwrap()
+        .into_iter()
+        .map(|r| r.kind)
+        .collect();
+    assert_eq!(kinds.iter().filter(|k| *k == "trial_ended").count(), 3, "{kinds:?}");
+}
+
+#[test]
+fn a_disk_that_refuses_writes_fails_the_trial_and_the_session_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let budget = Arc::new(AtomicU64::new(u64::MAX));
+    let b = budget.clone();
+    let open: OpenRecording = Arc::new(move |path: &std::path::Path| {
+        Ok(Box::new(FailingFile {
+            file: std::fs::File::create(path)?,
+            budget: b.clone(),
+        }) as Box<dyn RecordingFile>)
+    });
+    let mut options = options(dir.path());
+    options.open_recording = open;
+    let console = Console::new(options, sim_hardware(Pacing::Realtime)).unwrap();
+    let id = session(&console);
+    // The header and schemas fit; the first chunk of samples does not.
+    budget.store(6_000, Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "failed", "{t:?}");
+    assert!(t.abort_reason.as_deref().unwrap().contains("recording failed"), "{t:?}");
+    assert!(
+        t.samples < 721,
+        "the trial stopped when the recording failed: {} samples",
+        t.samples
+    );
+    assert!(!t.learned_from);
+    // Writes work again: the next trial records and completes.
+    budget.store(u64::MAX, Ordering::SeqCst);
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+    let bytes = std::fs::read(console.trial_recording(id, 2).unwrap()).unwrap();
+    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+}
+
+#[test]
+fn non_finite_measurements_fail_the_trial_instead_of_reaching_the_learner() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    faults.nan_pose_from_poll.store(50, Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "failed");
+    assert!(
+        t.abort_reason.as_deref().unwrap().contains("non-finite mocap pose"),
+        "{t:?}"
+    );
+    assert!(t.e_norm.is_none() && !t.learned_from);
+    faults.nan_pose_from_poll.store(0, Ordering::SeqCst);
+    let sends = faults.sends.load(Ordering::SeqCst);
+    faults.nan_joint_from_send.store(sends + 300, Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "failed");
+    assert!(
+        t.abort_reason
+            .as_deref()
+            .unwrap()
+            .contains("non-finite joint measurement"),
+        "{t:?}"
+    );
+    faults.nan_joint_from_send.store(0, Ordering::SeqCst);
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+}
+
+#[test]
+fn a_fault_reported_by_the_robot_aborts_the_trial_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Realtime);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    let mut events = console.events().subscribe();
+    let preview = console.plan(&alice(), id).unwrap();
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    wait_for_sample(&mut events, 30);
+    let sends = faults.sends.load(Ordering::SeqCst);
+    faults.fault_from_send.store(sends + 1, Ordering::SeqCst);
+    assert!(console.wait_idle());
+    let t = console.trials(id).unwrap()[0].clone();
+    assert_eq!(t.outcome.as_str(), "aborted");
+    assert_eq!(t.abort_reason.as_deref(), Some("the robot reports a fault"));
+    assert!(t.samples > 0 && t.samples < 721);
+}
+
+#[test]
+fn a_robot_moved_while_held_is_refused_before_anything_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let mut options = options(dir.path());
+    options.exec.held_settle_s = 0.0;
+    let console = Console::new(options, hw).unwrap();
+    let id = session(&console);
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+    // The control thread takes the held position at its next heartbeat.
+    let ticks = console.hardware_status().idle_ticks;
+    wait_until("a heartbeat after the trial", Duration::from_secs(5), || {
+        console.hardware_status().idle_ticks > ticks
+    });
+    *faults.drift.lock().unwrap() = 0.2;
+    let sends = faults.sends.load(Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "aborted");
+    assert!(t.abort_reason.as_deref().unwrap().starts_with("start refused"), "{t:?}");
+    assert_eq!(t.samples, 0);
+    assert_eq!(faults.sends.load(Ordering::SeqCst), sends, "not one command was sent");
+}
+
+#[test]
+fn an_approval_is_bound_to_the_exact_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let id = session(&console);
+    let first = console.plan(&alice(), id).unwrap();
+    console.approve(&alice(), id, Some(&first.plan_id), false).unwrap();
+    assert!(console.wait_idle());
+    // Trial 2's command is another command: trial 1's id does not approve it.
+    let second = console.plan(&alice(), id).unwrap();
+    assert_ne!(first.plan_id, second.plan_id);
+    let stale = console.approve(&alice(), id, Some(&first.plan_id), false).unwrap_err();
+    assert!(
+        matches!(stale, ilc_console::console::ConsoleError::StalePlan { .. }),
+        "{stale}"
+    );
+    assert!(matches!(
+        console.approve(&alice(), id, None, false).unwrap_err(),
+        ilc_console::console::ConsoleError::MissingPlanId { .. }
+    ));
+    assert!(!console.trial_running(), "nothing ran");
+    // plan -> reject -> change gamma -> plan: gamma acts on the next update,
+    // so the command and its id are the same; the id names a command, not an event.
+    console.reject(&alice(), id, Some("check gamma".into())).unwrap();
+    let patch = serde_json::from_value(serde_json::json!({"gamma": 0.6})).unwrap();
+    console.update_settings(&alice(), id, patch).unwrap();
+    let again = console.plan(&alice(), id).unwrap();
+    assert_eq!(again.plan_id, second.plan_id);
+    console.approve(&alice(), id, Some(&again.plan_id), false).unwrap();
+    assert!(console.wait_idle());
+    let t = console.trials(id).unwrap()[1].clone();
+    assert_eq!(t.plan_id.as_deref(), Some(again.plan_id.as_str()));
+    // Trial 3's plan, after the gamma change took effect, differs again.
+    let third = console.plan(&alice(), id).unwrap();
+    assert_ne!(third.plan_id, again.plan_id);
+    let v = console.session(id).unwrap();
+    assert_eq!(v.rejected[0].plan_id.as_deref(), Some(second.plan_id.as_str()));
+    let approvals: Vec<_> = console
+        .journal_entries(Some(id), 100)
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.kind == "approved")
+        .collect();
+    assert_eq!(approvals.len(), 2);
+    assert_eq!(approvals[1].detail["plan_id"], again.plan_id.as_str());
+    assert_eq!(approvals[1].actor, "alice");
+}
+
+/// E-stop in each phase: nothing moves afterwards, and the hold reaches the
+/// robot within a few control periods of the request.
+#[test]
+fn the_estop_works_while_planning_pending_approaching_and_tracking() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Realtime);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    let period = Duration::from_secs_f64(1.0 / 120.0);
+    let holds_within = |before: u64, from: Instant| {
+        wait_until("a hold", Duration::from_secs(2), || {
+            faults.holds.load(Ordering::SeqCst) > before
+        });
+        let t = *faults.hold_times.lock().unwrap().last().unwrap();
+        t.saturating_duration_since(from)
+    };
+
+    // While planning: the plan completes, but cannot be approved.
+    let c = console.clone();
+    let planning = std::thread::spawn(move || c.plan(&alice(), id));
+    let before = faults.holds.load(Ordering::SeqCst);
+    let at = Instant::now();
+    console.emergency_stop(&viewer());
+    let delay = holds_within(before, at);
+    assert!(delay < 3 * period, "hold {delay:?} after the e-stop while planning");
+    let preview = planning.join().unwrap().unwrap();
+    let refused = console
+        .approve(&alice(), id, Some(&preview.plan_id), false)
+        .unwrap_err();
+    assert_eq!(refused, ilc_console::console::ConsoleError::EstopLatched);
+    console.reset_emergency_stop(&alice()).unwrap();
+
+    // While pending.
+    let before = faults.holds.load(Ordering::SeqCst);
+    let at = Instant::now();
+    console.emergency_stop(&viewer());
+    let delay = holds_within(before, at);
+    assert!(delay < 3 * period, "hold {delay:?} after the e-stop while pending");
+    assert!(console.approve(&alice(), id, Some(&preview.plan_id), false).is_err());
+    console.reset_emergency_stop(&alice()).unwrap();
+
+    // During the move to the start pose (the approach lasts at least 1 s).
+    let sends = faults.sends.load(Ordering::SeqCst);
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    wait_until("the approach", Duration::from_secs(5), || {
+        faults.sends.load(Ordering::SeqCst) > sends + 10
+    });
+    let before = faults.holds.load(Ordering::SeqCst);
+    let at = Instant::now();
+    console.emergency_stop(&viewer());
+    let delay = holds_within(before, at);
+    assert!(
+        delay < 3 * period,
+        "hold {delay:?} after the e-stop during the approach"
+    );
+    assert!(console.wait_idle());
+    let t = console.trials(id).unwrap()[0].clone();
+    assert_eq!(t.outcome.as_str(), "aborted");
+    assert_eq!(t.abort_reason.as_deref(), Some("emergency stop"));
+    assert_eq!(t.samples, 0, "stopped before the trial itself");
+    console.reset_emergency_stop(&alice()).unwrap();
+
+    // During the trial.
+    let mut events = console.events().subscribe();
+    let preview = console.plan(&alice(), id).unwrap();
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    wait_for_sample(&mut events, 30);
+    let before = faults.holds.load(Ordering::SeqCst);
+    let at = Instant::now();
+    console.emergency_stop(&viewer());
+    let delay = holds_within(before, at);
+    assert!(delay < 3 * period, "hold {delay:?} after the e-stop during the trial");
+    assert!(console.wait_idle());
+    let t = console.trials(id).unwrap()[1].clone();
+    assert_eq!(t.outcome.as_str(), "aborted");
+    assert!(t.samples > 0 && t.samples < 721, "{}", t.samples);
+    let ms = console.last_estop_to_hold_ms().unwrap();
+    assert!(ms < 3.0 * 1000.0 / 120.0, "{ms} ms from e-stop to hold");
+    wait_until("the e-stops journalled", Duration::from_secs(5), || {
+        console
+            .journal_entries(None, 1000)
+            .unwrap()
+            .iter()
+            .filter(|r| r.kind == "emergency_stop")
+            .count()
+            == 4
+    });
+}
+
+#[test]
+fn a_failed_bookkeeping_never_wedges_the_console() {
+    // The data folder's session directory is replaced by a file while a
+    // trial runs: the trial data cannot be stored, so the trial ends failed,
+    // and the console stays usable (e-stop reset included).
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), sim_hardware(Pacing::Realtime));
+    let id = session(&console);
+    let preview = console.plan(&alice(), id).unwrap();
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    let session_dir = dir.path().join(format!("sessions/{id:06}"));
+    wait_until("the recording", Duration::from_secs(5), || {
+        session_dir.join("trial-001.mcap").exists()
+    });
+    // Make `trial-001.json` impossible to create: a directory of that name.
+    std::fs::create_dir_all(session_dir.join("trial-001.json")).unwrap();
+    std::fs::create_dir_all(session_dir.join("trial-001.tmp")).unwrap();
+    console.emergency_stop(&viewer());
+    assert!(console.wait_idle());
+    let t = console.trials(id).unwrap()[0].clone();
+    assert_eq!(t.outcome.as_str(), "failed", "{t:?}");
+    assert!(t.abort_reason.as_deref().unwrap().contains("not stored"), "{t:?}");
+    console.reset_emergency_stop(&alice()).unwrap();
+    assert_eq!(console.session(id).unwrap().state, "ready");
+    assert!(!console.trial_running());
+}
