@@ -1,0 +1,253 @@
+//! Real faults on a real server process: kill -9 during an approved trial,
+//! and SIGTERM during one. The console is `ilc-console serve` as a child
+//! process on the default simulated robot in real time; the test talks to
+//! it over HTTP and a WebSocket, then restarts it on the same data folder.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use serde_json::{Value, json};
+
+const OPERATOR: &str = "crash-test-operator-token";
+
+struct Server {
+    child: Child,
+    base: String,
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Starts `ilc-console serve` on an ephemeral port and waits for its address.
+fn start(data: &Path) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--config"])
+        .arg(repo().join("config/humanoid.toml"))
+        .arg("--data-dir")
+        .arg(data)
+        .env("ILC_OPERATOR_TOKEN", OPERATOR)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("the console starts");
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(rest) = line.strip_prefix("ILC console listening on ") {
+                let _ = tx.send(rest.trim_end_matches('/').to_string());
+            }
+        }
+    });
+    let base = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the console prints its address within 60 s");
+    Server { child, base }
+}
+
+async fn call(base: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+    let http = reqwest::Client::new();
+    let mut req = http
+        .request(method.parse().unwrap(), format!("{base}{path}"))
+        .bearer_auth(OPERATOR);
+    if let Some(b) = body {
+        req = req.json(&b);
+    }
+    let resp = req.send().await.unwrap();
+    let status = resp.status().as_u16();
+    (status, resp.json().await.unwrap_or(Value::Null))
+}
+
+/// Creates a writing-task session and approves trial 1; returns once the
+/// trial itself has streamed `samples` samples.
+async fn approve_and_run_to(base: &str, samples: u64) {
+    let url = format!("{}/api/ws?token={OPERATOR}", base.replace("http://", "ws://"));
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    assert_eq!(call(base, "POST", "/api/control/take", None).await.0, 200);
+    let (s, session) = call(base, "POST", "/api/sessions", Some(json!({"task": "lemniscate"}))).await;
+    assert_eq!(s, 201, "{session}");
+    let (s, plan) = call(base, "POST", "/api/sessions/1/plan", None).await;
+    assert_eq!(s, 200, "{plan}");
+    let (s, v) = call(
+        base,
+        "POST",
+        "/api/sessions/1/approve",
+        Some(json!({"plan_id": plan["plan_id"]})),
+    )
+    .await;
+    assert_eq!(s, 202, "{v}");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let msg = tokio::time::timeout_at(deadline.into(), ws.next())
+            .await
+            .expect("live samples within 60 s")
+            .unwrap()
+            .unwrap();
+        if let Ok(text) = msg.to_text()
+            && let Ok(e) = serde_json::from_str::<Value>(text)
+            && e["type"] == "sample"
+            && e["index"].as_u64().unwrap() >= samples
+        {
+            return;
+        }
+    }
+}
+
+fn wait_exit(child: &mut Child, within: Duration) -> std::process::ExitStatus {
+    let end = Instant::now() + within;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(Instant::now() < end, "the console did not exit within {within:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Messages per topic as Python's `mcap` reader sees them, when it is
+/// installed (`tests/run.sh` installs it into `target/test-venv`).
+fn python_topic_counts(path: &Path) -> Option<Value> {
+    let venv = repo().join("target/test-venv/bin/python");
+    let python = std::env::var("ILC_TEST_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or(if venv.exists() { venv } else { "python3".into() });
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+counts = {}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages():
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    summary = reader.get_summary()
+    print(json.dumps({"counts": counts, "has_summary": summary is not None}))
+"#;
+    let out = Command::new(&python).arg("-c").arg(script).arg(path).output().ok()?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("No module named 'mcap'") && std::env::var_os("ILC_REQUIRE_PYTHON_MCAP").is_none(),
+            "python's mcap reader failed on {}: {err}",
+            path.display()
+        );
+        eprintln!("note: python's mcap package is missing; checked with the Rust reader only");
+        return None;
+    }
+    Some(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_readable_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut server = start(dir.path());
+    // Three seconds into the trial: at least two one-second chunks are on disk.
+    approve_and_run_to(&server.base, 360).await;
+    server.child.kill().unwrap(); // SIGKILL: no handler runs
+    server.child.wait().unwrap();
+
+    let server = start(dir.path());
+    let (s, v) = call(&server.base, "GET", "/api/sessions/1", None).await;
+    assert_eq!(s, 200, "{v}");
+    assert_eq!(v["state"], "ready", "the session goes on: {v}");
+    let t = &v["trials"][0];
+    assert_eq!(t["outcome"], "interrupted", "{t}");
+    assert_eq!(t["approved_by"], "operator");
+    assert_eq!(t["learned_from"], false);
+    assert_eq!(t["plan_id"].as_str().unwrap().len(), 64);
+    let samples = t["samples"].as_u64().unwrap();
+    assert!(
+        (120..1201).contains(&samples),
+        "samples up to the last flushed second: {samples}"
+    );
+    // The recording was repaired: a summary, and every recovered sample.
+    let mcap_path = dir.path().join("sessions/000001/trial-001.mcap");
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary after recovery");
+    assert!(summary.metadata_indexes.iter().any(|m| m.name == "trial"));
+    let commanded = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/joints/commanded")
+        .count() as u64;
+    assert_eq!(commanded, samples);
+    if let Some(py) = python_topic_counts(&mcap_path) {
+        assert_eq!(py["has_summary"], true, "{py}");
+        assert_eq!(py["counts"]["/joints/commanded"].as_u64(), Some(samples), "{py}");
+        assert_eq!(py["counts"]["/joints/measured"].as_u64(), Some(samples), "{py}");
+    }
+    // The journal says who approved what, and that the trial was interrupted.
+    let (_, journal) = call(&server.base, "GET", "/api/journal?session=1", None).await;
+    let kinds: Vec<&str> = journal
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect();
+    for k in ["session_created", "approved", "trial_started", "trial_interrupted"] {
+        assert!(kinds.contains(&k), "{k} missing: {kinds:?}");
+    }
+    let approved = journal
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["kind"] == "approved")
+        .unwrap();
+    assert_eq!(approved["actor"], "operator");
+    assert_eq!(approved["detail"]["plan_id"], t["plan_id"]);
+    // A new session gets a new id; the old one keeps its own.
+    assert_eq!(call(&server.base, "POST", "/api/control/take", None).await.0, 200);
+    let (s, next) = call(&server.base, "POST", "/api/sessions", Some(json!({"task": "glass"}))).await;
+    assert_eq!(s, 201);
+    assert_eq!(next["id"], 2);
+    let (s, p) = call(&server.base, "POST", "/api/sessions/1/plan", None).await;
+    assert_eq!(s, 200, "{p}");
+    assert_eq!(p["trial"], 2);
+    let mut server = server;
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut server = start(dir.path());
+    approve_and_run_to(&server.base, 120).await;
+    // SAFETY: signalling our own child process.
+    assert_eq!(unsafe { libc::kill(server.child.id() as i32, libc::SIGTERM) }, 0);
+    let status = wait_exit(&mut server.child, Duration::from_secs(20));
+    assert!(status.success(), "clean exit after SIGTERM: {status:?}");
+
+    let mut server = start(dir.path());
+    let (_, v) = call(&server.base, "GET", "/api/sessions/1", None).await;
+    let t = &v["trials"][0];
+    assert_eq!(t["outcome"], "aborted", "stopped, not interrupted: {t}");
+    assert_eq!(t["abort_reason"], "the console is shutting down");
+    let samples = t["samples"].as_u64().unwrap();
+    assert!((120..1201).contains(&samples), "{samples}");
+    let mcap_path = dir.path().join("sessions/000001/trial-001.mcap");
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "closed with its summary"
+    );
+    let (_, journal) = call(&server.base, "GET", "/api/journal", None).await;
+    let kinds: Vec<&str> = journal
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect();
+    assert!(kinds.contains(&"shutdown"), "{kinds:?}");
+    let ended = kinds.iter().position(|k| *k == "trial_ended").unwrap();
+    let shutdown = kinds.iter().position(|k| *k == "shutdown").unwrap();
+    assert!(
+        ended < shutdown,
+        "the trial was booked before the console stopped: {kinds:?}"
+    );
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+}
