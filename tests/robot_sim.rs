@@ -196,10 +196,47 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
         data["data"]["times_s"].as_array().unwrap().len() as u64,
         t["samples"].as_u64().unwrap()
     );
-    // The next plan is still the one after trial 2 (the aborted trial taught nothing).
+    // Between trials the status bar sees the link dead...
+    let status_until = |what: &'static str, f: fn(&Value) -> bool| {
+        let (http, base) = (http.clone(), base.clone());
+        async move {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            loop {
+                let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+                if f(&st["hardware"]) {
+                    return st;
+                }
+                assert!(Instant::now() < deadline, "{what}: {st}");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
+    };
+    status_until("the link reported dead", |hw| hw["link_alive"] == false).await;
+    // ...until the controller comes back (a reboot: its seq starts over).
+    let _sim = start_robot_sim(link_port, natnet_port, "4.1");
+    let st = status_until("the link alive again", |hw| {
+        hw["link_alive"] == true && hw["link_stats"]["reconnects"].as_u64().unwrap() >= 1
+    })
+    .await;
+    assert_eq!(st["hardware"]["robot_status"], "holding", "{st}");
+    // The next plan is still the one after trial 2 (the aborted trial taught
+    // nothing), and it runs on the restarted controller.
     let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
     assert_eq!(s, 200);
     assert_eq!(p["trial"], 4);
+    let approval = json!({"plan_id": p["plan_id"]});
+    let (s, v) = call(
+        &http,
+        &base,
+        "POST",
+        &format!("/api/sessions/{id}/approve"),
+        Some(approval),
+    )
+    .await;
+    assert_eq!(s, 202, "{v}");
+    let trials = wait_trials(&http, &base, id, 4).await;
+    assert_eq!(trials[3]["outcome"], "completed", "{}", trials[3]);
+    assert_eq!(trials[3]["learned_from"], true, "{}", trials[3]);
 }
 
 fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {

@@ -203,6 +203,8 @@ fn receive(
                         s.stats.out_of_order += 1;
                         continue;
                     }
+                    // A jump this far ahead is a wild datagram, not losses.
+                    Some(last) if seq - last > RESTART_SEQ_GAP => {}
                     Some(last) => s.stats.lost += seq - last - 1,
                     None => {}
                 }
