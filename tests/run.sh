@@ -1,9 +1,18 @@
 #!/usr/bin/env bash
 # The whole test suite, from a clean clone. CI runs exactly this.
-# 1. every Rust test (unit, integration, sockets, robot-sim process, images);
-# 2. the browser tests in headless Chromium (tests/browser/run.sh installs
+# 1. Python's `mcap` reader in a venv (target/test-venv): the crash tests
+#    check that a recovered recording opens in it;
+# 2. every Rust test (unit, integration, sockets, child processes killed
+#    and signalled, robot-sim process, images);
+# 3. the browser tests in headless Chromium (tests/browser/run.sh installs
 #    Chromium and playwright-core when they are missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ ! -x target/test-venv/bin/python ] || ! target/test-venv/bin/python -c "import mcap" 2>/dev/null; then
+  python3 -m venv target/test-venv
+  target/test-venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0
+fi
+export ILC_TEST_PYTHON="$PWD/target/test-venv/bin/python"
+export ILC_REQUIRE_PYTHON_MCAP=1
 cargo test --workspace --locked "$@"
 tests/browser/run.sh

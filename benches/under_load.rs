@@ -1,0 +1,270 @@
+//! The console under load, on the default simulated robot in real time:
+//!
+//! 1. **E-stop under load.** A writing-task trial runs while 50 WebSocket
+//!    viewers watch, two other sessions plan long tasks over and over,
+//!    4096² plots render and status is polled; `POST /api/estop` is timed
+//!    over HTTP (p50, p99, worst) and the control thread's hold is timed
+//!    from the request's arrival (`estop_to_hold_ms`).
+//! 2. **Jitter under CPU load.** Four CPU-bound processes compete for the
+//!    two cores while a 120 Hz glass trial runs, with the control thread on
+//!    SCHED_FIFO (as `serve` runs it) and, for comparison, without.
+//!
+//! `cargo bench --bench under_load`.
+
+use std::path::Path;
+use std::process::{Child, Command};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use ilc_console::access::{Principal, Role, TokenStore};
+use ilc_console::cli::serve::safety_limits;
+use ilc_console::config::{load_robot, load_simulation};
+use ilc_console::console::{Console, ConsoleOptions, Hardware};
+use ilc_console::http::{AppState, app};
+use ilc_console::robot::SafeLink;
+use ilc_console::sim::{Scenario, simulate};
+use ilc_console::trial::Pacing;
+use serde_json::{Value, json};
+
+const OP: &str = "bench-operator";
+const VIEW: &str = "bench-viewer";
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn console(config: &Path, dir: &Path, realtime: bool, task_payload: f64) -> Arc<Console> {
+    let robot = load_robot(config).unwrap();
+    let mut sim = load_simulation(config).unwrap();
+    sim.payload_kg = task_payload;
+    let (link, mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
+    let hardware = Hardware {
+        link: Box::new(SafeLink::new(link, safety_limits(&robot))),
+        mocap: Box::new(mocap),
+        pacing: Pacing::Realtime,
+    };
+    let mut tokens = TokenStore::default();
+    tokens.add_token(
+        OP,
+        Principal {
+            name: "op".into(),
+            role: Role::Operator,
+        },
+    );
+    tokens.add_token(
+        VIEW,
+        Principal {
+            name: "view".into(),
+            role: Role::Viewer,
+        },
+    );
+    let mut options = ConsoleOptions::new(robot, dir.into(), tokens);
+    options.realtime.enabled = realtime;
+    Console::new(options, hardware).unwrap()
+}
+
+async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+    let mut req = http
+        .request(method.parse().unwrap(), format!("{base}{path}"))
+        .bearer_auth(OP);
+    if let Some(b) = body {
+        req = req.json(&b);
+    }
+    let resp = req.send().await.unwrap();
+    let s = resp.status().as_u16();
+    (s, resp.json().await.unwrap_or(Value::Null))
+}
+
+async fn wait_state(http: &reqwest::Client, base: &str, id: u64, state: &str) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, v) = call(http, base, "GET", &format!("/api/sessions/{id}"), None).await;
+        if v["state"] == state {
+            return;
+        }
+        assert!(Instant::now() < deadline, "session {id} never reached {state}: {v}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+fn estop_under_load(config: &Path) {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(config, dir.path(), true, 0.0);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let c = console.clone();
+        tokio::spawn(async move { axum::serve(listener, app(AppState { console: c })).await.unwrap() });
+        let http = reqwest::Client::new();
+        call(&http, &base, "POST", "/api/control/take", None).await;
+        let mut ids = Vec::new();
+        for task in ["lemniscate", "lemniscate", "lemniscate"] {
+            let (_, s) = call(&http, &base, "POST", "/api/sessions", Some(json!({"task": task}))).await;
+            ids.push(s["id"].as_u64().unwrap());
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        let load_ops = Arc::new(AtomicUsize::new(0));
+        // 50 viewers.
+        let ws_url = format!("{}/api/ws?token={VIEW}", base.replace("http://", "ws://"));
+        let mut load = Vec::new();
+        for _ in 0..50 {
+            let (mut ws, _) = tokio_tungstenite::connect_async(ws_url.clone()).await.unwrap();
+            let stop = stop.clone();
+            load.push(tokio::spawn(async move {
+                while !stop.load(Ordering::Relaxed) {
+                    if tokio::time::timeout(Duration::from_millis(200), ws.next()).await.is_ok_and(|m| m.is_none()) {
+                        return;
+                    }
+                }
+            }));
+        }
+        // Long plans in two other sessions, back to back (plan, reject, plan...).
+        for &id in &ids[1..] {
+            let (http, base, stop, n) = (http.clone(), base.clone(), stop.clone(), load_ops.clone());
+            load.push(tokio::spawn(async move {
+                while !stop.load(Ordering::Relaxed) {
+                    call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+                    call(&http, &base, "POST", &format!("/api/sessions/{id}/reject"), None).await;
+                    n.fetch_add(1, Ordering::Relaxed);
+                }
+            }));
+        }
+        // 4096² plots and status polls.
+        for k in 0..3 {
+            let (http, base, stop, n) = (http.clone(), base.clone(), stop.clone(), load_ops.clone());
+            load.push(tokio::spawn(async move {
+                while !stop.load(Ordering::Relaxed) {
+                    let path = if k == 0 {
+                        "/api/sessions/1/plots/convergence.png?width=4096&height=4096".to_string()
+                    } else {
+                        "/api/status".to_string()
+                    };
+                    let _ = http.get(format!("{base}{path}")).bearer_auth(VIEW).send().await;
+                    n.fetch_add(1, Ordering::Relaxed);
+                }
+            }));
+        }
+        let id = ids[0];
+        let mut http_ms = Vec::new();
+        let mut hold_ms = Vec::new();
+        let mut latched_ms = Vec::new();
+        for _round in 0..8 {
+            let (s, plan) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+            assert_eq!(s, 200, "{plan}");
+            let (s, v) = call(
+                &http,
+                &base,
+                "POST",
+                &format!("/api/sessions/{id}/approve"),
+                Some(json!({"plan_id": plan["plan_id"]})),
+            )
+            .await;
+            assert_eq!(s, 202, "{v}");
+            // Past the approach, into the trial itself.
+            tokio::time::sleep(Duration::from_millis(2500)).await;
+            let t = Instant::now();
+            let (s, _) = call(&http, &base, "POST", "/api/estop", None).await;
+            http_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            assert_eq!(s, 200);
+            // More e-stops while latched: the same path, under the same load.
+            for _ in 0..20 {
+                let t = Instant::now();
+                call(&http, &base, "POST", "/api/estop", None).await;
+                latched_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            wait_state(&http, &base, id, "ready").await;
+            let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+            if let Some(h) = st["estop_to_hold_ms"].as_f64() {
+                hold_ms.push(h);
+            }
+            let (_, trials) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials"), None).await;
+            let last = trials.as_array().unwrap().last().unwrap().clone();
+            assert_eq!(last["abort_reason"], "emergency stop", "{last}");
+            assert_eq!(call(&http, &base, "POST", "/api/estop/reset", None).await.0, 200);
+        }
+        stop.store(true, Ordering::Relaxed);
+        for l in load {
+            let _ = l.await;
+        }
+        let mut all: Vec<f64> = http_ms.iter().chain(&latched_ms).copied().collect();
+        println!(
+            "e-stop under load (trial running, 50 viewers, 2 sessions planning the writing task back to back, 4096² plots, status polls; {} load requests): HTTP answer p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {} requests; during a trial: worst {:.2} ms; request to hold sent: mean {:.2} ms, worst {:.2} ms over {} trials (period 8.33 ms)",
+            load_ops.load(Ordering::Relaxed),
+            percentile(&mut all.clone(), 0.5),
+            percentile(&mut all.clone(), 0.99),
+            percentile(&mut all, 1.0),
+            http_ms.len() + latched_ms.len(),
+            percentile(&mut http_ms.clone(), 1.0),
+            hold_ms.iter().sum::<f64>() / hold_ms.len().max(1) as f64,
+            hold_ms.iter().cloned().fold(0.0, f64::max),
+            hold_ms.len(),
+        );
+    });
+}
+
+struct Hogs(Vec<Child>);
+impl Drop for Hogs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn jitter_under_cpu_load(config: &Path, realtime: bool) {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(config, dir.path(), realtime, 0.45);
+    let _hogs = Hogs(
+        (0..4)
+            .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
+            .collect(),
+    );
+    let op = Principal {
+        name: "op".into(),
+        role: Role::Operator,
+    };
+    console.take_control(&op).unwrap();
+    let session = console
+        .create_session(&op, serde_json::from_value(json!({"task": "glass"})).unwrap())
+        .unwrap();
+    let mut p99 = Vec::new();
+    let mut missed = 0;
+    for _ in 0..3 {
+        let preview = console.plan(&op, session.id).unwrap();
+        console.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
+        assert!(console.wait_idle());
+        let st = console.hardware_status();
+        p99.push(st.jitter_p99_ms.unwrap());
+        missed += st.trial_missed_periods.unwrap_or(0);
+    }
+    let st = console.hardware_status();
+    println!(
+        "jitter with 4 CPU-bound processes, 3 glass trials at 120 Hz, control thread {} ({}): period jitter p99 per trial {:?} ms; missed periods {missed}",
+        if realtime {
+            "on SCHED_FIFO"
+        } else {
+            "on the normal scheduler"
+        },
+        st.realtime
+            .fallback_reason
+            .as_deref()
+            .unwrap_or(&st.realtime.scheduling),
+        p99.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>()
+    );
+}
+
+fn main() {
+    let config = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/humanoid.toml"));
+    estop_under_load(config);
+    jitter_under_cpu_load(config, true);
+    jitter_under_cpu_load(config, false);
+}
