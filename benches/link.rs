@@ -138,7 +138,7 @@ fn fan_out(config: &Path) {
             }));
         }
         let op = Principal { name: "op".into(), role: Role::Operator };
-        console.take_control(&op).unwrap();
+        console.take_control(&op, None).unwrap();
         let session = console.create_session(&op, serde_json::from_value(serde_json::json!({"task": "glass"})).unwrap()).unwrap();
         let c = console.clone();
         let op2 = op.clone();

@@ -232,7 +232,7 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool) {
         name: "op".into(),
         role: Role::Operator,
     };
-    console.take_control(&op).unwrap();
+    console.take_control(&op, None).unwrap();
     let session = console
         .create_session(&op, serde_json::from_value(json!({"task": "glass"})).unwrap())
         .unwrap();

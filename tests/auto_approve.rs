@@ -14,7 +14,7 @@ fn auto_approval_applies_only_within_its_bounds() {
         name: "alice".into(),
         role: Role::Operator,
     };
-    console.take_control(&op).unwrap();
+    console.take_control(&op, None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "law": "paper", "auto_approve": {"max_change_rad": 0.5, "max_speed_rad_s": 3.0}})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     // Trial 1 has no previous command to compare with: it waits for a person.

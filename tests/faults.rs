@@ -175,7 +175,7 @@ fn viewer() -> Principal {
 
 /// A glass session with control taken.
 fn session(console: &Arc<Console>) -> u64 {
-    console.take_control(&alice()).unwrap();
+    console.take_control(&alice(), None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": 30})).unwrap();
     console.create_session(&alice(), req).unwrap().id
 }

@@ -57,3 +57,18 @@ fn bad_designs_are_refused() {
     ));
     assert_eq!(Butterworth::low_pass(2, 1.0, 0.0), Err(FilterError::BadRate(0.0)));
 }
+
+#[test]
+fn absurd_cutoffs_are_errors_never_panics() {
+    use ilc_core::filter::ZeroPhaseFilter;
+    for cutoff in [1e-300, 1e-12, 0.0, -1.0, f64::NAN, 60.0, 1e9] {
+        match ZeroPhaseFilter::new(2, cutoff, 120.0, 120) {
+            Err(e) => assert!(!e.to_string().is_empty()),
+            // A design that passes must filter to finite values.
+            Ok(f) => {
+                let y = f.apply(&vec![1.0; 500]).unwrap();
+                assert!(y.iter().all(|v| v.is_finite()), "cutoff {cutoff}");
+            }
+        }
+    }
+}

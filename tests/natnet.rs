@@ -325,7 +325,12 @@ fn frame(n: i32, valid: bool, x: f32) -> Frame {
 #[test]
 fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
     for version in [Version(3, 1), Version(4, 1)] {
-        let frames = vec![frame(1, true, 0.5), frame(2, false, 0.6), frame(3, true, 0.7)];
+        let frames = vec![
+            frame(1, true, 0.5),
+            frame(2, false, 0.6),
+            frame(3, true, 0.7),
+            frame(4, true, f32::NAN),
+        ];
         let (port, motive) = fake_motive(version, frames);
         let config = NatNetConfig {
             body_from_tool: Offset {
@@ -344,11 +349,11 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         assert!(client.describe().contains("unicast"));
         let mut got = Vec::new();
         let deadline = Instant::now() + Duration::from_secs(5);
-        while got.len() < 3 && Instant::now() < deadline {
+        while got.len() < 4 && Instant::now() < deadline {
             got.extend(client.poll().unwrap());
             std::thread::sleep(Duration::from_millis(5));
         }
-        assert_eq!(got.len(), 3, "{version:?}");
+        assert_eq!(got.len(), 4, "{version:?}");
         let expected = pose_from_xyz_quat([0.5 - 1.0, 0.0, 1.1], [0.0, 0.0, 0.0, 1.0]).unwrap();
         let p = got[0].pose.expect("tracked frame has a pose");
         assert!(
@@ -357,12 +362,13 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         );
         assert!(got[1].pose.is_none(), "tracking-invalid rigid body gives no pose");
         assert!(got[2].pose.is_some());
+        assert!(got[3].pose.is_none(), "a NaN rigid body is an invalid frame");
         // Capture time = arrival − 4 ms, on the console clock.
         let now = ilc_console::clock::now_s();
         assert!(got[0].capture_time_s < now && now - got[0].capture_time_s < 5.0);
         let (frames_rx, malformed) = client.counters();
-        assert_eq!(frames_rx, 3);
-        assert_eq!(malformed, 3, "the garbage datagrams were counted");
+        assert_eq!(frames_rx, 4);
+        assert_eq!(malformed, 4, "the garbage datagrams were counted");
         let keepalives = motive.join().unwrap();
         assert!(keepalives >= 1, "the client keeps the unicast stream alive");
     }
@@ -389,9 +395,12 @@ fn client_can_fit_the_pose_to_three_labeled_markers() {
     let mut f = frame(1, false, 0.0);
     f.labeled_markers = markers.clone();
     let mut occluded = frame(2, false, 0.0);
-    occluded.labeled_markers = markers;
+    occluded.labeled_markers = markers.clone();
     occluded.labeled_markers[2].occluded = true;
-    let (port, motive) = fake_motive(Version(4, 0), vec![f, occluded]);
+    let mut nan = frame(3, false, 0.0);
+    nan.labeled_markers = markers;
+    nan.labeled_markers[1].position[0] = f32::NAN;
+    let (port, motive) = fake_motive(Version(4, 0), vec![f, occluded, nan]);
     let config = NatNetConfig {
         rigid_body_id: None,
         marker_ids: Some(vec![65537, 65538, 65539]),
@@ -402,12 +411,17 @@ fn client_can_fit_the_pose_to_three_labeled_markers() {
     let mut client = NatNetClient::connect(&config).unwrap();
     let mut got = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(5);
-    while got.len() < 2 && Instant::now() < deadline {
+    while got.len() < 3 && Instant::now() < deadline {
         got.extend(client.poll().unwrap());
         std::thread::sleep(Duration::from_millis(5));
     }
     let p = got[0].pose.expect("three visible markers give a pose");
     assert!(ilc_core::kinematics::pose_error(&truth, &p).amax() < 1e-5, "{p:?}");
     assert!(got[1].pose.is_none(), "an occluded marker gives no pose");
+    assert!(
+        got[2].pose.is_none(),
+        "a NaN marker position gives no pose, never a NaN one"
+    );
+    assert_eq!(got.len(), 3);
     motive.join().unwrap();
 }

@@ -19,7 +19,7 @@ fn run_session(console: &std::sync::Arc<Console>, trials: usize) -> u64 {
         name: "alice".into(),
         role: Role::Operator,
     };
-    console.take_control(&op).unwrap();
+    console.take_control(&op, None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": trials})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     for _ in 0..trials {

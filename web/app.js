@@ -25,6 +25,17 @@ async function api(method, path, body) {
   return data;
 }
 
+// Builds a table row from cells; every server string goes in as text, never as HTML.
+function row(cells) {
+  const tr = document.createElement("tr");
+  for (const c of cells) {
+    const td = document.createElement("td");
+    if (typeof c === "object" && c !== null) { td.textContent = c.text; if (c.cls) td.className = c.cls; } else td.textContent = String(c);
+    tr.appendChild(td);
+  }
+  return tr;
+}
+
 async function imageInto(img, path) {
   const r = await fetch(path, { headers: { Authorization: "Bearer " + state.token } });
   if (!r.ok) { img.removeAttribute("src"); img.alt = "plot unavailable (HTTP " + r.status + ")"; return; }
@@ -95,7 +106,7 @@ function updateButtons() {
 async function loadSessions() {
   state.sessions = await api("GET", "/api/sessions");
   const ul = $("sessions");
-  ul.innerHTML = "";
+  ul.replaceChildren();
   for (const s of state.sessions) {
     const li = document.createElement("li");
     li.textContent = `#${s.id} ${s.task} · ${s.settings.law} · ${s.trials.length} trials · ${s.state}`;
@@ -124,11 +135,10 @@ function fmt(v) { return v == null ? "–" : Number(v).toExponential(3); }
 
 function renderTrials() {
   const tb = $("trials").querySelector("tbody");
-  tb.innerHTML = "";
+  tb.replaceChildren();
   for (const t of state.session.trials) {
-    const tr = document.createElement("tr");
-    tr.className = "clickable" + (t.outcome === "aborted" ? " fail" : "");
-    tr.innerHTML = `<td>${t.trial}</td><td>${fmt(t.e_norm)}</td><td>${fmt(t.max_position_error_m)}</td><td>${t.outcome}${t.learned_from ? "" : " (not learned)"}</td><td>${t.approved_by}</td>`;
+    const tr = row([t.trial, fmt(t.e_norm), fmt(t.max_position_error_m), `${t.outcome}${t.learned_from ? "" : " (not learned)"}`, t.approved_by]);
+    tr.className = "clickable" + (t.outcome === "completed" ? "" : " fail");
     tr.onclick = () => showTrial(t.trial);
     tb.appendChild(tr);
   }
@@ -184,14 +194,12 @@ async function loadPending() {
   ik.textContent = p.ik_failures.length ? `IK failed at ${p.ik_failures.length} samples (first: sample ${p.ik_failures[0].sample}, ${p.ik_failures[0].status})` : `IK solved every sample in ${(p.ik_seconds * 1000).toFixed(1)} ms`;
   ik.className = p.ik_failures.length ? "fail" : "muted";
   const tb = $("p-joints").querySelector("tbody");
-  tb.innerHTML = "";
+  tb.replaceChildren();
   p.joint_names.forEach((n, k) => {
     const lo = p.limit_margin_lower[k], hi = p.limit_margin_upper[k];
     const ch = p.change_from_previous ? p.change_from_previous[k] : null;
-    const tr = document.createElement("tr");
     const cls = (v) => (v < 0.02 ? "fail" : "");
-    tr.innerHTML = `<td>${n}</td><td class="${cls(lo)}">${lo.toFixed(3)}</td><td class="${cls(hi)}">${hi.toFixed(3)}</td><td>${p.peak_speed[k].toFixed(3)}</td><td>${ch == null ? "–" : ch.toFixed(4)}</td>`;
-    tb.appendChild(tr);
+    tb.appendChild(row([n, { text: lo.toFixed(3), cls: cls(lo) }, { text: hi.toFixed(3), cls: cls(hi) }, p.peak_speed[k].toFixed(3), ch == null ? "–" : ch.toFixed(4)]));
   });
 }
 
@@ -251,8 +259,11 @@ function drawLive() {
   ctx.fillText("x and z (m): reference solid, measured dashed", 44, 14);
 }
 
-function connectWs() {
-  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/ws?token=${encodeURIComponent(state.token)}`);
+async function connectWs() {
+  // A single-use ticket, so the token never appears in a URL.
+  let ticket;
+  try { ticket = (await api("POST", "/api/ws-ticket")).ticket; } catch { setTimeout(() => state.token && connectWs(), 1500); return; }
+  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/ws?ticket=${encodeURIComponent(ticket)}`);
   ws.onopen = () => { $("conn").textContent = "connected"; $("conn").className = "pill ok"; };
   ws.onclose = () => { $("conn").textContent = "offline"; $("conn").className = "pill bad"; setTimeout(() => state.token && connectWs(), 1500); };
   ws.onmessage = async (m) => {

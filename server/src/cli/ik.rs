@@ -4,11 +4,11 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::anyhow_lite::Result;
-use crate::config::load_robot;
+use crate::config::{ConfigSource, load_robot_from};
 use crate::files::csv::{parse_poses, write_rows};
 
-pub fn run(config: &Path, targets: &Path, out: &Path) -> Result<()> {
-    let robot = load_robot(config)?;
+pub fn run(config: Option<&Path>, targets: &Path, out: &Path) -> Result<()> {
+    let robot = load_robot_from(&ConfigSource::from_arg(config))?;
     let text = std::fs::read_to_string(targets).map_err(|e| format!("cannot read {}: {e}", targets.display()))?;
     let poses = parse_poses(&text).map_err(|e| format!("{}: {e}", targets.display()))?;
     let mut ik = robot.solver();

@@ -7,7 +7,7 @@ use ilc_core::ilc::{Gain, LawKind, StopRule};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
-use crate::config::{LoadedRobot, load_robot, load_simulation};
+use crate::config::{ConfigSource, LoadedRobot, load_robot_from, load_simulation_from};
 use crate::files::csv::write_rows;
 pub use crate::learning::load_task;
 use crate::learning::{FilterSettings, Session, SessionSettings, TrialSummary, run_headless};
@@ -19,9 +19,9 @@ pub const CONTROL_RATE_HZ: f64 = 120.0;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LearnArgs {
-    /// Robot config (TOML).
-    #[arg(long, default_value = "config/humanoid.toml")]
-    pub config: PathBuf,
+    /// Robot config (TOML); the built-in default humanoid without it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// `lemniscate`, `glass`, or a CSV of timed poses `t,x,y,z,qx,qy,qz,qw`.
     #[arg(long)]
     pub task: String,
@@ -103,9 +103,10 @@ fn progress_line(summary: &TrialSummary, budget: usize) {
 }
 
 pub fn run(args: &LearnArgs) -> Result<()> {
-    let mut robot = load_robot(&args.config)?;
+    let source = ConfigSource::from_arg(args.config.as_deref());
+    let mut robot = load_robot_from(&source)?;
     apply_limits(&mut robot, &args.limits)?;
-    let mut sim = load_simulation(&args.config)?;
+    let mut sim = load_simulation_from(&source)?;
     let scenario = Scenario::parse(&args.scenario).ok_or_else(|| {
         format!(
             "--scenario must be `identified` or `pot-miscalibration`, not `{}`",

@@ -1,6 +1,8 @@
 //! The `ilc-console` command line.
 
+mod doctor;
 mod ik;
+mod init;
 pub mod learn;
 pub mod serve;
 
@@ -23,9 +25,9 @@ pub struct Cli {
 pub enum Command {
     /// Solve target poses of the tool frame as one trajectory.
     Ik {
-        /// Robot config (TOML).
-        #[arg(long, default_value = "config/humanoid.toml")]
-        config: PathBuf,
+        /// Robot config (TOML); the built-in default humanoid without it.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// CSV with header x,y,z,qx,qy,qz,qw (m, unit quaternion), root frame.
         #[arg(long)]
         targets: PathBuf,
@@ -39,12 +41,16 @@ pub enum Command {
     Serve(serve::ServeArgs),
     /// Run the simulated robot as its own process (UDP robot link, NatNet mocap).
     RobotSim(serve::RobotSimArgs),
+    /// Write an editable copy of the default robot (config, URDF, an example task).
+    Init(init::InitArgs),
+    /// Check this machine: graphics for plots, real-time scheduling, the data folder, the config.
+    Doctor(doctor::DoctorArgs),
 }
 
 /// Runs a parsed command line; errors are reported by `main`.
 pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
     let command = cli.command.unwrap_or(Command::Serve(serve::ServeArgs {
-        config: "config/humanoid.toml".into(),
+        config: None,
         bind: None,
         data_dir: None,
         pacing: None,
@@ -52,8 +58,10 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
     match command {
         Command::Serve(args) => serve::serve(&args),
         Command::RobotSim(args) => serve::robot_sim(&args),
-        Command::Ik { config, targets, out } => ik::run(&config, &targets, &out),
+        Command::Ik { config, targets, out } => ik::run(config.as_deref(), &targets, &out),
         Command::Learn(args) => learn::run(&args),
+        Command::Init(args) => init::run(&args),
+        Command::Doctor(args) => doctor::run(&args),
     }
 }
 

@@ -7,7 +7,10 @@ use std::time::Duration;
 
 use super::anyhow_lite::Result;
 use crate::access::{Principal, Role, TokenStore, generate_token, sha256_hex};
-use crate::config::{LinkConfig, LoadedRobot, MocapConfig, ServerConfig, load_robot, load_server, load_simulation};
+use crate::config::{
+    ConfigSource, LinkConfig, LoadedRobot, MocapConfig, ServerConfig, load_robot_from, load_server_from,
+    load_simulation_from,
+};
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::NatNetClient;
@@ -20,8 +23,9 @@ use crate::trial::{ExecOptions, Pacing};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeArgs {
-    #[arg(long, default_value = "config/humanoid.toml")]
-    pub config: PathBuf,
+    /// Robot config (TOML); the built-in default humanoid without it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Address to listen on (overrides `[server] bind`).
     #[arg(long)]
     pub bind: Option<String>,
@@ -35,8 +39,9 @@ pub struct ServeArgs {
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RobotSimArgs {
-    #[arg(long, default_value = "config/humanoid.toml")]
-    pub config: PathBuf,
+    /// Robot config (TOML); the built-in default humanoid without it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// UDP address for the robot-link protocol.
     #[arg(long, default_value = "127.0.0.1:7400")]
     pub bind: String,
@@ -83,11 +88,11 @@ fn payload_for(robot: &LoadedRobot, task: &str) -> f64 {
 }
 
 /// Builds the hardware the config names.
-pub fn build_hardware(config_path: &Path, robot: &LoadedRobot, server: &ServerConfig) -> Result<Hardware> {
+pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &ServerConfig) -> Result<Hardware> {
     let period = 1.0 / server.control_rate_hz;
     match (&server.robot_link, &server.mocap) {
         (LinkConfig::Sim, MocapConfig::Sim) => {
-            let mut sim = load_simulation(config_path)?;
+            let mut sim = load_simulation_from(config)?;
             sim.payload_kg = payload_for(robot, "glass");
             let scenario = Scenario::parse(&server.scenario).ok_or_else(|| {
                 format!(
@@ -139,19 +144,58 @@ pub fn build_hardware(config_path: &Path, robot: &LoadedRobot, server: &ServerCo
     }
 }
 
-/// Tokens from the config, from ILC_OPERATOR_TOKEN / ILC_VIEWER_TOKEN, or,
-/// when there are none, generated once (hashes kept in `<data>/tokens.json`).
+/// Configured or environment tokens shorter than this are refused: 16
+/// random characters are the least that resists guessing over a network.
+pub const MIN_TOKEN_CHARS: usize = 16;
+
+/// Writes `bytes` to `path` readable by its owner only (0600).
+fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write as _;
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut f = options
+        .open(path)
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        f.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+    }
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    Ok(())
+}
+
+/// Tokens, in this order: `[[server.tokens]]` from the config; else
+/// `ILC_OPERATOR_TOKEN` / `ILC_VIEWER_TOKEN`; else generated on first start
+/// (hashes kept in `<data>/tokens.json`, mode 0600). Generated tokens are
+/// shown once: on the terminal when stdout is one, otherwise in
+/// `<data>/initial-tokens.txt` (0600) whose path is printed. They never go
+/// to the log.
 pub fn tokens(server: &ServerConfig, data_dir: &Path) -> Result<(TokenStore, Vec<String>)> {
     let mut store = TokenStore::default();
     let mut notes = Vec::new();
     for t in &server.tokens {
+        let hex = t.sha256.trim();
+        if hex.len() != 64 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(format!("[[server.tokens]] `{}`: sha256 must be 64 hex digits", t.name).into());
+        }
         store.add_hash(
-            &t.sha256,
+            hex,
             Principal {
                 name: t.name.clone(),
                 role: t.role,
             },
         );
+    }
+    if !store.is_empty() {
+        notes.push(format!("{} token(s) from the config", server.tokens.len()));
+        return Ok((store, notes));
     }
     for (var, name, role) in [
         ("ILC_OPERATOR_TOKEN", "operator", Role::Operator),
@@ -160,6 +204,9 @@ pub fn tokens(server: &ServerConfig, data_dir: &Path) -> Result<(TokenStore, Vec
         if let Ok(token) = std::env::var(var)
             && !token.is_empty()
         {
+            if token.chars().count() < MIN_TOKEN_CHARS {
+                return Err(format!("{var} is shorter than {MIN_TOKEN_CHARS} characters").into());
+            }
             store.add_token(
                 &token,
                 Principal {
@@ -186,14 +233,14 @@ pub fn tokens(server: &ServerConfig, data_dir: &Path) -> Result<(TokenStore, Vec
         ));
         return Ok((store, notes));
     }
-    std::fs::create_dir_all(data_dir)?;
+    crate::config::create_private_dir(data_dir)?;
     let operator = generate_token();
     let viewer = generate_token();
     let saved = vec![
         ("operator".to_string(), Role::Operator, sha256_hex(&operator)),
         ("viewer".to_string(), Role::Viewer, sha256_hex(&viewer)),
     ];
-    crate::recording::write_atomic(&path, serde_json::to_string_pretty(&saved)?.as_bytes())?;
+    write_private(&path, serde_json::to_string_pretty(&saved)?.as_bytes())?;
     store.add_token(
         &operator,
         Principal {
@@ -208,32 +255,51 @@ pub fn tokens(server: &ServerConfig, data_dir: &Path) -> Result<(TokenStore, Vec
             role: Role::Viewer,
         },
     );
-    notes.push(format!("operator token: {operator}"));
-    notes.push(format!("viewer token:   {viewer}"));
-    notes.push(format!(
-        "(shown once; only their hashes are kept, in {})",
-        path.display()
-    ));
+    let shown = format!("operator token: {operator}\nviewer token:   {viewer}\n");
+    if std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+        notes.extend(shown.lines().map(String::from));
+        notes.push(format!(
+            "(shown once; only their hashes are kept, in {})",
+            path.display()
+        ));
+    } else {
+        let file = data_dir.join("initial-tokens.txt");
+        write_private(&file, shown.as_bytes())?;
+        notes.push(format!(
+            "tokens generated: read them once from {} (mode 0600), then delete it",
+            file.display()
+        ));
+    }
     Ok((store, notes))
 }
 
+/// The data folder: `--data-dir`, the config's `data_dir`, or the platform's.
+pub fn data_dir(arg: Option<&Path>, server: &ServerConfig) -> Result<PathBuf> {
+    match arg.map(Path::to_path_buf).or_else(|| server.data_dir.clone()) {
+        Some(d) => Ok(d),
+        None => crate::config::default_data_dir()
+            .ok_or_else(|| "no data folder: set --data-dir, `data_dir` in [server], or HOME".into()),
+    }
+}
+
 pub fn serve(args: &ServeArgs) -> Result<()> {
-    let robot = load_robot(&args.config)?;
-    let mut server = load_server(&args.config)?;
+    let source = ConfigSource::from_arg(args.config.as_deref());
+    let robot = load_robot_from(&source)?;
+    let mut server = load_server_from(&source)?;
     if let Some(b) = &args.bind {
         server.bind = b.clone();
     }
-    if let Some(d) = &args.data_dir {
-        server.data_dir = d.clone();
-    }
+    let data_dir = data_dir(args.data_dir.as_deref(), &server)?;
+    crate::config::create_private_dir(&data_dir)
+        .map_err(|e| format!("cannot create the data folder {}: {e}", data_dir.display()))?;
     match args.pacing.as_deref() {
         None => {}
         Some("realtime") => server.pacing = Pacing::Realtime,
         Some("fast") => server.pacing = Pacing::Fast,
         Some(other) => return Err(format!("--pacing must be `realtime` or `fast`, not `{other}`").into()),
     }
-    let (tokens, notes) = tokens(&server, &server.data_dir)?;
-    let hardware = build_hardware(&args.config, &robot, &server)?;
+    let (tokens, notes) = tokens(&server, &data_dir)?;
+    let hardware = build_hardware(&source, &robot, &server)?;
     let options = ConsoleOptions {
         control_rate_hz: server.control_rate_hz,
         exec: ExecOptions {
@@ -241,7 +307,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             ..ExecOptions::default()
         },
         realtime: server.realtime,
-        ..ConsoleOptions::new(robot, server.data_dir.clone(), tokens)
+        limits: server.limits,
+        ..ConsoleOptions::new(robot, data_dir.clone(), tokens)
     };
     let console = Console::new(options, hardware)?;
     for f in console.restore_failures() {
@@ -259,7 +326,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         for n in &notes {
             println!("  {n}");
         }
-        println!("sessions are stored in {}", server.data_dir.display());
+        println!("config: {}", source.describe());
+        println!("sessions are stored in {}", data_dir.display());
         let state = AppState {
             console: console.clone(),
         };
@@ -339,8 +407,9 @@ impl Signals {
 }
 
 pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
-    let robot = load_robot(&args.config)?;
-    let mut sim = load_simulation(&args.config)?;
+    let source = ConfigSource::from_arg(args.config.as_deref());
+    let robot = load_robot_from(&source)?;
+    let mut sim = load_simulation_from(&source)?;
     sim.payload_kg = payload_for(&robot, &args.payload_task);
     let scenario = Scenario::parse(&args.scenario).ok_or_else(|| {
         format!(

@@ -1,10 +1,20 @@
-//! Configuration files: the robot (URDF + TOML) and, later, the session,
-//! link, mocap and server settings. Paths inside a config are relative to it.
+//! Configuration: the robot (URDF + TOML), the simulation and the server
+//! settings, from a file (paths inside it relative to it) or from the
+//! default robot built into the binary.
 
+mod limits;
 mod robot;
 mod server;
 mod simulation;
+mod source;
 
-pub use robot::{ConfigError, IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot};
-pub use server::{LinkConfig, MocapConfig, ServerConfig, TokenConfig, load_server};
-pub use simulation::load_simulation;
+pub use limits::InputLimits;
+pub use robot::{
+    ConfigError, IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot, load_robot_from,
+};
+pub use server::{LinkConfig, MocapConfig, ServerConfig, TokenConfig, load_server, load_server_from};
+pub use simulation::{load_simulation, load_simulation_from};
+pub use source::{
+    ConfigSource, EMBEDDED_CONFIG, EMBEDDED_CUSTOM_TASK, EMBEDDED_IK_TARGETS, EMBEDDED_URDF, create_private_dir,
+    default_data_dir,
+};

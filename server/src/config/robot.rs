@@ -9,6 +9,8 @@ use ilc_core::nalgebra::Vector3;
 use ilc_core::tasks::{GlassTask, LemniscateTask};
 use serde::Deserialize;
 
+use super::source::ConfigSource;
+
 /// Why a config could not be loaded. Messages name the file and the key.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -122,7 +124,9 @@ pub struct TasksConfig {
 /// A loaded robot: the model, the IK settings and its tasks, ready to use.
 #[derive(Debug, Clone)]
 pub struct LoadedRobot {
+    /// The config file, or `<built-in>/…` for the embedded default robot.
     pub path: PathBuf,
+    pub source: ConfigSource,
     pub config: RobotConfig,
     pub model: RobotModel,
     pub ik: IkSettings,
@@ -137,21 +141,21 @@ impl LoadedRobot {
     }
 }
 
-/// Reads a robot config and its URDF, and builds and validates the model.
+/// Reads a robot config file and its URDF, and builds and validates the model.
 pub fn load_robot(path: &Path) -> Result<LoadedRobot, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.into(),
-        source,
-    })?;
+    load_robot_from(&ConfigSource::File(path.to_path_buf()))
+}
+
+/// As [`load_robot`], from a file or the built-in default robot.
+pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError> {
+    let path = source.path();
+    let path = path.as_path();
+    let text = source.text()?;
     let config: RobotConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
         path: path.into(),
         message: e.to_string(),
     })?;
-    let urdf_path = path.parent().unwrap_or(Path::new(".")).join(&config.urdf);
-    let urdf = std::fs::read_to_string(&urdf_path).map_err(|source| ConfigError::Read {
-        path: urdf_path.clone(),
-        source,
-    })?;
+    let (urdf, urdf_path) = source.read_relative(&config.urdf)?;
     let spec = ModelSpec {
         controlled_joints: config.controlled_joints.clone(),
         end_effector_link: config.end_effector_link.clone(),
@@ -232,6 +236,7 @@ pub fn load_robot(path: &Path) -> Result<LoadedRobot, ConfigError> {
     };
     Ok(LoadedRobot {
         path: path.into(),
+        source: source.clone(),
         config,
         model,
         ik,

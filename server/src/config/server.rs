@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::robot::ConfigError;
+use super::source::ConfigSource;
 use crate::access::Role;
 use crate::trial::{Pacing, RealtimeRequest};
 
@@ -68,8 +69,9 @@ pub enum MocapConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ServerConfig {
     pub bind: String,
-    /// Where sessions are stored, relative to the config file.
-    pub data_dir: PathBuf,
+    /// Where sessions are stored, relative to the config file; without it,
+    /// the platform's data directory (`config::default_data_dir`).
+    pub data_dir: Option<PathBuf>,
     pub pacing: Pacing,
     /// The simulated robot's scenario and seed.
     pub scenario: String,
@@ -86,13 +88,15 @@ pub struct ServerConfig {
     /// Seconds SIGTERM/SIGINT waits for HTTP requests to finish after the
     /// robot is holding and the records are flushed.
     pub shutdown_grace_s: f64,
+    /// Bounds on requests.
+    pub limits: super::InputLimits,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
-            data_dir: PathBuf::from("../data"),
+            data_dir: None,
             pacing: Pacing::Realtime,
             scenario: "identified".into(),
             seed: 1,
@@ -103,6 +107,7 @@ impl Default for ServerConfig {
             realtime: RealtimeRequest::default(),
             start_tolerance: 0.05,
             shutdown_grace_s: 5.0,
+            limits: super::InputLimits::default(),
         }
     }
 }
@@ -115,15 +120,19 @@ struct WithServer {
 
 /// Reads `[server]`; `data_dir` comes back resolved against the config's folder.
 pub fn load_server(path: &Path) -> Result<ServerConfig, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.into(),
-        source,
-    })?;
+    load_server_from(&ConfigSource::File(path.to_path_buf()))
+}
+
+/// As [`load_server`], from a file or the built-in default robot.
+pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigError> {
+    let text = source.text()?;
     let parsed: WithServer = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-        path: path.into(),
+        path: source.path(),
         message: e.to_string(),
     })?;
     let mut s = parsed.server;
-    s.data_dir = path.parent().unwrap_or(Path::new(".")).join(&s.data_dir);
+    if let (Some(d), Some(base)) = (&s.data_dir, source.base_dir()) {
+        s.data_dir = Some(base.join(d));
+    }
     Ok(s)
 }

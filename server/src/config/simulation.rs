@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::robot::ConfigError;
+use super::source::ConfigSource;
 use crate::sim::SimConfig;
 
 #[derive(Deserialize)]
@@ -15,12 +16,14 @@ struct WithSimulation {
 
 /// Reads `[simulation]` (defaults where absent); unknown keys are refused.
 pub fn load_simulation(path: &Path) -> Result<SimConfig, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.into(),
-        source,
-    })?;
+    load_simulation_from(&ConfigSource::File(path.to_path_buf()))
+}
+
+/// As [`load_simulation`], from a file or the built-in default robot.
+pub fn load_simulation_from(source: &ConfigSource) -> Result<SimConfig, ConfigError> {
+    let text = source.text()?;
     let parsed: WithSimulation = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-        path: path.into(),
+        path: source.path(),
         message: e.to_string(),
     })?;
     Ok(parsed.simulation)

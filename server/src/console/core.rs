@@ -30,9 +30,9 @@ use super::manifest::{Change, InFlight, Manifest, Outcome, Rejection, SettingsSp
 use super::phase::{Phase, PlanId};
 use super::preview::Preview;
 use super::runner::{self, TrialJob, TrialRunner};
-use super::settings::{CreateSession, SettingsPatch, settings_from, spec_for, validate_spec};
-use crate::access::{ControlLease, Principal, Role, TokenStore};
-use crate::config::LoadedRobot;
+use super::settings::{CreateSession, SettingsPatch, check_points, settings_from, spec_for, validate_spec};
+use crate::access::{ControlLease, Principal, Role, Takeover, Tickets, TokenStore};
+use crate::config::{InputLimits, LoadedRobot};
 use crate::learning::{PlannedCommand, Session, custom_task, load_task};
 use crate::mocap::AlignedPoses;
 use crate::recording::{
@@ -57,6 +57,10 @@ pub struct ConsoleOptions {
     pub control_rate_hz: f64,
     pub exec: ExecOptions,
     pub realtime: RealtimeRequest,
+    /// Bounds on requests.
+    pub limits: InputLimits,
+    /// Another operator may take control from a holder idle this long.
+    pub control_idle_takeover: Duration,
     /// Where recordings are written (a test double can fail).
     pub open_recording: OpenRecording,
 }
@@ -70,6 +74,8 @@ impl ConsoleOptions {
             control_rate_hz: 120.0,
             exec: ExecOptions::default(),
             realtime: RealtimeRequest::default(),
+            limits: InputLimits::default(),
+            control_idle_takeover: Duration::from_secs(300),
             open_recording: open_file(),
         }
     }
@@ -179,6 +185,7 @@ pub struct Console {
     pub(super) store: SessionStore,
     pub(super) journal: Arc<Journal>,
     tokens: TokenStore,
+    tickets: Tickets,
     lease: ControlLease,
     events: EventBus,
     interlock: Arc<Interlock>,
@@ -187,7 +194,10 @@ pub struct Console {
     restore_failures: Vec<RestoreFailure>,
     pub(super) rate_hz: f64,
     activity: Arc<Activity>,
+    limits: InputLimits,
     open_recording: OpenRecording,
+    /// Plots rendering now (see `queries::MAX_RENDERS`).
+    pub(super) render_slots: std::sync::atomic::AtomicUsize,
     /// Created on the first plot request and kept warm; `Err` says why not.
     pub(super) renderer: Mutex<Option<std::result::Result<Arc<ilc_plot::Renderer>, String>>>,
 }
@@ -318,7 +328,8 @@ impl Console {
             store,
             journal,
             tokens: options.tokens,
-            lease: ControlLease::default(),
+            tickets: Tickets::default(),
+            lease: ControlLease::new(options.control_idle_takeover),
             events: EventBus::new(4096),
             interlock,
             runner,
@@ -326,7 +337,9 @@ impl Console {
             restore_failures: Vec::new(),
             rate_hz: options.control_rate_hz,
             activity: Arc::new(Activity::default()),
+            limits: options.limits,
             open_recording: options.open_recording,
+            render_slots: std::sync::atomic::AtomicUsize::new(0),
             renderer: Mutex::new(None),
         };
         let stored = console.journal.sessions().map_err(|e| e.to_string())?;
@@ -506,19 +519,48 @@ impl Console {
         }
     }
 
-    pub fn take_control(&self, p: &Principal) -> Result<()> {
-        self.lease.take(p)?;
-        self.journal_later(Entry::new(EntryKind::ControlTaken, p.name.clone()));
+    /// Takes control: free, from a holder idle beyond the limit, or with
+    /// `force` (a reason) from anyone. Takeovers are journalled and broadcast.
+    pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {
+        let how = self.lease.take(p, force)?;
+        let (previous, reason) = match &how {
+            Takeover::Free => (None, None),
+            Takeover::FromIdle { previous } => (Some(previous.clone()), Some("the holder was idle".to_string())),
+            Takeover::Forced { previous, reason } => (Some(previous.clone()), Some(reason.clone())),
+        };
+        if previous.is_some() {
+            tracing::warn!(by = %p.name, ?previous, ?reason, "control taken over");
+        }
+        self.journal_later(
+            Entry::new(EntryKind::ControlTaken, p.name.clone())
+                .detail(serde_json::json!({"taken_from": previous, "reason": reason})),
+        );
         self.events.publish(&Event::Control {
             holder: Some(p.name.clone()),
+            taken_from: previous,
+            reason,
         });
-        Ok(())
+        Ok(how)
+    }
+
+    /// A single-use WebSocket ticket for `p`.
+    pub fn ws_ticket(&self, p: &Principal) -> String {
+        self.tickets.issue(p)
+    }
+
+    /// The caller behind a WebSocket ticket (spent by this call).
+    pub fn redeem_ticket(&self, ticket: &str) -> Option<Principal> {
+        self.tickets.redeem(ticket)
     }
 
     pub fn release_control(&self, p: &Principal) -> Result<()> {
         self.lease.release(p)?;
         self.journal_later(Entry::new(EntryKind::ControlReleased, p.name.clone()));
-        self.events.publish(&Event::Control { holder: None });
+        self.events.publish(&Event::Control {
+            holder: None,
+            taken_from: None,
+            reason: None,
+        });
         Ok(())
     }
 
@@ -597,10 +639,13 @@ impl Console {
         self.lease.require(p)?;
         let task = match (req.task.as_str(), &req.points) {
             ("lemniscate" | "glass", None) => TaskSpec::Builtin { name: req.task.clone() },
-            ("custom", Some(points)) => TaskSpec::Custom {
-                name: "custom".into(),
-                points: points.clone(),
-            },
+            ("custom", Some(points)) => {
+                check_points(&self.limits, points)?;
+                TaskSpec::Custom {
+                    name: "custom".into(),
+                    points: points.clone(),
+                }
+            }
             ("custom", None) => return Err(ConsoleError::invalid("points", "a custom task needs `points`")),
             (other, _) => {
                 return Err(ConsoleError::invalid(
@@ -610,8 +655,8 @@ impl Console {
             }
         };
         let spec = spec_for(&req)?;
-        validate_spec(&spec, self.rate_hz)?;
         let reference = self.reference(&task)?;
+        validate_spec(&spec, self.rate_hz, reference.len() as f64 * reference.sample_period_s)?;
         let learning = Session::new(self.robot.solver(), reference.clone(), settings_from(&spec)?)
             .map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
         let created = now_unix_s();
@@ -664,7 +709,8 @@ impl Console {
         for c in &changes {
             c.apply_to(&mut spec);
         }
-        validate_spec(&spec, self.rate_hz)?;
+        let duration = entry.reference.len() as f64 * entry.reference.sample_period_s;
+        validate_spec(&spec, self.rate_hz, duration)?;
         let before_trial = before.trials.len() + 1;
         let at = now_unix_s();
         let mut manifest = before.clone();

@@ -46,6 +46,9 @@ pub enum Event {
     },
     Control {
         holder: Option<String>,
+        /// Set when control was taken over from someone.
+        taken_from: Option<String>,
+        reason: Option<String>,
     },
 }
 

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::ConsoleError;
 use super::manifest::{AutoApprove, SettingsSpec};
+use crate::config::InputLimits;
 use crate::learning::{FilterSettings, Session, SessionSettings};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
@@ -186,6 +187,40 @@ impl SettingsPatch {
     }
 }
 
+/// Checks custom task rows against `limits` before anything is resampled or allocated.
+pub fn check_points(limits: &InputLimits, points: &[[f64; 8]]) -> Result<()> {
+    if points.len() > limits.max_task_points {
+        return Err(ConsoleError::invalid(
+            "points",
+            format!("{} rows; at most {} are accepted", points.len(), limits.max_task_points),
+        ));
+    }
+    if let Some((row, _)) = points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.iter().any(|v| !v.is_finite()))
+    {
+        return Err(ConsoleError::invalid(
+            "points",
+            format!("row {row} has a non-finite value"),
+        ));
+    }
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return Ok(());
+    };
+    let duration = last[0] - first[0];
+    if !(duration <= limits.max_task_duration_s) {
+        return Err(ConsoleError::invalid(
+            "points",
+            format!(
+                "the task lasts {duration} s; at most {} s is accepted (`[server.limits] max_task_duration_s`)",
+                limits.max_task_duration_s
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The learner's settings for a stored spec.
 pub fn settings_from(spec: &SettingsSpec) -> Result<SessionSettings> {
     let gain = Gain::new(spec.gamma).map_err(|e| ConsoleError::invalid("gamma", e))?;
@@ -229,10 +264,23 @@ pub fn spec_for(req: &CreateSession) -> Result<SettingsSpec> {
     })
 }
 
-/// Checks a whole spec; a refused spec names its field.
-pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64) -> Result<()> {
+/// Checks a whole spec for a trial of `duration_s`; a refused spec names
+/// its field and the bound.
+pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64, duration_s: f64) -> Result<()> {
     Gain::new(spec.gamma).map_err(|e| ConsoleError::invalid("gamma", e))?;
     if spec.filter_enabled {
+        // Below one cycle per trial the filter passes nothing of the error.
+        let lowest = 1.0 / duration_s.max(1.0 / rate_hz);
+        if !(spec.filter_cutoff_hz >= lowest) {
+            return Err(ConsoleError::invalid(
+                "filter_cutoff_hz",
+                format!(
+                    "{} Hz is below one cycle per trial ({lowest:.4} Hz for this {duration_s} s task); the range is {lowest:.4} Hz to below {} Hz",
+                    spec.filter_cutoff_hz,
+                    rate_hz / 2.0
+                ),
+            ));
+        }
         ZeroPhaseFilter::new(spec.filter_order, spec.filter_cutoff_hz, rate_hz, spec.filter_padlen)
             .map_err(|e| ConsoleError::invalid("filter_cutoff_hz", e))?;
     }

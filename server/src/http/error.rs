@@ -47,6 +47,7 @@ impl From<ConsoleError> for ApiError {
                 (StatusCode::UNPROCESSABLE_ENTITY, "invalid")
             }
             ConsoleError::Access(LeaseError::NotOperator) => (StatusCode::FORBIDDEN, "forbidden"),
+            ConsoleError::Access(LeaseError::NoReason) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
             ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
             ConsoleError::NoSession(_) | ConsoleError::NoTrial { .. } | ConsoleError::NoPendingPlan(_) => {
                 (StatusCode::NOT_FOUND, "not_found")
@@ -61,6 +62,7 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
+            ConsoleError::Busy(_) => (StatusCode::SERVICE_UNAVAILABLE, "busy"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {
                 // Details go to the log (once, here), not to the caller.
                 tracing::error!(error = %message, "request failed inside the console");

@@ -9,34 +9,62 @@ use super::AppState;
 use super::error::ApiError;
 use crate::access::Principal;
 
-/// The authenticated caller: `Authorization: Bearer <token>`, or
-/// `?token=` for WebSockets (browsers cannot set headers on them).
+/// The authenticated caller of a REST route: `Authorization: Bearer <token>`
+/// only (a token in a URL ends up in logs and browser histories).
 pub struct Caller(pub Principal);
 
-fn query_token(parts: &Parts) -> Option<String> {
+fn bearer(parts: &Parts) -> Option<String> {
     parts
-        .uri
-        .query()?
-        .split('&')
-        .find_map(|kv| kv.strip_prefix("token=").map(String::from))
+        .headers
+        .get("authorization")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(|t| t.trim().to_string())
+}
+
+fn query_param(parts: &Parts, name: &str) -> Option<String> {
+    parts.uri.query()?.split('&').find_map(|kv| {
+        let (k, v) = kv.split_once('=')?;
+        (k == name).then(|| v.to_string())
+    })
 }
 
 impl FromRequestParts<AppState> for Caller {
     type Rejection = ApiError;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
-        let header = parts
-            .headers
-            .get("authorization")
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .map(|t| t.trim().to_string());
-        let token = header
-            .or_else(|| query_token(parts))
-            .ok_or_else(ApiError::unauthorized)?;
+        let token = bearer(parts).ok_or_else(ApiError::unauthorized)?;
         state
             .console
             .authenticate(&token)
             .map(Caller)
+            .ok_or_else(ApiError::unauthorized)
+    }
+}
+
+/// The caller of the WebSocket upgrade: the bearer header, a single-use
+/// `?ticket=` from `POST /api/ws-ticket` (what the browser uses), or
+/// `?token=` for clients that can do neither.
+pub struct WsCaller(pub Principal);
+
+impl FromRequestParts<AppState> for WsCaller {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        if let Some(ticket) = query_param(parts, "ticket") {
+            return state.console.redeem_ticket(&ticket).map(WsCaller).ok_or_else(|| {
+                ApiError::new(
+                    axum::http::StatusCode::UNAUTHORIZED,
+                    "unauthorized",
+                    "the ticket is unknown, spent or expired",
+                )
+            });
+        }
+        let token = bearer(parts)
+            .or_else(|| query_param(parts, "token"))
+            .ok_or_else(ApiError::unauthorized)?;
+        state
+            .console
+            .authenticate(&token)
+            .map(WsCaller)
             .ok_or_else(ApiError::unauthorized)
     }
 }

@@ -19,6 +19,28 @@ pub use error::ApiError;
 
 use crate::console::Console;
 
+/// The page may run only its own script and style, from this origin, and
+/// may not be framed; responses that set their own policy (the report)
+/// keep it.
+const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
+
+async fn security_headers(req: axum::extract::Request, next: axum::middleware::Next) -> axum::response::Response {
+    use axum::http::{HeaderValue, header};
+    let mut resp = next.run(req).await;
+    let h = resp.headers_mut();
+    if !h.contains_key(header::CONTENT_SECURITY_POLICY) {
+        h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CSP));
+    }
+    h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    resp
+}
+
+/// Request bodies above this are refused (413): 100 000 task rows of eight
+/// numbers as JSON fit in about 16 MB.
+pub const MAX_BODY_BYTES: usize = 16 * 1024 * 1024;
+
 /// Shared state of all handlers.
 #[derive(Clone)]
 pub struct AppState {
@@ -59,8 +81,12 @@ pub fn app(state: AppState) -> Router {
         .route("/api/sessions/{id}/bundle.zip", get(routes::bundle_zip))
         .route("/api/journal", get(routes::journal))
         .route("/api/restore-failures", get(routes::restore_failures))
+        .route("/api/ws-ticket", post(routes::ws_ticket))
         .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)
+        // The largest body any route takes: a custom task at its row limit.
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::from_fn(security_headers))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

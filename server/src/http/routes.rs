@@ -76,10 +76,43 @@ pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> 
     Json(json!(out))
 }
 
-pub async fn take_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TakeControlBody {
+    /// Take control from another operator now; needs `reason`.
+    #[serde(default)]
+    pub force: bool,
+    /// Why (journalled and broadcast), at most 500 characters.
+    pub reason: Option<String>,
+}
+
+pub async fn take_control(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    OptionalBody(body): OptionalBody<TakeControlBody>,
+) -> ApiResult<Json<Value>> {
+    if body.reason.as_ref().is_some_and(|r| r.chars().count() > 500) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "reason: at most 500 characters",
+        ));
+    }
+    let force = body.force.then(|| body.reason.as_deref().unwrap_or(""));
     // Only the lease's small lock; the journal entry is written on a thread of its own.
-    s.console.take_control(&p)?;
-    Ok(Json(json!({"control_holder": p.name})))
+    let how = s.console.take_control(&p, force)?;
+    let taken_from = match how {
+        crate::access::Takeover::Free => None,
+        crate::access::Takeover::FromIdle { previous } | crate::access::Takeover::Forced { previous, .. } => {
+            Some(previous)
+        }
+    };
+    Ok(Json(json!({"control_holder": p.name, "taken_from": taken_from})))
+}
+
+/// A single-use ticket for `GET /api/ws?ticket=…`, valid for 30 s.
+pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
+    Json(json!({"ticket": s.console.ws_ticket(&p), "expires_in_s": crate::access::TICKET_LIFETIME.as_secs()}))
 }
 
 pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
@@ -263,7 +296,14 @@ pub async fn trial_csv(
     );
     let mut out = header.join(",");
     out.push('\n');
-    for j in 0..data.times_s.len() {
+    // Stored data are checked, not trusted: rows stop at the shortest series.
+    let n = data
+        .times_s
+        .len()
+        .min(data.commanded.len())
+        .min(data.measured_joints.len())
+        .min(reference.len());
+    for j in 0..n {
         let mut row: Vec<String> = vec![format!("{:.6}", data.times_s[j])];
         row.extend(data.commanded[j].iter().map(|v| v.to_string()));
         row.extend(data.measured_joints[j].iter().map(|v| v.to_string()));
@@ -271,14 +311,19 @@ pub async fn trial_csv(
         let t = r.translation.vector;
         let q = r.rotation.coords;
         row.extend([t.x, t.y, t.z, q.x, q.y, q.z, q.w].iter().map(|v| v.to_string()));
-        match &data.measured_poses {
-            Some(poses) => {
-                let a = poses[j];
+        match data.measured_poses.as_ref().and_then(|p| p.get(j)) {
+            Some(&a) => {
                 row.extend(a.iter().map(|v| v.to_string()));
                 let act = ilc_core::kinematics::pose_from_xyz_quat([a[0], a[1], a[2]], [a[3], a[4], a[5], a[6]])
                     .unwrap_or(*r);
                 row.extend(pose_error(r, &act).iter().map(|v| v.to_string()));
-                row.push(data.mocap_gap.as_ref().map(|g| g[j]).unwrap_or(true).to_string());
+                row.push(
+                    data.mocap_gap
+                        .as_ref()
+                        .and_then(|g| g.get(j).copied())
+                        .unwrap_or(true)
+                        .to_string(),
+                );
             }
             None => row.extend(std::iter::repeat_n(String::new(), 13).chain(["true".to_string()])),
         }
@@ -350,6 +395,7 @@ pub async fn plot_png(
     }
     let c = s.console.clone();
     let png = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
+        let _slot = c.render_slot()?;
         let data = c.plot_data(id, q.trial)?;
         let renderer = c.renderer()?;
         let fig = crate::plots::figure(kind, &data, w, h, dpi);
@@ -364,13 +410,27 @@ pub async fn plot_png(
 
 pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
-    let built = blocking(move || crate::report::build(&c, id)).await??;
-    Ok(([(header::CONTENT_TYPE, "text/html; charset=utf-8")], built.html).into_response())
+    let built = blocking(move || {
+        let _slot = c.render_slot()?;
+        crate::report::build(&c, id)
+    })
+    .await??;
+    // The report is self-contained: inline style, embedded images, no script.
+    let csp = "default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'none'";
+    Ok((
+        [
+            (header::CONTENT_TYPE, "text/html; charset=utf-8"),
+            (header::CONTENT_SECURITY_POLICY, csp),
+        ],
+        built.html,
+    )
+        .into_response())
 }
 
 pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
     let zip = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
+        let _slot = c.render_slot()?;
         let built = crate::report::build(&c, id)?;
         let mut entries = vec![("report.html".to_string(), built.html.into_bytes())];
         entries.extend(built.files);

@@ -7,20 +7,59 @@ use serde_json::json;
 use tokio::sync::broadcast::error::RecvError;
 
 use super::AppState;
-use super::extract::Caller;
+use super::error::ApiError;
+use super::extract::WsCaller;
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::IntoResponse;
 
-pub async fn upgrade(State(s): State<AppState>, Caller(p): Caller, ws: WebSocketUpgrade) -> Response {
+/// A page from another origin may not open the console's WebSocket with the
+/// user's credentials: when a browser sends `Origin`, it must be this host.
+fn same_origin(headers: &HeaderMap) -> bool {
+    let Some(origin) = headers.get("origin").and_then(|v| v.to_str().ok()) else {
+        return true; // not a browser
+    };
+    let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
+    let origin_host = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .unwrap_or("");
+    !host.is_empty() && origin_host == host
+}
+
+pub async fn upgrade(
+    State(s): State<AppState>,
+    WsCaller(p): WsCaller,
+    headers: HeaderMap,
+    ws: WebSocketUpgrade,
+) -> Response {
+    if !same_origin(&headers) {
+        return ApiError::new(
+            StatusCode::FORBIDDEN,
+            "forbidden",
+            "the WebSocket's Origin is not this console",
+        )
+        .into_response();
+    }
     // Subscribe before the upgrade completes so nothing published after the
     // 101 response is missed.
     let rx = s.console.events().subscribe();
     let hello = json!({"type": "hello", "caller": p, "control_holder": s.console.control_holder(), "estop_latched": s.console.estop_latched()}).to_string();
-    ws.on_upgrade(move |socket| forward(socket, rx, hello))
+    // Viewers only listen: small messages, and few of them.
+    ws.max_message_size(MAX_INCOMING_BYTES)
+        .max_frame_size(MAX_INCOMING_BYTES)
+        .on_upgrade(move |socket| forward(socket, rx, hello))
 }
+
+/// Largest message a client may send (it has nothing to say but pings).
+const MAX_INCOMING_BYTES: usize = 4096;
+/// Messages a client may send per second before it is disconnected.
+const MAX_INCOMING_PER_S: u32 = 20;
 
 async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<str>>, hello: String) {
     if socket.send(Message::Text(hello.into())).await.is_err() {
         return;
     }
+    let (mut window, mut count) = (std::time::Instant::now(), 0u32);
     loop {
         tokio::select! {
             event = rx.recv() => match event {
@@ -39,7 +78,21 @@ async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver
             },
             incoming = socket.recv() => match incoming {
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return,
-                Some(Ok(_)) => {}
+                Some(Ok(_)) => {
+                    if window.elapsed() > std::time::Duration::from_secs(1) {
+                        window = std::time::Instant::now();
+                        count = 0;
+                    }
+                    count += 1;
+                    if count > MAX_INCOMING_PER_S {
+                        let close = axum::extract::ws::CloseFrame {
+                            code: axum::extract::ws::close_code::POLICY,
+                            reason: "more than 20 messages per second".into(),
+                        };
+                        let _ = socket.send(Message::Close(Some(close))).await;
+                        return;
+                    }
+                }
             },
         }
     }

@@ -19,6 +19,10 @@ pub enum FilterError {
     TooShort { len: usize, padlen: usize },
     #[error("signal contains a non-finite value at sample {0}")]
     NonFinite(usize),
+    /// The design is numerically degenerate (a cutoff far below the rate
+    /// puts the poles on the unit circle in double precision).
+    #[error("a {cutoff_hz} Hz cutoff at {rate_hz} Hz gives a numerically degenerate filter; raise the cutoff")]
+    Degenerate { cutoff_hz: f64, rate_hz: f64 },
 }
 
 /// A low-pass Butterworth filter `H(z) = B(z)/A(z)` with `a[0] = 1`.
@@ -76,8 +80,9 @@ impl Butterworth {
         Ok(Butterworth { b, a })
     }
 
-    /// Steady-state initial conditions for a unit step (SciPy's `lfilter_zi`).
-    pub fn steady_state(&self) -> Vec<f64> {
+    /// Steady-state initial conditions for a unit step (SciPy's `lfilter_zi`);
+    /// `None` when the design is degenerate (no unique steady state).
+    pub fn steady_state(&self) -> Option<Vec<f64>> {
         let n = self.a.len();
         let m = n - 1;
         // (I − companion(a)ᵀ) zi = b[1:] − a[1:]·b[0]
@@ -90,11 +95,8 @@ impl Butterworth {
             }
         }
         let rhs = nalgebra::DVector::from_iterator(m, (1..n).map(|i| self.b[i] - self.a[i] * self.b[0]));
-        mat.lu()
-            .solve(&rhs)
-            .expect("a stable low-pass has a unique steady state")
-            .as_slice()
-            .to_vec()
+        let zi = mat.lu().solve(&rhs)?;
+        zi.iter().all(|v| v.is_finite()).then(|| zi.as_slice().to_vec())
     }
 
     /// Direct form II transposed, in place, starting from state `z`.

@@ -13,7 +13,11 @@ pub struct ZeroPhaseFilter {
 impl ZeroPhaseFilter {
     pub fn new(order: usize, cutoff_hz: f64, rate_hz: f64, padlen: usize) -> Result<ZeroPhaseFilter, FilterError> {
         let filter = Butterworth::low_pass(order, cutoff_hz, rate_hz)?;
-        let zi = filter.steady_state();
+        let degenerate = FilterError::Degenerate { cutoff_hz, rate_hz };
+        if !filter.b.iter().chain(&filter.a).all(|v| v.is_finite()) {
+            return Err(degenerate);
+        }
+        let zi = filter.steady_state().ok_or(degenerate)?;
         Ok(ZeroPhaseFilter { filter, padlen, zi })
     }
 

@@ -284,6 +284,9 @@ impl Converter {
                 }
                 let p = rb.position.map(f64::from);
                 let q = rb.orientation.map(f64::from);
+                if !p.iter().chain(&q).all(|v| v.is_finite()) {
+                    return None;
+                }
                 let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
                 if !(norm > 0.5) {
                     return None;
@@ -298,12 +301,21 @@ impl Converter {
                             .iter()
                             .find(|m| m.id == *id && !m.occluded)
                             .map(|m| Vector3::from(m.position.map(f64::from)))
+                            // A NaN marker is no marker: the frame is invalid.
+                            .filter(|v| v.iter().all(|c| c.is_finite()))
                     })
                     .collect();
                 fit_rigid(body, &measured?).ok()?.world_from_body
             }
         };
-        Some(self.base_from_world * world_from_body * self.body_from_tool)
+        let pose = self.base_from_world * world_from_body * self.body_from_tool;
+        let finite = pose
+            .translation
+            .vector
+            .iter()
+            .chain(pose.rotation.coords.iter())
+            .all(|v| v.is_finite());
+        finite.then_some(pose)
     }
 
     fn latency_s(&self, f: &Frame) -> f64 {
