@@ -37,6 +37,10 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 }
 
 fn console(config: &Path, dir: &Path, realtime: bool, task_payload: f64) -> Arc<Console> {
+    console_with(config, dir, realtime, true, task_payload)
+}
+
+fn console_with(config: &Path, dir: &Path, realtime: bool, lock_memory: bool, task_payload: f64) -> Arc<Console> {
     let robot = load_robot(config).unwrap();
     let mut sim = load_simulation(config).unwrap();
     sim.payload_kg = task_payload;
@@ -63,6 +67,7 @@ fn console(config: &Path, dir: &Path, realtime: bool, task_payload: f64) -> Arc<
     );
     let mut options = ConsoleOptions::new(robot, dir.into(), tokens);
     options.realtime.enabled = realtime;
+    options.realtime.lock_memory = lock_memory;
     Console::new(options, hardware).unwrap()
 }
 
@@ -93,16 +98,28 @@ async fn wait_state(http: &reqwest::Client, base: &str, id: u64, state: &str) {
 fn estop_under_load(config: &Path) {
     let dir = tempfile::tempdir().unwrap();
     let console = console(config, dir.path(), true, 0.0);
+    // The server on a runtime of its own (as `serve` runs it: one worker per
+    // core), the load and the timing client on another.
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let c = console.clone();
+    std::thread::spawn(move || {
+        let server_rt = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        server_rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            axum::serve(listener, app(AppState { console: c })).await.unwrap()
+        })
+    });
+    let base = format!("http://{}", addr_rx.recv().unwrap());
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .unwrap();
     rt.block_on(async {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let base = format!("http://{}", listener.local_addr().unwrap());
-        let c = console.clone();
-        tokio::spawn(async move { axum::serve(listener, app(AppState { console: c })).await.unwrap() });
         let http = reqwest::Client::new();
         call(&http, &base, "POST", "/api/control/take", None).await;
         let mut ids = Vec::new();
@@ -137,18 +154,22 @@ fn estop_under_load(config: &Path) {
                 }
             }));
         }
-        // 4096² plots and status polls.
-        for k in 0..3 {
+        // 4096² plots back to back from four clients, and ten status pollers
+        // at 10 Hz each (a room of browsers).
+        for k in 0..14 {
             let (http, base, stop, n) = (http.clone(), base.clone(), stop.clone(), load_ops.clone());
             load.push(tokio::spawn(async move {
                 while !stop.load(Ordering::Relaxed) {
-                    let path = if k == 0 {
-                        "/api/sessions/1/plots/convergence.png?width=4096&height=4096".to_string()
+                    let path = if k < 4 {
+                        "/api/sessions/1/plots/joints.png?width=4096&height=4096&dpi=600"
                     } else {
-                        "/api/status".to_string()
+                        "/api/status"
                     };
                     let _ = http.get(format!("{base}{path}")).bearer_auth(VIEW).send().await;
                     n.fetch_add(1, Ordering::Relaxed);
+                    if k >= 4 {
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                    }
                 }
             }));
         }
@@ -156,6 +177,7 @@ fn estop_under_load(config: &Path) {
         let mut http_ms = Vec::new();
         let mut hold_ms = Vec::new();
         let mut latched_ms = Vec::new();
+        let mut idle_hold_ms = Vec::new();
         for _round in 0..8 {
             let (s, plan) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
             assert_eq!(s, 200, "{plan}");
@@ -174,17 +196,19 @@ fn estop_under_load(config: &Path) {
             let (s, _) = call(&http, &base, "POST", "/api/estop", None).await;
             http_ms.push(t.elapsed().as_secs_f64() * 1e3);
             assert_eq!(s, 200);
-            // More e-stops while latched: the same path, under the same load.
+            wait_state(&http, &base, id, "ready").await;
+            // From the request's arrival to the hold the trial loop sent.
+            let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+            hold_ms.push(st["estop_to_hold_ms"].as_f64().unwrap());
+            // More e-stops while latched: the same path, under the same load,
+            // and the idle control thread holds at each.
             for _ in 0..20 {
                 let t = Instant::now();
                 call(&http, &base, "POST", "/api/estop", None).await;
                 latched_ms.push(t.elapsed().as_secs_f64() * 1e3);
             }
-            wait_state(&http, &base, id, "ready").await;
             let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
-            if let Some(h) = st["estop_to_hold_ms"].as_f64() {
-                hold_ms.push(h);
-            }
+            idle_hold_ms.push(st["estop_to_hold_ms"].as_f64().unwrap());
             let (_, trials) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials"), None).await;
             let last = trials.as_array().unwrap().last().unwrap().clone();
             assert_eq!(last["abort_reason"], "emergency stop", "{last}");
@@ -196,7 +220,7 @@ fn estop_under_load(config: &Path) {
         }
         let mut all: Vec<f64> = http_ms.iter().chain(&latched_ms).copied().collect();
         println!(
-            "e-stop under load (trial running, 50 viewers, 2 sessions planning the writing task back to back, 4096² plots, status polls; {} load requests): HTTP answer p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {} requests; during a trial: worst {:.2} ms; request to hold sent: mean {:.2} ms, worst {:.2} ms over {} trials (period 8.33 ms)",
+            "e-stop under load (trial running, 50 viewers, 2 sessions planning the writing task back to back, 4 clients rendering 4096² plots back to back, 10 status pollers at 10 Hz; {} load requests): HTTP answer p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {} requests; during a trial: worst {:.2} ms; request to hold sent, during a trial: mean {:.2} ms, worst {:.2} ms over {} trials; idle: worst {:.3} ms (period 8.33 ms)",
             load_ops.load(Ordering::Relaxed),
             percentile(&mut all.clone(), 0.5),
             percentile(&mut all.clone(), 0.99),
@@ -206,6 +230,7 @@ fn estop_under_load(config: &Path) {
             hold_ms.iter().sum::<f64>() / hold_ms.len().max(1) as f64,
             hold_ms.iter().cloned().fold(0.0, f64::max),
             hold_ms.len(),
+            idle_hold_ms.iter().cloned().fold(0.0, f64::max),
         );
     });
 }
@@ -220,9 +245,10 @@ impl Drop for Hogs {
     }
 }
 
-fn jitter_under_cpu_load(config: &Path, realtime: bool) {
+fn jitter_under_cpu_load(config: &Path, realtime: bool, lock_memory: bool) {
     let dir = tempfile::tempdir().unwrap();
-    let console = console(config, dir.path(), realtime, 0.45);
+    let console = console_with(config, dir.path(), realtime, lock_memory, 0.45);
+    let mut worst = 0.0f64;
     let _hogs = Hogs(
         (0..4)
             .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
@@ -244,11 +270,12 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool) {
         assert!(console.wait_idle());
         let st = console.hardware_status();
         p99.push(st.jitter_p99_ms.unwrap());
+        worst = worst.max(st.jitter_max_ms.unwrap_or(0.0));
         missed += st.trial_missed_periods.unwrap_or(0);
     }
     let st = console.hardware_status();
     println!(
-        "jitter with 4 CPU-bound processes, 3 glass trials at 120 Hz, control thread {} ({}): period jitter p99 per trial {:?} ms; missed periods {missed}",
+        "jitter with 4 CPU-bound processes, 3 glass trials at 120 Hz, control thread {} ({}): period jitter p99 per trial {:?} ms, worst {worst:.3} ms; missed periods {missed}",
         if realtime {
             "on SCHED_FIFO"
         } else {
@@ -264,7 +291,9 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool) {
 
 fn main() {
     let config = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/humanoid.toml"));
+    // mlockall is for the whole process and stays: the unlocked runs go first.
+    jitter_under_cpu_load(config, true, false);
+    jitter_under_cpu_load(config, false, false);
+    jitter_under_cpu_load(config, true, true);
     estop_under_load(config);
-    jitter_under_cpu_load(config, true);
-    jitter_under_cpu_load(config, false);
 }

@@ -18,6 +18,15 @@ struct Server {
     base: String,
 }
 
+/// A failing assertion must not leave a console running (and holding the
+/// test's output pipe open).
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -64,8 +73,9 @@ async fn call(base: &str, method: &str, path: &str, body: Option<Value>) -> (u16
 }
 
 /// Creates a writing-task session and approves trial 1; returns once the
-/// trial itself has streamed `samples` samples.
-async fn approve_and_run_to(base: &str, samples: u64) {
+/// trial itself has streamed `samples` samples and, with `recording`, once
+/// that file has grown (been flushed) after sample `samples / 2`.
+async fn approve_and_run_to(base: &str, samples: u64, recording: Option<&Path>) {
     let url = format!("{}/api/ws?token={OPERATOR}", base.replace("http://", "ws://"));
     let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
     assert_eq!(call(base, "POST", "/api/control/take", None).await.0, 200);
@@ -82,18 +92,38 @@ async fn approve_and_run_to(base: &str, samples: u64) {
     .await;
     assert_eq!(s, 202, "{v}");
     let deadline = Instant::now() + Duration::from_secs(60);
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let mut half_size = None;
     loop {
         let msg = tokio::time::timeout_at(deadline.into(), ws.next())
             .await
             .expect("live samples within 60 s")
             .unwrap()
             .unwrap();
-        if let Ok(text) = msg.to_text()
-            && let Ok(e) = serde_json::from_str::<Value>(text)
-            && e["type"] == "sample"
-            && e["index"].as_u64().unwrap() >= samples
+        let Ok(text) = msg.to_text() else { continue };
+        let Ok(e) = serde_json::from_str::<Value>(text) else {
+            continue;
+        };
+        if e["type"] != "sample" {
+            continue;
+        }
+        let index = e["index"].as_u64().unwrap();
+        if let Some(p) = recording
+            && half_size.is_none()
+            && index >= samples / 2
         {
-            return;
+            half_size = Some(size(p));
+        }
+        if index >= samples {
+            break;
+        }
+    }
+    // On a loaded machine the recorder may trail the trial: wait until a
+    // flush after the halfway sample reached the file.
+    if let (Some(p), Some(half)) = (recording, half_size) {
+        while size(p) <= half {
+            assert!(Instant::now() < deadline, "the recording was not flushed within 60 s");
+            tokio::time::sleep(Duration::from_millis(10)).await;
         }
     }
 }
@@ -145,8 +175,9 @@ with open(sys.argv[1], "rb") as f:
 async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_readable_recording() {
     let dir = tempfile::tempdir().unwrap();
     let mut server = start(dir.path());
-    // Three seconds into the trial: at least two one-second chunks are on disk.
-    approve_and_run_to(&server.base, 360).await;
+    // Three seconds into the trial, with a chunk from after 1.5 s on disk.
+    let mcap_path = dir.path().join("sessions/000001/trial-001.mcap");
+    approve_and_run_to(&server.base, 360, Some(&mcap_path)).await;
     server.child.kill().unwrap(); // SIGKILL: no handler runs
     server.child.wait().unwrap();
 
@@ -161,11 +192,10 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
     assert_eq!(t["plan_id"].as_str().unwrap().len(), 64);
     let samples = t["samples"].as_u64().unwrap();
     assert!(
-        (120..1201).contains(&samples),
-        "samples up to the last flushed second: {samples}"
+        (180..1201).contains(&samples),
+        "samples up to the last flushed second: {samples}; {t}"
     );
     // The recording was repaired: a summary, and every recovered sample.
-    let mcap_path = dir.path().join("sessions/000001/trial-001.mcap");
     let bytes = std::fs::read(&mcap_path).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary after recovery");
     assert!(summary.metadata_indexes.iter().any(|m| m.name == "trial"));
@@ -215,7 +245,7 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
 async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
     let dir = tempfile::tempdir().unwrap();
     let mut server = start(dir.path());
-    approve_and_run_to(&server.base, 120).await;
+    approve_and_run_to(&server.base, 120, None).await;
     // SAFETY: signalling our own child process.
     assert_eq!(unsafe { libc::kill(server.child.id() as i32, libc::SIGTERM) }, 0);
     let status = wait_exit(&mut server.child, Duration::from_secs(20));

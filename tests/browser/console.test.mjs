@@ -1,8 +1,9 @@
 // Browser tests of the operator console in real headless Chromium.
 // Run by tests/browser/run.sh (which installs Chromium and playwright-core);
 // screenshots go to tests/browser/artifacts/.
-import { spawn } from "node:child_process";
-import { mkdirSync, mkdtempSync, writeFileSync } from "node:fs";
+import { execFileSync, spawn } from "node:child_process";
+import { createHash } from "node:crypto";
+import { appendFileSync, mkdirSync, mkdtempSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join, dirname } from "node:path";
 import { fileURLToPath } from "node:url";
@@ -17,9 +18,9 @@ const binary = process.env.ILC_CONSOLE_BIN || join(repo, "target", "debug", "ilc
 const OPERATOR = "browser-operator-token";
 const VIEWER = "browser-viewer-token";
 
-function startServer(pacing) {
+function startServer(pacing, extraArgs = []) {
   const data = mkdtempSync(join(tmpdir(), "ilc-browser-"));
-  const child = spawn(binary, ["serve", "--bind", "127.0.0.1:0", "--data-dir", data, "--pacing", pacing], {
+  const child = spawn(binary, ["serve", "--bind", "127.0.0.1:0", "--data-dir", data, "--pacing", pacing, ...extraArgs], {
     cwd: repo,
     env: { ...process.env, ILC_OPERATOR_TOKEN: OPERATOR, ILC_VIEWER_TOKEN: VIEWER },
     stdio: ["ignore", "pipe", "pipe"],
@@ -65,6 +66,13 @@ const browser = await chromium.launch({
 });
 const fast = await startServer("fast");
 const slow = await startServer("realtime");
+// A console whose operator's name is markup: it must show as text, never run.
+const HOSTILE_NAME = `<img src=x onerror="window.__xss=1">`;
+const HOSTILE_TOKEN = "browser-hostile-operator-token";
+const robotDir = mkdtempSync(join(tmpdir(), "ilc-robot-"));
+execFileSync(binary, ["init", robotDir]);
+appendFileSync(join(robotDir, "robot.toml"), `\n[[server.tokens]]\nname = '${HOSTILE_NAME}'\nrole = "operator"\nsha256 = "${createHash("sha256").update(HOSTILE_TOKEN).digest("hex")}"\n`);
+const hostile = await startServer("fast", ["--config", join(robotDir, "robot.toml")]);
 
 try {
   await test("an operator runs a session to convergence by plan, preview and approve while a viewer watches", async () => {
@@ -151,10 +159,49 @@ try {
     await op.screenshot({ path: join(artifacts, "estop.png"), fullPage: true });
     assert.match(await text(op, "#live-status"), /aborted/);
   });
+  await test("server strings are shown as text: an operator named like markup runs no script", async () => {
+    const op = await browserPage(browser, hostile.url, HOSTILE_TOKEN);
+    await op.click("#take");
+    await op.waitForFunction((n) => document.querySelector("#holder").textContent.includes(n), HOSTILE_NAME);
+    await op.click("#new-session button[type=submit]");
+    await op.waitForSelector("#plan:not([disabled])");
+    await op.click("#plan");
+    await op.waitForSelector("#approve:not([disabled])");
+    await op.click("#approve");
+    await op.waitForFunction(() => document.querySelectorAll("#trials tbody tr").length >= 1, null, { timeout: 60000 });
+    const cell = await op.$eval("#trials tbody tr td:last-child", (td) => ({ text: td.textContent, imgs: td.querySelectorAll("img").length }));
+    assert.equal(cell.text, HOSTILE_NAME, "the approver's name is shown literally");
+    assert.equal(cell.imgs, 0, "no element was made from it");
+    assert.equal(await op.evaluate(() => window.__xss), undefined, "no script ran");
+    assert.equal(await op.evaluate(() => document.querySelectorAll("img[src=x]").length), 0);
+    await op.screenshot({ path: join(artifacts, "markup-name.png"), fullPage: true });
+  });
+
+  await test("pages carry a CSP without inline script, and the WebSocket uses a ticket", async () => {
+    const r = await fetch(fast.url + "/");
+    const csp = r.headers.get("content-security-policy");
+    assert.match(csp, /script-src 'self'/);
+    assert.doesNotMatch(csp, /unsafe-inline/);
+    assert.match(csp, /frame-ancestors 'none'/);
+    assert.equal(r.headers.get("x-content-type-options"), "nosniff");
+    assert.equal(r.headers.get("referrer-policy"), "no-referrer");
+    const html = await r.text();
+    assert.doesNotMatch(html, /<script>(?!\s*<\/script>)/, "no inline script");
+    const context = await browser.newContext({ viewport: { width: 1400, height: 1000 } });
+    const op = await context.newPage();
+    const urls = [];
+    op.on("websocket", (ws) => urls.push(ws.url()));
+    await op.goto(fast.url);
+    await op.fill("#token", OPERATOR);
+    await op.click("#login-btn");
+    await op.waitForFunction(() => document.querySelector("#conn").textContent === "connected");
+    assert.ok(urls.length >= 1 && urls.every((u) => u.includes("ticket=") && !u.includes(OPERATOR)), urls.join(" "));
+  });
 } finally {
   await browser.close();
   fast.child.kill();
   slow.child.kill();
+  hostile.child.kill();
 }
 if (failures) {
   console.log(`${failures} browser test(s) failed`);

@@ -196,8 +196,6 @@ pub struct Console {
     activity: Arc<Activity>,
     limits: InputLimits,
     open_recording: OpenRecording,
-    /// Plots rendering now (see `queries::MAX_RENDERS`).
-    pub(super) render_slots: std::sync::atomic::AtomicUsize,
     /// Created on the first plot request and kept warm; `Err` says why not.
     pub(super) renderer: Mutex<Option<std::result::Result<Arc<ilc_plot::Renderer>, String>>>,
 }
@@ -339,7 +337,6 @@ impl Console {
             activity: Arc::new(Activity::default()),
             limits: options.limits,
             open_recording: options.open_recording,
-            render_slots: std::sync::atomic::AtomicUsize::new(0),
             renderer: Mutex::new(None),
         };
         let stored = console.journal.sessions().map_err(|e| e.to_string())?;
@@ -632,7 +629,26 @@ impl Console {
     }
 
     pub fn journal_entries(&self, session: Option<u64>, limit: usize) -> Result<Vec<JournalRow>> {
-        Ok(self.journal.entries(session, limit)?)
+        Ok(self.journal.entries(session, None, limit)?)
+    }
+
+    /// Entries of one kind (for example the audit log), oldest first.
+    pub fn journal_kind(&self, session: Option<u64>, kind: EntryKind, limit: usize) -> Result<Vec<JournalRow>> {
+        Ok(self.journal.entries(session, Some(kind), limit)?)
+    }
+
+    /// Records an authenticated write through the API (off the caller's thread).
+    pub fn audit(&self, who: &Principal, method: &str, path: &str, status: u16) {
+        // `/api/sessions/{id}/…` belongs to that session.
+        let session = path
+            .strip_prefix("/api/sessions/")
+            .and_then(|rest| rest.split('/').next())
+            .and_then(|id| id.parse::<u64>().ok());
+        let mut entry = Entry::new(EntryKind::Audit, who.name.clone()).detail(serde_json::json!({
+            "method": method, "path": path, "status": status, "role": who.role,
+        }));
+        entry.session = session;
+        self.journal_later(entry);
     }
 
     pub fn create_session(&self, p: &Principal, req: CreateSession) -> Result<SessionView> {

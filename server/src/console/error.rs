@@ -47,9 +47,6 @@ pub enum ConsoleError {
     /// The journal or the data folder failed.
     #[error("storage failed: {0}")]
     Storage(String),
-    /// Every slot for this kind of work is taken; retry shortly.
-    #[error("{0}")]
-    Busy(String),
     /// A facility this machine lacks (e.g. any graphics adapter for plots).
     #[error("{0}")]
     Unavailable(String),

@@ -31,6 +31,8 @@ pub struct HardwareStatus {
     /// Command-period jitter of the last trial (ms): median and 99th percentile.
     pub jitter_p50_ms: Option<f64>,
     pub jitter_p99_ms: Option<f64>,
+    /// The largest |jitter| of the last trial (ms).
+    pub jitter_max_ms: Option<f64>,
     /// Periods more than one period late, over every trial since start.
     pub missed_periods: u64,
     /// The same for the last trial.
@@ -42,14 +44,14 @@ pub struct HardwareStatus {
     pub last_link_error: Option<String>,
 }
 
-/// p50 and p99 of |jitter| in milliseconds, and periods more than one period late.
-pub fn jitter_summary(jitter_s: &[f64], period_s: f64) -> (Option<f64>, Option<f64>, u64) {
+/// p50, p99 and max of |jitter| in milliseconds, and periods more than one period late.
+pub fn jitter_summary(jitter_s: &[f64], period_s: f64) -> (Option<f64>, Option<f64>, Option<f64>, u64) {
     if jitter_s.is_empty() {
-        return (None, None, 0);
+        return (None, None, None, 0);
     }
     let mut abs: Vec<f64> = jitter_s.iter().map(|j| j.abs() * 1e3).collect();
     abs.sort_by(f64::total_cmp);
     let pick = |q: f64| abs[((abs.len() - 1) as f64 * q).round() as usize];
     let missed = jitter_s.iter().filter(|&&j| j > period_s).count() as u64;
-    (Some(pick(0.5)), Some(pick(0.99)), missed)
+    (Some(pick(0.5)), Some(pick(0.99)), Some(pick(1.0)), missed)
 }

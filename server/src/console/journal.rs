@@ -34,7 +34,7 @@ pub enum JournalError {
 }
 
 /// What a journal entry records.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EntryKind {
     SessionCreated,
@@ -52,6 +52,8 @@ pub enum EntryKind {
     RestoreFailed,
     Migrated,
     Shutdown,
+    /// An authenticated write through the API: who, what, the result.
+    Audit,
 }
 
 impl EntryKind {
@@ -72,6 +74,7 @@ impl EntryKind {
             EntryKind::RestoreFailed => "restore_failed",
             EntryKind::Migrated => "migrated",
             EntryKind::Shutdown => "shutdown",
+            EntryKind::Audit => "audit",
         }
     }
 }
@@ -365,24 +368,32 @@ impl Journal {
         Ok(out)
     }
 
-    /// Journal entries, oldest first: all, or one session's.
-    pub fn entries(&self, session: Option<u64>, limit: usize) -> Result<Vec<JournalRow>, JournalError> {
+    /// Journal entries, oldest first: all, or one session's, or one kind's.
+    pub fn entries(
+        &self,
+        session: Option<u64>,
+        kind: Option<EntryKind>,
+        limit: usize,
+    ) -> Result<Vec<JournalRow>, JournalError> {
         let conn = self.conn();
         let sql = "SELECT seq, at_unix_s, kind, session, trial, actor, detail FROM journal
-                   WHERE (?1 IS NULL OR session = ?1) ORDER BY seq LIMIT ?2";
+                   WHERE (?1 IS NULL OR session = ?1) AND (?2 IS NULL OR kind = ?2) ORDER BY seq LIMIT ?3";
         let mut stmt = conn.prepare(sql).map_err(|e| self.err(e))?;
         let rows = stmt
-            .query_map(params![session.map(|s| s as i64), limit as i64], |r| {
-                Ok(JournalRow {
-                    seq: r.get(0)?,
-                    at_unix_s: r.get(1)?,
-                    kind: r.get(2)?,
-                    session: r.get::<_, Option<i64>>(3)?.map(|v| v as u64),
-                    trial: r.get::<_, Option<i64>>(4)?.map(|v| v as usize),
-                    actor: r.get(5)?,
-                    detail: serde_json::from_str(&r.get::<_, String>(6)?).unwrap_or(serde_json::Value::Null),
-                })
-            })
+            .query_map(
+                params![session.map(|s| s as i64), kind.map(|k| k.as_str()), limit as i64],
+                |r| {
+                    Ok(JournalRow {
+                        seq: r.get(0)?,
+                        at_unix_s: r.get(1)?,
+                        kind: r.get(2)?,
+                        session: r.get::<_, Option<i64>>(3)?.map(|v| v as u64),
+                        trial: r.get::<_, Option<i64>>(4)?.map(|v| v as usize),
+                        actor: r.get(5)?,
+                        detail: serde_json::from_str(&r.get::<_, String>(6)?).unwrap_or(serde_json::Value::Null),
+                    })
+                },
+            )
             .map_err(|e| self.err(e))?;
         rows.collect::<Result<_, _>>().map_err(|e| self.err(e))
     }
@@ -449,10 +460,11 @@ mod tests {
         let j = Journal::open(dir.path()).unwrap();
         assert_eq!(j.create_session(3.0, "bob", manifest).unwrap().id, 3);
         j.append(&Entry::new(EntryKind::EmergencyStop, "victor")).unwrap();
-        let rows = j.entries(None, 100).unwrap();
+        let rows = j.entries(None, None, 100).unwrap();
         assert_eq!(rows.iter().filter(|r| r.kind == "session_created").count(), 3);
         assert_eq!(rows.last().unwrap().kind, "emergency_stop");
-        assert_eq!(j.entries(Some(1), 100).unwrap().len(), 1);
+        assert_eq!(j.entries(Some(1), None, 100).unwrap().len(), 1);
+        assert_eq!(j.entries(None, Some(EntryKind::EmergencyStop), 100).unwrap().len(), 1);
         assert_eq!(j.last_session_id().unwrap(), Some(3));
     }
 

@@ -8,24 +8,9 @@ use std::sync::Arc;
 use ilc_core::kinematics::Pose;
 use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use super::core::{Console, Result, lock};
 use super::error::ConsoleError;
 use crate::recording::TrialData;
-
-/// Plots rendered at once. Each 4096² plot needs about 200 MB (target,
-/// read-back and PNG); two keep a burst under half a gigabyte.
-pub const MAX_RENDERS: usize = 2;
-
-/// A taken render slot; dropping it frees the slot.
-pub struct RenderSlot<'a>(&'a AtomicUsize);
-
-impl Drop for RenderSlot<'_> {
-    fn drop(&mut self) {
-        self.0.fetch_sub(1, Ordering::SeqCst);
-    }
-}
 
 impl Console {
     pub fn trials(&self, id: u64) -> Result<Vec<super::TrialView>> {
@@ -52,21 +37,6 @@ impl Console {
     pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
         self.has_trial(id, trial)?;
         Ok(self.store.trial_mcap(id, trial))
-    }
-
-    /// One of the few render slots, taken before a plot allocates anything,
-    /// so a burst of large plots waits its turn or is refused (503) instead
-    /// of taking the server's memory.
-    pub fn render_slot(&self) -> Result<RenderSlot<'_>> {
-        let taken = self.render_slots.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
-            (n < MAX_RENDERS).then_some(n + 1)
-        });
-        match taken {
-            Ok(_) => Ok(RenderSlot(&self.render_slots)),
-            Err(_) => Err(ConsoleError::Busy(format!(
-                "{MAX_RENDERS} plots are rendering; retry in a moment"
-            ))),
-        }
     }
 
     /// The warm plot renderer (created on first use).

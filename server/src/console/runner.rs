@@ -286,10 +286,11 @@ fn run_job(
         if interlock.latched() {
             interlock.note_hold();
         }
-        let (p50, p99, missed) = jitter_summary(pacer.jitter_s(), link.period_s());
+        let (p50, p99, max, missed) = jitter_summary(pacer.jitter_s(), link.period_s());
         let mut st = guard(status);
         st.jitter_p50_ms = p50;
         st.jitter_p99_ms = p99;
+        st.jitter_max_ms = max;
         st.missed_periods += missed;
         st.trial_missed_periods = Some(missed);
         st.link_stats = link.stats();

@@ -62,7 +62,6 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
-            ConsoleError::Busy(_) => (StatusCode::SERVICE_UNAVAILABLE, "busy"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {
                 // Details go to the log (once, here), not to the caller.
                 tracing::error!(error = %message, "request failed inside the console");

@@ -87,8 +87,21 @@ impl<T: DeserializeOwned> FromRequest<AppState> for Body<T> {
                 "unsupported_media_type",
                 "send the body as application/json",
             )),
-            Err(e) => Err(ApiError::bad_request(e.body_text())),
+            Err(e) => Err(rejected(e.status(), e.body_text())),
         }
+    }
+}
+
+/// A body the extractor refused: too large (413, naming the bound) or malformed (400).
+fn rejected(status: axum::http::StatusCode, text: String) -> ApiError {
+    if status == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+        ApiError::new(
+            status,
+            "payload_too_large",
+            format!("request body: at most {} bytes", super::MAX_BODY_BYTES),
+        )
+    } else {
+        ApiError::bad_request(text)
     }
 }
 
@@ -100,7 +113,7 @@ impl<T: DeserializeOwned + Default> FromRequest<AppState> for OptionalBody<T> {
     async fn from_request(req: Request, state: &AppState) -> Result<Self, Self::Rejection> {
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
-            .map_err(|e| ApiError::bad_request(e.body_text()))?;
+            .map_err(|e| rejected(e.status(), e.body_text()))?;
         if bytes.iter().all(|b| b.is_ascii_whitespace()) {
             return Ok(OptionalBody(T::default()));
         }

@@ -24,6 +24,32 @@ use crate::console::Console;
 /// keep it.
 const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
+/// Every authenticated write (anything but GET/HEAD/OPTIONS) goes to the
+/// journal's audit log: who, what, when, and the status it got.
+async fn audit(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::http::Method;
+    let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+    let who = write
+        .then(|| {
+            req.headers()
+                .get("authorization")
+                .and_then(|v| v.to_str().ok())
+                .and_then(|v| v.strip_prefix("Bearer "))
+                .and_then(|t| state.console.authenticate(t.trim()))
+        })
+        .flatten();
+    let (method, path) = (req.method().to_string(), req.uri().path().to_string());
+    let resp = next.run(req).await;
+    if let Some(who) = who {
+        state.console.audit(&who, &method, &path, resp.status().as_u16());
+    }
+    resp
+}
+
 async fn security_headers(req: axum::extract::Request, next: axum::middleware::Next) -> axum::response::Response {
     use axum::http::{HeaderValue, header};
     let mut resp = next.run(req).await;
@@ -86,6 +112,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(routes::not_found)
         // The largest body any route takes: a custom task at its row limit.
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), audit))
         .layer(axum::middleware::from_fn(security_headers))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)

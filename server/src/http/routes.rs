@@ -21,6 +21,39 @@ async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> 
         .map_err(|_| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "worker failed"))
 }
 
+/// Plots rendered at once. Each 4096² plot needs about 200 MB (target,
+/// read-back and PNG); two keep a burst under half a gigabyte.
+pub const MAX_RENDERS: usize = 2;
+/// Renders that may wait for a slot (they allocate nothing while waiting);
+/// beyond it, and after [`RENDER_WAIT`], the answer is 503.
+pub const MAX_WAITING_RENDERS: usize = 32;
+pub const RENDER_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
+
+static RENDERS: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(MAX_RENDERS);
+static WAITING: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// A render slot, taken before anything is allocated for the plot.
+async fn render_slot() -> ApiResult<tokio::sync::SemaphorePermit<'static>> {
+    use std::sync::atomic::Ordering;
+    let busy = || {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "busy",
+            format!("{MAX_RENDERS} plots are rendering and {MAX_WAITING_RENDERS} wait; retry in a moment"),
+        )
+    };
+    if WAITING.fetch_add(1, Ordering::SeqCst) >= MAX_WAITING_RENDERS {
+        WAITING.fetch_sub(1, Ordering::SeqCst);
+        return Err(busy());
+    }
+    let permit = tokio::time::timeout(RENDER_WAIT, RENDERS.acquire()).await;
+    WAITING.fetch_sub(1, Ordering::SeqCst);
+    match permit {
+        Ok(Ok(p)) => Ok(p),
+        _ => Err(busy()),
+    }
+}
+
 pub async fn not_found() -> ApiError {
     ApiError::not_found("no such endpoint; see /api/openapi.json")
 }
@@ -203,6 +236,8 @@ pub struct RejectBody {
 #[serde(deny_unknown_fields)]
 pub struct JournalQuery {
     pub session: Option<u64>,
+    /// Only entries of this kind (`audit`, `approved`, `emergency_stop`, …).
+    pub kind: Option<crate::console::EntryKind>,
     /// At most this many entries (default 1000, at most 10000).
     pub limit: Option<usize>,
 }
@@ -223,9 +258,12 @@ pub async fn journal(
         ));
     }
     let c = s.console.clone();
-    Ok(Json(json!(
-        blocking(move || c.journal_entries(q.session, limit)).await??
-    )))
+    let rows = blocking(move || match q.kind {
+        Some(kind) => c.journal_kind(q.session, kind, limit),
+        None => c.journal_entries(q.session, limit),
+    })
+    .await??;
+    Ok(Json(json!(rows)))
 }
 
 pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
@@ -394,8 +432,9 @@ pub async fn plot_png(
         ));
     }
     let c = s.console.clone();
+    let slot = render_slot().await?;
     let png = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
-        let _slot = c.render_slot()?;
+        let _slot = slot;
         let data = c.plot_data(id, q.trial)?;
         let renderer = c.renderer()?;
         let fig = crate::plots::figure(kind, &data, w, h, dpi);
@@ -410,8 +449,9 @@ pub async fn plot_png(
 
 pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
+    let slot = render_slot().await?;
     let built = blocking(move || {
-        let _slot = c.render_slot()?;
+        let _slot = slot;
         crate::report::build(&c, id)
     })
     .await??;
@@ -429,8 +469,9 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
 
 pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
+    let slot = render_slot().await?;
     let zip = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
-        let _slot = c.render_slot()?;
+        let _slot = slot;
         let built = crate::report::build(&c, id)?;
         let mut entries = vec![("report.html".to_string(), built.html.into_bytes())];
         entries.extend(built.files);

@@ -47,7 +47,13 @@ pub struct CommandSummary {
 }
 
 /// The report as one HTML document.
-pub fn html(view: &SessionView, robot: &str, plots: &[(String, Vec<u8>)], command: Option<&CommandSummary>) -> String {
+pub fn html(
+    view: &SessionView,
+    robot: &str,
+    plots: &[(String, Vec<u8>)],
+    command: Option<&CommandSummary>,
+    audit: &[crate::console::JournalRow],
+) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
@@ -188,12 +194,58 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
         }
         None => h.push_str("<p class=\"muted\">No trial has been evaluated yet.</p>"),
     }
+    h.push_str("<h2>Audit log</h2>");
+    if audit.is_empty() {
+        h.push_str("<p>No writes were recorded for this session.</p>");
+    } else {
+        h.push_str("<table id=\"audit\"><thead><tr><th>when (UTC)</th><th>who</th><th>request</th><th>result</th></tr></thead><tbody>");
+        for r in audit {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{} {}</td><td>{}</td></tr>",
+                esc(&utc(r.at_unix_s)),
+                esc(&r.actor),
+                esc(r.detail["method"].as_str().unwrap_or("")),
+                esc(r.detail["path"].as_str().unwrap_or("")),
+                r.detail["status"].as_u64().unwrap_or(0)
+            );
+        }
+        h.push_str("</tbody></table>");
+    }
     h.push_str("</body></html>\n");
     h
 }
 
+/// `2026-12-14 09:30:05` from Unix seconds (UTC), without a date library.
+fn utc(unix_s: f64) -> String {
+    let secs = unix_s.max(0.0) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil from days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn utc_dates() {
+        assert_eq!(super::utc(0.0), "1970-01-01 00:00:00");
+        assert_eq!(super::utc(1_797_204_325.0), "2026-12-13 23:25:25");
+    }
+
     #[test]
     fn base64_matches_rfc4648() {
         assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
@@ -253,7 +305,8 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
         }
     });
     let robot = console.robot().path.display().to_string();
-    let html = html(&view, &robot, &plots, summary.as_ref());
+    let audit = console.journal_kind(Some(id), crate::console::EntryKind::Audit, 10_000)?;
+    let html = html(&view, &robot, &plots, summary.as_ref(), &audit);
     let mut files = Vec::new();
     let json = serde_json::json!({
         "task": view.task,

@@ -1,0 +1,375 @@
+//! A careless or hostile caller: every bound answers a 4xx naming the field
+//! and the bound and stores nothing; tokens stay out of URLs; tickets work
+//! once; foreign pages cannot open the WebSocket; a gone operator's control
+//! can be taken over; pages carry security headers.
+
+mod common;
+
+use std::time::Duration;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use common::server::*;
+use ilc_console::console::Console;
+use ilc_console::http::{AppState, MAX_BODY_BYTES, app};
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+async fn send(router: &axum::Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Value) {
+    let resp = router.clone().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let headers = resp.headers().clone();
+    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 26).await.unwrap();
+    (status, headers, serde_json::from_slice(&bytes).unwrap_or(Value::Null))
+}
+
+async fn call(
+    router: &axum::Router,
+    method: &str,
+    uri: &str,
+    token: Option<&str>,
+    body: Option<Value>,
+) -> (StatusCode, Value) {
+    let mut req = Request::builder().method(method).uri(uri);
+    if let Some(t) = token {
+        req = req.header("authorization", format!("Bearer {t}"));
+    }
+    let req = match body {
+        Some(b) => req
+            .header("content-type", "application/json")
+            .body(Body::from(b.to_string()))
+            .unwrap(),
+        None => req.body(Body::empty()).unwrap(),
+    };
+    let (s, _, v) = send(router, req).await;
+    (s, v)
+}
+
+fn router_for(console: std::sync::Arc<Console>) -> axum::Router {
+    app(AppState { console })
+}
+
+/// `n` timed poses near the glass task's start over `duration_s`.
+fn custom_points(n: usize, duration_s: f64) -> Vec<[f64; 8]> {
+    (0..n)
+        .map(|i| {
+            let t = duration_s * i as f64 / (n - 1) as f64;
+            [t, 0.35, -0.24, 1.10, 0.7071068, 0.0, 0.7071068, 0.0]
+        })
+        .collect()
+}
+
+#[tokio::test]
+async fn every_bound_is_a_4xx_naming_the_field_and_nothing_is_stored() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = router_for(console(dir.path()));
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    let cases: Vec<(Value, &str)> = vec![
+        // The request that used to abort the server on allocation.
+        (
+            json!({"task": "custom", "points": custom_points(2, 1e8)}),
+            "at most 600 s",
+        ),
+        (
+            json!({"task": "custom", "points": custom_points(2, 1e5)}),
+            "at most 600 s",
+        ),
+        (
+            json!({"task": "custom", "points": custom_points(100_001, 10.0)}),
+            "at most 100000",
+        ),
+        // The cutoffs that used to panic the filter design.
+        (json!({"task": "glass", "filter_cutoff_hz": 1e-12}), "filter_cutoff_hz"),
+        (json!({"task": "glass", "filter_cutoff_hz": 1e-300}), "filter_cutoff_hz"),
+        (
+            json!({"task": "glass", "filter_cutoff_hz": 0.05}),
+            "below one cycle per trial",
+        ),
+        (json!({"task": "glass", "filter_cutoff_hz": 61}), "Nyquist"),
+        (json!({"task": "glass", "patience": 0}), "patience"),
+        (json!({"task": "glass", "patience": 5000}), "patience"),
+        (json!({"task": "glass", "max_trials": 100000}), "max_trials"),
+    ];
+    for (body, needle) in cases {
+        let (s, v) = call(&router, "POST", "/api/sessions", Some(OPERATOR), Some(body.clone())).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+        let msg = v["error"]["message"].as_str().unwrap();
+        assert!(msg.contains(needle), "{needle} not in: {msg}");
+    }
+    let (_, sessions) = call(&router, "GET", "/api/sessions", Some(OPERATOR), None).await;
+    assert_eq!(sessions, json!([]), "nothing was stored");
+    // The same cutoffs on PATCH change nothing.
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/sessions",
+        Some(OPERATOR),
+        Some(json!({"task": "glass"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    for cutoff in [1e-12, 1e-300] {
+        let (s, v) = call(
+            &router,
+            "PATCH",
+            "/api/sessions/1/settings",
+            Some(OPERATOR),
+            Some(json!({"filter_cutoff_hz": cutoff})),
+        )
+        .await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    }
+    let (_, v) = call(&router, "GET", "/api/sessions/1", Some(OPERATOR), None).await;
+    assert_eq!(v["settings"]["filter_cutoff_hz"], 1.0);
+    assert_eq!(v["changes"], json!([]));
+    // A body over the limit is refused before it is read whole.
+    let big = "x".repeat(MAX_BODY_BYTES + 1);
+    let req = Request::builder()
+        .method("POST")
+        .uri("/api/sessions")
+        .header("authorization", format!("Bearer {OPERATOR}"))
+        .header("content-type", "application/json")
+        .body(Body::from(big))
+        .unwrap();
+    let (s, _, _) = send(&router, req).await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
+    // Plot sizes are bounded too.
+    for q in ["width=8192", "height=10", "dpi=5000"] {
+        let (s, v) = call(
+            &router,
+            "GET",
+            &format!("/api/sessions/1/plots/convergence.png?{q}"),
+            Some(VIEWER),
+            None,
+        )
+        .await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{q}: {v}");
+    }
+}
+
+#[tokio::test]
+async fn tokens_stay_out_of_urls_and_websocket_tickets_work_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let router = router_for(console.clone());
+    // REST ignores ?token=.
+    let (s, _) = call(&router, "GET", &format!("/api/status?token={VIEWER}"), None, None).await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED);
+    // Tickets: from an authenticated POST, one connection each.
+    let (s, v) = call(&router, "POST", "/api/ws-ticket", Some(VIEWER), None).await;
+    assert_eq!(s, StatusCode::OK);
+    let ticket = v["ticket"].as_str().unwrap().to_string();
+    assert_eq!(v["expires_in_s"], 30);
+    let base = spawn(console).await;
+    let ws = base.replace("http://", "ws://");
+    let (mut socket, _) = tokio_tungstenite::connect_async(format!("{ws}/api/ws?ticket={ticket}"))
+        .await
+        .unwrap();
+    use futures_util::StreamExt;
+    let hello = tokio::time::timeout(Duration::from_secs(10), socket.next())
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+    assert!(hello.to_text().unwrap().contains("\"victor\""), "{hello:?}");
+    let again = tokio_tungstenite::connect_async(format!("{ws}/api/ws?ticket={ticket}")).await;
+    assert!(again.is_err(), "a ticket is spent by its first connection");
+    // A page from another origin may not open the socket with a user's credentials.
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut req = format!("{ws}/api/ws?token={VIEWER}").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("origin", "http://evil.example".parse().unwrap());
+    let foreign = tokio_tungstenite::connect_async(req).await;
+    match foreign {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 403),
+        other => panic!("a foreign origin was let in: {other:?}"),
+    }
+}
+
+#[tokio::test]
+async fn a_gone_holder_is_taken_over_after_the_idle_limit_or_by_force_with_a_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.control_idle_takeover = Duration::from_millis(300);
+    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let mut events = console.events().subscribe();
+    let router = router_for(console.clone());
+    assert_eq!(
+        call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await.0,
+        StatusCode::OK
+    );
+    // Bob cannot take it while Alice is active...
+    let (s, v) = call(&router, "POST", "/api/control/take", Some(OPERATOR_2), None).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{v}");
+    // ...except by force, which needs a reason.
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/control/take",
+        Some(OPERATOR_2),
+        Some(json!({"force": true})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/control/take",
+        Some(OPERATOR_2),
+        Some(json!({"force": true, "reason": "alice's browser crashed"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["taken_from"], "alice");
+    // Bob goes idle; after the limit Alice takes it back without force.
+    tokio::time::sleep(Duration::from_millis(350)).await;
+    let (s, v) = call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["taken_from"], "bob");
+    // Broadcast, and journalled with the reasons.
+    let mut seen = Vec::new();
+    while let Ok(e) = events.try_recv() {
+        seen.push(serde_json::from_str::<Value>(&e).unwrap());
+    }
+    assert!(
+        seen.iter()
+            .any(|e| e["type"] == "control" && e["taken_from"] == "alice" && e["reason"] == "alice's browser crashed")
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        let rows = console.journal_entries(None, 100).unwrap();
+        let takes: Vec<_> = rows.iter().filter(|r| r.kind == "control_taken").collect();
+        if takes.len() == 3 {
+            // Written on threads of their own: in any order.
+            assert!(
+                takes
+                    .iter()
+                    .any(|r| r.actor == "bob" && r.detail["reason"] == "alice's browser crashed")
+            );
+            assert!(
+                takes
+                    .iter()
+                    .any(|r| r.actor == "alice" && r.detail["taken_from"] == "bob")
+            );
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "{rows:?}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+#[tokio::test]
+async fn pages_and_api_answers_carry_security_headers() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = router_for(console(dir.path()));
+    for (uri, token) in [
+        ("/", None),
+        ("/app.js", None),
+        ("/api/status", Some(VIEWER)),
+        ("/api/nothing", Some(VIEWER)),
+    ] {
+        let mut req = Request::builder().uri(uri);
+        if let Some(t) = token {
+            req = req.header("authorization", format!("Bearer {t}"));
+        }
+        let (_, h, _) = send(&router, req.body(Body::empty()).unwrap()).await;
+        let csp = h["content-security-policy"].to_str().unwrap();
+        assert!(
+            csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"),
+            "{uri}: {csp}"
+        );
+        assert!(csp.contains("frame-ancestors 'none'"), "{uri}");
+        assert_eq!(h["x-content-type-options"], "nosniff", "{uri}");
+        assert_eq!(h["referrer-policy"], "no-referrer", "{uri}");
+    }
+}
+
+#[tokio::test]
+async fn every_authenticated_write_is_in_the_audit_log_and_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let router = router_for(console.clone());
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    call(
+        &router,
+        "POST",
+        "/api/sessions",
+        Some(OPERATOR),
+        Some(json!({"task": "glass"})),
+    )
+    .await;
+    let (_, plan) = call(&router, "POST", "/api/sessions/1/plan", Some(OPERATOR), None).await;
+    // A refused write is audited with its status too.
+    let (s, _) = call(
+        &router,
+        "POST",
+        "/api/sessions/1/approve",
+        Some(OPERATOR),
+        Some(json!({"plan_id": "nope"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    call(
+        &router,
+        "POST",
+        "/api/sessions/1/approve",
+        Some(OPERATOR),
+        Some(json!({"plan_id": plan["plan_id"]})),
+    )
+    .await;
+    assert!(console.wait_idle());
+    call(&router, "POST", "/api/estop", Some(VIEWER), None).await;
+    // Unauthenticated writes are not anyone's: not audited.
+    call(&router, "POST", "/api/estop", None, None).await;
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    let rows = loop {
+        let (_, rows) = call(&router, "GET", "/api/journal?kind=audit", Some(VIEWER), None).await;
+        if rows.as_array().unwrap().len() >= 6 {
+            break rows;
+        }
+        assert!(std::time::Instant::now() < deadline, "{rows}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    };
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    let line = |r: &Value| {
+        format!(
+            "{} {} {} {}",
+            r["actor"].as_str().unwrap(),
+            r["detail"]["method"].as_str().unwrap(),
+            r["detail"]["path"].as_str().unwrap(),
+            r["detail"]["status"]
+        )
+    };
+    let lines: Vec<String> = rows.iter().map(line).collect();
+    for expected in [
+        "alice POST /api/control/take 200",
+        "alice POST /api/sessions 201",
+        "alice POST /api/sessions/1/plan 200",
+        "alice POST /api/sessions/1/approve 409",
+        "alice POST /api/sessions/1/approve 202",
+        "victor POST /api/estop 200",
+    ] {
+        assert!(lines.iter().any(|l| l == expected), "{expected} missing: {lines:?}");
+    }
+    assert_eq!(
+        rows.iter().filter(|r| r["session"] == 1).count(),
+        3,
+        "plan and two approvals"
+    );
+    // The report carries the session's audit log.
+    let req = Request::builder()
+        .uri("/api/sessions/1/report.html")
+        .header("authorization", format!("Bearer {VIEWER}"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = router.clone().oneshot(req).await.unwrap();
+    if resp.status() == StatusCode::OK {
+        let html = String::from_utf8(axum::body::to_bytes(resp.into_body(), 1 << 26).await.unwrap().to_vec()).unwrap();
+        assert!(html.contains("<h2>Audit log</h2>"));
+        assert!(html.contains("/api/sessions/1/approve"));
+    } else {
+        // No graphics adapter on this machine: plots, and so reports, are 503.
+        assert_eq!(resp.status(), StatusCode::SERVICE_UNAVAILABLE);
+    }
+}
