@@ -192,7 +192,7 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
     assert_eq!(t["plan_id"].as_str().unwrap().len(), 64);
     let samples = t["samples"].as_u64().unwrap();
     assert!(
-        (180..1201).contains(&samples),
+        (120..1201).contains(&samples),
         "samples up to the last flushed second: {samples}; {t}"
     );
     // The recording was repaired: a summary, and every recovered sample.

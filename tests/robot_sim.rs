@@ -96,6 +96,16 @@ async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body
     (s, resp.json().await.unwrap_or(Value::Null))
 }
 
+/// Plans trial `trial` and approves exactly that plan.
+async fn plan_and_approve(http: &reqwest::Client, base: &str, id: u64, trial: u64) {
+    let (s, p) = call(http, base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+    assert_eq!(s, 200, "{p}");
+    assert_eq!(p["trial"], trial, "{p}");
+    let approval = json!({"plan_id": p["plan_id"]});
+    let (s, v) = call(http, base, "POST", &format!("/api/sessions/{id}/approve"), Some(approval)).await;
+    assert_eq!(s, 202, "{v}");
+}
+
 async fn wait_trials(http: &reqwest::Client, base: &str, id: u64, n: usize) -> Vec<Value> {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
@@ -129,21 +139,7 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
     let id = session["id"].as_u64().unwrap();
 
     for trial in 1..=2 {
-        let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
-        assert_eq!(s, 200, "{p}");
-        let approval = json!({"plan_id": p["plan_id"]});
-        assert_eq!(
-            call(
-                &http,
-                &base,
-                "POST",
-                &format!("/api/sessions/{id}/approve"),
-                Some(approval)
-            )
-            .await
-            .0,
-            202
-        );
+        plan_and_approve(&http, &base, id, trial as u64).await;
         let trials = wait_trials(&http, &base, id, trial).await;
         let t = &trials[trial - 1];
         assert_eq!(t["outcome"], "completed", "{t}");
@@ -165,21 +161,7 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
 
     // Kill the robot mid-trial: the trial aborts within a few periods, its
     // samples are kept, and the session stays usable.
-    let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
-    assert_eq!(s, 200);
-    let approval = json!({"plan_id": p["plan_id"]});
-    assert_eq!(
-        call(
-            &http,
-            &base,
-            "POST",
-            &format!("/api/sessions/{id}/approve"),
-            Some(approval)
-        )
-        .await
-        .0,
-        202
-    );
+    plan_and_approve(&http, &base, id, 3).await;
     tokio::time::sleep(Duration::from_millis(2500)).await; // into the trial itself, past the approach
     drop(sim);
     let killed_at = Instant::now();

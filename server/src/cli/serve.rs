@@ -308,6 +308,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         },
         realtime: server.realtime,
         limits: server.limits,
+        control_idle_takeover: Duration::from_secs_f64(server.control_idle_takeover_s.max(0.0)),
         ..ConsoleOptions::new(robot, data_dir.clone(), tokens)
     };
     let console = Console::new(options, hardware)?;

@@ -90,6 +90,8 @@ pub struct ServerConfig {
     pub shutdown_grace_s: f64,
     /// Bounds on requests.
     pub limits: super::InputLimits,
+    /// Another operator may take control from a holder idle this long (s).
+    pub control_idle_takeover_s: f64,
 }
 
 impl Default for ServerConfig {
@@ -108,6 +110,7 @@ impl Default for ServerConfig {
             start_tolerance: 0.05,
             shutdown_grace_s: 5.0,
             limits: super::InputLimits::default(),
+            control_idle_takeover_s: 300.0,
         }
     }
 }

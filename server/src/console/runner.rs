@@ -122,9 +122,12 @@ impl TrialRunner {
     /// Holds the robot and ends the control thread (after any trial).
     pub fn stop(&self) {
         let _ = self.tx.send(Command::Stop);
-        if let Some(h) = guard(&self.handle).take()
-            && h.join().is_err()
-        {
+        let Some(h) = guard(&self.handle).take() else { return };
+        // Joining itself would never return; the Stop already went out.
+        if h.thread().id() == std::thread::current().id() {
+            return;
+        }
+        if h.join().is_err() {
             tracing::error!("the control thread panicked");
         }
     }

@@ -15,8 +15,13 @@ use ilc_core::kinematics::pose_error;
 
 type ApiResult<T> = Result<T, ApiError>;
 
+/// Runs `f` on a blocking thread at bulk priority (nice 10): slow work
+/// never holds a runtime thread, and yields the CPU to the ones answering.
 async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
-    tokio::task::spawn_blocking(f)
+    tokio::task::spawn_blocking(move || {
+        crate::trial::bulk_priority();
+        f()
+    })
         .await
         .map_err(|_| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "worker failed"))
 }

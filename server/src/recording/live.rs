@@ -1,8 +1,12 @@
 //! A trial's MCAP written while the trial runs.
 //!
-//! The control thread hands each sample to a recorder thread through a
-//! bounded channel (never blocking: a full channel drops the sample from the
-//! recording and counts it). The recorder writes zstd chunks and closes one
+//! The control thread hands each sample to a recorder thread without ever
+//! waiting on it: it appends to a shared buffer only when its lock is free
+//! (`try_lock`), keeping samples in a buffer of its own meanwhile, and it
+//! wakes nobody (a wake-up could wait on a lock a preempted, lower-priority
+//! thread holds). The recorder drains the buffer every few milliseconds.
+//! Past [`QUEUE`] samples in waiting, samples are dropped from the recording
+//! and counted. The recorder writes zstd chunks and closes one
 //! at least every [`FLUSH_INTERVAL`], flushing and fsyncing the file, so a
 //! kill -9 loses at most the last second. When the trial ends the learner's
 //! results (aligned poses, errors, metrics) are appended and the file gets
@@ -12,7 +16,7 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -26,8 +30,10 @@ use super::schemas::{self, pose_json, stamp};
 
 /// The longest a written sample waits in memory before it is on disk.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
-/// Samples in flight between the control thread and the recorder (10 s at 120 Hz).
-const QUEUE: usize = 1200;
+/// Samples in waiting between the control thread and the recorder (10 s at 120 Hz).
+pub const QUEUE: usize = 1200;
+/// How often the recorder takes the samples waiting.
+const DRAIN: Duration = Duration::from_millis(20);
 
 /// A file a recording can be written to: [`std::fs::File`], or a test double
 /// that fails.
@@ -91,19 +97,27 @@ pub struct RecordingTail {
     pub outcome: String,
 }
 
-enum Msg {
-    Sample {
-        index: usize,
-        unix_ns: u64,
-        commanded: Vec<f64>,
-        measured: Vec<f64>,
-    },
-    Finish(Box<RecordingTail>),
+struct Sample {
+    index: usize,
+    unix_ns: u64,
+    commanded: Vec<f64>,
+    measured: Vec<f64>,
+}
+
+/// The hand-off between the control thread and the recorder.
+#[derive(Default)]
+struct Handoff {
+    /// Taken by the recorder; appended to by the control thread when free.
+    shared: Mutex<Vec<Sample>>,
+    /// The control thread's own: only it locks this, so it never waits.
+    spill: Mutex<Vec<Sample>>,
 }
 
 /// The recorder's side that the trial holds.
 pub struct LiveRecording {
-    tx: Option<SyncSender<Msg>>,
+    handoff: Arc<Handoff>,
+    /// Carries the end of the trial (from the bookkeeping thread, not the control thread).
+    tx: Option<Sender<Box<RecordingTail>>>,
     handle: Option<std::thread::JoinHandle<Result<(), String>>>,
     dropped: Arc<AtomicU64>,
     error: Arc<Mutex<Option<String>>>,
@@ -113,16 +127,18 @@ pub struct LiveRecording {
 impl LiveRecording {
     /// Starts the recorder thread; the file is created there.
     pub fn start(path: &Path, header: RecordingHeader, open: OpenRecording) -> std::io::Result<LiveRecording> {
-        let (tx, rx) = std::sync::mpsc::sync_channel(QUEUE);
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handoff = Arc::new(Handoff::default());
         let error = Arc::new(Mutex::new(None));
         let dropped = Arc::new(AtomicU64::new(0));
         let handle = {
             let path = path.to_path_buf();
             let error = error.clone();
+            let handoff = handoff.clone();
             std::thread::Builder::new()
                 .name(format!("record-{}-{}", header.session_id, header.trial))
                 .spawn(move || {
-                    let r = record(&path, &header, open, rx).map_err(|e| e.to_string());
+                    let r = record(&path, &header, open, &handoff, rx).map_err(|e| e.to_string());
                     if let Err(e) = &r {
                         *error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.clone());
                     }
@@ -130,6 +146,7 @@ impl LiveRecording {
                 })?
         };
         Ok(LiveRecording {
+            handoff,
             tx: Some(tx),
             handle: Some(handle),
             dropped,
@@ -138,17 +155,25 @@ impl LiveRecording {
         })
     }
 
-    /// Never blocks (called on the control thread).
+    /// Never waits (called on the control thread).
     pub fn sample(&self, index: usize, unix_ns: u64, commanded: &[f64], measured: &[f64]) {
-        let Some(tx) = &self.tx else { return };
-        let msg = Msg::Sample {
+        let sample = Sample {
             index,
             unix_ns,
             commanded: commanded.to_vec(),
             measured: measured.to_vec(),
         };
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(msg) {
+        // Only this thread locks `spill`: uncontended, it never waits.
+        let mut spill = self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner());
+        if spill.len() >= QUEUE {
             self.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        spill.push(sample);
+        if let Ok(mut shared) = self.handoff.shared.try_lock()
+            && shared.len() + spill.len() <= QUEUE
+        {
+            shared.append(&mut spill);
         }
     }
 
@@ -168,9 +193,12 @@ impl LiveRecording {
 
     /// Appends the trial's results and writes the summary; blocks until done.
     pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
+        // The control thread is done: what it still holds goes to the recorder.
+        let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
+        self.handoff.shared.lock().unwrap_or_else(|e| e.into_inner()).extend(spilled);
         if let Some(tx) = self.tx.take() {
             // A send failure means the recorder already stopped; join tells why.
-            let _ = tx.send(Msg::Finish(Box::new(tail)));
+            let _ = tx.send(Box::new(tail));
         }
         self.join()
     }
@@ -187,6 +215,8 @@ impl Drop for LiveRecording {
     /// Without `finish` the file is left flushed but without a summary:
     /// exactly what a crash leaves, and what [`recover`] repairs.
     fn drop(&mut self) {
+        let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
+        self.handoff.shared.lock().unwrap_or_else(|e| e.into_inner()).extend(spilled);
         self.tx.take();
         let _ = self.join();
     }
@@ -265,7 +295,34 @@ fn close(mut out: Out<Durable>) -> mcap::McapResult<()> {
     Ok(())
 }
 
-fn record(path: &Path, h: &RecordingHeader, open: OpenRecording, rx: Receiver<Msg>) -> mcap::McapResult<()> {
+fn write_sample<W: Write + Seek>(out: &mut Out<W>, ch: &Channels, h: &RecordingHeader, s: &Sample) -> mcap::McapResult<()> {
+    let names = &h.joint_names;
+    let ns = s.unix_ns;
+    if let Some(r) = h.reference.get(s.index) {
+        out.put(ch.reference, ns, &frame(ns, r))?;
+    }
+    if let Some(d) = h.desired.get(s.index) {
+        out.put(ch.desired, ns, &frame(ns, d))?;
+    }
+    out.put(
+        ch.commanded,
+        ns,
+        &json!({"timestamp": stamp(ns), "sample": s.index, "names": names, "positions": s.commanded}),
+    )?;
+    out.put(
+        ch.measured_joints,
+        ns,
+        &json!({"timestamp": stamp(ns), "sample": s.index, "names": names, "positions": s.measured}),
+    )
+}
+
+fn record(
+    path: &Path,
+    h: &RecordingHeader,
+    open: OpenRecording,
+    handoff: &Handoff,
+    rx: Receiver<Box<RecordingTail>>,
+) -> mcap::McapResult<()> {
     let file = Durable(BufWriter::new(open(path)?));
     let w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -281,35 +338,15 @@ fn record(path: &Path, h: &RecordingHeader, open: OpenRecording, rx: Receiver<Ms
     out.w.flush()?;
     let mut last_flush = Instant::now();
     let mut dirty = false;
+    let take = || std::mem::take(&mut *handoff.shared.lock().unwrap_or_else(|e| e.into_inner()));
     loop {
-        let wait = FLUSH_INTERVAL.saturating_sub(last_flush.elapsed());
-        match rx.recv_timeout(wait) {
-            Ok(Msg::Sample {
-                index,
-                unix_ns,
-                commanded,
-                measured,
-            }) => {
-                let names = &h.joint_names;
-                if let Some(r) = h.reference.get(index) {
-                    out.put(ch.reference, unix_ns, &frame(unix_ns, r))?;
-                }
-                if let Some(d) = h.desired.get(index) {
-                    out.put(ch.desired, unix_ns, &frame(unix_ns, d))?;
-                }
-                out.put(
-                    ch.commanded,
-                    unix_ns,
-                    &json!({"timestamp": stamp(unix_ns), "sample": index, "names": names, "positions": commanded}),
-                )?;
-                out.put(
-                    ch.measured_joints,
-                    unix_ns,
-                    &json!({"timestamp": stamp(unix_ns), "sample": index, "names": names, "positions": measured}),
-                )?;
-                dirty = true;
-            }
-            Ok(Msg::Finish(tail)) => {
+        let end = rx.recv_timeout(DRAIN);
+        for sample in take() {
+            write_sample(&mut out, &ch, h, &sample)?;
+            dirty = true;
+        }
+        match end {
+            Ok(tail) => {
                 write_tail(&mut out, &ch, h, &tail)?;
                 return close(out);
             }

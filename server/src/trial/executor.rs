@@ -206,7 +206,9 @@ pub fn run_trial(
     abort_requested: &dyn Fn() -> Option<String>,
 ) -> TrialRecord {
     let plan = TrialPlan { commands, held: None };
-    run_trial_observed(link, mocap, &plan, options, pacer, abort_requested, &mut |_| {})
+    let mut record = TrialRecord::empty(commands.len());
+    run_trial_into(&mut record, link, mocap, &plan, options, pacer, abort_requested, &mut |_| {});
+    record
 }
 
 enum Stop {
@@ -236,33 +238,9 @@ fn check_state(s: &JointState, streamed: usize, grace: usize, sample: usize) -> 
     }
 }
 
-/// As [`run_trial`], calling `observer` after every executed sample. The
-/// observer runs on the control thread: it must not block.
-pub fn run_trial_observed(
-    link: &mut dyn RobotLink,
-    mocap: &mut dyn MocapSource,
-    plan: &TrialPlan<'_>,
-    options: &ExecOptions,
-    pacer: &mut dyn Pacer,
-    abort_requested: &dyn Fn() -> Option<String>,
-    observer: &mut dyn FnMut(LiveSample<'_>),
-) -> TrialRecord {
-    let mut record = TrialRecord::empty(plan.commands.len());
-    run_trial_into(
-        &mut record,
-        link,
-        mocap,
-        plan,
-        options,
-        pacer,
-        abort_requested,
-        observer,
-    );
-    record
-}
-
-/// As [`run_trial_observed`], filling `record` as it goes: if anything
-/// below panics, the samples executed so far are still in `record`.
+/// As [`run_trial`], calling `observer` after every executed sample (on the
+/// control thread: it must not block) and filling `record` as it goes: if
+/// anything below panics, the samples executed so far are still in `record`.
 #[allow(clippy::too_many_arguments)]
 pub fn run_trial_into(
     record: &mut TrialRecord,

@@ -7,7 +7,7 @@ mod realtime;
 
 pub use executor::{
     ExecOptions, Fault, LiveSample, StopCause, TrialOutcome, TrialPlan, TrialRecord, run_trial, run_trial_into,
-    run_trial_observed, unix_ns_now,
+    unix_ns_now,
 };
 pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
-pub use realtime::{RealtimeRequest, RealtimeStatus, enter_realtime};
+pub use realtime::{RealtimeRequest, RealtimeStatus, bulk_priority, enter_realtime};

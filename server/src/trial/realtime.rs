@@ -78,3 +78,29 @@ pub fn enter_realtime(request: &RealtimeRequest) -> RealtimeStatus {
     }
     status
 }
+
+/// Lowers the calling thread to nice 10, once per thread: bulk work (IK
+/// plans, plots, reports) then yields the CPU to the HTTP runtime (the
+/// e-stop's path) and to everything else. Threads it starts (Mesa's
+/// renderer threads) inherit it.
+pub fn bulk_priority() {
+    thread_local! {
+        static DONE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+    DONE.with(|done| {
+        if done.replace(true) {
+            return;
+        }
+        #[cfg(target_os = "linux")]
+        {
+            // SAFETY: gettid and setpriority on the calling thread only.
+            let rc = unsafe {
+                let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+                libc::setpriority(libc::PRIO_PROCESS, tid, 10)
+            };
+            if rc != 0 {
+                tracing::debug!(error = %std::io::Error::last_os_error(), "bulk work keeps its priority");
+            }
+        }
+    });
+}
