@@ -521,3 +521,37 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     assert_eq!(console.session(id).unwrap().state, "ready");
     assert!(!console.trial_running());
 }
+
+#[test]
+fn a_session_that_fails_to_restore_is_listed_with_its_reason_and_its_id_is_never_reused() {
+    let dir = tempfile::tempdir().unwrap();
+    {
+        let console = console(dir.path());
+        let id = session(&console);
+        assert_eq!(id, 1);
+        assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+    }
+    // The stored manifest is damaged (a bad disk, a hand edit).
+    let db = rusqlite::Connection::open(dir.path().join("journal.db")).unwrap();
+    db.execute(
+        "UPDATE sessions SET manifest = '{\"id\": 1, \"garbage\": true}' WHERE id = 1",
+        [],
+    )
+    .unwrap();
+    drop(db);
+    let console = console(dir.path());
+    let failures = console.restore_failures();
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].session, 1);
+    assert!(failures[0].reason.contains("does not parse"), "{}", failures[0].reason);
+    assert!(console.sessions().is_empty());
+    // The next session does not take the damaged one's id (or its files).
+    assert_eq!(session(&console), 2);
+    assert!(dir.path().join("sessions/000001/trial-001.mcap").exists());
+    let journalled = console
+        .journal_entries(Some(1), 100)
+        .unwrap()
+        .into_iter()
+        .any(|r| r.kind == "restore_failed");
+    assert!(journalled);
+}

@@ -33,6 +33,10 @@ impl Drop for Sim {
 }
 
 fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
+    start_robot_sim_with(link, natnet, version, &[])
+}
+
+fn start_robot_sim_with(link: u16, natnet: u16, version: &str, extra: &[&str]) -> Sim {
     let child = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
         .current_dir(repo())
         .args([
@@ -44,6 +48,7 @@ fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
             "--natnet-version",
             version,
         ])
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -102,7 +107,14 @@ async fn plan_and_approve(http: &reqwest::Client, base: &str, id: u64, trial: u6
     assert_eq!(s, 200, "{p}");
     assert_eq!(p["trial"], trial, "{p}");
     let approval = json!({"plan_id": p["plan_id"]});
-    let (s, v) = call(http, base, "POST", &format!("/api/sessions/{id}/approve"), Some(approval)).await;
+    let (s, v) = call(
+        http,
+        base,
+        "POST",
+        &format!("/api/sessions/{id}/approve"),
+        Some(approval),
+    )
+    .await;
     assert_eq!(s, 202, "{v}");
 }
 
@@ -277,4 +289,26 @@ fn the_udp_link_counts_garbage_and_reports_silence() {
         matches!(link.state(), Err(ilc_console::robot::LinkError::Silent { .. })),
         "silent after the timeout"
     );
+}
+
+#[test]
+fn robot_sim_with_a_link_key_answers_only_authenticated_datagrams() {
+    use ilc_console::robot::protocol::LinkKey;
+    let key_hex = "0f1e2d3c4b5a69788796a5b4c3d2e1f0";
+    let (link_port, natnet_port) = (free_udp_port(), free_udp_port());
+    let _sim = start_robot_sim_with(link_port, natnet_port, "4.1", &["--link-key", key_hex]);
+    let addr = format!("127.0.0.1:{link_port}");
+    // With the key: states arrive, tagged.
+    let keyed = UdpLinkOptions {
+        key: LinkKey::from_hex(key_hex),
+        ..udp_options(15, 100)
+    };
+    let mut link = UdpLink::connect(&addr, "127.0.0.1:0", keyed).unwrap();
+    link.wait_connected(Duration::from_secs(10))
+        .expect("robot-sim answers a keyed console");
+    assert_eq!(link.stats().unauthenticated, 0);
+    // Without it: robot-sim ignores the console, which hears nothing.
+    let mut plain = UdpLink::connect(&addr, "127.0.0.1:0", udp_options(15, 100)).unwrap();
+    assert!(plain.wait_connected(Duration::from_millis(500)).is_err());
+    assert!(link.state().is_ok(), "the keyed console is still served");
 }

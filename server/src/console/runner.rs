@@ -249,10 +249,12 @@ fn run_job(
             held: held.positions.as_deref(),
         };
         let abort = || {
-            interlock
-                .stop_requested()
-                .map(|r| r.describe().to_string())
-                .or_else(|| stop_check())
+            let requested = interlock.stop_requested();
+            if requested.is_some() {
+                // The executor sends the hold as soon as this returns.
+                interlock.note_hold();
+            }
+            requested.map(|r| r.describe().to_string()).or_else(|| stop_check())
         };
         let mut record = TrialRecord::empty(commands.len());
         let result = catch_unwind(AssertUnwindSafe(|| {
@@ -285,9 +287,6 @@ fn run_job(
                 fault: Fault::Panic(text),
                 samples: n,
             };
-        }
-        if interlock.latched() {
-            interlock.note_hold();
         }
         let (p50, p99, max, missed) = jitter_summary(pacer.jitter_s(), link.period_s());
         let mut st = guard(status);

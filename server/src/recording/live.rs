@@ -195,7 +195,11 @@ impl LiveRecording {
     pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
         // The control thread is done: what it still holds goes to the recorder.
         let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
-        self.handoff.shared.lock().unwrap_or_else(|e| e.into_inner()).extend(spilled);
+        self.handoff
+            .shared
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend(spilled);
         if let Some(tx) = self.tx.take() {
             // A send failure means the recorder already stopped; join tells why.
             let _ = tx.send(Box::new(tail));
@@ -216,7 +220,11 @@ impl Drop for LiveRecording {
     /// exactly what a crash leaves, and what [`recover`] repairs.
     fn drop(&mut self) {
         let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
-        self.handoff.shared.lock().unwrap_or_else(|e| e.into_inner()).extend(spilled);
+        self.handoff
+            .shared
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend(spilled);
         self.tx.take();
         let _ = self.join();
     }
@@ -295,7 +303,12 @@ fn close(mut out: Out<Durable>) -> mcap::McapResult<()> {
     Ok(())
 }
 
-fn write_sample<W: Write + Seek>(out: &mut Out<W>, ch: &Channels, h: &RecordingHeader, s: &Sample) -> mcap::McapResult<()> {
+fn write_sample<W: Write + Seek>(
+    out: &mut Out<W>,
+    ch: &Channels,
+    h: &RecordingHeader,
+    s: &Sample,
+) -> mcap::McapResult<()> {
     let names = &h.joint_names;
     let ns = s.unix_ns;
     if let Some(r) = h.reference.get(s.index) {

@@ -207,7 +207,16 @@ pub fn run_trial(
 ) -> TrialRecord {
     let plan = TrialPlan { commands, held: None };
     let mut record = TrialRecord::empty(commands.len());
-    run_trial_into(&mut record, link, mocap, &plan, options, pacer, abort_requested, &mut |_| {});
+    run_trial_into(
+        &mut record,
+        link,
+        mocap,
+        &plan,
+        options,
+        pacer,
+        abort_requested,
+        &mut |_| {},
+    );
     record
 }
 
