@@ -5,6 +5,7 @@
 
 mod common;
 
+use std::f64::consts::FRAC_1_SQRT_2;
 use std::time::Duration;
 
 use axum::body::Body;
@@ -54,7 +55,7 @@ fn custom_points(n: usize, duration_s: f64) -> Vec<[f64; 8]> {
     (0..n)
         .map(|i| {
             let t = duration_s * i as f64 / (n - 1) as f64;
-            [t, 0.35, -0.24, 1.10, 0.7071068, 0.0, 0.7071068, 0.0]
+            [t, 0.35, -0.24, 1.10, FRAC_1_SQRT_2, 0.0, FRAC_1_SQRT_2, 0.0]
         })
         .collect()
 }

@@ -61,7 +61,7 @@ fn humanoid_matches_its_stated_dimensions() {
     assert_eq!(m.weights()[..7], [10.0; 7]);
     assert_eq!(m.weights()[7..], [1.0; 8]);
     // Zero pose: arm hanging; shoulder at 1.45 m, 0.14 m right; tool 0.67 + 0.05 m below.
-    let p = m.forward(&vec![0.0; 15]);
+    let p = m.forward(&[0.0; 15]);
     assert!(
         (p.translation.vector - Vector3::new(0.0, -0.14, 1.45 - 0.72)).norm() < 1e-12,
         "{p:?}"

@@ -38,10 +38,10 @@ fn handmade(v: Version) -> Vec<u8> {
     i32_(&mut b, 4242); // frame number
     // Marker sets: "glass" with two markers, "all" with one.
     let mut ms = Vec::new();
-    for (name, n) in [("glass", 2), ("all", 1)] {
+    for (name, n) in [("glass", 2i32), ("all", 1)] {
         ms.extend_from_slice(name.as_bytes());
         ms.push(0);
-        ms.extend_from_slice(&(n as i32).to_le_bytes());
+        ms.extend_from_slice(&n.to_le_bytes());
         for k in 0..n * 3 {
             ms.extend_from_slice(&(k as f32).to_le_bytes());
         }
@@ -80,8 +80,8 @@ fn handmade(v: Version) -> Vec<u8> {
     }
     // Labeled markers: two, the second occluded.
     let mut lm = Vec::new();
-    for (id, occluded) in [((1 << 16) | 1, false), ((1 << 16) | 2, true)] {
-        lm.extend_from_slice(&(id as i32).to_le_bytes());
+    for (id, occluded) in [((1i32 << 16) | 1, false), ((1 << 16) | 2, true)] {
+        lm.extend_from_slice(&id.to_le_bytes());
         for x in [0.1f32, 0.2, 0.3, 0.014] {
             lm.extend_from_slice(&x.to_le_bytes());
         }
@@ -90,12 +90,12 @@ fn handmade(v: Version) -> Vec<u8> {
     }
     section(&mut b, 2, lm);
     // One force plate (2 channels of 3 frames) and one device (1 channel of 1 frame).
-    for (channels, frames) in [(2, 3), (1, 1)] {
+    for (channels, frames) in [(2i32, 3i32), (1, 1)] {
         let mut d = Vec::new();
         d.extend_from_slice(&9i32.to_le_bytes());
-        d.extend_from_slice(&(channels as i32).to_le_bytes());
+        d.extend_from_slice(&channels.to_le_bytes());
         for _ in 0..channels {
-            d.extend_from_slice(&(frames as i32).to_le_bytes());
+            d.extend_from_slice(&frames.to_le_bytes());
             for k in 0..frames {
                 d.extend_from_slice(&(k as f32).to_le_bytes());
             }
@@ -222,7 +222,12 @@ fn the_encoder_round_trips_every_version() {
         rigid_bodies: vec![RigidBody {
             id: 1,
             position: [0.1, 0.2, 0.3],
-            orientation: [0.0, 0.7071068, 0.0, 0.7071068],
+            orientation: [
+                0.0,
+                std::f32::consts::FRAC_1_SQRT_2,
+                0.0,
+                std::f32::consts::FRAC_1_SQRT_2,
+            ],
             mean_error: 0.001,
             tracking_valid: true,
         }],
@@ -377,7 +382,8 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
 #[test]
 fn client_can_fit_the_pose_to_three_labeled_markers() {
     let body = [[0.0, 0.06, 0.02], [0.04, -0.04, 0.02], [-0.05, -0.03, 0.02]];
-    let truth = pose_from_xyz_quat([0.4, -0.2, 1.2], [0.0, 0.7071068, 0.0, 0.7071068]).unwrap();
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let truth = pose_from_xyz_quat([0.4, -0.2, 1.2], [0.0, h, 0.0, h]).unwrap();
     let markers: Vec<LabeledMarker> = body
         .iter()
         .enumerate()

@@ -433,7 +433,7 @@ impl Renderer {
             (&targets.target, &targets.mask, &targets.readback, targets.padded_row);
         self.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
-                texture: &mask_tex,
+                texture: mask_tex,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
@@ -532,13 +532,13 @@ impl Renderer {
         }
         enc.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
-                texture: &target,
+                texture: target,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: &readback,
+                buffer: readback,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(padded),

@@ -61,8 +61,8 @@ fn default_ack_periods() -> usize {
 pub enum MocapConfig {
     /// The embedded simulator's cameras (default; needs the simulated link).
     Sim,
-    /// OptiTrack Motive over NatNet.
-    Natnet(crate::mocap::natnet::NatNetConfig),
+    /// OptiTrack Motive over NatNet (boxed: far larger than `Sim`).
+    Natnet(Box<crate::mocap::natnet::NatNetConfig>),
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -1033,7 +1033,7 @@ impl Console {
         let rec = recording.clone();
         let observer = Box::new(move |sample: crate::trial::LiveSample<'_>| {
             rec.sample(sample.index, sample.unix_ns, sample.commanded, sample.measured);
-            if sample.index % decimate == 0 && events.subscribers() > 0 {
+            if sample.index.is_multiple_of(decimate) && events.subscribers() > 0 {
                 let r = &reference.poses[sample.index.min(reference.len() - 1)];
                 events.publish(&Event::Sample {
                     session: id,
@@ -1139,7 +1139,7 @@ impl Console {
         };
         let n = record.times_s.len();
         let (summary, update, learned) = {
-            let mut learning = lock(&entry_learner(ctx));
+            let mut learning = lock(entry_learner(ctx));
             let summary = learning
                 .complete(planned, for_learner, ctx.learn_despite_gaps)
                 .map_err(|e| ConsoleError::Internal(e.to_string()))?
@@ -1227,7 +1227,7 @@ impl Console {
     fn book_failure(&self, ctx: &TrialContext, record: &TrialRecord, reason: String) {
         let planned = &ctx.planned.planned;
         let learned = {
-            let mut learning = lock(&entry_learner(ctx));
+            let mut learning = lock(entry_learner(ctx));
             if learning.trials().len() < planned.trial {
                 let failed = TrialRecord::failed(Fault::Recorded(reason.clone()));
                 if let Err(e) = learning.complete(planned, &failed, false) {

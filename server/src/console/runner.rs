@@ -254,7 +254,7 @@ fn run_job(
                 // The executor sends the hold as soon as this returns.
                 interlock.note_hold();
             }
-            requested.map(|r| r.describe().to_string()).or_else(|| stop_check())
+            requested.map(|r| r.describe().to_string()).or_else(&stop_check)
         };
         let mut record = TrialRecord::empty(commands.len());
         let result = catch_unwind(AssertUnwindSafe(|| {

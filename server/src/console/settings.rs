@@ -209,7 +209,7 @@ pub fn check_points(limits: &InputLimits, points: &[[f64; 8]]) -> Result<()> {
         return Ok(());
     };
     let duration = last[0] - first[0];
-    if !(duration <= limits.max_task_duration_s) {
+    if duration.is_nan() || duration > limits.max_task_duration_s {
         return Err(ConsoleError::invalid(
             "points",
             format!(
@@ -271,7 +271,7 @@ pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64, duration_s: f64) -> Resu
     if spec.filter_enabled {
         // Below one cycle per trial the filter passes nothing of the error.
         let lowest = 1.0 / duration_s.max(1.0 / rate_hz);
-        if !(spec.filter_cutoff_hz >= lowest) {
+        if spec.filter_cutoff_hz.is_nan() || spec.filter_cutoff_hz < lowest {
             return Err(ConsoleError::invalid(
                 "filter_cutoff_hz",
                 format!(

@@ -346,11 +346,10 @@ pub async fn trial_csv(
         .min(data.commanded.len())
         .min(data.measured_joints.len())
         .min(reference.len());
-    for j in 0..n {
+    for (j, r) in reference.iter().enumerate().take(n) {
         let mut row: Vec<String> = vec![format!("{:.6}", data.times_s[j])];
         row.extend(data.commanded[j].iter().map(|v| v.to_string()));
         row.extend(data.measured_joints[j].iter().map(|v| v.to_string()));
-        let r = &reference[j];
         let t = r.translation.vector;
         let q = r.rotation.coords;
         row.extend([t.x, t.y, t.z, q.x, q.y, q.z, q.w].iter().map(|v| v.to_string()));

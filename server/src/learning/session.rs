@@ -112,14 +112,14 @@ pub struct Session {
 impl Session {
     pub fn new(ik: Ik, reference: Trajectory, settings: SessionSettings) -> Result<Session, PlanError> {
         let filter = settings.filter.build(1.0 / reference.sample_period_s)?;
-        if let Some(f) = &filter {
-            if reference.len() <= f.padlen {
-                return Err(FilterError::TooShort {
-                    len: reference.len(),
-                    padlen: f.padlen,
-                }
-                .into());
+        if let Some(f) = &filter
+            && reference.len() <= f.padlen
+        {
+            return Err(FilterError::TooShort {
+                len: reference.len(),
+                padlen: f.padlen,
             }
+            .into());
         }
         let learner = Learner::new(reference.poses.clone(), settings.law, settings.gain, filter)?;
         Ok(Session {

@@ -238,22 +238,6 @@ fn utc(unix_s: f64) -> String {
     )
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn utc_dates() {
-        assert_eq!(super::utc(0.0), "1970-01-01 00:00:00");
-        assert_eq!(super::utc(1_797_204_325.0), "2026-12-13 23:25:25");
-    }
-
-    #[test]
-    fn base64_matches_rfc4648() {
-        assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
-        assert_eq!(super::base64(b"fooba"), "Zm9vYmE=");
-        assert_eq!(super::base64(b"foob"), "Zm9vYg==");
-    }
-}
-
 /// Everything a report needs, gathered from the console.
 pub struct Built {
     pub html: String,
@@ -349,4 +333,20 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
         }
     }
     Ok(Built { html, files })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_dates() {
+        assert_eq!(super::utc(0.0), "1970-01-01 00:00:00");
+        assert_eq!(super::utc(1_797_204_325.0), "2026-12-13 23:25:25");
+    }
+
+    #[test]
+    fn base64_matches_rfc4648() {
+        assert_eq!(super::base64(b"foobar"), "Zm9vYmFy");
+        assert_eq!(super::base64(b"fooba"), "Zm9vYmE=");
+        assert_eq!(super::base64(b"foob"), "Zm9vYg==");
+    }
 }

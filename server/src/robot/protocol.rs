@@ -87,7 +87,7 @@ impl LinkKey {
     /// A key given as hex (`openssl rand -hex 32`).
     pub fn from_hex(hex: &str) -> Option<LinkKey> {
         let hex = hex.trim();
-        if hex.len() % 2 != 0 {
+        if !hex.len().is_multiple_of(2) {
             return None;
         }
         let bytes: Option<Vec<u8>> = (0..hex.len())

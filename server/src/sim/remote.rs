@@ -179,11 +179,12 @@ pub fn serve_robot(
             peer = Some(from);
             last_heard = Instant::now();
             match d.payload {
-                Payload::Command { positions } if positions.len() == link.joint_count() => {
-                    if last_command.as_ref().is_none_or(|(s, _)| d.seq > *s) {
-                        last_command = Some((d.seq, positions));
-                        holding = false;
-                    }
+                Payload::Command { positions }
+                    if positions.len() == link.joint_count()
+                        && last_command.as_ref().is_none_or(|(s, _)| d.seq > *s) =>
+                {
+                    last_command = Some((d.seq, positions));
+                    holding = false;
                 }
                 Payload::Hold => {
                     holding = true;

@@ -118,7 +118,7 @@ impl Ik {
                 });
             }
             for (j, &value) in model.joints().iter().zip(v) {
-                if !(value > 0.0) {
+                if value.is_nan() || value <= 0.0 {
                     return Err(IkError::BadVelocityLimit {
                         joint: j.name.clone(),
                         value,

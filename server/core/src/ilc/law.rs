@@ -89,11 +89,14 @@ pub struct TrialUpdate {
     pub model_gain: Option<Matrix6<f64>>,
 }
 
+/// One trial's offsets `X_des − X_ref` and filtered errors, per sample.
+type TrialPair = (Vec<Vector6<f64>>, Vec<Vector6<f64>>);
+
 /// Secant-law memory: the previous trial's offsets and filtered errors, and
 /// the accumulated normal equations of `Δa = G·Δd`.
 #[derive(Debug, Clone)]
 struct SecantState {
-    previous: Option<(Vec<Vector6<f64>>, Vec<Vector6<f64>>)>,
+    previous: Option<TrialPair>,
     s_ad: Matrix6<f64>,
     s_dd: Matrix6<f64>,
     step_scale: f64,
@@ -285,7 +288,7 @@ impl Learner {
             }
         }
         s.previous = Some((self.offsets.clone(), filtered.to_vec()));
-        if s.s_dd.diagonal().iter().any(|&v| !(v > 0.0)) {
+        if s.s_dd.diagonal().iter().any(|&v| v.is_nan() || v <= 0.0) {
             return Matrix6::identity();
         }
         let ridge = Matrix6::from_diagonal(&(s.s_dd.diagonal() * SECANT_RIDGE));

@@ -87,6 +87,9 @@ pub(crate) struct Segment {
     pub joint: usize,
 }
 
+/// A joint's index, its axis and its origin in the root frame.
+pub type JointFrame = (usize, Vector3<f64>, Vector3<f64>);
+
 /// A serial chain from the URDF root frame to the tool frame.
 #[derive(Debug, Clone)]
 pub struct RobotModel {
@@ -188,7 +191,7 @@ impl RobotModel {
 
     /// World-frame origin and axis of every controlled joint (chain order,
     /// with config index) and the tool pose, at configuration `q`.
-    pub fn joint_frames(&self, q: &[f64]) -> (Vec<(usize, Vector3<f64>, Vector3<f64>)>, Pose) {
+    pub fn joint_frames(&self, q: &[f64]) -> (Vec<JointFrame>, Pose) {
         let mut frames = Vec::with_capacity(self.segments.len());
         let mut root_from = Isometry3::identity();
         for s in &self.segments {

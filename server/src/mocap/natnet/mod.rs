@@ -288,7 +288,7 @@ impl Converter {
                     return None;
                 }
                 let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-                if !(norm > 0.5) {
+                if norm.is_nan() || norm <= 0.5 {
                     return None;
                 }
                 pose_from_xyz_quat(p, [q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm]).ok()?
