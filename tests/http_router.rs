@@ -39,7 +39,7 @@ fn error_message(v: &Value) -> String {
     v["error"]["message"].as_str().unwrap().to_string()
 }
 
-const PROTECTED: [(&str, &str); 19] = [
+const PROTECTED: [(&str, &str); 26] = [
     ("GET", "/api/status"),
     ("GET", "/api/robot"),
     ("GET", "/api/tasks"),
@@ -59,6 +59,13 @@ const PROTECTED: [(&str, &str); 19] = [
     ("GET", "/api/sessions/1/trials"),
     ("GET", "/api/sessions/1/trials/1"),
     ("GET", "/api/sessions/1/trials/1/recording.mcap"),
+    ("GET", "/api/sessions/1/trials/1/data.csv"),
+    ("GET", "/api/sessions/1/plots/{file}"),
+    ("GET", "/api/sessions/1/report.html"),
+    ("GET", "/api/sessions/1/bundle.zip"),
+    ("POST", "/api/ws-ticket"),
+    ("GET", "/api/journal"),
+    ("GET", "/api/restore-failures"),
 ];
 
 const OPERATOR_ONLY: [(&str, &str, Option<&str>); 9] = [
@@ -80,6 +87,7 @@ async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
         console: console(dir.path()),
     });
     for (m, uri) in PROTECTED {
+        let uri = &uri.replace("{file}", "convergence.png");
         for token in [None, Some("wrong-token")] {
             let (status, v) = call(&router, m, uri, token, None).await;
             assert_eq!(status, StatusCode::UNAUTHORIZED, "{m} {uri} with {token:?}");
