@@ -281,3 +281,92 @@ async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
     server.child.kill().unwrap();
     server.child.wait().unwrap();
 }
+
+/// Peak resident memory of a process (VmHWM), in MiB.
+fn peak_rss_mib(pid: u32) -> f64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let kib: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .unwrap()
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .unwrap();
+    kib / 1024.0
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_burst_of_large_plots_keeps_the_server_within_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--pacing", "fast", "--data-dir"])
+        .arg(dir.path())
+        .env("ILC_OPERATOR_TOKEN", OPERATOR)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(rest) = line.strip_prefix("ILC console listening on ") {
+                let _ = tx.send(rest.trim_end_matches('/').to_string());
+            }
+        }
+    });
+    let server = Server {
+        base: rx.recv_timeout(Duration::from_secs(60)).unwrap(),
+        child,
+    };
+    let base = &server.base;
+    call(base, "POST", "/api/control/take", None).await;
+    call(base, "POST", "/api/sessions", Some(json!({"task": "glass"}))).await;
+    let (_, plan) = call(base, "POST", "/api/sessions/1/plan", None).await;
+    call(
+        base,
+        "POST",
+        "/api/sessions/1/approve",
+        Some(json!({"plan_id": plan["plan_id"]})),
+    )
+    .await;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while call(base, "GET", "/api/sessions/1", None).await.1["state"] != "ready" {
+        assert!(Instant::now() < deadline);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let before = peak_rss_mib(server.child.id());
+    let http = reqwest::Client::new();
+    let burst: Vec<_> = (0..16)
+        .map(|_| {
+            let (http, url) = (
+                http.clone(),
+                format!("{base}/api/sessions/1/plots/joints.png?width=4096&height=4096&dpi=600"),
+            );
+            tokio::spawn(async move {
+                http.get(url)
+                    .bearer_auth(OPERATOR)
+                    .send()
+                    .await
+                    .unwrap()
+                    .status()
+                    .as_u16()
+            })
+        })
+        .collect();
+    let mut statuses = Vec::new();
+    for b in burst {
+        statuses.push(b.await.unwrap());
+    }
+    let peak = peak_rss_mib(server.child.id());
+    // Either rendered, or refused while busy: never an error, never unbounded.
+    assert!(statuses.iter().all(|s| *s == 200 || *s == 503), "{statuses:?}");
+    assert!(statuses.contains(&200), "{statuses:?}");
+    assert!(
+        peak < 1536.0,
+        "16 concurrent 4096² plots: peak {peak:.0} MiB (before {before:.0} MiB)"
+    );
+    eprintln!("plot burst: peak resident {peak:.0} MiB (before {before:.0} MiB), statuses {statuses:?}");
+}
