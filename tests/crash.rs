@@ -128,6 +128,16 @@ async fn approve_and_run_to(base: &str, samples: u64, recording: Option<&Path>) 
     }
 }
 
+/// The kinds of journal entries, in order.
+fn kinds(journal: &Value) -> Vec<&str> {
+    journal
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect()
+}
+
 fn wait_exit(child: &mut Child, within: Duration) -> std::process::ExitStatus {
     let end = Instant::now() + within;
     loop {
@@ -211,12 +221,7 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
     }
     // The journal says who approved what, and that the trial was interrupted.
     let (_, journal) = call(&server.base, "GET", "/api/journal?session=1", None).await;
-    let kinds: Vec<&str> = journal
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["kind"].as_str().unwrap())
-        .collect();
+    let kinds = kinds(&journal);
     for k in ["session_created", "approved", "trial_started", "trial_interrupted"] {
         assert!(kinds.contains(&k), "{k} missing: {kinds:?}");
     }
@@ -265,12 +270,7 @@ async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
         "closed with its summary"
     );
     let (_, journal) = call(&server.base, "GET", "/api/journal", None).await;
-    let kinds: Vec<&str> = journal
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["kind"].as_str().unwrap())
-        .collect();
+    let kinds = kinds(&journal);
     assert!(kinds.contains(&"shutdown"), "{kinds:?}");
     let ended = kinds.iter().position(|k| *k == "trial_ended").unwrap();
     let shutdown = kinds.iter().position(|k| *k == "shutdown").unwrap();

@@ -113,6 +113,14 @@ struct Handoff {
     spill: Mutex<Vec<Sample>>,
 }
 
+impl Handoff {
+    /// Once the control thread is done: what it still holds goes to the recorder.
+    fn hand_over(&self) {
+        let spilled = std::mem::take(&mut *self.spill.lock().unwrap_or_else(|e| e.into_inner()));
+        self.shared.lock().unwrap_or_else(|e| e.into_inner()).extend(spilled);
+    }
+}
+
 /// The recorder's side that the trial holds.
 pub struct LiveRecording {
     handoff: Arc<Handoff>,
@@ -193,13 +201,7 @@ impl LiveRecording {
 
     /// Appends the trial's results and writes the summary; blocks until done.
     pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
-        // The control thread is done: what it still holds goes to the recorder.
-        let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
-        self.handoff
-            .shared
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .extend(spilled);
+        self.handoff.hand_over();
         if let Some(tx) = self.tx.take() {
             // A send failure means the recorder already stopped; join tells why.
             let _ = tx.send(Box::new(tail));
@@ -219,12 +221,7 @@ impl Drop for LiveRecording {
     /// Without `finish` the file is left flushed but without a summary:
     /// exactly what a crash leaves, and what [`recover`] repairs.
     fn drop(&mut self) {
-        let spilled = std::mem::take(&mut *self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner()));
-        self.handoff
-            .shared
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .extend(spilled);
+        self.handoff.hand_over();
         self.tx.take();
         let _ = self.join();
     }
