@@ -15,4 +15,6 @@ fi
 export ILC_TEST_PYTHON="$PWD/target/test-venv/bin/python"
 export ILC_REQUIRE_PYTHON_MCAP=1
 cargo test --workspace --locked "$@"
+# The binary the integration tests just used: no second build.
+export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
 tests/browser/run.sh

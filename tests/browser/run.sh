@@ -9,5 +9,9 @@ if ! command -v chromium >/dev/null 2>&1; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null
 fi
 [ -d node_modules/playwright-core ] || npm install --no-audit --no-fund --silent
-(cd ../.. && cargo build --locked --bin ilc-console)
+# tests/run.sh passes the binary `cargo test` built (one build serves both);
+# run alone, this builds it.
+if [ -z "${ILC_CONSOLE_BIN:-}" ]; then
+  (cd ../.. && cargo build --locked --bin ilc-console)
+fi
 node console.test.mjs
