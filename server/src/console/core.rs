@@ -184,6 +184,8 @@ pub struct Console {
     pub(super) robot: LoadedRobot,
     pub(super) store: SessionStore,
     pub(super) journal: Arc<Journal>,
+    /// To the one journal writer thread: entries that must not wait for an fsync, in order.
+    journal_tx: std::sync::mpsc::Sender<Entry>,
     tokens: TokenStore,
     tickets: Tickets,
     lease: ControlLease,
@@ -310,6 +312,22 @@ impl Console {
             pacing: format!("{:?}", hardware.pacing).to_lowercase(),
             ..HardwareStatus::default()
         };
+        let journal_tx = {
+            let (tx, rx) = std::sync::mpsc::channel::<Entry>();
+            let journal = journal.clone();
+            // Ends when the console (the only sender) is dropped, after writing what is queued.
+            std::thread::Builder::new()
+                .name("journal".into())
+                .spawn(move || {
+                    for entry in rx {
+                        if let Err(e) = journal.append(&entry) {
+                            tracing::error!(error = %e, kind = ?entry.kind, "journal entry lost");
+                        }
+                    }
+                })
+                .map_err(|e| format!("cannot start the journal writer: {e}"))?;
+            tx
+        };
         let channel = runner::channel();
         let interlock = Arc::new(Interlock::new(runner::waker(&channel.0)));
         let runner = TrialRunner::start(
@@ -325,6 +343,7 @@ impl Console {
             robot: options.robot,
             store,
             journal,
+            journal_tx,
             tokens: options.tokens,
             tickets: Tickets::default(),
             lease: ControlLease::new(options.control_idle_takeover),
@@ -502,17 +521,11 @@ impl Console {
         &self.events
     }
 
-    /// Journals `entry` on a thread of its own: for callers on the async
-    /// runtime whose action must not wait for an fsync.
+    /// Hands `entry` to the journal writer thread: for callers on the async
+    /// runtime (the e-stop among them) whose action must not wait for an fsync.
     fn journal_later(&self, entry: Entry) {
-        let journal = self.journal.clone();
-        let spawned = std::thread::Builder::new().name("journal".into()).spawn(move || {
-            if let Err(e) = journal.append(&entry) {
-                tracing::error!(error = %e, kind = ?entry.kind, "journal entry lost");
-            }
-        });
-        if let Err(e) = spawned {
-            tracing::error!(error = %e, "cannot start the journal thread");
+        if let Err(e) = self.journal_tx.send(entry) {
+            tracing::error!(kind = ?e.0.kind, "the journal writer has stopped; entry lost");
         }
     }
 
@@ -922,14 +935,12 @@ impl Console {
         }
         let entry = self.entry(id)?;
         let _write = lock(&entry.write);
-        // Check the approval before taking the robot: a stale id changes nothing.
-        lock(&entry.core).phase.check_approval(id, plan_id)?;
-        let token = self.activity.begin().ok_or(ConsoleError::RobotBusy)?;
         let approved_at = now_unix_s();
-        let (pending, plan_id, manifest) = {
+        let (pending, plan_id, manifest, token) = {
             let mut core = lock(&entry.core);
-            let (_, plan_id) = core.phase.check_approval(id, plan_id)?;
-            let plan_id = plan_id.clone();
+            // The approval first: a stale id changes nothing, not even the robot's availability.
+            let plan_id = core.phase.check_approval(id, plan_id)?.1.clone();
+            let token = self.activity.begin().ok_or(ConsoleError::RobotBusy)?;
             let trial = core.manifest.trials.len() + 1;
             let pending = core.phase.execute(trial)?;
             core.manifest.in_flight = Some(InFlight {
@@ -939,7 +950,7 @@ impl Console {
                 approved_at_unix_s: approved_at,
                 learn_despite_gaps,
             });
-            (pending, plan_id, core.manifest.clone())
+            (pending, plan_id, core.manifest.clone(), token)
         };
         let trial = pending.planned.trial;
         // Durable before the first command leaves: who, when, which plan, what it showed.

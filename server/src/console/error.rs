@@ -41,9 +41,6 @@ pub enum ConsoleError {
     /// The learner or the IK refused the plan (e.g. an unreachable path).
     #[error("{0}")]
     PlanRefused(String),
-    /// The session was loaded read-only.
-    #[error("session {session} is read-only: {reason}")]
-    ReadOnly { session: u64, reason: String },
     /// The journal or the data folder failed.
     #[error("storage failed: {0}")]
     Storage(String),

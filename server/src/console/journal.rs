@@ -39,7 +39,6 @@ pub enum JournalError {
 pub enum EntryKind {
     SessionCreated,
     SettingsChanged,
-    Planned,
     Approved,
     Rejected,
     TrialStarted,
@@ -61,7 +60,6 @@ impl EntryKind {
         match self {
             EntryKind::SessionCreated => "session_created",
             EntryKind::SettingsChanged => "settings_changed",
-            EntryKind::Planned => "planned",
             EntryKind::Approved => "approved",
             EntryKind::Rejected => "rejected",
             EntryKind::TrialStarted => "trial_started",

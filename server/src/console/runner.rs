@@ -230,7 +230,7 @@ fn run_job(
     } = job;
     let record = if interlock.latched() {
         // Latched between approval and start: nothing moves.
-        let mut r = TrialRecord::failed(Fault::Recorded("not started".into()));
+        let mut r = TrialRecord::empty(0);
         r.outcome = crate::trial::TrialOutcome::Aborted {
             cause: crate::trial::StopCause::Requested(
                 interlock

@@ -59,7 +59,6 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::StalePlan { .. } | ConsoleError::MissingPlanId { .. } => (StatusCode::CONFLICT, "stale_plan"),
             ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
-            ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {

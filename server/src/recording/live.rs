@@ -195,13 +195,13 @@ impl LiveRecording {
         self.dropped.load(Ordering::Relaxed)
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Appends the trial's results and writes the summary; blocks until done.
     pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
         self.handoff.hand_over();
+        let dropped = self.dropped();
+        if dropped > 0 {
+            tracing::warn!(dropped, path = %self.path.display(), "the recorder fell behind; samples missing from the recording");
+        }
         if let Some(tx) = self.tx.take() {
             // A send failure means the recorder already stopped; join tells why.
             let _ = tx.send(Box::new(tail));
