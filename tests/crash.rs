@@ -72,9 +72,21 @@ async fn call(base: &str, method: &str, path: &str, body: Option<Value>) -> (u16
     (status, resp.json().await.unwrap_or(Value::Null))
 }
 
+/// Commanded samples already on disk in a recording that is still being written.
+fn durable_samples(path: &Path) -> usize {
+    let Ok(bytes) = std::fs::read(path) else { return 0 };
+    let Ok(stream) = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into()) else {
+        return 0;
+    };
+    stream
+        .map_while(Result::ok)
+        .filter(|m| m.channel.topic == "/joints/commanded")
+        .count()
+}
+
 /// Creates a writing-task session and approves trial 1; returns once the
 /// trial itself has streamed `samples` samples and, with `recording`, once
-/// that file has grown (been flushed) after sample `samples / 2`.
+/// at least `samples / 2` of them are flushed to that file.
 async fn approve_and_run_to(base: &str, samples: u64, recording: Option<&Path>) {
     let url = format!("{}/api/ws?token={OPERATOR}", base.replace("http://", "ws://"));
     let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
@@ -92,8 +104,6 @@ async fn approve_and_run_to(base: &str, samples: u64, recording: Option<&Path>) 
     .await;
     assert_eq!(s, 202, "{v}");
     let deadline = Instant::now() + Duration::from_secs(60);
-    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
-    let mut half_size = None;
     loop {
         let msg = tokio::time::timeout_at(deadline.into(), ws.next())
             .await
@@ -107,23 +117,16 @@ async fn approve_and_run_to(base: &str, samples: u64, recording: Option<&Path>) 
         if e["type"] != "sample" {
             continue;
         }
-        let index = e["index"].as_u64().unwrap();
-        if let Some(p) = recording
-            && half_size.is_none()
-            && index >= samples / 2
-        {
-            half_size = Some(size(p));
-        }
-        if index >= samples {
+        if e["index"].as_u64().unwrap() >= samples {
             break;
         }
     }
-    // On a loaded machine the recorder may trail the trial: wait until a
-    // flush after the halfway sample reached the file.
-    if let (Some(p), Some(half)) = (recording, half_size) {
-        while size(p) <= half {
+    // On a loaded machine the recorder may trail the trial: wait until half
+    // the samples streamed so far are durable.
+    if let Some(p) = recording {
+        while (durable_samples(p) as u64) < samples / 2 {
             assert!(Instant::now() < deadline, "the recording was not flushed within 60 s");
-            tokio::time::sleep(Duration::from_millis(10)).await;
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
 }
