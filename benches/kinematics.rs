@@ -1,4 +1,5 @@
-//! FK + Jacobian and IK on the default 15-joint humanoid.
+//! FK + Jacobian and IK on the default 15-joint humanoid: the writing task
+//! as a trajectory, and cold random reachable targets (the global mode).
 //!
 //! `cargo bench --bench kinematics`
 
@@ -8,6 +9,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use ilc_console::config::load_robot;
 use ilc_core::ik::{Ik, IkSettings};
 use ilc_core::nalgebra::Matrix6xX;
+use ilc_core::random::Rng;
 
 fn benches(c: &mut Criterion) {
     let robot = load_robot(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/humanoid.toml"))).unwrap();
@@ -36,6 +38,46 @@ fn benches(c: &mut Criterion) {
     .unwrap();
     group.bench_function("lemniscate_1201_samples_clarabel_every_qp", |b| {
         b.iter(|| cold.solve_trajectory(&targets).unwrap())
+    });
+    group.finish();
+
+    // Cold targets: forward kinematics of uniform random configurations
+    // over the whole joint range, each solved from the reference pose.
+    let mut rng = Rng::new(2026);
+    let targets: Vec<_> = (0..1000)
+        .map(|_| {
+            let q: Vec<f64> = robot.model.joints().iter().map(|j| rng.range(j.lower, j.upper)).collect();
+            robot.model.forward(&q)
+        })
+        .collect();
+    let mut ik = robot.solver();
+    let mut times = Vec::with_capacity(targets.len());
+    let mut solved = 0;
+    for t in &targets {
+        let started = std::time::Instant::now();
+        let s = ik.solve(t, robot.model.reference()).unwrap();
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+        solved += usize::from(s.status.is_solved());
+    }
+    times.sort_by(f64::total_cmp);
+    let mean = times.iter().sum::<f64>() / times.len() as f64;
+    println!(
+        "ik/cold_random_targets: solved {solved}/{} ({:.1} %), mean {mean:.3} ms, p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        targets.len(),
+        100.0 * solved as f64 / targets.len() as f64,
+        times[times.len() / 2],
+        times[times.len() * 99 / 100],
+        times[times.len() - 1]
+    );
+    let mut group = c.benchmark_group("ik");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(targets.len() as u64));
+    group.bench_function("cold_random_targets_1000", |b| {
+        b.iter(|| {
+            for t in &targets {
+                std::hint::black_box(ik.solve(t, robot.model.reference()).unwrap());
+            }
+        })
     });
     group.finish();
 }

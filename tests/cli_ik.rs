@@ -49,7 +49,16 @@ fn ik_command_solves_a_csv_and_reports_failures() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let names: Vec<&str> = robot.model.joint_names().collect();
     assert_eq!(&header[..15], &names[..]);
-    assert_eq!(&header[15..], ["status", "position_error_m", "orientation_error_rad"]);
+    assert_eq!(
+        &header[15..],
+        [
+            "status",
+            "position_error_m",
+            "orientation_error_rad",
+            "restarts",
+            "velocity_excess_joint"
+        ]
+    );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 240);
     // Each solved row's joints reproduce its target through FK.
@@ -59,8 +68,11 @@ fn ik_command_solves_a_csv_and_reports_failures() {
         if i == 100 {
             assert_eq!(row[15], "infeasible");
             assert!(row[16].parse::<f64>().unwrap() > 1.0);
+            // Beyond the reach sphere: provably unreachable, no restarts spent.
+            assert_eq!(row[18], "0");
         } else {
             assert_eq!(row[15], "solved", "row {i}");
+            row[18].parse::<u32>().unwrap();
             assert!(e.amax() <= 1e-5, "row {i}: {e:?}");
         }
     }

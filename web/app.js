@@ -191,8 +191,11 @@ async function loadPending() {
   drawPaths($("p-xy"), series, 0, 1);
   drawPaths($("p-xz"), series, 0, 2);
   const ik = $("p-ik");
-  ik.textContent = p.ik_failures.length ? `IK failed at ${p.ik_failures.length} samples (first: sample ${p.ik_failures[0].sample}, ${p.ik_failures[0].status})` : `IK solved every sample in ${(p.ik_seconds * 1000).toFixed(1)} ms`;
-  ik.className = p.ik_failures.length ? "fail" : "muted";
+  const jumps = p.ik_jumps || [];
+  let ikText = p.ik_failures.length ? `IK failed at ${p.ik_failures.length} samples (first: sample ${p.ik_failures[0].sample}, ${p.ik_failures[0].status})` : `IK solved every sample in ${(p.ik_seconds * 1000).toFixed(1)} ms`;
+  if (jumps.length) ikText += `; ${jumps.length} samples move a joint faster than its limit (first: sample ${jumps[0].sample}, ${jumps[0].joint} at ${jumps[0].rate.toFixed(2)} of ${jumps[0].limit.toFixed(2)})`;
+  ik.textContent = ikText;
+  ik.className = p.ik_failures.length || jumps.length ? "fail" : "muted";
   const tb = $("p-joints").querySelector("tbody");
   tb.replaceChildren();
   p.joint_names.forEach((n, k) => {

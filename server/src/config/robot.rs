@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use ilc_core::ik::{Ik, IkSettings};
+use ilc_core::ik::{Ik, IkSettings, RestartSettings};
 use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, pose_from_xyz_quat, pose_from_xyz_rpy};
 use ilc_core::nalgebra::Vector3;
 use ilc_core::tasks::{GlassTask, LemniscateTask};
@@ -55,6 +55,12 @@ pub struct IkConfig {
     pub trust_region: f64,
     pub step_tolerance: f64,
     pub velocity_limits: VelocityLimits,
+    /// The global mode for cold solves: see `ilc_core::ik::RestartSettings`.
+    pub restarts: u32,
+    pub restart_time_budget_ms: Option<f64>,
+    pub restart_seed: u64,
+    pub cold_jump_m: f64,
+    pub infeasible_residual_m: f64,
 }
 
 impl Default for IkConfig {
@@ -66,9 +72,18 @@ impl Default for IkConfig {
             trust_region: d.trust_region,
             step_tolerance: d.step_tolerance,
             velocity_limits: VelocityLimits::default(),
+            restarts: d.restart.restarts,
+            restart_time_budget_ms: d.restart.time_budget_s.map(|s| s * 1e3),
+            restart_seed: d.restart.seed,
+            cold_jump_m: d.restart.cold_jump_m,
+            infeasible_residual_m: d.restart.infeasible_residual_m,
         }
     }
 }
+
+/// Restarts beyond this are refused: each costs up to ~0.1 ms per failing
+/// sample, so 10 000 bounds a failing 1201-sample plan to about a minute.
+pub const MAX_RESTARTS: u32 = 10_000;
 
 /// The robot part of a config file, as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -196,8 +211,22 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
         trust_region: config.ik.trust_region,
         step_tolerance: config.ik.step_tolerance,
         velocity_limits,
+        restart: RestartSettings {
+            restarts: config.ik.restarts,
+            time_budget_s: config.ik.restart_time_budget_ms.map(|ms| ms * 1e-3),
+            seed: config.ik.restart_seed,
+            cold_jump_m: config.ik.cold_jump_m,
+            infeasible_residual_m: config.ik.infeasible_residual_m,
+            ..RestartSettings::default()
+        },
         ..IkSettings::default()
     };
+    if config.ik.restarts > MAX_RESTARTS {
+        return Err(ik_err(format!(
+            "restarts is {}; at most {MAX_RESTARTS} are allowed",
+            config.ik.restarts
+        )));
+    }
     Ik::new(model.clone(), ik.clone()).map_err(|e| ik_err(e.to_string()))?;
     let task_err = |task: &str, message: String| ConfigError::Parse {
         path: path.into(),

@@ -11,6 +11,18 @@ pub struct IkFailure {
     pub status: &'static str,
     pub position_error_m: f64,
     pub orientation_error_rad: f64,
+    /// Seeds the IK tried after its first attempt.
+    pub restarts: u32,
+}
+
+/// A sample where the IK's solution moves a joint faster than its velocity
+/// limit (a restart that changed branch, or a gap in the path).
+#[derive(Debug, Clone, Serialize)]
+pub struct IkJump {
+    pub sample: usize,
+    pub joint: String,
+    pub rate: f64,
+    pub limit: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -34,6 +46,7 @@ pub struct Preview {
     /// Largest |θ^i − θ^(i−1)| per joint against the previous trial's command.
     pub change_from_previous: Option<Vec<f64>>,
     pub ik_failures: Vec<IkFailure>,
+    pub ik_jumps: Vec<IkJump>,
     pub ik_seconds: f64,
 }
 
@@ -83,6 +96,7 @@ impl Preview {
                     status: s.status.as_str(),
                     position_error_m: s.position_error_m(),
                     orientation_error_rad: s.orientation_error_rad(),
+                    restarts: s.restarts,
                 }
             })
             .collect();
@@ -102,6 +116,20 @@ impl Preview {
             peak_speed: speed,
             change_from_previous,
             ik_failures,
+            ik_jumps: planned
+                .ik
+                .samples
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| {
+                    s.velocity_excess.map(|v| IkJump {
+                        sample: i,
+                        joint: model.joints()[v.joint].name.clone(),
+                        rate: v.rate,
+                        limit: v.limit,
+                    })
+                })
+                .collect(),
             ik_seconds: planned.ik_seconds,
         }
     }
@@ -117,6 +145,7 @@ impl Preview {
             "largest_change_rad": self.change_from_previous.as_deref().map(max),
             "smallest_limit_margin": min(&self.limit_margin_lower).min(min(&self.limit_margin_upper)),
             "ik_failures": self.ik_failures.len(),
+            "ik_jumps": self.ik_jumps.len(),
         })
     }
 }

@@ -7,13 +7,18 @@
 //! error is linearised with the geometric Jacobian and one QP is solved with
 //! Clarabel. The QP is built once and only its data is updated afterwards.
 //!
+//! Far from the start the local SQP can stall in a local minimum, so cold
+//! solves (a single target, a trajectory's first sample, a jump, or a warm
+//! start that failed) restart from several seeds: see [`RestartSettings`].
+//!
 //! Outcomes are values: every sample carries a [`IkStatus`], its residual and
 //! the constraints that ended active, so callers see exactly which samples
 //! failed and by how much.
 
+mod newton;
 mod outcome;
 mod qp;
 mod solver;
 
-pub use outcome::{ActiveConstraint, IkSample, IkStatus, IkTrajectory};
-pub use solver::{Ik, IkError, IkSettings};
+pub use outcome::{ActiveConstraint, IkSample, IkStatus, IkTrajectory, VelocityExcess};
+pub use solver::{Ik, IkError, IkSettings, RestartSettings};

@@ -7,23 +7,22 @@ use nalgebra::Vector6;
 pub enum IkStatus {
     /// Every pose component is within ε and the joint limits hold.
     Solved,
-    /// The solver stopped without meeting ε for a reason other than
-    /// infeasibility (a QP that did not converge numerically).
-    ToleranceNotMet,
-    /// No configuration within the joint (and velocity) limits reaches the
-    /// target: the returned joints are the closest the limits allow.
+    /// No attempt met ε, but nothing shows the target is out of reach: the
+    /// joints are the best found and the residual says by how much they miss.
+    NotConverged,
+    /// The target is out of reach: beyond the chain's maximum reach, or
+    /// every attempt ended farther than
+    /// [`RestartSettings::infeasible_residual_m`](super::RestartSettings)
+    /// from it. The joints are the closest found.
     Infeasible,
-    /// The SQP iteration budget ran out before ε was met.
-    IterationLimit,
 }
 
 impl IkStatus {
     pub fn as_str(self) -> &'static str {
         match self {
             IkStatus::Solved => "solved",
-            IkStatus::ToleranceNotMet => "tolerance_not_met",
+            IkStatus::NotConverged => "not_converged",
             IkStatus::Infeasible => "infeasible",
-            IkStatus::IterationLimit => "iteration_limit",
         }
     }
     pub fn is_solved(self) -> bool {
@@ -58,7 +57,22 @@ pub struct IkSample {
     pub iterations: u32,
     /// How many of those QPs Clarabel solved (the rest passed the hot start).
     pub clarabel_solves: u32,
+    /// Seeds tried after the first (0: the first attempt succeeded).
+    pub restarts: u32,
+    /// Set when this sample moves a joint faster than its velocity limit
+    /// from the previous one (a restart's jump), so continuity is never
+    /// broken silently.
+    pub velocity_excess: Option<VelocityExcess>,
     pub active: Vec<ActiveConstraint>,
+}
+
+/// The joint that moves fastest beyond its limit between two samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityExcess {
+    pub joint: usize,
+    /// |Δθ|/Δt (rad/s or m/s).
+    pub rate: f64,
+    pub limit: f64,
 }
 
 impl IkSample {
@@ -85,6 +99,15 @@ impl IkTrajectory {
             .iter()
             .enumerate()
             .filter(|(_, s)| !s.status.is_solved())
+            .map(|(i, _)| i)
+            .collect()
+    }
+    /// Indices of samples that jump faster than the velocity limits allow.
+    pub fn jumps(&self) -> Vec<usize> {
+        self.samples
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.velocity_excess.is_some())
             .map(|(i, _)| i)
             .collect()
     }

@@ -203,6 +203,29 @@ impl RobotModel {
         (frames, root_from * self.tail)
     }
 
+    /// A sphere that contains every tool position the joint limits allow:
+    /// centred on the first controlled joint (which nothing before it moves)
+    /// with a radius of every later link length, the tool offset and each
+    /// prismatic joint's travel added up. A target outside it is provably
+    /// unreachable.
+    pub fn reach(&self) -> (Vector3<f64>, f64) {
+        let Some(first) = self.segments.first() else {
+            return (self.tail.translation.vector, 0.0);
+        };
+        let centre = first.parent_from_joint.translation.vector;
+        let links: f64 = self.segments[1..]
+            .iter()
+            .map(|s| s.parent_from_joint.translation.vector.norm())
+            .sum();
+        let travel: f64 = self
+            .joints
+            .iter()
+            .filter(|j| j.kind == JointKind::Prismatic)
+            .map(|j| j.lower.abs().max(j.upper.abs()))
+            .sum();
+        (centre, links + travel + self.tail.translation.vector.norm())
+    }
+
     fn joint_motion(&self, joint: usize, q: f64) -> Isometry3<f64> {
         let j = &self.joints[joint];
         match j.kind {
