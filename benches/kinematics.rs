@@ -46,7 +46,12 @@ fn benches(c: &mut Criterion) {
     let mut rng = Rng::new(2026);
     let targets: Vec<_> = (0..1000)
         .map(|_| {
-            let q: Vec<f64> = robot.model.joints().iter().map(|j| rng.range(j.lower, j.upper)).collect();
+            let q: Vec<f64> = robot
+                .model
+                .joints()
+                .iter()
+                .map(|j| rng.range(j.lower, j.upper))
+                .collect();
             robot.model.forward(&q)
         })
         .collect();

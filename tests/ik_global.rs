@@ -39,7 +39,13 @@ fn solved_fraction(robot: &LoadedRobot, targets: &[Pose]) -> f64 {
     for t in targets {
         let s = ik.solve(t, robot.model.reference()).unwrap();
         for (j, &v) in robot.model.joints().iter().zip(&s.joints) {
-            assert!(v >= j.lower && v <= j.upper, "{} = {v} outside [{}, {}]", j.name, j.lower, j.upper);
+            assert!(
+                v >= j.lower && v <= j.upper,
+                "{} = {v} outside [{}, {}]",
+                j.name,
+                j.lower,
+                j.upper
+            );
         }
         let e = pose_error(t, &robot.model.forward(&s.joints));
         assert!((e - s.residual).amax() < 1e-12, "the residual is the true one");
@@ -89,7 +95,10 @@ fn restarts_are_what_makes_far_targets_solvable() {
         restarted += usize::from(s.restarts > 1);
     }
     assert!(restarted > 0, "some targets needed random restarts");
-    assert!(global_solved > local_solved, "global {global_solved} vs local {local_solved}");
+    assert!(
+        global_solved > local_solved,
+        "global {global_solved} vs local {local_solved}"
+    );
 }
 
 #[test]
@@ -125,7 +134,11 @@ fn a_target_two_metres_beyond_reach_is_infeasible() {
         target.translation.vector = centre + direction * (radius + 2.0);
         let s = ik.solve(&target, robot.model.reference()).unwrap();
         assert_eq!(s.status, IkStatus::Infeasible, "{s:?}");
-        assert!(s.position_error_m() > 2.0, "residual says by how much: {}", s.position_error_m());
+        assert!(
+            s.position_error_m() > 2.0,
+            "residual says by how much: {}",
+            s.position_error_m()
+        );
         // The provable case costs no restarts.
         assert_eq!(s.restarts, 0);
     }
@@ -148,7 +161,11 @@ fn an_unreachable_pose_inside_the_reach_sphere_is_not_called_solved() {
     let s = ik.solve(&target, robot.model.reference()).unwrap();
     assert_ne!(s.status, IkStatus::Solved, "{s:?}");
     assert!(s.position_error_m() > 0.1, "{}", s.position_error_m());
-    assert!(s.restarts >= robot.ik.restart.restarts, "it tried every seed: {}", s.restarts);
+    assert!(
+        s.restarts >= robot.ik.restart.restarts,
+        "it tried every seed: {}",
+        s.restarts
+    );
 }
 
 #[test]
@@ -164,8 +181,13 @@ fn trajectories_warm_start_first_and_report_jumps() {
     let sol = robot.solver().solve_trajectory(&targets).unwrap();
     assert!(sol.all_solved(), "failures at {:?}", sol.failures());
     // Along the smooth parts nothing restarts.
-    let restarted: Vec<usize> = (1..sol.samples.len()).filter(|&i| sol.samples[i].restarts > 0).collect();
-    assert!(restarted.iter().all(|&i| i == 120), "restarts only at the gap: {restarted:?}");
+    let restarted: Vec<usize> = (1..sol.samples.len())
+        .filter(|&i| sol.samples[i].restarts > 0)
+        .collect();
+    assert!(
+        restarted.iter().all(|&i| i == 120),
+        "restarts only at the gap: {restarted:?}"
+    );
     // The gap is crossed in one sample, far faster than the joints may move,
     // and the sample says so.
     assert_eq!(sol.jumps(), vec![120]);
@@ -205,7 +227,11 @@ fn restart_settings_are_validated() {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(repo().join("tests/fixtures/arm7.toml")).unwrap();
     std::fs::copy(repo().join("tests/fixtures/arm7.urdf"), dir.path().join("arm7.urdf")).unwrap();
-    std::fs::write(dir.path().join("arm7.toml"), format!("{text}\n[ik]\nrestarts = 100000\n")).unwrap();
+    std::fs::write(
+        dir.path().join("arm7.toml"),
+        format!("{text}\n[ik]\nrestarts = 100000\n"),
+    )
+    .unwrap();
     let err = load_robot(&dir.path().join("arm7.toml")).unwrap_err().to_string();
     assert!(err.contains("restarts") && err.contains("10000"), "{err}");
 }

@@ -6,11 +6,11 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use ilc_console::mocap::MocapSource;
-use ilc_console::mocap::natnet::packet::{
-    self, Frame, LabeledMarker, PacketError, RigidBody, ServerInfo, Version, decode_frame, encode_frame,
-};
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset};
 use ilc_core::kinematics::pose_from_xyz_quat;
+use ilc_formats::natnet::{
+    self, Frame, LabeledMarker, PacketError, RigidBody, ServerInfo, Version, decode_frame, encode_frame,
+};
 
 /// A frame of data written field by field, independent of the console's encoder.
 fn handmade(v: Version) -> Vec<u8> {
@@ -116,7 +116,7 @@ fn handmade(v: Version) -> Vec<u8> {
     i32_(&mut b, 0); // end of data
     let _ = f32_;
     let mut out = Vec::with_capacity(b.len() + 4);
-    out.extend_from_slice(&packet::NAT_FRAMEOFDATA.to_le_bytes());
+    out.extend_from_slice(&natnet::NAT_FRAMEOFDATA.to_le_bytes());
     out.extend_from_slice(&(b.len() as u16).to_le_bytes());
     out.extend(b);
     out
@@ -257,10 +257,10 @@ fn the_encoder_round_trips_every_version() {
         multicast_group: [239, 255, 42, 99],
     };
     assert_eq!(
-        packet::decode_server_info(&packet::encode_server_info(&info)).unwrap(),
+        natnet::decode_server_info(&natnet::encode_server_info(&info)).unwrap(),
         info
     );
-    assert!(packet::decode_server_info(&packet::encode_server_info(&info)[..100]).is_err());
+    assert!(natnet::decode_server_info(&natnet::encode_server_info(&info)[..100]).is_err());
 }
 
 /// A fake Motive: answers NAT_CONNECT, then streams `frames` to the client.
@@ -272,7 +272,7 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
         let mut buf = [0u8; 2048];
         let (_, client) = loop {
             let (n, from) = socket.recv_from(&mut buf).unwrap();
-            if packet::message_id(&buf[..n]) == Some(packet::NAT_CONNECT) {
+            if natnet::message_id(&buf[..n]) == Some(natnet::NAT_CONNECT) {
                 break (n, from);
             }
         };
@@ -285,7 +285,7 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
             multicast: false,
             multicast_group: [0; 4],
         };
-        socket.send_to(&packet::encode_server_info(&info), client).unwrap();
+        socket.send_to(&natnet::encode_server_info(&info), client).unwrap();
         let mut keepalives = 0;
         socket.set_nonblocking(true).unwrap();
         for f in &frames {
@@ -297,7 +297,7 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
         let deadline = Instant::now() + Duration::from_millis(1500);
         while Instant::now() < deadline {
             if let Ok((n, _)) = socket.recv_from(&mut buf)
-                && packet::message_id(&buf[..n]) == Some(packet::NAT_KEEPALIVE)
+                && natnet::message_id(&buf[..n]) == Some(natnet::NAT_KEEPALIVE)
             {
                 keepalives += 1;
             }

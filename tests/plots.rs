@@ -145,14 +145,28 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
     let (s, zip, _) = get(&router, &format!("/api/sessions/{id}/bundle.zip")).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(&zip[..4], b"PK\x03\x04");
-    let text = String::from_utf8_lossy(&zip);
-    for name in [
-        "report.html",
-        "summary.json",
-        "learned_command.csv",
-        "trials/trial-001.mcap",
-        "trials/trial-002.mcap",
-    ] {
-        assert!(text.contains(name), "{name} missing from the bundle");
+    // A real archive, entry for entry, the recordings byte for byte.
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(zip)).expect("a valid ZIP");
+    let mut names: Vec<String> = archive.file_names().map(|n| n.unwrap().to_string()).collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "learned_command.csv",
+            "report.html",
+            "summary.json",
+            "trials/trial-001.mcap",
+            "trials/trial-002.mcap",
+        ]
+    );
+    for trial in [1, 2] {
+        let mut inside = Vec::new();
+        std::io::Read::read_to_end(
+            &mut archive.by_name(&format!("trials/trial-{trial:03}.mcap")).unwrap(),
+            &mut inside,
+        )
+        .unwrap();
+        let on_disk = std::fs::read(dir.path().join(format!("sessions/{id:06}/trial-{trial:03}.mcap"))).unwrap();
+        assert_eq!(inside, on_disk, "trial {trial}'s recording");
     }
 }

@@ -6,8 +6,8 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use ilc_console::robot::protocol::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
 use ilc_console::robot::{LinkError, RobotLink, UdpLink, UdpLinkOptions};
+use ilc_formats::link::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
 
 struct FakeRobot {
     socket: UdpSocket,

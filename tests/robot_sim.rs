@@ -248,7 +248,7 @@ fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {
 fn the_udp_link_counts_garbage_and_reports_silence() {
     // A fake robot that answers with garbage, a wrong joint count, and then
     // a valid state, so every counter moves.
-    use ilc_console::robot::protocol::{Datagram, Payload, RobotStatus, encode};
+    use ilc_formats::link::{Datagram, Payload, RobotStatus, encode};
     let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = robot.local_addr().unwrap().port();
     let mut link = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", udp_options(3, 50)).unwrap();
@@ -293,7 +293,7 @@ fn the_udp_link_counts_garbage_and_reports_silence() {
 
 #[test]
 fn robot_sim_with_a_link_key_answers_only_authenticated_datagrams() {
-    use ilc_console::robot::protocol::LinkKey;
+    use ilc_formats::link::LinkKey;
     let key_hex = "0f1e2d3c4b5a69788796a5b4c3d2e1f0";
     let (link_port, natnet_port) = (free_udp_port(), free_udp_port());
     let _sim = start_robot_sim_with(link_port, natnet_port, "4.1", &["--link-key", key_hex]);

@@ -5,7 +5,9 @@
 # 2. every Rust test (unit, integration, sockets, child processes killed
 #    and signalled, robot-sim process, images);
 # 3. the browser tests in headless Chromium (tests/browser/run.sh installs
-#    Chromium and playwright-core when they are missing).
+#    Chromium and playwright-core when they are missing);
+# 4. the fuzz smoke run: every cargo-fuzz target for 20 s and every kept
+#    crash input (tests/fuzz/run.sh installs cargo-fuzz when missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x target/test-venv/bin/python ] || ! target/test-venv/bin/python -c "import mcap" 2>/dev/null; then
@@ -18,3 +20,4 @@ cargo test --workspace --locked "$@"
 # The binary the integration tests just used: no second build.
 export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
 tests/browser/run.sh
+tests/fuzz/run.sh

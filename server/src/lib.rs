@@ -15,7 +15,6 @@ pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod console;
-pub mod files;
 pub mod http;
 pub mod learning;
 pub mod mocap;

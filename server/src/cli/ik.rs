@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use super::anyhow_lite::Result;
 use crate::config::{ConfigSource, load_robot_from};
-use crate::files::csv::{parse_poses, write_rows};
+use ilc_formats::csv::{parse_poses, write_rows};
 
 pub fn run(config: Option<&Path>, targets: &Path, out: &Path) -> Result<()> {
     let robot = load_robot_from(&ConfigSource::from_arg(config))?;
@@ -17,17 +17,24 @@ pub fn run(config: Option<&Path>, targets: &Path, out: &Path) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
 
     let names: Vec<&str> = robot.model.joint_names().collect();
-    let header = names
-        .iter()
-        .copied()
-        .chain(["status", "position_error_m", "orientation_error_rad", "restarts", "velocity_excess_joint"]);
+    let header = names.iter().copied().chain([
+        "status",
+        "position_error_m",
+        "orientation_error_rad",
+        "restarts",
+        "velocity_excess_joint",
+    ]);
     let rows = solution.samples.iter().map(|s| {
         let mut row: Vec<String> = s.joints.iter().map(|v| v.to_string()).collect();
         row.push(s.status.as_str().into());
         row.push(format!("{:e}", s.position_error_m()));
         row.push(format!("{:e}", s.orientation_error_rad()));
         row.push(s.restarts.to_string());
-        row.push(s.velocity_excess.map(|v| names[v.joint].to_string()).unwrap_or_default());
+        row.push(
+            s.velocity_excess
+                .map(|v| names[v.joint].to_string())
+                .unwrap_or_default(),
+        );
         row
     });
     std::fs::write(out, write_rows(header, rows)).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
@@ -37,7 +44,10 @@ pub fn run(config: Option<&Path>, targets: &Path, out: &Path) -> Result<()> {
     println!("samples:   {}", solution.samples.len());
     println!("failures:  {}", failures.len());
     println!("restarted: {restarted}");
-    println!("jumps:     {} (faster than the velocity limits)", solution.jumps().len());
+    println!(
+        "jumps:     {} (faster than the velocity limits)",
+        solution.jumps().len()
+    );
     for &i in failures.iter().take(10) {
         let s = &solution.samples[i];
         println!(

@@ -8,11 +8,11 @@ use serde_json::json;
 
 use super::anyhow_lite::Result;
 use crate::config::{ConfigSource, LoadedRobot, load_robot_from, load_simulation_from};
-use crate::files::csv::write_rows;
 pub use crate::learning::load_task;
 use crate::learning::{FilterSettings, Session, SessionSettings, TrialSummary, run_headless};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, FreeRunning};
+use ilc_formats::csv::write_rows;
 
 /// Control rate of the simulated link (Hz).
 pub const CONTROL_RATE_HZ: f64 = 120.0;

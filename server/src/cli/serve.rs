@@ -14,12 +14,12 @@ use crate::config::{
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::NatNetClient;
-use crate::mocap::natnet::packet::Version;
-use crate::robot::protocol::LinkKey;
 use crate::robot::{SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, Pacing};
+use ilc_formats::link::LinkKey;
+use ilc_formats::natnet::Version;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeArgs {

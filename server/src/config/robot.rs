@@ -1,13 +1,12 @@
 //! The robot config: a URDF plus everything the IK needs.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use ilc_core::ik::{Ik, IkSettings, RestartSettings};
-use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, pose_from_xyz_quat, pose_from_xyz_rpy};
-use ilc_core::nalgebra::Vector3;
+use ilc_core::ik::{Ik, IkSettings};
+use ilc_core::kinematics::{ModelError, RobotModel};
 use ilc_core::tasks::{GlassTask, LemniscateTask};
-use serde::Deserialize;
+use ilc_formats::robot_config::{self, RobotConfigError};
+pub use ilc_formats::robot_config::{IkConfig, RobotConfig, ToolConfig, VelocityLimits};
 
 use super::source::ConfigSource;
 
@@ -22,118 +21,6 @@ pub enum ConfigError {
     Model { path: PathBuf, source: ModelError },
     #[error("{path}: [ik] {message}")]
     Ik { path: PathBuf, message: String },
-}
-
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct ToolConfig {
-    #[serde(default)]
-    pub xyz: [f64; 3],
-    #[serde(default)]
-    pub rpy: [f64; 3],
-}
-
-/// `velocity_limits`: `"none"`, `"urdf"` or one value per controlled joint.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum VelocityLimits {
-    Named(String),
-    Values(Vec<f64>),
-}
-
-impl Default for VelocityLimits {
-    fn default() -> Self {
-        VelocityLimits::Named("none".into())
-    }
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IkConfig {
-    pub tolerance: f64,
-    pub max_iterations: u32,
-    pub trust_region: f64,
-    pub step_tolerance: f64,
-    pub velocity_limits: VelocityLimits,
-    /// The global mode for cold solves: see `ilc_core::ik::RestartSettings`.
-    pub restarts: u32,
-    pub restart_time_budget_ms: Option<f64>,
-    pub restart_seed: u64,
-    pub cold_jump_m: f64,
-    pub infeasible_residual_m: f64,
-}
-
-impl Default for IkConfig {
-    fn default() -> Self {
-        let d = IkSettings::default();
-        IkConfig {
-            tolerance: d.tolerance,
-            max_iterations: d.max_iterations,
-            trust_region: d.trust_region,
-            step_tolerance: d.step_tolerance,
-            velocity_limits: VelocityLimits::default(),
-            restarts: d.restart.restarts,
-            restart_time_budget_ms: d.restart.time_budget_s.map(|s| s * 1e3),
-            restart_seed: d.restart.seed,
-            cold_jump_m: d.restart.cold_jump_m,
-            infeasible_residual_m: d.restart.infeasible_residual_m,
-        }
-    }
-}
-
-/// Restarts beyond this are refused: each costs up to ~0.1 ms per failing
-/// sample, so 10 000 bounds a failing 1201-sample plan to about a minute.
-pub const MAX_RESTARTS: u32 = 10_000;
-
-/// The robot part of a config file, as written.
-#[derive(Debug, Clone, Deserialize)]
-pub struct RobotConfig {
-    pub urdf: PathBuf,
-    pub end_effector_link: String,
-    pub controlled_joints: Vec<String>,
-    pub weights: Vec<f64>,
-    #[serde(default)]
-    pub tool: ToolConfig,
-    #[serde(default)]
-    pub reference: HashMap<String, f64>,
-    #[serde(default)]
-    pub ik: IkConfig,
-    #[serde(default)]
-    pub tasks: TasksConfig,
-}
-
-/// `[tasks.lemniscate]`: the writing task.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LemniscateConfig {
-    pub centre_xyz: [f64; 3],
-    pub orientation_xyzw: [f64; 4],
-    pub width_m: f64,
-    pub height_m: f64,
-    pub duration_s: f64,
-    /// Mass carried in the hand (kg); only the simulated robot uses it.
-    #[serde(default)]
-    pub payload_kg: f64,
-}
-
-/// `[tasks.glass]`: the glass task.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GlassConfig {
-    pub start_xyz: [f64; 3],
-    pub end_xyz: [f64; 3],
-    pub orientation_xyzw: [f64; 4],
-    pub duration_s: f64,
-    /// Mass carried in the hand (kg); only the simulated robot uses it.
-    #[serde(default)]
-    pub payload_kg: f64,
-}
-
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct TasksConfig {
-    pub lemniscate: Option<LemniscateConfig>,
-    pub glass: Option<GlassConfig>,
 }
 
 /// A loaded robot: the model, the IK settings and its tasks, ready to use.
@@ -166,110 +53,36 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
     let path = source.path();
     let path = path.as_path();
     let text = source.text()?;
-    let config: RobotConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+    let config = robot_config::parse(&text).map_err(|e| ConfigError::Parse {
         path: path.into(),
         message: e.to_string(),
     })?;
     let (urdf, urdf_path) = source.read_relative(&config.urdf)?;
-    let spec = ModelSpec {
-        controlled_joints: config.controlled_joints.clone(),
-        end_effector_link: config.end_effector_link.clone(),
-        link_from_tool: pose_from_xyz_rpy(config.tool.xyz, config.tool.rpy),
-        weights: config.weights.clone(),
-        reference: config.reference.clone(),
-    };
-    let model = RobotModel::from_urdf(&urdf, &spec).map_err(|source| ConfigError::Model {
-        path: urdf_path,
-        source,
-    })?;
-    let ik_err = |message: String| ConfigError::Ik {
-        path: path.into(),
-        message,
-    };
-    let velocity_limits = match &config.ik.velocity_limits {
-        VelocityLimits::Named(s) if s == "none" => None,
-        VelocityLimits::Named(s) if s == "urdf" => Some(
-            model
-                .joints()
-                .iter()
-                .map(|j| {
-                    j.velocity_limit
-                        .ok_or_else(|| ik_err(format!("joint `{}` has no URDF velocity limit", j.name)))
-                })
-                .collect::<Result<Vec<_>, _>>()?,
-        ),
-        VelocityLimits::Named(s) => {
-            return Err(ik_err(format!(
-                "velocity_limits must be \"none\", \"urdf\" or a list, not \"{s}\""
-            )));
-        }
-        VelocityLimits::Values(v) => Some(v.clone()),
-    };
-    let ik = IkSettings {
-        tolerance: config.ik.tolerance,
-        max_iterations: config.ik.max_iterations,
-        trust_region: config.ik.trust_region,
-        step_tolerance: config.ik.step_tolerance,
-        velocity_limits,
-        restart: RestartSettings {
-            restarts: config.ik.restarts,
-            time_budget_s: config.ik.restart_time_budget_ms.map(|ms| ms * 1e-3),
-            seed: config.ik.restart_seed,
-            cold_jump_m: config.ik.cold_jump_m,
-            infeasible_residual_m: config.ik.infeasible_residual_m,
-            ..RestartSettings::default()
+    let built = robot_config::build(&config, &urdf).map_err(|e| match e {
+        RobotConfigError::Parse(message) => ConfigError::Parse {
+            path: path.into(),
+            message,
         },
-        ..IkSettings::default()
-    };
-    if config.ik.restarts > MAX_RESTARTS {
-        return Err(ik_err(format!(
-            "restarts is {}; at most {MAX_RESTARTS} are allowed",
-            config.ik.restarts
-        )));
-    }
-    Ik::new(model.clone(), ik.clone()).map_err(|e| ik_err(e.to_string()))?;
-    let task_err = |task: &str, message: String| ConfigError::Parse {
-        path: path.into(),
-        message: format!("[tasks.{task}] {message}"),
-    };
-    let orientation = |task: &str, xyzw: [f64; 4]| {
-        pose_from_xyz_quat([0.0; 3], xyzw)
-            .map(|p| p.rotation)
-            .map_err(|e| task_err(task, e.to_string()))
-    };
-    let positive = |task: &str, key: &str, v: f64| {
-        if v.is_finite() && v > 0.0 {
-            Ok(v)
-        } else {
-            Err(task_err(task, format!("{key} must be > 0, got {v}")))
-        }
-    };
-    let lemniscate = match &config.tasks.lemniscate {
-        None => None,
-        Some(c) => Some(LemniscateTask {
-            centre_m: Vector3::from(c.centre_xyz),
-            orientation: orientation("lemniscate", c.orientation_xyzw)?,
-            width_m: positive("lemniscate", "width_m", c.width_m)?,
-            height_m: positive("lemniscate", "height_m", c.height_m)?,
-            duration_s: positive("lemniscate", "duration_s", c.duration_s)?,
-        }),
-    };
-    let glass = match &config.tasks.glass {
-        None => None,
-        Some(c) => Some(GlassTask {
-            start_m: Vector3::from(c.start_xyz),
-            end_m: Vector3::from(c.end_xyz),
-            orientation: orientation("glass", c.orientation_xyzw)?,
-            duration_s: positive("glass", "duration_s", c.duration_s)?,
-        }),
-    };
+        RobotConfigError::Model(source) => ConfigError::Model {
+            path: urdf_path,
+            source,
+        },
+        RobotConfigError::Ik(message) => ConfigError::Ik {
+            path: path.into(),
+            message,
+        },
+        e @ RobotConfigError::Task { .. } => ConfigError::Parse {
+            path: path.into(),
+            message: e.to_string(),
+        },
+    })?;
     Ok(LoadedRobot {
         path: path.into(),
         source: source.clone(),
         config,
-        model,
-        ik,
-        lemniscate,
-        glass,
+        model: built.model,
+        ik: built.ik,
+        lemniscate: built.lemniscate,
+        glass: built.glass,
     })
 }

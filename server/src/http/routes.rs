@@ -381,16 +381,24 @@ pub async fn trial_mcap(
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
     let path = s.console.trial_recording(id, trial)?;
-    let bytes = tokio::fs::read(&path)
+    let file = tokio::fs::File::open(&path)
         .await
         .map_err(|_| ApiError::not_found(format!("trial {trial} of session {id} has no recording")))?;
     let name = format!("attachment; filename=\"session-{id}-trial-{trial:03}.mcap\"");
+    // Streamed in 64 KiB reads: a long recording is never held in memory.
+    let chunks = futures_util::stream::try_unfold(file, |mut file| async move {
+        use tokio::io::AsyncReadExt;
+        let mut buf = vec![0u8; STREAM_CHUNK];
+        let n = file.read(&mut buf).await?;
+        buf.truncate(n);
+        Ok::<_, std::io::Error>((n > 0).then_some((buf, file)))
+    });
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
             (header::CONTENT_DISPOSITION, name),
         ],
-        bytes,
+        axum::body::Body::from_stream(chunks),
     )
         .into_response())
 }
@@ -474,21 +482,96 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
 pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
     let slot = render_slot().await?;
-    let zip = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
-        let _slot = slot;
-        let built = crate::report::build(&c, id)?;
-        let mut entries = vec![("report.html".to_string(), built.html.into_bytes())];
-        entries.extend(built.files);
-        Ok(crate::report::zip(&entries))
-    })
+    // The report and its plots are rendered first (a render slot held);
+    // the archive, recordings included, is then streamed chunk by chunk.
+    let entries = blocking(
+        move || -> Result<Vec<crate::report::BundleEntry>, crate::console::ConsoleError> {
+            let _slot = slot;
+            let built = crate::report::build(&c, id)?;
+            let mut entries = vec![crate::report::BundleEntry::bytes(
+                "report.html",
+                built.html.into_bytes(),
+            )];
+            entries.extend(built.files);
+            Ok(entries)
+        },
+    )
     .await??;
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<Vec<u8>>>(STREAM_CHUNKS_QUEUED);
+    tokio::task::spawn_blocking(move || {
+        crate::trial::bulk_priority();
+        let sink = ChannelWriter::new(tx.clone());
+        match crate::report::write_zip(&entries, sink).and_then(ChannelWriter::finish) {
+            Ok(()) => {}
+            // The client went away: nothing to tell anyone.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+            Err(e) => {
+                tracing::error!(session = id, error = %e, "bundle stream failed");
+                let _ = tx.blocking_send(Err(e));
+            }
+        }
+    });
     let name = format!("attachment; filename=\"session-{id}.zip\"");
     Ok((
         [
             (header::CONTENT_TYPE, "application/zip".to_string()),
             (header::CONTENT_DISPOSITION, name),
         ],
-        zip,
+        axum::body::Body::from_stream(receiver_stream(rx)),
     )
         .into_response())
+}
+
+/// Chunks a streamed download may have in flight: with 64 KiB chunks a
+/// slow client holds at most half a megabyte of it in memory.
+const STREAM_CHUNKS_QUEUED: usize = 8;
+const STREAM_CHUNK: usize = 64 * 1024;
+
+/// A blocking `Write` that hands 64 KiB chunks to an async response body,
+/// waiting while the client is slow; a dropped body is a broken pipe.
+struct ChannelWriter {
+    tx: tokio::sync::mpsc::Sender<std::io::Result<Vec<u8>>>,
+    buf: Vec<u8>,
+}
+
+impl ChannelWriter {
+    fn new(tx: tokio::sync::mpsc::Sender<std::io::Result<Vec<u8>>>) -> ChannelWriter {
+        ChannelWriter {
+            tx,
+            buf: Vec::with_capacity(STREAM_CHUNK),
+        }
+    }
+    fn send(&mut self) -> std::io::Result<()> {
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        let chunk = std::mem::replace(&mut self.buf, Vec::with_capacity(STREAM_CHUNK));
+        self.tx
+            .blocking_send(Ok(chunk))
+            .map_err(|_| std::io::Error::from(std::io::ErrorKind::BrokenPipe))
+    }
+    fn finish(mut self) -> std::io::Result<()> {
+        self.send()
+    }
+}
+
+impl std::io::Write for ChannelWriter {
+    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
+        let room = STREAM_CHUNK - self.buf.len();
+        let n = room.min(data.len());
+        self.buf.extend_from_slice(&data[..n]);
+        if self.buf.len() == STREAM_CHUNK {
+            self.send()?;
+        }
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn receiver_stream(
+    rx: tokio::sync::mpsc::Receiver<std::io::Result<Vec<u8>>>,
+) -> impl futures_util::Stream<Item = std::io::Result<Vec<u8>>> {
+    futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|item| (item, rx)) })
 }

@@ -5,7 +5,7 @@ use std::path::Path;
 use ilc_core::tasks::{Trajectory, resample};
 
 use crate::config::LoadedRobot;
-use crate::files::csv::parse_timed_poses;
+use ilc_formats::csv::parse_timed_poses;
 
 type Result<T> = std::result::Result<T, String>;
 

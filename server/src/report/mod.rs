@@ -2,11 +2,11 @@
 //! PDF cleanly) and a ZIP bundle with the report, `summary.json`, the learned
 //! joint command and every trial's MCAP recording.
 
-mod zip;
+mod bundle;
 
 use std::fmt::Write as _;
 
-pub use zip::zip;
+pub use bundle::{BundleEntry, EntrySource, write_zip};
 
 use crate::console::SessionView;
 
@@ -241,8 +241,8 @@ fn utc(unix_s: f64) -> String {
 /// Everything a report needs, gathered from the console.
 pub struct Built {
     pub html: String,
-    /// Extra files of the bundle: (name, bytes).
-    pub files: Vec<(String, Vec<u8>)>,
+    /// Extra files of the bundle; recordings stay on disk until streamed.
+    pub files: Vec<BundleEntry>,
 }
 
 /// Builds the report and the bundle's files for session `id`.
@@ -305,8 +305,8 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
         "stopped_because": view.stopped_because,
         "changes": view.changes,
     });
-    files.push((
-        "summary.json".to_string(),
+    files.push(BundleEntry::bytes(
+        "summary.json",
         serde_json::to_vec_pretty(&json).expect("serialises"),
     ));
     if let Some((_, d)) = &learned {
@@ -323,13 +323,14 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
                 q.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
             );
         }
-        files.push(("learned_command.csv".to_string(), csv.into_bytes()));
+        files.push(BundleEntry::bytes("learned_command.csv", csv.into_bytes()));
     }
     for t in &view.trials {
+        // A trial that failed before its recording began has none.
         if let Ok(path) = console.trial_recording(id, t.trial)
-            && let Ok(bytes) = std::fs::read(&path)
+            && path.is_file()
         {
-            files.push((format!("trials/trial-{:03}.mcap", t.trial), bytes));
+            files.push(BundleEntry::file(format!("trials/trial-{:03}.mcap", t.trial), path));
         }
     }
     Ok(Built { html, files })

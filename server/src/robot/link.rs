@@ -1,18 +1,7 @@
 //! The robot link trait.
 
 /// What the robot says it is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-#[repr(u8)]
-pub enum RobotStatus {
-    /// Following the console's commands.
-    #[default]
-    Tracking = 0,
-    /// Holding its position (told to, or on its own).
-    Holding = 1,
-    /// Stopped by a fault of its own.
-    Fault = 2,
-}
+pub use ilc_formats::link::RobotStatus;
 
 /// Measured joint positions at one instant.
 #[derive(Debug, Clone, PartialEq)]

@@ -4,7 +4,6 @@
 //! them with limits.
 
 mod link;
-pub mod protocol;
 mod safety;
 mod udp;
 

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use super::link::{JointState, LinkError, LinkStats, RobotLink, RobotStatus};
-use super::protocol::{Datagram, LinkKey, Payload, decode_with, encode_with};
+use ilc_formats::link::{Datagram, LinkKey, Payload, decode_with, encode_with};
 
 /// A state `seq` this far below the newest is a new stream, not reordering:
 /// one stray datagram with a huge `seq` must not silence the link for good.
@@ -227,7 +227,7 @@ fn receive(
                 payload: Payload::Heartbeat,
                 ..
             }) => s.stats.heartbeats_received += 1,
-            Err(super::protocol::DecodeError::Unauthenticated | super::protocol::DecodeError::BadTag) => {
+            Err(ilc_formats::link::DecodeError::Unauthenticated | ilc_formats::link::DecodeError::BadTag) => {
                 s.stats.unauthenticated += 1
             }
             _ => s.stats.malformed += 1,

@@ -10,10 +10,10 @@ use ilc_core::nalgebra::Point3;
 
 use super::world::{SimLink, SimMocap};
 use crate::mocap::MocapSource;
-use crate::mocap::natnet::packet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 use crate::robot::RobotLink;
-use crate::robot::protocol::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
 use crate::trial::{Pacer, RealTime};
+use ilc_formats::link::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
+use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 
 /// The robot holds if the console is silent for this long.
 const CONSOLE_TIMEOUT: Duration = Duration::from_millis(100);
@@ -40,8 +40,8 @@ impl NatNetServer {
     fn poll_requests(&mut self) {
         let mut buf = [0u8; 2048];
         while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
-            match packet::message_id(&buf[..n]) {
-                Some(packet::NAT_CONNECT) => {
+            match natnet::message_id(&buf[..n]) {
+                Some(natnet::NAT_CONNECT) => {
                     let info = ServerInfo {
                         app_name: "ilc-console robot-sim".into(),
                         app_version: [0, 1, 0, 0],
@@ -54,10 +54,10 @@ impl NatNetServer {
                             _ => [0; 4],
                         },
                     };
-                    let _ = self.socket.send_to(&packet::encode_server_info(&info), from);
+                    let _ = self.socket.send_to(&natnet::encode_server_info(&info), from);
                     self.touch(from);
                 }
-                Some(packet::NAT_KEEPALIVE) => self.touch(from),
+                Some(natnet::NAT_KEEPALIVE) => self.touch(from),
                 _ => {}
             }
         }
@@ -124,7 +124,7 @@ impl NatNetServer {
             transmit: ns(now_s),
             params: 0,
         };
-        let bytes = packet::encode_frame(&f, self.config.version);
+        let bytes = natnet::encode_frame(&f, self.config.version);
         for (addr, _) in &self.clients {
             let _ = self.socket.send_to(&bytes, addr);
         }

@@ -57,9 +57,7 @@ pub(crate) fn newton(
             step(jacobian, &error, &frozen, &mut dq);
             let mut changed = false;
             for k in 0..n {
-                if !frozen[k]
-                    && ((q[k] <= lower[k] && dq[k] < 0.0) || (q[k] >= upper[k] && dq[k] > 0.0))
-                {
+                if !frozen[k] && ((q[k] <= lower[k] && dq[k] < 0.0) || (q[k] >= upper[k] && dq[k] > 0.0)) {
                     frozen[k] = true;
                     changed = true;
                 }

@@ -282,7 +282,8 @@ impl Ik {
                 }
             };
             if let (Some(prev), Some(limits)) = (samples.last(), &limits) {
-                sample.velocity_excess = velocity_excess(&prev.joints, &sample.joints, limits, self.settings.sample_period_s);
+                sample.velocity_excess =
+                    velocity_excess(&prev.joints, &sample.joints, limits, self.settings.sample_period_s);
             }
             samples.push(sample);
         }

@@ -7,8 +7,7 @@
 //! body (its tracking-valid flag respected) or from three labeled markers by
 //! a least-squares fit, then `base_from_world · world_from_body · body_from_tool`.
 //! Capture time = arrival − (transmit − mid-exposure) on the console clock.
-
-pub mod packet;
+//! The packets themselves are decoded by `ilc_formats::natnet`.
 
 use std::net::{Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -20,11 +19,12 @@ use ilc_core::markers::fit_rigid;
 use ilc_core::nalgebra::Vector3;
 use serde::Deserialize;
 
-use super::source::{MocapError, MocapFrame, MocapSource};
-use packet::{
+use ilc_formats::natnet::{
     Frame, NAT_FRAMEOFDATA, NAT_SERVERINFO, Version, decode_frame, decode_server_info, encode_connect,
     encode_keepalive, message_id,
 };
+
+use super::source::{MocapError, MocapFrame, MocapSource};
 
 #[derive(Debug, Clone, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]

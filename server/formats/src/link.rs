@@ -18,7 +18,19 @@ pub enum Kind {
     Hold = 4,
 }
 
-pub use super::link::RobotStatus;
+/// What the robot says it is doing, in every state datagram.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u8)]
+pub enum RobotStatus {
+    /// Following the console's commands.
+    #[default]
+    Tracking = 0,
+    /// Holding its position (told to, or on its own).
+    Holding = 1,
+    /// Stopped by a fault of its own.
+    Fault = 2,
+}
 
 /// Flag bit: the datagram ends with a 32-byte HMAC-SHA256 tag.
 pub const FLAG_AUTHENTICATED: u8 = 1;
