@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
-use ilc_console::console::{Console, Hardware};
+use ilc_console::console::{Console, ConsoleError, Hardware};
 use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
 use ilc_console::recording::{OpenRecording, RecordingFile};
 use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
@@ -554,4 +554,56 @@ fn a_session_that_fails_to_restore_is_listed_with_its_reason_and_its_id_is_never
         .into_iter()
         .any(|r| r.kind == "restore_failed");
     assert!(journalled);
+}
+
+#[test]
+fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 4 s custom task, accepted and run under the default bounds.
+    let points: Vec<[f64; 8]> = (0..5)
+        .map(|i| {
+            let f = std::f64::consts::FRAC_1_SQRT_2;
+            [i as f64, 0.35 + 0.02 * i as f64, -0.24, 1.10, f, 0.0, f, 0.0]
+        })
+        .collect();
+    {
+        let console = console(dir.path());
+        console.take_control(&alice(), None).unwrap();
+        let req = serde_json::from_value(serde_json::json!({"task": "custom", "points": points})).unwrap();
+        let id = console.create_session(&alice(), req).unwrap().id;
+        assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+        session(&console); // and a glass session, which stays runnable
+    }
+    // The console restarts with a stricter bound: tasks of at most 2 s.
+    let mut options = options(dir.path());
+    options.limits.max_task_duration_s = 2.0;
+    let console = Console::new(options, sim_hardware(Pacing::Fast)).unwrap();
+    assert!(
+        console.restore_failures().is_empty(),
+        "{:?}",
+        console.restore_failures()
+    );
+    let sessions = console.sessions();
+    assert_eq!(sessions.len(), 2, "nothing is dropped");
+    let stored = console.session(1).unwrap();
+    assert_eq!(stored.state, "read_only");
+    let note = stored.read_only.clone().unwrap();
+    assert!(note.contains("max_task_duration_s") && note.contains("4 s"), "{note}");
+    assert_eq!(stored.trials.len(), 1, "its trials are still listed");
+    assert!(console.session(2).unwrap().read_only.is_none());
+    // Shown, never run: every action refuses with the note.
+    console.take_control(&alice(), None).unwrap();
+    match console.plan(&alice(), 1) {
+        Err(ConsoleError::ReadOnly { session: 1, note: n }) => assert_eq!(n, note),
+        other => panic!("plan on a read-only session: {other:?}"),
+    }
+    // Its recording can still be fetched, and the other session runs.
+    assert!(console.trial_recording(1, 1).unwrap().is_file());
+    assert_eq!(run_trial(&console, 2).outcome.as_str(), "completed");
+    let journalled = console
+        .journal_entries(Some(1), 100)
+        .unwrap()
+        .into_iter()
+        .any(|r| r.kind == "restore_failed" && r.detail["read_only"] == true);
+    assert!(journalled, "the read-only load is journalled");
 }

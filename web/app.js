@@ -97,8 +97,8 @@ function updateButtons() {
   set("apply", op && (st === "ready" || st === "converged"));
   set("estop-reset", op);
   document.querySelector("#new-session button").disabled = !op;
-  set("report", !!state.session);
-  set("bundle", !!state.session);
+  set("report", !!state.session && !state.session.read_only);
+  set("bundle", !!state.session && !state.session.read_only);
   $("session-state").textContent = state.session ? `session ${state.session.id}: ${st}` : "no session";
   $("session-state").className = "pill " + (st === "executing" ? "warn" : st === "converged" ? "ok" : "");
 }
@@ -121,6 +121,9 @@ async function selectSession(id) {
   state.session = await api("GET", `/api/sessions/${id}`);
   const s = state.session;
   $("session-title").textContent = `Session ${s.id}: ${s.task}`;
+  // A stored session that breaks this console's bounds: shown, never run.
+  $("read-only-note").hidden = !s.read_only;
+  $("read-only-note").textContent = s.read_only ? `Session ${s.id} is ${s.read_only}` : "";
   $("s-gamma").value = s.settings.gamma[0];
   $("s-cutoff").value = s.settings.filter_cutoff_hz;
   $("s-law").value = s.settings.law;

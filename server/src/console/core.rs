@@ -136,9 +136,20 @@ pub struct SessionView {
     pub pending_plan_id: Option<String>,
     /// The trial on the robot and its plan id, if one runs.
     pub executing: Option<(usize, String)>,
+    /// Why this stored session is only shown, never run: it breaks a bound
+    /// of this console's configuration (a task longer than
+    /// `max_task_duration_s`, say). `None` for a session that can run.
+    pub read_only: Option<String>,
 }
 
 pub type TrialView = TrialMeta;
+
+/// A stored session loaded for reading only: its manifest, nothing built
+/// from it (a task beyond the bounds is never resampled).
+pub(super) struct ReadOnlySession {
+    pub manifest: Manifest,
+    pub note: String,
+}
 
 /// "A trial is on the robot or being booked": one at a time.
 #[derive(Default)]
@@ -193,6 +204,7 @@ pub struct Console {
     interlock: Arc<Interlock>,
     runner: TrialRunner,
     pub(super) sessions: Mutex<BTreeMap<u64, Arc<SessionEntry>>>,
+    read_only: BTreeMap<u64, ReadOnlySession>,
     restore_failures: Vec<RestoreFailure>,
     pub(super) rate_hz: f64,
     activity: Arc<Activity>,
@@ -271,6 +283,33 @@ fn view(core: &SessionCore, reference: &Trajectory) -> SessionView {
         sample_period_s: reference.sample_period_s,
         pending_plan_id: core.phase.pending().map(|(_, id)| id.0.clone()),
         executing: core.phase.executing().map(|(trial, id)| (trial, id.0.clone())),
+        read_only: None,
+    }
+}
+
+/// What a read-only session shows: its manifest as stored.
+fn read_only_view(r: &ReadOnlySession) -> SessionView {
+    let m = &r.manifest;
+    SessionView {
+        id: m.id,
+        state: "read_only".into(),
+        task: m.task.name().into(),
+        robot: m.robot.clone(),
+        created_unix_s: m.created_unix_s,
+        created_by: m.created_by.clone(),
+        settings: m.current.clone(),
+        changes: m.changes.clone(),
+        trials: m.trials.clone(),
+        rejected: m.rejected.clone(),
+        best_trial: None,
+        best_e_norm: None,
+        stopped_because: None,
+        next_trial: m.trials.len() + 1,
+        samples: 0,
+        sample_period_s: 0.0,
+        pending_plan_id: None,
+        executing: None,
+        read_only: Some(r.note.clone()),
     }
 }
 
@@ -351,6 +390,7 @@ impl Console {
             interlock,
             runner,
             sessions: Mutex::new(BTreeMap::new()),
+            read_only: BTreeMap::new(),
             restore_failures: Vec::new(),
             rate_hz: options.control_rate_hz,
             activity: Arc::new(Activity::default()),
@@ -360,6 +400,26 @@ impl Console {
         };
         let stored = console.journal.sessions().map_err(|e| e.to_string())?;
         for (id, manifest) in stored {
+            // A session whose stored task or settings break this console's
+            // bounds is kept, for reading only, with the reason.
+            let manifest = match manifest.map(|m| {
+                let broken = console.check_bounds(&m).err();
+                (m, broken)
+            }) {
+                Ok((m, Some(e))) => {
+                    let note = format!("read-only: it breaks a bound of this console ({e})");
+                    tracing::warn!(session = id, %note, "session loaded read-only");
+                    let entry = Entry::new(EntryKind::RestoreFailed, "console")
+                        .session(id)
+                        .detail(serde_json::json!({"reason": note, "read_only": true}));
+                    if let Err(e) = console.journal.append(&entry) {
+                        tracing::error!(error = %e, "read-only load not journalled");
+                    }
+                    console.read_only.insert(id, ReadOnlySession { manifest: m, note });
+                    continue;
+                }
+                other => other.map(|(m, _)| m),
+            };
             let restored = manifest.and_then(|m| console.restore(m).map_err(|e| e.to_string()));
             match restored {
                 Ok(entry) => {
@@ -461,6 +521,25 @@ impl Console {
             "recovered a trial the console was running when it stopped"
         );
         Ok(())
+    }
+
+    /// The bounds a new session must meet, checked on a stored one without
+    /// building anything large from it.
+    fn check_bounds(&self, manifest: &Manifest) -> Result<()> {
+        let duration = match &manifest.task {
+            TaskSpec::Custom { points, .. } => {
+                check_points(&self.limits, points)?;
+                match (points.first(), points.last()) {
+                    (Some(a), Some(b)) => b[0] - a[0],
+                    _ => 0.0,
+                }
+            }
+            builtin => {
+                let r = self.reference(builtin)?;
+                r.len() as f64 * r.sample_period_s
+            }
+        };
+        validate_spec(&manifest.current, self.rate_hz, duration)
     }
 
     fn restore(&self, mut manifest: Manifest) -> Result<SessionEntry> {
@@ -621,15 +700,32 @@ impl Console {
     // ----- sessions -----
 
     pub(super) fn entry(&self, id: u64) -> Result<Arc<SessionEntry>> {
+        if let Some(r) = self.read_only.get(&id) {
+            return Err(ConsoleError::ReadOnly {
+                session: id,
+                note: r.note.clone(),
+            });
+        }
         lock(&self.sessions)
             .get(&id)
             .cloned()
             .ok_or(ConsoleError::NoSession(id))
     }
 
+    /// The stored manifest of a session, runnable or read-only.
+    pub(super) fn manifest(&self, id: u64) -> Result<Manifest> {
+        match self.read_only.get(&id) {
+            Some(r) => Ok(r.manifest.clone()),
+            None => Ok(lock(&self.entry(id)?.core).manifest.clone()),
+        }
+    }
+
     pub fn sessions(&self) -> Vec<SessionView> {
         let entries: Vec<_> = lock(&self.sessions).values().cloned().collect();
-        entries.iter().map(|e| view(&lock(&e.core), &e.reference)).collect()
+        let mut views: Vec<SessionView> = entries.iter().map(|e| view(&lock(&e.core), &e.reference)).collect();
+        views.extend(self.read_only.values().map(read_only_view));
+        views.sort_by_key(|v| v.id);
+        views
     }
 
     pub fn session_count(&self) -> usize {
@@ -637,6 +733,9 @@ impl Console {
     }
 
     pub fn session(&self, id: u64) -> Result<SessionView> {
+        if let Some(r) = self.read_only.get(&id) {
+            return Ok(read_only_view(r));
+        }
         let e = self.entry(id)?;
         Ok(view(&lock(&e.core), &e.reference))
     }

@@ -12,6 +12,9 @@ pub enum ConsoleError {
     Access(#[from] LeaseError),
     #[error("no session {0}")]
     NoSession(u64),
+    /// A stored session loaded for reading only.
+    #[error("session {session} is {note}")]
+    ReadOnly { session: u64, note: String },
     #[error("session {session} has no trial {trial}")]
     NoTrial { session: u64, trial: usize },
     /// An action on the pending plan, with none pending.

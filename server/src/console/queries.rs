@@ -34,8 +34,11 @@ impl Console {
         Ok((data, names, entry.reference.poses.clone()))
     }
 
+    /// A trial's MCAP; read-only sessions' recordings too.
     pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
-        self.has_trial(id, trial)?;
+        if !self.manifest(id)?.trials.iter().any(|t| t.trial == trial) {
+            return Err(ConsoleError::NoTrial { session: id, trial });
+        }
         Ok(self.store.trial_mcap(id, trial))
     }
 

@@ -58,6 +58,7 @@ impl From<ConsoleError> for ApiError {
             | ConsoleError::NothingPending(_) => (StatusCode::CONFLICT, "conflict"),
             ConsoleError::StalePlan { .. } | ConsoleError::MissingPlanId { .. } => (StatusCode::CONFLICT, "stale_plan"),
             ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
+            ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
