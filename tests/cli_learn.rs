@@ -75,7 +75,14 @@ fn learn_refuses_bad_input_with_clear_messages() {
         "far.csv",
         "t,x,y,z,qx,qy,qz,qw\n0,0.45,-0.22,1.3,0.7071068,0,0.7071068,0\n3,2.5,-0.22,1.3,0.7071068,0,0.7071068,0\n",
     );
+    // A day-long task would take gigabytes to resample: refused by its bound.
+    let long = write_temp(
+        dir.path(),
+        "long.csv",
+        "t,x,y,z,qx,qy,qz,qw\n0,0.45,-0.22,1.3,0.7071068,0,0.7071068,0\n1e8,0.45,-0.22,1.3,0.7071068,0,0.7071068,0\n",
+    );
     let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--task", long.to_str().unwrap()], "at most 600 s is accepted"),
         (vec!["--task", "glass", "--gamma", "1.5"], "γ1 = 1.5 is out of range"),
         (vec!["--task", "glass", "--gamma", "0"], "out of range"),
         (vec!["--task", "glass", "--gamma", "0.3,0.3"], "give one gain or six"),
