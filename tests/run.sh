@@ -6,7 +6,9 @@
 #    and signalled, robot-sim process, images);
 # 3. the browser tests in headless Chromium (tests/browser/run.sh installs
 #    Chromium and playwright-core when they are missing);
-# 4. the fuzz smoke run: every cargo-fuzz target for 20 s and every kept
+# 4. schemathesis against a live server: every check, the stateful phase,
+#    a fixed seed (tests/schemathesis/run.sh installs it in a venv);
+# 5. the fuzz smoke run: every cargo-fuzz target for 20 s and every kept
 #    crash input (tests/fuzz/run.sh installs cargo-fuzz when missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,4 +22,5 @@ cargo test --workspace --locked "$@"
 # The binary the integration tests just used: no second build.
 export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
 tests/browser/run.sh
+tests/schemathesis/run.sh
 tests/fuzz/run.sh

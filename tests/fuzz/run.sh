@@ -20,9 +20,13 @@ for target in $(cargo +nightly fuzz list); do
     2>"$work/$target.log" || { tail -40 "$work/$target.log"; echo "fuzz target $target failed"; exit 1; }
   runs="$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$work/$target.log" | grep -o '[0-9]*$')"
   echo "fuzz $target: ${runs:-?} runs in ${seconds} s, 0 crashes"
-  if [ -d "regressions/$target" ] && [ -n "$(ls -A "regressions/$target")" ]; then
-    cargo +nightly fuzz run -O "$target" "regressions/$target"/* -- -runs=1 2>"$work/$target.regressions.log" \
+  kept=()
+  if [ -d "regressions/$target" ]; then
+    mapfile -t kept < <(find "regressions/$target" -type f ! -name .gitkeep | sort)
+  fi
+  if [ "${#kept[@]}" -gt 0 ]; then
+    cargo +nightly fuzz run -O "$target" "${kept[@]}" -- -runs=1 2>"$work/$target.regressions.log" \
       || { tail -40 "$work/$target.regressions.log"; echo "a kept crash of $target crashes again"; exit 1; }
-    echo "fuzz $target: kept crash inputs pass"
+    echo "fuzz $target: ${#kept[@]} kept crash inputs pass"
   fi
 done

@@ -20,6 +20,7 @@ pub enum Kind {
 
 /// What the robot says it is doing, in every state datagram.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 #[repr(u8)]
 pub enum RobotStatus {

@@ -30,7 +30,7 @@ use super::manifest::{Change, InFlight, Manifest, Outcome, Rejection, SettingsSp
 use super::phase::{Phase, PlanId};
 use super::preview::Preview;
 use super::runner::{self, TrialJob, TrialRunner};
-use super::settings::{CreateSession, SettingsPatch, check_points, settings_from, spec_for, validate_spec};
+use super::settings::{CreateSession, SettingsPatch, TaskName, check_points, settings_from, spec_for, validate_spec};
 use crate::access::{ControlLease, Principal, Role, Takeover, Tickets, TokenStore};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::learning::{PlannedCommand, Session, custom_task, load_task};
@@ -108,13 +108,13 @@ pub(super) struct SessionEntry {
 }
 
 /// A session that could not be restored, and why.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct RestoreFailure {
     pub session: u64,
     pub reason: String,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct SessionView {
     pub id: u64,
     pub state: String,
@@ -765,20 +765,25 @@ impl Console {
 
     pub fn create_session(&self, p: &Principal, req: CreateSession) -> Result<SessionView> {
         self.lease.require(p)?;
-        let task = match (req.task.as_str(), &req.points) {
-            ("lemniscate" | "glass", None) => TaskSpec::Builtin { name: req.task.clone() },
-            ("custom", Some(points)) => {
+        let task = match (req.task, &req.points) {
+            (TaskName::Lemniscate | TaskName::Glass, None) => TaskSpec::Builtin {
+                name: req.task.as_str().into(),
+            },
+            (TaskName::Custom, Some(points)) => {
                 check_points(&self.limits, points)?;
                 TaskSpec::Custom {
                     name: "custom".into(),
                     points: points.clone(),
                 }
             }
-            ("custom", None) => return Err(ConsoleError::invalid("points", "a custom task needs `points`")),
-            (other, _) => {
+            (TaskName::Custom, None) => return Err(ConsoleError::invalid("points", "a custom task needs `points`")),
+            (builtin, Some(_)) => {
                 return Err(ConsoleError::invalid(
-                    "task",
-                    format!("must be `lemniscate`, `glass` or `custom`, not `{other}`"),
+                    "points",
+                    format!(
+                        "only a custom task takes `points`; `{}` comes from the robot config",
+                        builtin.as_str()
+                    ),
                 ));
             }
         };
@@ -968,7 +973,7 @@ impl Console {
         core.phase
             .pending()
             .map(|(p, _)| p.preview.clone())
-            .ok_or(ConsoleError::NoPendingPlan(id))
+            .ok_or(ConsoleError::NothingPending(id))
     }
 
     /// Drops the pending plan, recording who and why.

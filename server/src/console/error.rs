@@ -17,12 +17,9 @@ pub enum ConsoleError {
     ReadOnly { session: u64, note: String },
     #[error("session {session} has no trial {trial}")]
     NoTrial { session: u64, trial: usize },
-    /// An action on the pending plan, with none pending.
+    /// An action on (or a read of) the pending plan, with none pending.
     #[error("session {0} has no command awaiting approval; plan first")]
     NothingPending(u64),
-    /// Reading the pending plan, with none pending.
-    #[error("session {0} has no command awaiting approval")]
-    NoPendingPlan(u64),
     /// The action does not fit the session's phase.
     #[error("cannot {action} while the session is {phase}")]
     WrongPhase { action: &'static str, phase: &'static str },

@@ -13,7 +13,7 @@ pub struct Hardware {
 }
 
 /// What `/api/status` reports about the hardware.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, utoipa::ToSchema)]
 pub struct HardwareStatus {
     pub link: String,
     pub mocap: String,

@@ -34,7 +34,7 @@ pub enum JournalError {
 }
 
 /// What a journal entry records.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EntryKind {
     SessionCreated,
@@ -113,7 +113,7 @@ impl Entry {
 }
 
 /// An entry as read back.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct JournalRow {
     pub seq: i64,
     pub at_unix_s: f64,

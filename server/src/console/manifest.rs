@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::settings::{LawName, SettingChange};
 
 /// Which reference trajectory a session learns.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum TaskSpec {
     /// `lemniscate` or `glass` from the robot config.
@@ -24,7 +24,7 @@ impl TaskSpec {
     }
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct SettingsSpec {
     pub law: LawName,
     pub gamma: [f64; 6],
@@ -39,15 +39,17 @@ pub struct SettingsSpec {
     pub auto_approve: Option<AutoApprove>,
 }
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct AutoApprove {
     /// Largest allowed change of any joint from the previous command (rad).
+    #[schema(exclusive_minimum = 0.0)]
     pub max_change_rad: f64,
     /// Largest allowed joint speed in the command (rad/s).
+    #[schema(exclusive_minimum = 0.0)]
     pub max_speed_rad_s: f64,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct Change {
     /// The change applies from this trial on.
     pub before_trial: usize,
@@ -58,7 +60,7 @@ pub struct Change {
 }
 
 /// How a trial ended.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     Completed,
@@ -93,7 +95,7 @@ pub struct InFlight {
     pub learn_despite_gaps: bool,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct TrialMeta {
     pub trial: usize,
     pub approved_by: String,
@@ -136,7 +138,7 @@ pub struct Manifest {
     pub in_flight: Option<InFlight>,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct Rejection {
     pub trial: usize,
     #[serde(default)]

@@ -5,7 +5,7 @@ use serde::Serialize;
 use crate::learning::PlannedCommand;
 use ilc_core::kinematics::RobotModel;
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct IkFailure {
     pub sample: usize,
     pub status: &'static str,
@@ -17,7 +17,7 @@ pub struct IkFailure {
 
 /// A sample where the IK's solution moves a joint faster than its velocity
 /// limit (a restart that changed branch, or a gap in the path).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct IkJump {
     pub sample: usize,
     pub joint: String,
@@ -25,7 +25,7 @@ pub struct IkJump {
     pub limit: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Preview {
     pub trial: usize,
     /// The hash of the exact joint command; `approve` must quote it.

@@ -2,7 +2,7 @@
 //! trials, the typed change each patch field becomes, and their validation.
 
 use ilc_core::filter::ZeroPhaseFilter;
-use ilc_core::ilc::{Gain, LawKind, StopRule};
+use ilc_core::ilc::{Gain, GainError, LawKind, StopRule};
 use serde::{Deserialize, Serialize};
 
 use super::error::ConsoleError;
@@ -13,7 +13,7 @@ use crate::learning::{FilterSettings, Session, SessionSettings};
 type Result<T> = std::result::Result<T, ConsoleError>;
 
 /// A learning law by name, as requests and manifests spell it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LawName {
     Paper,
@@ -29,32 +29,77 @@ impl LawName {
     }
 }
 
-/// A request to start a session.
-#[derive(Debug, Clone, Deserialize)]
+/// A request to start a session. Bounds are in the OpenAPI document; a
+/// cutoff is also checked against the task's duration (at least one cycle
+/// per trial), which only the server knows.
+#[derive(Debug, Clone, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSession {
-    /// `lemniscate`, `glass`, or `custom` with `points`.
-    pub task: String,
-    /// Custom task rows `[t, x, y, z, qx, qy, qz, qw]`.
+    /// A task of the robot config, or `custom` with `points`.
+    #[schema(example = "glass")]
+    pub task: TaskName,
+    /// Custom task rows `[t, x, y, z, qx, qy, qz, qw]`: times in seconds,
+    /// increasing, spanning at most `max_task_duration_s` (default 600 s),
+    /// at most `max_task_points` rows (default 100 000); unit quaternions.
     #[serde(default)]
+    #[schema(max_items = 100_000, value_type = Option<Vec<TaskRow>>)]
     pub points: Option<Vec<[f64; 8]>>,
     #[serde(default)]
     pub law: Option<LawName>,
-    /// One value or six.
     #[serde(default)]
     pub gamma: Option<GammaInput>,
+    /// Zero-phase Butterworth cutoff (Hz): above one cycle per trial, below Nyquist (60 Hz at 120 Hz).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 60.0)]
     pub filter_cutoff_hz: Option<f64>,
     #[serde(default)]
     pub filter_enabled: Option<bool>,
-    #[serde(default)]
+    /// Trials without improvement before the session stops.
+    #[serde(default, deserialize_with = "integral::option")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub patience: Option<usize>,
-    #[serde(default)]
+    /// The trial budget.
+    #[serde(default, deserialize_with = "integral::option")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub max_trials: Option<usize>,
     #[serde(default)]
     pub auto_approve: Option<AutoApprove>,
 }
 
+/// Which reference a session learns: a task of the robot config or a custom one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case", try_from = "String")]
+pub enum TaskName {
+    Lemniscate,
+    Glass,
+    Custom,
+}
+
+/// Parsed from a string, so a number or an unknown name is a 422 naming the choices.
+impl TryFrom<String> for TaskName {
+    type Error = String;
+    fn try_from(name: String) -> std::result::Result<TaskName, String> {
+        match name.as_str() {
+            "lemniscate" => Ok(TaskName::Lemniscate),
+            "glass" => Ok(TaskName::Glass),
+            "custom" => Ok(TaskName::Custom),
+            other => Err(format!("must be `lemniscate`, `glass` or `custom`, not `{other}`")),
+        }
+    }
+}
+
+impl TaskName {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TaskName::Lemniscate => "lemniscate",
+            TaskName::Glass => "glass",
+            TaskName::Custom => "custom",
+        }
+    }
+}
+
+/// Γ: one gain for all six axes (Γ = γI), or six (x, y, z, rx, ry, rz),
+/// each in (0, 1].
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum GammaInput {
@@ -62,29 +107,92 @@ pub enum GammaInput {
     Six(Vec<f64>),
 }
 
+/// The schema the derive cannot say: a number or exactly six, each in (0, 1].
+impl utoipa::PartialSchema for GammaInput {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, OneOfBuilder, Type};
+        let gain = || {
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .exclusive_minimum(Some(0.0))
+                .maximum(Some(1.0))
+        };
+        OneOfBuilder::new()
+            .description(Some(
+                "Γ = γI with one γ, or six gains (x, y, z, rx, ry, rz); each in (0, 1]",
+            ))
+            .item(gain())
+            .item(ArrayBuilder::new().items(gain()).min_items(Some(6)).max_items(Some(6)))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for GammaInput {}
+
 impl GammaInput {
     pub fn gain(&self) -> Result<Gain> {
         let r = match self {
             GammaInput::One(v) => Gain::uniform(*v),
-            GammaInput::Six(v) => Gain::from_slice(v),
+            // Six, not one in a list: what the schema promises.
+            GammaInput::Six(v) if v.len() == 6 => Gain::from_slice(v),
+            GammaInput::Six(v) => return Err(ConsoleError::invalid("gamma", GainError::Count(v.len()))),
         };
         r.map_err(|e| ConsoleError::invalid("gamma", e))
     }
 }
 
-/// Settings an operator may change between trials.
-#[derive(Debug, Clone, Default, Deserialize)]
+/// Settings an operator may change between trials; at least one. A cutoff
+/// is also checked against the session's task duration.
+#[derive(Debug, Clone, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(min_properties = 1)]
 pub struct SettingsPatch {
     pub law: Option<LawName>,
     pub gamma: Option<GammaInput>,
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 60.0)]
     pub filter_cutoff_hz: Option<f64>,
     pub filter_enabled: Option<bool>,
+    #[serde(default, deserialize_with = "integral::option")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub patience: Option<usize>,
+    #[serde(default, deserialize_with = "integral::option")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub max_trials: Option<usize>,
     /// `null` turns auto-approval off.
     #[serde(default, with = "double_option")]
+    #[schema(value_type = Option<AutoApprove>)]
     pub auto_approve: Option<Option<AutoApprove>>,
+}
+
+/// One custom-task row `[t, x, y, z, qx, qy, qz, qw]`: exactly eight numbers.
+pub struct TaskRow;
+
+impl utoipa::PartialSchema for TaskRow {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+        ArrayBuilder::new()
+            .description(Some("[t, x, y, z, qx, qy, qz, qw]: s, m, unit quaternion"))
+            .items(ObjectBuilder::new().schema_type(Type::Number))
+            .min_items(Some(8))
+            .max_items(Some(8))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for TaskRow {}
+
+/// Counts as JSON Schema's `integer` means them: `3` and `3.0` alike, so a
+/// client that writes every number as a float is not refused.
+mod integral {
+    use serde::{Deserialize, Deserializer, de::Error};
+
+    pub fn option<'de, D: Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Error> {
+        match Option::<f64>::deserialize(d)? {
+            None => Ok(None),
+            Some(v) if v.fract() == 0.0 && (0.0..=usize::MAX as f64).contains(&v) => Ok(Some(v as usize)),
+            Some(v) => Err(D::Error::custom(format!("expected a non-negative integer, got {v}"))),
+        }
+    }
 }
 
 mod double_option {
@@ -95,7 +203,7 @@ mod double_option {
 }
 
 /// One recorded settings change. Stored as `{"field": …, "value": …}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "field", content = "value", rename_all = "snake_case")]
 pub enum SettingChange {
     Law(LawName),

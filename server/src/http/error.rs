@@ -49,9 +49,7 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::Access(LeaseError::NotOperator) => (StatusCode::FORBIDDEN, "forbidden"),
             ConsoleError::Access(LeaseError::NoReason) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
             ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
-            ConsoleError::NoSession(_) | ConsoleError::NoTrial { .. } | ConsoleError::NoPendingPlan(_) => {
-                (StatusCode::NOT_FOUND, "not_found")
-            }
+            ConsoleError::NoSession(_) | ConsoleError::NoTrial { .. } => (StatusCode::NOT_FOUND, "not_found"),
             ConsoleError::WrongPhase { .. }
             | ConsoleError::Converged
             | ConsoleError::TrialStopping

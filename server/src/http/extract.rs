@@ -114,7 +114,9 @@ impl<T: DeserializeOwned + Default> FromRequest<AppState> for OptionalBody<T> {
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
             .map_err(|e| rejected(e.status(), e.body_text()))?;
-        if bytes.iter().all(|b| b.is_ascii_whitespace()) {
+        // No body, or `null`: the defaults.
+        let text = bytes.trim_ascii();
+        if text.is_empty() || text == b"null" {
             return Ok(OptionalBody(T::default()));
         }
         serde_json::from_slice(&bytes).map(OptionalBody).map_err(|e| {

@@ -3,9 +3,10 @@
 //! `app(state)` builds the router; `main` only wires the listener, tracing
 //! and shutdown. Every error leaves as one JSON shape with the right status.
 
+mod bodies;
 mod error;
 mod extract;
-mod openapi;
+pub mod openapi;
 mod routes;
 mod web;
 mod ws;

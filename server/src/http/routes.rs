@@ -4,12 +4,14 @@ use axum::Json;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use serde_json::{Value, json};
 
 use super::AppState;
+use super::bodies::{
+    ApprovedBody, ControlBody, ErrorBody, EstopBody, JointBody, RobotBody, StatusBody, TaskBody, TicketBody, TrialBody,
+};
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
-use crate::console::{CreateSession, SettingsPatch};
+use crate::console::{CreateSession, JournalRow, Preview, RestoreFailure, SessionView, SettingsPatch, TrialMeta};
 use axum::extract::State;
 use ilc_core::kinematics::pose_error;
 
@@ -25,6 +27,9 @@ async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> 
     .await
     .map_err(|_| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "worker failed"))
 }
+
+/// Session ids the API documents (and the journal filter checks).
+pub const MAX_SESSION_ID: u64 = i32::MAX as u64;
 
 /// Plots rendered at once. Each 4096² plot needs about 200 MB (target,
 /// read-back and PNG); two keep a burst under half a gigabyte.
@@ -63,72 +68,141 @@ pub async fn not_found() -> ApiError {
     ApiError::not_found("no such endpoint; see /api/openapi.json")
 }
 
-pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
+#[utoipa::path(
+    get,
+    path = "/api/status",
+    summary = "Console status",
+    responses(
+        (status = 200, description = "the caller, hardware, control, e-stop and restore failures", body = StatusBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<StatusBody> {
     let c = &s.console;
-    Json(json!({
-        "caller": p,
-        "hardware": c.hardware_status(),
-        "control_holder": c.control_holder(),
-        "estop_latched": c.estop_latched(),
-        "estop_to_hold_ms": c.last_estop_to_hold_ms(),
-        "trial_running": c.trial_running(),
-        "sessions": c.session_count(),
-        "restore_failures": c.restore_failures(),
-        "viewers": c.events().subscribers(),
-        "version": env!("CARGO_PKG_VERSION"),
-    }))
+    Json(StatusBody {
+        caller: p,
+        hardware: c.hardware_status(),
+        control_holder: c.control_holder(),
+        estop_latched: c.estop_latched(),
+        estop_to_hold_ms: c.last_estop_to_hold_ms(),
+        trial_running: c.trial_running(),
+        sessions: c.session_count(),
+        restore_failures: c.restore_failures().to_vec(),
+        viewers: c.events().subscribers(),
+        version: env!("CARGO_PKG_VERSION").into(),
+    })
 }
 
-pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+#[utoipa::path(
+    get,
+    path = "/api/robot",
+    summary = "The robot",
+    responses(
+        (status = 200, description = "the robot model: joints, limits, reference pose, weights", body = RobotBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBody> {
     let r = s.console.robot();
-    let joints: Vec<Value> = r
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let joints = r
         .model
         .joints()
         .iter()
         .zip(r.model.reference())
         .zip(r.model.weights())
-        .map(|((j, reference), w)| {
-            let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-            json!({"name": j.name, "lower": finite(j.lower), "upper": finite(j.upper), "velocity_limit": j.velocity_limit, "reference": reference, "weight": w})
+        .map(|((j, &reference), &weight)| JointBody {
+            name: j.name.clone(),
+            lower: finite(j.lower),
+            upper: finite(j.upper),
+            velocity_limit: j.velocity_limit,
+            reference,
+            weight,
         })
         .collect();
-    Json(json!({
-        "config": r.path.display().to_string(),
-        "root_link": r.model.root_link(),
-        "end_effector_link": r.model.end_effector_link(),
-        "joints": joints,
-        "ik_tolerance": r.ik.tolerance,
-    }))
+    Json(RobotBody {
+        config: r.path.display().to_string(),
+        root_link: r.model.root_link().into(),
+        end_effector_link: r.model.end_effector_link().into(),
+        joints,
+        ik_tolerance: r.ik.tolerance,
+    })
 }
 
-pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
+#[utoipa::path(
+    get,
+    path = "/api/tasks",
+    summary = "Tasks",
+    responses(
+        (status = 200, description = "the tasks a session can learn", body = Vec<TaskBody>),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<TaskBody>> {
     let r = s.console.robot();
+    let task = |name: &str, description: &str, duration_s: Option<f64>| TaskBody {
+        name: name.into(),
+        description: description.into(),
+        duration_s,
+    };
     let mut out = vec![];
     if let Some(t) = &r.lemniscate {
-        out.push(json!({"name": "lemniscate", "description": "writing task: figure eight in the drawing plane", "duration_s": t.duration_s}));
+        out.push(task(
+            "lemniscate",
+            "writing task: figure eight in the drawing plane",
+            Some(t.duration_s),
+        ));
     }
     if let Some(t) = &r.glass {
-        out.push(json!({"name": "glass", "description": "glass task: straight fore-aft line, level", "duration_s": t.duration_s}));
+        out.push(task(
+            "glass",
+            "glass task: straight fore-aft line, level",
+            Some(t.duration_s),
+        ));
     }
-    out.push(json!({"name": "custom", "description": "timed poses [t, x, y, z, qx, qy, qz, qw] in `points`"}));
-    Json(json!(out))
+    out.push(task(
+        "custom",
+        "timed poses [t, x, y, z, qx, qy, qz, qw] in `points`",
+        None,
+    ));
+    Json(out)
 }
 
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TakeControlBody {
     /// Take control from another operator now; needs `reason`.
     #[serde(default)]
     pub force: bool,
-    /// Why (journalled and broadcast), at most 500 characters.
+    /// Why (journalled and broadcast).
+    #[schema(max_length = 500)]
     pub reason: Option<String>,
 }
 
+#[utoipa::path(
+    post,
+    path = "/api/control/take",
+    summary = "Take the control lease",
+    request_body = Option<TakeControlBody>,
+    responses(
+        (status = 200, description = "control taken; `taken_from` after a takeover", body = ControlBody),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn take_control(
     State(s): State<AppState>,
     Caller(p): Caller,
     OptionalBody(body): OptionalBody<TakeControlBody>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<ControlBody>> {
     if body.reason.as_ref().is_some_and(|r| r.chars().count() > 500) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -145,33 +219,120 @@ pub async fn take_control(
             Some(previous)
         }
     };
-    Ok(Json(json!({"control_holder": p.name, "taken_from": taken_from})))
+    Ok(Json(ControlBody {
+        control_holder: Some(p.name),
+        taken_from,
+    }))
 }
 
 /// A single-use ticket for `GET /api/ws?ticket=…`, valid for 30 s.
-pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
-    Json(json!({"ticket": s.console.ws_ticket(&p), "expires_in_s": crate::access::TICKET_LIFETIME.as_secs()}))
+#[utoipa::path(
+    post,
+    path = "/api/ws-ticket",
+    summary = "WebSocket ticket",
+    responses(
+        (status = 200, description = "a single-use WebSocket ticket valid for 30 s", body = TicketBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<TicketBody> {
+    Json(TicketBody {
+        ticket: s.console.ws_ticket(&p),
+        expires_in_s: crate::access::TICKET_LIFETIME.as_secs(),
+    })
 }
 
-pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+#[utoipa::path(
+    post,
+    path = "/api/control/release",
+    summary = "Release control",
+    responses(
+        (status = 200, description = "control released", body = ControlBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<ControlBody>> {
     s.console.release_control(&p)?;
-    Ok(Json(json!({"control_holder": null})))
+    Ok(Json(ControlBody {
+        control_holder: None,
+        taken_from: None,
+    }))
 }
 
-pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<Value> {
+#[utoipa::path(
+    post,
+    path = "/api/estop",
+    summary = "Emergency stop (any role)",
+    responses(
+        (status = 200, description = "the e-stop is latched and the robot holds", body = EstopBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBody> {
     s.console.emergency_stop(&p);
-    Json(json!({"estop_latched": true, "by": p.name}))
+    Json(EstopBody {
+        estop_latched: true,
+        by: Some(p.name),
+    })
 }
 
-pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<Value>> {
+#[utoipa::path(
+    post,
+    path = "/api/estop/reset",
+    summary = "Reset the e-stop",
+    responses(
+        (status = 200, description = "the e-stop is released", body = EstopBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<EstopBody>> {
     s.console.reset_emergency_stop(&p)?;
-    Ok(Json(json!({"estop_latched": false})))
+    Ok(Json(EstopBody {
+        estop_latched: false,
+        by: None,
+    }))
 }
 
-pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
-    Json(json!(s.console.sessions()))
+#[utoipa::path(
+    get,
+    path = "/api/sessions",
+    summary = "Sessions",
+    responses(
+        (status = 200, description = "every session, runnable and read-only", body = Vec<SessionView>),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<SessionView>> {
+    Json(s.console.sessions())
 }
 
+#[utoipa::path(
+    post,
+    path = "/api/sessions",
+    summary = "Start a session",
+    request_body = CreateSession,
+    responses(
+        (status = 201, description = "the new session", body = SessionView),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn create_session(
     State(s): State<AppState>,
     Caller(p): Caller,
@@ -179,37 +340,105 @@ pub async fn create_session(
 ) -> ApiResult<Response> {
     let c = s.console.clone();
     let view = blocking(move || c.create_session(&p, req)).await??;
-    Ok((StatusCode::CREATED, Json(json!(view))).into_response())
+    Ok((StatusCode::CREATED, Json(view)).into_response())
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}",
+    summary = "A session",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "the session", body = SessionView),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn get_session(
     State(s): State<AppState>,
     Caller(_): Caller,
     Params(id): Params<u64>,
-) -> ApiResult<Json<Value>> {
-    Ok(Json(json!(s.console.session(id)?)))
+) -> ApiResult<Json<SessionView>> {
+    Ok(Json(s.console.session(id)?))
 }
 
+#[utoipa::path(
+    patch,
+    path = "/api/sessions/{id}/settings",
+    summary = "Change settings between trials",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    request_body = SettingsPatch,
+    responses(
+        (status = 200, description = "the session with the change recorded", body = SessionView),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn update_settings(
     State(s): State<AppState>,
     Caller(p): Caller,
     Params(id): Params<u64>,
     Body(patch): Body<SettingsPatch>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<SessionView>> {
     let c = s.console.clone();
-    Ok(Json(json!(blocking(move || c.update_settings(&p, id, patch)).await??)))
+    Ok(Json(blocking(move || c.update_settings(&p, id, patch)).await??))
 }
 
-pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+#[utoipa::path(
+    post,
+    path = "/api/sessions/{id}/plan",
+    summary = "Plan the next trial",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "the next command, awaiting approval", body = Preview),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Preview>> {
     let c = s.console.clone();
-    Ok(Json(json!(blocking(move || c.plan(&p, id)).await??)))
+    Ok(Json(blocking(move || c.plan(&p, id)).await??))
 }
 
-pub async fn pending(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!(s.console.pending(id)?)))
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/pending",
+    summary = "The pending command",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "the command awaiting approval", body = Preview),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn pending(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<u64>,
+) -> ApiResult<Json<Preview>> {
+    Ok(Json(s.console.pending(id)?))
 }
 
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ApproveBody {
     /// The `plan_id` of the preview the operator reviewed: the hash of the
@@ -220,6 +449,25 @@ pub struct ApproveBody {
     pub learn_despite_gaps: bool,
 }
 
+#[utoipa::path(
+    post,
+    path = "/api/sessions/{id}/approve",
+    summary = "Approve the pending command",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    request_body = Option<ApproveBody>,
+    responses(
+        (status = 202, description = "approved: the trial runs", body = ApprovedBody),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn approve(
     State(s): State<AppState>,
     Caller(p): Caller,
@@ -228,32 +476,64 @@ pub async fn approve(
 ) -> ApiResult<Response> {
     let c = s.console.clone();
     blocking(move || c.approve(&p, id, body.plan_id.as_deref(), body.learn_despite_gaps)).await??;
-    Ok((StatusCode::ACCEPTED, Json(json!({"state": "executing"}))).into_response())
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(ApprovedBody {
+            state: "executing".into(),
+        }),
+    )
+        .into_response())
 }
 
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RejectBody {
+    /// Why (journalled and in the report).
+    #[schema(max_length = 500)]
     pub reason: Option<String>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct JournalQuery {
+    /// Only this session's entries.
+    #[param(minimum = 0, maximum = 2147483647)]
     pub session: Option<u64>,
     /// Only entries of this kind (`audit`, `approved`, `emergency_stop`, …).
     pub kind: Option<crate::console::EntryKind>,
-    /// At most this many entries (default 1000, at most 10000).
+    /// At most this many entries (default 1000).
+    #[param(minimum = 1, maximum = 10000)]
     pub limit: Option<usize>,
 }
 
 /// The durable journal: approvals, trials, e-stops, control changes.
+#[utoipa::path(
+    get,
+    path = "/api/journal",
+    summary = "The journal (audit log included)",
+    params(JournalQuery),
+    responses(
+        (status = 200, description = "journal entries, newest last", body = Vec<JournalRow>),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn journal(
     State(s): State<AppState>,
     Caller(_): Caller,
     query: Result<axum::extract::Query<JournalQuery>, axum::extract::rejection::QueryRejection>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<Vec<JournalRow>>> {
     let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    if q.session.is_some_and(|id| id > MAX_SESSION_ID) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            format!("session: at most {MAX_SESSION_ID}"),
+        ));
+    }
     let limit = q.limit.unwrap_or(1000);
     if !(1..=10_000).contains(&limit) {
         return Err(ApiError::new(
@@ -268,37 +548,123 @@ pub async fn journal(
         None => c.journal_entries(q.session, limit),
     })
     .await??;
-    Ok(Json(json!(rows)))
+    Ok(Json(rows))
 }
 
-pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Value> {
-    Json(json!(s.console.restore_failures()))
+#[utoipa::path(
+    get,
+    path = "/api/restore-failures",
+    summary = "Restore failures",
+    responses(
+        (status = 200, description = "stored sessions that could not be restored", body = Vec<RestoreFailure>),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<RestoreFailure>> {
+    Json(s.console.restore_failures().to_vec())
 }
 
+#[utoipa::path(
+    post,
+    path = "/api/sessions/{id}/reject",
+    summary = "Reject the pending command",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    request_body = Option<RejectBody>,
+    responses(
+        (status = 200, description = "the plan is dropped", body = SessionView),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn reject(
     State(s): State<AppState>,
     Caller(p): Caller,
     Params(id): Params<u64>,
     OptionalBody(body): OptionalBody<RejectBody>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<SessionView>> {
+    if body.reason.as_ref().is_some_and(|r| r.chars().count() > 500) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "reason: at most 500 characters",
+        ));
+    }
     let c = s.console.clone();
-    Ok(Json(json!(blocking(move || c.reject(&p, id, body.reason)).await??)))
+    Ok(Json(blocking(move || c.reject(&p, id, body.reason)).await??))
 }
 
-pub async fn abort(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
+#[utoipa::path(
+    post,
+    path = "/api/sessions/{id}/abort",
+    summary = "Abort the running trial",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "the trial stops and the robot holds", body = SessionView),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn abort(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<u64>,
+) -> ApiResult<Json<SessionView>> {
     let c = s.console.clone();
-    Ok(Json(json!(blocking(move || c.abort(&p, id)).await??)))
+    Ok(Json(blocking(move || c.abort(&p, id)).await??))
 }
 
-pub async fn trials(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!(s.console.trials(id)?)))
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/trials",
+    summary = "Trials",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "every trial of the session", body = Vec<TrialMeta>),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn trials(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<u64>,
+) -> ApiResult<Json<Vec<TrialMeta>>> {
+    Ok(Json(s.console.trials(id)?))
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/trials/{trial}",
+    summary = "A trial's data",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    responses(
+        (status = 200, description = "one trial's recorded data", body = TrialBody),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn trial_json(
     State(s): State<AppState>,
     Caller(_): Caller,
     Params((id, trial)): Params<(u64, usize)>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<TrialBody>> {
     let c = s.console.clone();
     let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
     let n = data.times_s.len();
@@ -310,11 +676,27 @@ pub async fn trial_json(
             [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
         })
         .collect();
-    Ok(Json(
-        json!({"joint_names": names, "reference_poses": reference_rows, "data": data}),
-    ))
+    Ok(Json(TrialBody {
+        joint_names: names,
+        reference_poses: reference_rows,
+        data,
+    }))
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/trials/{trial}/data.csv",
+    summary = "A trial as CSV",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    responses(
+        (status = 200, description = "the trial as CSV, one row per sample", body = String, content_type = "text/csv"),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn trial_csv(
     State(s): State<AppState>,
     Caller(_): Caller,
@@ -375,6 +757,19 @@ pub async fn trial_csv(
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response())
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/trials/{trial}/recording.mcap",
+    summary = "A trial's recording",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    responses(
+        (status = 200, description = "the trial's MCAP recording, streamed", body = Vec<u8>, content_type = "application/octet-stream"),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn trial_mcap(
     State(s): State<AppState>,
     Caller(_): Caller,
@@ -403,31 +798,70 @@ pub async fn trial_mcap(
         .into_response())
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct PlotQuery {
+    /// Pixels (default 1200).
+    #[param(minimum = 64, maximum = 4096)]
     pub width: Option<u32>,
+    /// Pixels (default 800).
+    #[param(minimum = 64, maximum = 4096)]
     pub height: Option<u32>,
+    /// Text and line scale (default 96).
+    #[param(minimum = 48, maximum = 600)]
     pub dpi: Option<f32>,
     /// Trial to show against trial 1 (default: the best).
+    #[param(minimum = 1, maximum = 1000)]
     pub trial: Option<usize>,
 }
 
+/// The plots a session has.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+pub enum PlotFile {
+    #[serde(rename = "path-xy.png")]
+    PathXy,
+    #[serde(rename = "path-xz.png")]
+    PathXz,
+    #[serde(rename = "convergence.png")]
+    Convergence,
+    #[serde(rename = "errors.png")]
+    Errors,
+    #[serde(rename = "joints.png")]
+    Joints,
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/plots/{file}",
+    summary = "A plot",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("file" = PlotFile, Path, description = "the plot"), PlotQuery),
+    responses(
+        (status = 200, description = "the plot, rendered on the GPU (or llvmpipe)", body = Vec<u8>, content_type = "image/png"),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn plot_png(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params((id, file)): Params<(u64, String)>,
+    Params((id, file)): Params<(u64, PlotFile)>,
     query: Result<axum::extract::Query<PlotQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
+    use crate::plots::PlotKind;
     let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
-    let name = file
-        .strip_suffix(".png")
-        .ok_or_else(|| ApiError::not_found("plots are served as <kind>.png"))?;
-    let kind = crate::plots::PlotKind::parse(name).ok_or_else(|| {
-        ApiError::not_found(format!(
-            "no plot `{name}`; kinds: path-xy, path-xz, convergence, errors, joints"
-        ))
-    })?;
+    let kind = match file {
+        PlotFile::PathXy => PlotKind::PathXy,
+        PlotFile::PathXz => PlotKind::PathXz,
+        PlotFile::Convergence => PlotKind::Convergence,
+        PlotFile::Errors => PlotKind::Errors,
+        PlotFile::Joints => PlotKind::Joints,
+    };
     let (w, h, dpi) = (q.width.unwrap_or(1200), q.height.unwrap_or(800), q.dpi.unwrap_or(96.0));
     if !(64..=4096).contains(&w) || !(64..=4096).contains(&h) {
         return Err(ApiError::new(
@@ -459,6 +893,21 @@ pub async fn plot_png(
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/report.html",
+    summary = "The session report",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "a self-contained HTML report", body = String, content_type = "text/html"),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
     let slot = render_slot().await?;
@@ -479,6 +928,21 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
         .into_response())
 }
 
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/bundle.zip",
+    summary = "The session bundle",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "report, summary, learned command and recordings as a streamed ZIP (ZIP64 past 4 GiB)", body = Vec<u8>, content_type = "application/zip"),
+        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
+        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
 pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
     let c = s.console.clone();
     let slot = render_slot().await?;

@@ -8,6 +8,8 @@ const INDEX: &str = include_str!("../../../web/index.html");
 const APP: &str = include_str!("../../../web/app.js");
 const STYLE: &str = include_str!("../../../web/style.css");
 
+#[utoipa::path(get, path = "/", summary = "The browser console",
+    responses((status = 200, description = "the page", body = String, content_type = "text/html")))]
 pub async fn index() -> impl IntoResponse {
     (
         [
@@ -17,6 +19,8 @@ pub async fn index() -> impl IntoResponse {
         INDEX,
     )
 }
+#[utoipa::path(get, path = "/app.js", summary = "The console's script",
+    responses((status = 200, description = "the script", body = String, content_type = "text/javascript")))]
 pub async fn app_js() -> impl IntoResponse {
     (
         [
@@ -26,6 +30,8 @@ pub async fn app_js() -> impl IntoResponse {
         APP,
     )
 }
+#[utoipa::path(get, path = "/style.css", summary = "The console's style sheet",
+    responses((status = 200, description = "the style sheet", body = String, content_type = "text/css")))]
 pub async fn style() -> impl IntoResponse {
     (
         [

@@ -1,12 +1,14 @@
 //! `/api/ws`: state changes, trial results and decimated live samples.
 
 use axum::extract::State;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::response::Response;
 use serde_json::json;
 use tokio::sync::broadcast::error::RecvError;
 
 use super::AppState;
+use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::WsCaller;
 use axum::http::{HeaderMap, StatusCode};
@@ -26,12 +28,51 @@ fn same_origin(headers: &HeaderMap) -> bool {
     !host.is_empty() && origin_host == host
 }
 
+/// How a client may authenticate the upgrade (besides the bearer header).
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[allow(dead_code)] // read by `WsCaller`; here for the document
+pub struct WsQuery {
+    /// A single-use ticket from `POST /api/ws-ticket` (what the browser uses).
+    pub ticket: Option<String>,
+    /// A bearer token, for clients that can send neither header nor ticket.
+    pub token: Option<String>,
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/ws",
+    summary = "Live events over a WebSocket",
+    description = "State changes, trial results, control takeovers and decimated live samples as JSON text messages. Clients may send at most 20 messages a second of at most 4096 bytes (pings); beyond that the socket is closed.",
+    params(WsQuery),
+    responses(
+        (status = 101, description = "switching to the WebSocket protocol"),
+        (status = 400, description = "not a WebSocket upgrade request", body = ErrorBody),
+        (status = 401, description = "no valid bearer token or ticket", body = ErrorBody),
+        (status = 403, description = "the Origin is not this console", body = ErrorBody),
+        (status = 426, description = "the connection cannot be upgraded", body = ErrorBody),
+    ),
+    security(("bearer" = []), ())
+)]
 pub async fn upgrade(
     State(s): State<AppState>,
     WsCaller(p): WsCaller,
     headers: HeaderMap,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
+    // The upgrade's own refusals (plain text in axum) in the API's error shape.
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(e) => {
+            let status = e.status();
+            let code = if status == StatusCode::UPGRADE_REQUIRED {
+                "upgrade_required"
+            } else {
+                "bad_request"
+            };
+            return ApiError::new(status, code, e.body_text()).into_response();
+        }
+    };
     if !same_origin(&headers) {
         return ApiError::new(
             StatusCode::FORBIDDEN,

@@ -40,13 +40,11 @@ pub fn load_task(robot: &LoadedRobot, task: &str, rate_hz: f64) -> Result<(Traje
             // The server's default bound holds for task files too: resampling
             // a day-long task would take gigabytes.
             let max = crate::config::InputLimits::default().max_task_duration_s;
-            if let (Some(a), Some(b)) = (points.first(), points.last())
-                && !((b.time_s - a.time_s).abs() <= max)
-            {
-                return Err(format!(
-                    "{path}: the task lasts {} s; at most {max} s is accepted",
-                    b.time_s - a.time_s
-                ));
+            if let (Some(a), Some(b)) = (points.first(), points.last()) {
+                let span = (b.time_s - a.time_s).abs();
+                if span.is_nan() || span > max {
+                    return Err(format!("{path}: the task lasts {span} s; at most {max} s is accepted"));
+                }
             }
             let trajectory = resample(&points, rate_hz).map_err(|e| format!("{path}: {e}"))?;
             Ok((trajectory, 0.0))

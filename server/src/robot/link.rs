@@ -32,7 +32,7 @@ pub enum LinkError {
 }
 
 /// Transport counters of a link (zero for in-process backends).
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct LinkStats {
     pub commands_sent: u64,
     pub states_received: u64,

@@ -27,7 +27,7 @@ impl Default for RealtimeRequest {
 }
 
 /// What the control thread got, for `/api/status`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct RealtimeStatus {
     /// `fifo` or `normal`.
     pub scheduling: String,

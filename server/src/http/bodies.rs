@@ -1,0 +1,115 @@
+//! The JSON bodies of the routes whose answer is not a console type, and
+//! the one error shape. Each is a type so that the OpenAPI document is
+//! generated from what the handlers really send.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::access::Principal;
+use crate::console::{HardwareStatus, RestoreFailure};
+use crate::recording::TrialData;
+
+/// Every refusal: `{"error": {"code", "message"}}`; the message names the
+/// field and the bound.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    /// `bad_request`, `unauthorized`, `forbidden`, `not_found`,
+    /// `no_control`, `conflict`, `stale_plan`, `estop_latched`,
+    /// `robot_busy`, `read_only`, `invalid`, `payload_too_large`,
+    /// `unsupported_media_type`, `busy`, `unavailable`, `shutting_down`, …
+    pub code: String,
+    pub message: String,
+}
+
+/// `GET /api/status`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct StatusBody {
+    pub caller: Principal,
+    pub hardware: HardwareStatus,
+    pub control_holder: Option<String>,
+    pub estop_latched: bool,
+    /// From the last e-stop request to the control thread's hold (ms).
+    pub estop_to_hold_ms: Option<f64>,
+    pub trial_running: bool,
+    pub sessions: usize,
+    pub restore_failures: Vec<RestoreFailure>,
+    /// WebSocket subscribers.
+    pub viewers: usize,
+    pub version: String,
+}
+
+/// `GET /api/robot`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RobotBody {
+    pub config: String,
+    pub root_link: String,
+    pub end_effector_link: String,
+    pub joints: Vec<JointBody>,
+    pub ik_tolerance: f64,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct JointBody {
+    pub name: String,
+    /// `null` for an unlimited (continuous) joint.
+    pub lower: Option<f64>,
+    pub upper: Option<f64>,
+    pub velocity_limit: Option<f64>,
+    pub reference: f64,
+    pub weight: f64,
+}
+
+/// One entry of `GET /api/tasks`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TaskBody {
+    pub name: String,
+    pub description: String,
+    /// `null` for `custom`: the points say.
+    pub duration_s: Option<f64>,
+}
+
+/// `POST /api/control/take` and `/release`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ControlBody {
+    pub control_holder: Option<String>,
+    /// Whom control was taken from (idle or forced takeover).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub taken_from: Option<String>,
+}
+
+/// `POST /api/ws-ticket`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TicketBody {
+    pub ticket: String,
+    pub expires_in_s: u64,
+}
+
+/// `POST /api/estop` and `/api/estop/reset`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct EstopBody {
+    pub estop_latched: bool,
+    /// Who pressed it (the e-stop only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub by: Option<String>,
+}
+
+/// `POST …/approve`: the trial is on its way to the robot.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ApprovedBody {
+    /// Always `executing`.
+    pub state: String,
+}
+
+/// `GET …/trials/{trial}`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TrialBody {
+    pub joint_names: Vec<String>,
+    /// `[x, y, z, qx, qy, qz, qw]` per executed sample.
+    pub reference_poses: Vec<[f64; 7]>,
+    pub data: TrialData,
+}
