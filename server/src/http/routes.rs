@@ -816,8 +816,9 @@ pub struct PlotQuery {
     pub trial: Option<usize>,
 }
 
-/// The plots a session has.
+/// The plots a session has (the `{file}` of the plot route, for the document).
 #[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[allow(dead_code)] // the route parses the name itself, to answer 404 for others
 pub enum PlotFile {
     #[serde(rename = "path-xy.png")]
     PathXy,
@@ -850,18 +851,19 @@ pub enum PlotFile {
 pub async fn plot_png(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params((id, file)): Params<(u64, PlotFile)>,
+    Params((id, file)): Params<(u64, String)>,
     query: Result<axum::extract::Query<PlotQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
-    use crate::plots::PlotKind;
     let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
-    let kind = match file {
-        PlotFile::PathXy => PlotKind::PathXy,
-        PlotFile::PathXz => PlotKind::PathXz,
-        PlotFile::Convergence => PlotKind::Convergence,
-        PlotFile::Errors => PlotKind::Errors,
-        PlotFile::Joints => PlotKind::Joints,
-    };
+    // An unknown plot is a resource that does not exist: 404, naming the kinds.
+    let kind = file
+        .strip_suffix(".png")
+        .and_then(crate::plots::PlotKind::parse)
+        .ok_or_else(|| {
+            ApiError::not_found(format!(
+                "no plot `{file}`; plots: path-xy.png, path-xz.png, convergence.png, errors.png, joints.png"
+            ))
+        })?;
     let (w, h, dpi) = (q.width.unwrap_or(1200), q.height.unwrap_or(800), q.dpi.unwrap_or(96.0));
     if !(64..=4096).contains(&w) || !(64..=4096).contains(&h) {
         return Err(ApiError::new(
