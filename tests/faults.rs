@@ -31,6 +31,10 @@ struct Faults {
     drift: Mutex<f64>,
     /// Deliver a NaN mocap pose from this poll on (0: never).
     nan_pose_from_poll: AtomicU64,
+    /// Scale every mocap position by this (a units mistake); `None`: as measured.
+    mocap_scale: Mutex<Option<f64>>,
+    /// Turn every mocap pose by this, in the world (a registration mistake).
+    mocap_turn: Mutex<Option<ilc_core::nalgebra::UnitQuaternion<f64>>>,
     sends: AtomicU64,
     holds: AtomicU64,
     polls: AtomicU64,
@@ -93,6 +97,16 @@ impl MocapSource for FaultyMocap {
     fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
         let n = self.faults.polls.fetch_add(1, Ordering::SeqCst) + 1;
         let mut frames = self.inner.poll()?;
+        if let Some(k) = *self.faults.mocap_scale.lock().unwrap() {
+            for p in frames.iter_mut().filter_map(|f| f.pose.as_mut()) {
+                p.translation.vector *= k;
+            }
+        }
+        if let Some(r) = *self.faults.mocap_turn.lock().unwrap() {
+            for p in frames.iter_mut().filter_map(|f| f.pose.as_mut()) {
+                *p = ilc_core::nalgebra::Isometry3::from_parts(ilc_core::nalgebra::Translation3::identity(), r) * *p;
+            }
+        }
         let from = self.faults.nan_pose_from_poll.load(Ordering::SeqCst);
         if from > 0 && n >= from {
             for f in &mut frames {
@@ -606,4 +620,68 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
         .into_iter()
         .any(|r| r.kind == "restore_failed" && r.detail["read_only"] == true);
     assert!(journalled, "the read-only load is journalled");
+}
+
+#[test]
+fn mocap_in_millimetres_or_misregistered_is_refused_before_anything_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    // Motive streams millimetres; the console expects metres.
+    *faults.mocap_scale.lock().unwrap() = Some(1000.0);
+    let sends_before = faults.sends.load(Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "aborted", "{t:?}");
+    let reason = t.abort_reason.clone().unwrap();
+    assert!(
+        reason.contains("start refused") && reason.contains("likely cause: units"),
+        "{reason}"
+    );
+    assert_eq!(t.samples, 0, "nothing of the trial ran");
+    // Only "stay where you are" was sent while the check waited for mocap:
+    // at most its window, and no approach.
+    let sent = faults.sends.load(Ordering::SeqCst) - sends_before;
+    assert!(sent <= 30, "{sent} commands before the refusal");
+    assert!(!t.learned_from && t.e_norm.is_none());
+    // A mocap world left Y-up (Motive's default) while the robot is Z-up.
+    *faults.mocap_scale.lock().unwrap() = None;
+    *faults.mocap_turn.lock().unwrap() = Some(ilc_core::nalgebra::UnitQuaternion::from_euler_angles(
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+        0.0,
+    ));
+    let t = run_trial(&console, id);
+    let reason = t.abort_reason.clone().unwrap();
+    assert!(reason.contains("likely cause: registration"), "{reason}");
+    assert_eq!(t.samples, 0);
+    // With units and registration right, the same session runs.
+    *faults.mocap_turn.lock().unwrap() = None;
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+}
+
+#[test]
+fn the_tool_check_lets_uncalibrated_robots_learn() {
+    // The check is for gross mistakes: the simulated robots' model errors
+    // (several centimetres, and more with the paper's pot miscalibration)
+    // must pass it, or ILC could never start on them.
+    for (scenario, seed) in [
+        (ilc_console::sim::Scenario::Identified, 2),
+        (ilc_console::sim::Scenario::PotMiscalibration, 1),
+        (ilc_console::sim::Scenario::PotMiscalibration, 3),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let console = console_with(dir.path(), sim_hardware_with(Pacing::Fast, scenario, seed));
+        console.take_control(&alice(), None).unwrap();
+        for task in ["glass", "lemniscate"] {
+            let req = serde_json::from_value(serde_json::json!({"task": task})).unwrap();
+            let id = console.create_session(&alice(), req).unwrap().id;
+            let t = run_trial(&console, id);
+            assert_eq!(
+                t.outcome.as_str(),
+                "completed",
+                "{scenario:?} seed {seed} {task}: {t:?}"
+            );
+        }
+    }
 }

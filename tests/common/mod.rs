@@ -112,10 +112,15 @@ pub mod server {
     }
 
     pub fn sim_hardware(pacing: Pacing) -> Hardware {
+        sim_hardware_with(pacing, Scenario::Identified, 1)
+    }
+
+    /// The simulated robot of `scenario` with its errors drawn from `seed`.
+    pub fn sim_hardware_with(pacing: Pacing, scenario: Scenario, seed: u64) -> Hardware {
         let robot = super::humanoid();
         let mut sim = load_simulation(&robot.path).unwrap();
         sim.payload_kg = robot.config.tasks.glass.as_ref().unwrap().payload_kg;
-        let (link, mocap) = simulate(&robot.model, &sim, Scenario::Identified, 1, 1.0 / 120.0);
+        let (link, mocap) = simulate(&robot.model, &sim, scenario, seed, 1.0 / 120.0);
         Hardware {
             link: Box::new(SafeLink::new(link, safety_limits(&robot))),
             mocap: Box::new(mocap),

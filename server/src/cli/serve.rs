@@ -304,6 +304,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         control_rate_hz: server.control_rate_hz,
         exec: ExecOptions {
             start_tolerance: server.start_tolerance,
+            tool_check_m: server.tool_check_m,
+            tool_check_rad: server.tool_check_deg.to_radians(),
             ..ExecOptions::default()
         },
         realtime: server.realtime,

@@ -85,6 +85,10 @@ pub struct ServerConfig {
     /// Largest difference between the measured start and the last held
     /// position before a trial moves (rad or m).
     pub start_tolerance: f64,
+    /// The pre-motion check of mocap against the joints' forward
+    /// kinematics: largest distance (m) and angle (degrees).
+    pub tool_check_m: f64,
+    pub tool_check_deg: f64,
     /// Seconds SIGTERM/SIGINT waits for HTTP requests to finish after the
     /// robot is holding and the records are flushed.
     pub shutdown_grace_s: f64,
@@ -108,6 +112,8 @@ impl Default for ServerConfig {
             mocap: MocapConfig::Sim,
             realtime: RealtimeRequest::default(),
             start_tolerance: 0.05,
+            tool_check_m: 0.3,
+            tool_check_deg: 45.0,
             shutdown_grace_s: 5.0,
             limits: super::InputLimits::default(),
             control_idle_takeover_s: 300.0,
@@ -136,6 +142,14 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
     let mut s = parsed.server;
     if let (Some(d), Some(base)) = (&s.data_dir, source.base_dir()) {
         s.data_dir = Some(base.join(d));
+    }
+    for (key, v) in [("tool_check_m", s.tool_check_m), ("tool_check_deg", s.tool_check_deg)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ConfigError::Parse {
+                path: source.path(),
+                message: format!("[server] {key} must be > 0, got {v}"),
+            });
+        }
     }
     Ok(s)
 }

@@ -1179,6 +1179,7 @@ impl Console {
         let console = self.clone();
         self.interlock.clear_request();
         let job = TrialJob {
+            model: Some(self.robot.model.clone()),
             commands: pending.planned.joints(),
             observer,
             stop_check,

@@ -23,6 +23,8 @@ const HEARTBEAT: Duration = Duration::from_millis(100);
 /// One approved trial for the control thread.
 pub struct TrialJob {
     pub commands: Vec<Vec<f64>>,
+    /// The model for the pre-motion mocap check (`None`: no check).
+    pub model: Option<ilc_core::kinematics::RobotModel>,
     /// Called on the control thread after every sample: must not block.
     pub observer: Box<dyn FnMut(LiveSample<'_>) + Send>,
     /// Extra reasons to stop (e.g. the recording failed); checked every period.
@@ -224,6 +226,7 @@ fn run_job(
 ) {
     let TrialJob {
         commands,
+        model,
         mut observer,
         stop_check,
         done,
@@ -247,6 +250,7 @@ fn run_job(
         let plan = TrialPlan {
             commands: &commands,
             held: held.positions.as_deref(),
+            model: model.as_ref(),
         };
         let abort = || {
             let requested = interlock.stop_requested();

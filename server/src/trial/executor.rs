@@ -6,6 +6,7 @@
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use ilc_core::kinematics::{Pose, RobotModel, pose_error};
 use ilc_core::tasks::minimum_jerk;
 
 use super::pacing::Pacer;
@@ -36,6 +37,19 @@ pub struct ExecOptions {
     /// position until then becomes the "held" position the next start is
     /// checked against. Later motion is drift, which the check catches.
     pub held_settle_s: f64,
+    /// Before anything moves, the tool pose from motion capture must agree
+    /// with the forward kinematics of the measured joints within this
+    /// distance (m) and angle (rad). The model of a robot not yet calibrated
+    /// is off by centimetres, the paper's pot miscalibration by 15 cm and 18°
+    /// (what ILC is for), so the defaults (0.3 m, 45°) catch gross mistakes:
+    /// millimetres streamed as metres, a wrong registration or up axis,
+    /// another rigid body.
+    pub tool_check_m: f64,
+    pub tool_check_rad: f64,
+    /// Periods the check waits for a valid mocap pose while the robot is
+    /// commanded to stay where it is; without one the trial goes on and
+    /// its mocap gaps are handled as usual.
+    pub tool_check_periods: usize,
 }
 
 impl Default for ExecOptions {
@@ -49,6 +63,9 @@ impl Default for ExecOptions {
             start_tolerance: 0.05,
             holding_grace_periods: 12,
             held_settle_s: 1.5,
+            tool_check_m: 0.3,
+            tool_check_rad: 45f64.to_radians(),
+            tool_check_periods: 30,
         }
     }
 }
@@ -76,11 +93,59 @@ pub enum StopCause {
         held: f64,
         tolerance: f64,
     },
+    #[error(
+        "start refused: motion capture puts the tool {distance_m:.3} m and {angle_deg:.1}° from where the measured joints put it (tolerance {tolerance_m} m, {tolerance_deg:.0}°); likely cause: {cause}"
+    )]
+    ToolMismatch {
+        distance_m: f64,
+        angle_deg: f64,
+        tolerance_m: f64,
+        tolerance_deg: f64,
+        cause: LikelyCause,
+    },
     #[error("empty command")]
     EmptyCommand,
     /// A reason recorded earlier, read back for replay.
     #[error("{0}")]
     Recorded(String),
+}
+
+/// What most likely makes motion capture disagree with the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LikelyCause {
+    /// The tool is a factor of ~1000 (or more than 10 m) away: millimetres
+    /// streamed as metres, or the reverse.
+    Units,
+    /// Far off or turned: `base_from_world` or the up axis is wrong.
+    Registration,
+    /// A few tens of centimetres: another rigid body, or `body_from_tool`.
+    RigidBody,
+}
+
+impl std::fmt::Display for LikelyCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            LikelyCause::Units => {
+                "units (motion capture streams millimetres where metres are expected, or the reverse)"
+            }
+            LikelyCause::Registration => "registration (`base_from_world` or the mocap world's up axis)",
+            LikelyCause::RigidBody => "the wrong rigid body, or `body_from_tool`",
+        })
+    }
+}
+
+impl LikelyCause {
+    fn of(measured: &Pose, expected: &Pose, distance_m: f64, angle_rad: f64) -> LikelyCause {
+        let (m, e) = (measured.translation.vector.norm(), expected.translation.vector.norm());
+        let ratio = if m > e { m / e.max(1e-9) } else { e / m.max(1e-9) };
+        if ratio > 50.0 || distance_m > 10.0 {
+            LikelyCause::Units
+        } else if distance_m > 1.0 || angle_rad > 45f64.to_radians() {
+            LikelyCause::Registration
+        } else {
+            LikelyCause::RigidBody
+        }
+    }
 }
 
 /// A fault: the trial ends as `failed` (not merely aborted).
@@ -194,6 +259,9 @@ pub struct TrialPlan<'a> {
     pub commands: &'a [Vec<f64>],
     /// Where the robot was last held, for the start-state check.
     pub held: Option<&'a [f64]>,
+    /// The model whose forward kinematics the pre-motion mocap check uses
+    /// (`None`: no check).
+    pub model: Option<&'a RobotModel>,
 }
 
 /// Runs `commands` (one row per control period) on `link`.
@@ -205,7 +273,11 @@ pub fn run_trial(
     pacer: &mut dyn Pacer,
     abort_requested: &dyn Fn() -> Option<String>,
 ) -> TrialRecord {
-    let plan = TrialPlan { commands, held: None };
+    let plan = TrialPlan {
+        commands,
+        held: None,
+        model: None,
+    };
     let mut record = TrialRecord::empty(commands.len());
     run_trial_into(
         &mut record,
@@ -229,6 +301,57 @@ impl From<LinkError> for Stop {
     fn from(e: LinkError) -> Stop {
         Stop::Abort(StopCause::Link(e))
     }
+}
+
+/// The pre-motion check: the robot is told to stay where it is until a
+/// valid mocap pose arrives, which must agree with the forward kinematics
+/// of the joints measured then.
+#[allow(clippy::too_many_arguments)]
+fn check_tool(
+    link: &mut dyn RobotLink,
+    mocap: &mut dyn MocapSource,
+    pacer: &mut dyn Pacer,
+    seq: &mut u64,
+    start: &[f64],
+    model: &RobotModel,
+    options: &ExecOptions,
+    requested: &dyn Fn() -> Option<Stop>,
+) -> Result<(), Stop> {
+    // Only frames from now on describe where the tool is.
+    mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+    for _ in 0..options.tool_check_periods {
+        if let Some(stop) = requested() {
+            return Err(stop);
+        }
+        stream(link, pacer, seq, start)?;
+        let state = link.state()?;
+        check_state(&state, 0, usize::MAX, 0)?;
+        let frames = mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+        let Some(measured) = frames.iter().rev().find_map(|f| f.pose) else {
+            continue;
+        };
+        if !pose_is_finite(&measured) {
+            return Err(Stop::Fail(Fault::NonFinite {
+                what: "mocap pose",
+                sample: 0,
+            }));
+        }
+        let expected = model.forward(&state.positions);
+        let e = pose_error(&expected, &measured);
+        let (distance_m, angle_rad) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+        if distance_m > options.tool_check_m || angle_rad > options.tool_check_rad {
+            return Err(Stop::Abort(StopCause::ToolMismatch {
+                distance_m,
+                angle_deg: angle_rad.to_degrees(),
+                tolerance_m: options.tool_check_m,
+                tolerance_deg: options.tool_check_rad.to_degrees(),
+                cause: LikelyCause::of(&measured, &expected, distance_m, angle_rad),
+            }));
+        }
+        return Ok(());
+    }
+    tracing::warn!("no valid mocap pose before motion; the tool check was skipped");
+    Ok(())
 }
 
 /// Checks one state read during streaming: faults always stop; `holding`
@@ -325,6 +448,10 @@ fn stream_trial(
                 }));
             }
         }
+    }
+
+    if let Some(model) = plan.model {
+        check_tool(link, mocap, pacer, &mut seq, &start, model, options, &requested)?;
     }
 
     // Approach and settle: not part of the trial's data.
