@@ -6,8 +6,9 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use ilc_console::mocap::MocapSource;
-use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset};
+use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
 use ilc_core::kinematics::pose_from_xyz_quat;
+use ilc_core::nalgebra::Vector3;
 use ilc_formats::natnet::{
     self, Frame, LabeledMarker, PacketError, RigidBody, ServerInfo, Version, decode_frame, encode_frame,
 };
@@ -377,6 +378,40 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         let keepalives = motive.join().unwrap();
         assert!(keepalives >= 1, "the client keeps the unicast stream alive");
     }
+}
+
+#[test]
+fn a_y_up_mocap_world_is_turned_to_the_robots_z_up() {
+    let (port, _motive) = fake_motive(Version(4, 1), vec![frame(1, true, 0.5)]);
+    let config = NatNetConfig {
+        body_from_tool: Offset {
+            xyz: [0.0, 0.0, 0.1],
+            rpy: [0.0; 3],
+        },
+        up_axis: UpAxis::Y,
+        ..NatNetConfig::rigid_body("127.0.0.1", port, 1)
+    };
+    let mut client = NatNetClient::connect(&config).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let pose = loop {
+        if let Some(p) = client.poll().unwrap().into_iter().find_map(|f| f.pose) {
+            break p;
+        }
+        assert!(Instant::now() < deadline, "no frame");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    // Motive's (x, y, z) with y up is the robot's (x, -z, y): the tool 0.1 m
+    // along the body's z, at (0.5, 0, 1.1) in the Y-up world, is at
+    // (0.5, -1.1, 0) with z up, and the body's y axis points up.
+    assert!(
+        (pose.translation.vector - Vector3::new(0.5, -1.1, 0.0)).norm() < 1e-6,
+        "{pose:?}"
+    );
+    assert!((pose.rotation * Vector3::y() - Vector3::z()).norm() < 1e-9);
+    // The setting is parsed from the config.
+    let parsed: NatNetConfig = toml::from_str("server = \"10.0.0.2\"\nrigid_body_id = 1\nup_axis = \"y\"\n").unwrap();
+    assert_eq!(parsed.up_axis, UpAxis::Y);
+    assert!(toml::from_str::<NatNetConfig>("server = \"x\"\nup_axis = \"w\"\n").is_err());
 }
 
 #[test]

@@ -81,6 +81,11 @@ pub struct NatNetConfig {
     /// Registration: the mocap world frame in the robot base frame.
     #[serde(default)]
     pub base_from_world: Offset,
+    /// The mocap world's vertical axis. Motive's default world is Y-up; with
+    /// `"y"` poses are first turned so that its Y becomes Z (+90° about X),
+    /// and `base_from_world` then describes a Z-up world.
+    #[serde(default)]
+    pub up_axis: UpAxis,
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
 }
@@ -100,9 +105,29 @@ impl NatNetConfig {
             marker_positions_m: None,
             body_from_tool: Offset::default(),
             base_from_world: Offset::default(),
+            up_axis: UpAxis::default(),
             rate_hz: default_rate(),
         }
     }
+
+    /// `base_from_world`, with the turn from a Y-up world first.
+    pub fn registration(&self) -> Pose {
+        match self.up_axis {
+            UpAxis::Z => self.base_from_world.pose(),
+            UpAxis::Y => {
+                self.base_from_world.pose() * pose_from_xyz_rpy([0.0; 3], [std::f64::consts::FRAC_PI_2, 0.0, 0.0])
+            }
+        }
+    }
+}
+
+/// `up_axis`: which axis of the mocap world points up.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum UpAxis {
+    Y,
+    #[default]
+    Z,
 }
 
 #[derive(Debug, Default)]
@@ -195,7 +220,7 @@ impl NatNetClient {
         let convert = Converter {
             source,
             body_from_tool: config.body_from_tool.pose(),
-            base_from_world: config.base_from_world.pose(),
+            base_from_world: config.registration(),
             clock_hz,
             version,
         };
