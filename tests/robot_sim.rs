@@ -11,6 +11,7 @@ use common::server::*;
 use common::*;
 use ilc_console::cli::serve::safety_limits;
 use ilc_console::console::Hardware;
+use ilc_console::mocap::MocapSource;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
 use ilc_console::trial::Pacing;
@@ -311,4 +312,60 @@ fn robot_sim_with_a_link_key_answers_only_authenticated_datagrams() {
     let mut plain = UdpLink::connect(&addr, "127.0.0.1:0", udp_options(15, 100)).unwrap();
     assert!(plain.wait_connected(Duration::from_millis(500)).is_err());
     assert!(link.state().is_ok(), "the keyed console is still served");
+}
+
+#[test]
+fn natnet_multicast_works_on_the_loopback_interface_alone() {
+    // robot-sim streams to a multicast group from a socket bound to
+    // 127.0.0.1 (so IP_MULTICAST_IF is loopback and the TTL 0: nothing
+    // leaves the host); the console joins the group on 127.0.0.1 only.
+    let (link, natnet, data) = (free_udp_port(), free_udp_port(), free_udp_port());
+    let group = "239.255.42.99";
+    let _sim = start_robot_sim_with(link, natnet, "4.1", &["--natnet-multicast", &format!("{group}:{data}")]);
+    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
+    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    let config = NatNetConfig {
+        multicast_group: Some(group.into()),
+        multicast_interface: Some("127.0.0.1".into()),
+        data_port: data,
+        rate_hz: 100.0,
+        ..NatNetConfig::rigid_body("127.0.0.1", natnet, 1)
+    };
+    let mut mocap = NatNetClient::connect(&config).unwrap();
+    assert!(
+        mocap
+            .describe()
+            .contains(&format!("multicast {group}:{data} on 127.0.0.1"))
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut poses = 0;
+    while poses < 20 {
+        assert!(Instant::now() < deadline, "{poses} multicast frames in 10 s");
+        // Keep the simulated robot's link alive while frames flow.
+        udp.heartbeat().unwrap();
+        poses += mocap.poll().unwrap().iter().filter(|f| f.pose.is_some()).count();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    // The sender's interface option, read back: loopback.
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    ilc_console::sim::remote::set_multicast_interface(&s, std::net::Ipv4Addr::LOCALHOST).unwrap();
+    let mut addr = libc::in_addr { s_addr: 0 };
+    let mut len = std::mem::size_of::<libc::in_addr>() as libc::socklen_t;
+    // SAFETY: a valid socket, and a buffer of the size passed.
+    let rc = unsafe {
+        use std::os::fd::AsRawFd;
+        libc::getsockopt(
+            s.as_raw_fd(),
+            libc::IPPROTO_IP,
+            libc::IP_MULTICAST_IF,
+            (&mut addr as *mut libc::in_addr).cast(),
+            &mut len,
+        )
+    };
+    assert_eq!(rc, 0);
+    assert_eq!(
+        std::net::Ipv4Addr::from(addr.s_addr.to_ne_bytes()),
+        std::net::Ipv4Addr::LOCALHOST
+    );
 }

@@ -151,6 +151,16 @@ pub fn serve_robot(
             s.set_nonblocking(true)?;
             if let Some(SocketAddr::V4(_)) = config.multicast {
                 s.set_multicast_loop_v4(true)?;
+                // Bound to one address (127.0.0.1 in tests): multicast leaves
+                // by that interface only, and a loopback one never leaves the host.
+                if let SocketAddr::V4(local) = s.local_addr()?
+                    && !local.ip().is_unspecified()
+                {
+                    set_multicast_interface(&s, *local.ip())?;
+                    if local.ip().is_loopback() {
+                        s.set_multicast_ttl_v4(0)?;
+                    }
+                }
             }
             Some(NatNetServer {
                 socket: s,
@@ -232,4 +242,27 @@ pub fn serve_robot(
         }
     }
     Ok(())
+}
+
+/// `IP_MULTICAST_IF`: the interface multicast datagrams leave by.
+pub fn set_multicast_interface(socket: &UdpSocket, interface: std::net::Ipv4Addr) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    let addr = libc::in_addr {
+        s_addr: u32::from_ne_bytes(interface.octets()),
+    };
+    // SAFETY: a valid socket descriptor, and an in_addr of the size passed.
+    let rc = unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::IPPROTO_IP,
+            libc::IP_MULTICAST_IF,
+            (&addr as *const libc::in_addr).cast(),
+            std::mem::size_of::<libc::in_addr>() as libc::socklen_t,
+        )
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }

@@ -62,6 +62,11 @@ pub struct NatNetConfig {
     /// Multicast group (e.g. "239.255.42.99"); unicast when absent.
     #[serde(default)]
     pub multicast_group: Option<String>,
+    /// The IPv4 address of the interface to join the group on (the one
+    /// facing Motive); by default the system's choice. "127.0.0.1" keeps a
+    /// local test on the loopback interface.
+    #[serde(default)]
+    pub multicast_interface: Option<String>,
     #[serde(default = "default_data_port")]
     pub data_port: u16,
     /// Force a NatNet version ("3.1", "4.1"); by default the server's.
@@ -98,6 +103,7 @@ impl NatNetConfig {
             server: server.into(),
             command_port,
             multicast_group: None,
+            multicast_interface: None,
             data_port: default_data_port(),
             version: None,
             rigid_body_id: Some(id),
@@ -230,8 +236,14 @@ impl NatNetClient {
                 let g: Ipv4Addr = group
                     .parse()
                     .map_err(|_| MocapError::Io(format!("bad multicast group `{group}`")))?;
+                let interface: Ipv4Addr = match &config.multicast_interface {
+                    None => Ipv4Addr::UNSPECIFIED,
+                    Some(i) => i
+                        .parse()
+                        .map_err(|_| MocapError::Io(format!("bad multicast interface `{i}`")))?,
+                };
                 let s = UdpSocket::bind(("0.0.0.0", config.data_port)).map_err(io)?;
-                s.join_multicast_v4(&g, &Ipv4Addr::UNSPECIFIED).map_err(io)?;
+                s.join_multicast_v4(&g, &interface).map_err(io)?;
                 s.set_read_timeout(Some(Duration::from_millis(200))).map_err(io)?;
                 s
             }
@@ -269,7 +281,10 @@ impl NatNetClient {
         let mode = config
             .multicast_group
             .as_ref()
-            .map(|g| format!("multicast {g}:{}", config.data_port))
+            .map(|g| {
+                let on = config.multicast_interface.as_deref().unwrap_or("the default interface");
+                format!("multicast {g}:{} on {on}", config.data_port)
+            })
             .unwrap_or_else(|| "unicast".into());
         Ok(NatNetClient {
             shared,
