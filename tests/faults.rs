@@ -685,3 +685,70 @@ fn the_tool_check_lets_uncalibrated_robots_learn() {
         }
     }
 }
+
+#[test]
+fn recording_times_are_the_trials_own_wall_clock_times() {
+    // A real-time trial: every recorded `log_time` is the sample's place on
+    // the trial's timeline in Unix time (the first command period's start
+    // plus index × period), inside the wall-clock interval around the trial;
+    // `publish_time` is when the console wrote it, never before.
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), sim_hardware(Pacing::Realtime));
+    let id = session(&console);
+    let unix_ns = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64
+    };
+    let preview = console.plan(&alice(), id).unwrap();
+    let before = unix_ns();
+    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    assert!(console.wait_idle());
+    let after = unix_ns();
+    let t = console.trials(id).unwrap()[0].clone();
+    assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
+    let bytes = std::fs::read(dir.path().join(format!("sessions/{id:06}/trial-001.mcap"))).unwrap();
+    let mut commanded = Vec::new();
+    let mut measured_pose = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert!(
+            m.publish_time + 1_000_000 >= m.log_time,
+            "{}: published {} before its sample at {}",
+            m.channel.topic,
+            m.publish_time,
+            m.log_time
+        );
+        match m.channel.topic.as_str() {
+            "/joints/commanded" => commanded.push((m.log_time, m.publish_time)),
+            "/tool/measured" => measured_pose.push(m.log_time),
+            _ => {}
+        }
+    }
+    assert_eq!(commanded.len(), t.samples);
+    let period_ns = 1e9 / 120.0;
+    let (first, last) = (commanded[0].0, commanded[commanded.len() - 1].0);
+    // The approach (≥ 1 s) and settle (0.5 s) come before the first sample.
+    assert!(
+        first > before + 1_400_000_000,
+        "first sample {} ms after the approval",
+        (first - before) / 1_000_000
+    );
+    assert!(first < before + 10_000_000_000);
+    assert!(last < after, "the last sample is stamped after the trial ended");
+    for (j, (log, _)) in commanded.iter().enumerate() {
+        // In integers: a Unix time in ns is beyond f64's exact range.
+        let expected = first + (j as f64 * period_ns) as u64;
+        assert!(log.abs_diff(expected) <= 1, "sample {j}: {log} vs {expected}");
+    }
+    // Each sample was written within a second of its own time (live, not at the end).
+    let late = commanded
+        .iter()
+        .filter(|(log, publish)| publish - log > 1_000_000_000)
+        .count();
+    assert!(late < commanded.len() / 10, "{late} samples written more than 1 s late");
+    // Mocap poses sit on the same timeline.
+    assert!(!measured_pose.is_empty());
+    assert!(measured_pose.iter().all(|&ns| ns >= first && ns <= last));
+}
