@@ -15,6 +15,12 @@ use ilc_formats::natnet::{
 
 /// A frame of data written field by field, independent of the console's encoder.
 fn handmade(v: Version) -> Vec<u8> {
+    handmade_with(v, 0)
+}
+
+/// As [`handmade`], with `extra` unknown bytes after each rigid body and
+/// labeled marker (what a newer Motive adding fields would send).
+fn handmade_with(v: Version, extra: usize) -> Vec<u8> {
     let sized = v >= Version(4, 1);
     let mut b: Vec<u8> = Vec::new();
     let i32_ = |b: &mut Vec<u8>, x: i32| b.extend_from_slice(&x.to_le_bytes());
@@ -56,7 +62,9 @@ fn handmade(v: Version) -> Vec<u8> {
     section(&mut b, 1, um);
     // Rigid bodies: id 7 untracked, id 1 tracked.
     let mut rb = rigid(7, false);
+    rb.extend(std::iter::repeat_n(0xAB, extra));
     rb.extend(rigid(1, true));
+    rb.extend(std::iter::repeat_n(0xAB, extra));
     section(&mut b, 2, rb);
     // One skeleton with one bone.
     let mut sk = Vec::new();
@@ -88,6 +96,7 @@ fn handmade(v: Version) -> Vec<u8> {
         }
         lm.extend_from_slice(&(u16::from(occluded)).to_le_bytes());
         lm.extend_from_slice(&0.0003f32.to_le_bytes());
+        lm.extend(std::iter::repeat_n(0xCD, extra));
     }
     section(&mut b, 2, lm);
     // One force plate (2 channels of 3 frames) and one device (1 channel of 1 frame).
@@ -145,6 +154,28 @@ fn decodes_frames_built_to_the_published_layout() {
 }
 
 #[test]
+fn records_longer_than_the_layout_are_read_at_their_declared_stride() {
+    // A 4.1 stream whose rigid bodies and labeled markers carry 6 bytes the
+    // layout does not know: the known fields are intact, so the frame is
+    // read, and the tolerance is reported.
+    let v = Version(4, 1);
+    let f = decode_frame(&handmade_with(v, 6), v).unwrap();
+    assert!(f.tolerated.longer_records && !f.tolerated.missing_end_tag);
+    assert_eq!(f.rigid_bodies.len(), 2);
+    assert_eq!(f.rigid_bodies[1].id, 1);
+    assert_eq!(f.rigid_bodies[1].position, [0.5, -0.2, 1.1]);
+    assert!(f.rigid_bodies[1].tracking_valid);
+    assert_eq!(f.labeled_markers.len(), 2);
+    assert!(f.labeled_markers[1].occluded);
+    assert_eq!(f.timestamp_s, 12.5);
+    // The published layout is not "tolerated".
+    assert_eq!(decode_frame(&handmade(v), v).unwrap().tolerated, Default::default());
+    // Without declared sizes (before 4.1) a stride cannot be known: the
+    // extra bytes break the frame, which is then refused, not misread.
+    assert!(decode_frame(&handmade_with(Version(4, 0), 6), Version(4, 0)).is_err());
+}
+
+#[test]
 fn truncated_and_malformed_datagrams_are_errors_not_panics() {
     for v in VERSIONS {
         let bytes = handmade(v);
@@ -154,6 +185,13 @@ fn truncated_and_malformed_datagrams_are_errors_not_panics() {
                 // Keep the header consistent so the body itself is truncated.
                 let n = (short.len() - 4) as u16;
                 short[2..4].copy_from_slice(&n.to_le_bytes());
+            }
+            if cut == bytes.len() - 4 {
+                // Only the optional end-of-data tag is gone: accepted, as
+                // OptiTrack's clients do, and said so.
+                let f = decode_frame(&short, v).unwrap_or_else(|e| panic!("{v:?}: {e}"));
+                assert!(f.tolerated.missing_end_tag && f.rigid_bodies.len() == 2);
+                continue;
             }
             assert!(decode_frame(&short, v).is_err(), "{v:?} cut at {cut}");
         }
@@ -244,6 +282,7 @@ fn the_encoder_round_trips_every_version() {
         camera_data_received: 11,
         transmit: 20,
         params: 0,
+        tolerated: Default::default(),
     };
     for v in VERSIONS {
         assert_eq!(decode_frame(&encode_frame(&f, v), v).unwrap(), f);
@@ -325,6 +364,7 @@ fn frame(n: i32, valid: bool, x: f32) -> Frame {
         camera_data_received: 2000,
         transmit: 5000, // 4 ms of latency at 1 MHz
         params: 0,
+        tolerated: Default::default(),
     }
 }
 
@@ -372,9 +412,11 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         // Capture time = arrival − 4 ms, on the console clock.
         let now = ilc_console::clock::now_s();
         assert!(got[0].capture_time_s < now && now - got[0].capture_time_s < 5.0);
-        let (frames_rx, malformed) = client.counters();
-        assert_eq!(frames_rx, 4);
-        assert_eq!(malformed, 4, "the garbage datagrams were counted");
+        let counters = client.counters();
+        assert_eq!(counters.frames, 4);
+        assert_eq!(counters.malformed, 4, "the garbage datagrams were counted");
+        assert!(counters.last_error.is_some());
+        assert_eq!((counters.missing_end_tag, counters.longer_records), (0, 0));
         let keepalives = motive.join().unwrap();
         assert!(keepalives >= 1, "the client keeps the unicast stream alive");
     }

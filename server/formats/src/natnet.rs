@@ -72,6 +72,21 @@ pub struct Frame {
     pub camera_data_received: u64,
     pub transmit: u64,
     pub params: u16,
+    /// Departures from the published layout that were accepted.
+    pub tolerated: Tolerated,
+}
+
+/// What the decoder accepted although the layout says otherwise, as
+/// OptiTrack's own clients do, so that a Motive build that differs a little
+/// still streams. The client counts each case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Tolerated {
+    /// The frame ended without its end-of-data tag.
+    pub missing_end_tag: bool,
+    /// A sized section (4.1+) declared records longer than the layout's
+    /// (fields added by a newer Motive): each was read at the declared
+    /// stride, its known fields first.
+    pub longer_records: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -240,17 +255,11 @@ pub fn decode_frame(datagram: &[u8], v: Version) -> Result<Frame, PacketError> {
     // Rigid bodies: always parsed, and checked against the declared size.
     let n = r.count(RIGID_BODY_BYTES)?;
     let size = r.section_size(v)?;
-    let start = r.at;
+    let stride = record_stride(size, n, RIGID_BODY_BYTES, &mut f.tolerated)?;
     for _ in 0..n {
+        let start = r.at;
         f.rigid_bodies.push(rigid_body(&mut r)?);
-    }
-    if let Some(declared) = size
-        && declared != r.at - start
-    {
-        return Err(PacketError::SectionSize {
-            declared,
-            actual: r.at - start,
-        });
+        r.take(stride - (r.at - start))?;
     }
     // Skeletons.
     let n = r.count(8)?;
@@ -273,8 +282,9 @@ pub fn decode_frame(datagram: &[u8], v: Version) -> Result<Frame, PacketError> {
     // Labeled markers.
     let n = r.count(LABELED_MARKER_BYTES)?;
     let size = r.section_size(v)?;
-    let start = r.at;
+    let stride = record_stride(size, n, LABELED_MARKER_BYTES, &mut f.tolerated)?;
     for _ in 0..n {
+        let start = r.at;
         let id = r.i32()?;
         let position = [r.f32()?, r.f32()?, r.f32()?];
         let size = r.f32()?;
@@ -287,14 +297,7 @@ pub fn decode_frame(datagram: &[u8], v: Version) -> Result<Frame, PacketError> {
             occluded: params & 1 != 0,
             residual,
         });
-    }
-    if let Some(declared) = size
-        && declared != r.at - start
-    {
-        return Err(PacketError::SectionSize {
-            declared,
-            actual: r.at - start,
-        });
+        r.take(stride - (r.at - start))?;
     }
     // Force plates and devices share a layout.
     for _ in 0..2 {
@@ -318,8 +321,43 @@ pub fn decode_frame(datagram: &[u8], v: Version) -> Result<Frame, PacketError> {
         let _precision_frac = r.u32()?;
     }
     f.params = r.u16()?;
-    let _eod = r.i32()?;
+    if r.at == r.b.len() {
+        f.tolerated.missing_end_tag = true;
+    } else {
+        let _eod = r.i32()?;
+    }
     Ok(f)
+}
+
+/// The bytes per record of a section: the layout's, or (4.1+) the declared
+/// size divided evenly among the records when that is longer. A declared
+/// size shorter than the layout, or one that does not divide, is an error:
+/// the fields needed are not intact.
+fn record_stride(
+    size: Option<usize>,
+    n: usize,
+    layout: usize,
+    tolerated: &mut Tolerated,
+) -> Result<usize, PacketError> {
+    let Some(declared) = size else {
+        return Ok(layout);
+    };
+    if n == 0 || declared == n * layout {
+        return if declared == 0 || n > 0 {
+            Ok(layout)
+        } else {
+            Err(PacketError::SectionSize { declared, actual: 0 })
+        };
+    }
+    if declared % n == 0 && declared / n > layout {
+        tolerated.longer_records = true;
+        Ok(declared / n)
+    } else {
+        Err(PacketError::SectionSize {
+            declared,
+            actual: n * layout,
+        })
+    }
 }
 
 fn put_i32(o: &mut Vec<u8>, v: i32) {

@@ -123,6 +123,7 @@ impl NatNetServer {
             camera_data_received: ns(frame.capture_time_s),
             transmit: ns(now_s),
             params: 0,
+            tolerated: Default::default(),
         };
         let bytes = natnet::encode_frame(&f, self.config.version);
         for (addr, _) in &self.clients {

@@ -136,16 +136,24 @@ pub enum UpAxis {
     Z,
 }
 
-#[derive(Debug, Default)]
-struct Counters {
-    frames: u64,
-    malformed: u64,
-    last_error: Option<String>,
+/// What the client received, counted since it connected.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NatNetCounters {
+    /// Frames decoded.
+    pub frames: u64,
+    /// Datagrams that did not decode (dropped).
+    pub malformed: u64,
+    /// Frames accepted without their end-of-data tag.
+    pub missing_end_tag: u64,
+    /// Frames whose records were longer than the layout's (read at the declared stride).
+    pub longer_records: u64,
+    /// Why the last malformed datagram did not decode.
+    pub last_error: Option<String>,
 }
 
 struct Shared {
     frames: Vec<MocapFrame>,
-    counters: Counters,
+    counters: NatNetCounters,
     last_arrival: Option<Instant>,
 }
 
@@ -219,7 +227,7 @@ impl NatNetClient {
         let clock_hz = info.clock_frequency_hz;
         let shared = Arc::new(Mutex::new(Shared {
             frames: Vec::new(),
-            counters: Counters::default(),
+            counters: NatNetCounters::default(),
             last_arrival: None,
         }));
         let stop = Arc::new(AtomicBool::new(false));
@@ -299,10 +307,9 @@ impl NatNetClient {
         })
     }
 
-    /// Frames received and datagrams that did not decode.
-    pub fn counters(&self) -> (u64, u64) {
-        let s = self.shared.lock().expect("natnet lock");
-        (s.counters.frames, s.counters.malformed)
+    /// Frames received, datagrams that did not decode, and what was tolerated.
+    pub fn counters(&self) -> NatNetCounters {
+        self.shared.lock().expect("natnet lock").counters.clone()
     }
 }
 
@@ -389,6 +396,8 @@ fn receive(socket: UdpSocket, convert: Converter, shared: Arc<Mutex<Shared>>, st
                     pose: convert.pose(&f),
                 });
                 s.counters.frames += 1;
+                s.counters.missing_end_tag += u64::from(f.tolerated.missing_end_tag);
+                s.counters.longer_records += u64::from(f.tolerated.longer_records);
                 s.last_arrival = Some(arrival);
             }
             Err(e) => {
