@@ -417,9 +417,91 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         assert_eq!(counters.malformed, 4, "the garbage datagrams were counted");
         assert!(counters.last_error.is_some());
         assert_eq!((counters.missing_end_tag, counters.longer_records), (0, 0));
+        let health = client.health();
+        assert_eq!((health.frames, health.malformed, health.untracked_frames), (4, 4, 2));
+        assert!(health.last_error.is_some() && health.rate_hz >= 1.0, "{health:?}");
+        assert!((health.latency_ms.unwrap() - 4.0).abs() < 1e-9, "{health:?}");
         let keepalives = motive.join().unwrap();
         assert!(keepalives >= 1, "the client keeps the unicast stream alive");
     }
+}
+
+/// A fake Motive that answers NAT_CONNECT, then sends each datagram of
+/// `script` to the client, waiting its milliseconds after it.
+fn scripted_motive(version: Version, script: Vec<(Vec<u8>, u64)>) -> (u16, std::thread::JoinHandle<()>) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let port = socket.local_addr().unwrap().port();
+    let handle = std::thread::spawn(move || {
+        let mut buf = [0u8; 2048];
+        let client = loop {
+            let (n, from) = socket.recv_from(&mut buf).unwrap();
+            if natnet::message_id(&buf[..n]) == Some(natnet::NAT_CONNECT) {
+                break from;
+            }
+        };
+        let info = ServerInfo {
+            app_name: "Motive".into(),
+            app_version: [3, 1, 0, 0],
+            natnet_version: [version.0, version.1, 0, 0],
+            clock_frequency_hz: 1_000_000,
+            data_port: port,
+            multicast: false,
+            multicast_group: [0; 4],
+        };
+        socket.send_to(&natnet::encode_server_info(&info), client).unwrap();
+        for (datagram, wait_ms) in script {
+            socket.send_to(&datagram, client).unwrap();
+            std::thread::sleep(Duration::from_millis(wait_ms));
+        }
+    });
+    (port, handle)
+}
+
+/// Polls until `poll` fails (or 5 s pass) and returns the error.
+fn first_error(client: &mut NatNetClient) -> ilc_console::mocap::MocapError {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        match client.poll() {
+            Err(e) => return e,
+            Ok(_) => {
+                assert!(Instant::now() < deadline, "no error in 5 s");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+#[test]
+fn abort_reasons_tell_silence_from_malformed_packets_from_an_untracked_tool() {
+    use ilc_console::mocap::MocapError;
+    let v = Version(4, 1);
+    let good = |n| (encode_frame(&frame(n, true, 0.5), v), 10);
+    // Good frames, then only datagrams that do not decode.
+    let mut script: Vec<(Vec<u8>, u64)> = (1..=3).map(good).collect();
+    script.extend((0..100).map(|_| (vec![7, 0, 3, 0, 1, 2, 3], 10)));
+    let (port, motive) = scripted_motive(v, script);
+    let mut client = NatNetClient::connect(&NatNetConfig::rigid_body("127.0.0.1", port, 1)).unwrap();
+    match first_error(&mut client) {
+        MocapError::Malformed(last) => assert!(!last.is_empty()),
+        other => panic!("expected malformed, got {other:?}"),
+    }
+    assert!(client.health().malformed > 10);
+    motive.join().unwrap();
+    // Good frames, then frames that do not carry the tool's rigid body tracked.
+    let mut script: Vec<(Vec<u8>, u64)> = (1..=3).map(good).collect();
+    script.extend((4..200).map(|n| (encode_frame(&frame(n, false, 0.5), v), 10)));
+    let (port, motive) = scripted_motive(v, script);
+    let mut client = NatNetClient::connect(&NatNetConfig::rigid_body("127.0.0.1", port, 1)).unwrap();
+    assert_eq!(first_error(&mut client), MocapError::Untracked);
+    assert!(client.health().untracked_frames > 50);
+    motive.join().unwrap();
+    // Good frames, then nothing.
+    let (port, motive) = scripted_motive(v, (1..=3).map(good).collect());
+    let mut client = NatNetClient::connect(&NatNetConfig::rigid_body("127.0.0.1", port, 1)).unwrap();
+    assert_eq!(first_error(&mut client), MocapError::Silent);
+    assert!(client.health().last_frame_age_ms.unwrap() > 500.0);
+    motive.join().unwrap();
 }
 
 #[test]

@@ -75,8 +75,15 @@ async function refreshStatus() {
     $("link").textContent = `link ${hw.link} · ${hw.control_rate_hz} Hz${jitter}`;
     $("link").className = "pill " + (hw.last_link_error ? "bad" : "ok");
     const gaps = hw.last_mocap_gap_fraction != null ? `, gaps ${(100 * hw.last_mocap_gap_fraction).toFixed(1)} %` : "";
-    $("mocap").textContent = `mocap ${hw.mocap} · ${hw.mocap_rate_hz} Hz${gaps}`;
-    $("mocap").className = "pill " + (hw.last_mocap_gap_fraction > 0.05 ? "warn" : "ok");
+    // Live health where the source reports it (a NatNet stream), else the nominal rate.
+    const mh = hw.mocap_health || {};
+    const live = mh.frames > 0 ? ` · ${mh.rate_hz.toFixed(0)} Hz measured` : "";
+    const latency = mh.latency_ms != null ? `, latency ${mh.latency_ms.toFixed(1)} ms` : "";
+    const problems = [mh.untracked_frames ? `${mh.untracked_frames} untracked` : "", mh.malformed ? `${mh.malformed} malformed` : ""].filter(Boolean).join(", ");
+    $("mocap").textContent = `mocap ${hw.mocap} · ${hw.mocap_rate_hz} Hz${live}${latency}${gaps}${problems ? " · " + problems : ""}`;
+    $("mocap").title = mh.last_error ? `last decode error: ${mh.last_error}` : "motion capture";
+    const stale = mh.last_frame_age_ms != null && mh.last_frame_age_ms > 500;
+    $("mocap").className = "pill " + (stale ? "bad" : hw.last_mocap_gap_fraction > 0.05 || problems ? "warn" : "ok");
     $("holder").textContent = "control: " + (s.control_holder || "nobody");
     $("estop-latched").hidden = !s.estop_latched;
     state.holder = s.control_holder;

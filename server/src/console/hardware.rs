@@ -38,6 +38,8 @@ pub struct HardwareStatus {
     /// The same for the last trial.
     pub trial_missed_periods: Option<u64>,
     pub link_stats: LinkStats,
+    /// The mocap stream now (refreshed every idle heartbeat and after each trial).
+    pub mocap_health: crate::mocap::MocapHealth,
     pub last_mocap_frames: usize,
     pub last_mocap_invalid: usize,
     pub last_mocap_gap_fraction: Option<f64>,

@@ -198,8 +198,10 @@ fn idle_tick(hw: &mut Hardware, status: &Mutex<HardwareStatus>, held: &mut Held,
         tracing::debug!(error = %e, "heartbeat not sent");
     }
     let state = hw.link.state();
+    let mocap = hw.mocap.health();
     let mut st = guard(status);
     st.link_stats = hw.link.stats();
+    st.mocap_health = mocap;
     st.idle_ticks += 1;
     match state {
         Ok(s) => {
@@ -301,6 +303,7 @@ fn run_job(
         st.trial_missed_periods = Some(missed);
         st.link_stats = link.stats();
         st.last_mocap_frames = record.mocap_frames;
+        st.mocap_health = hw.mocap.health();
         st.last_mocap_invalid = record.invalid_mocap_frames;
         st.last_mocap_gap_fraction = record.poses.as_ref().map(|p| p.gap_fraction());
         if let crate::trial::TrialOutcome::Aborted {

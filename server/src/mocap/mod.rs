@@ -6,4 +6,4 @@ pub mod natnet;
 mod source;
 
 pub use align::{AlignedPoses, align_to_timeline};
-pub use source::{MocapError, MocapFrame, MocapSource};
+pub use source::{MocapError, MocapFrame, MocapHealth, MocapSource};

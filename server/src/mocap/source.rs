@@ -15,8 +15,35 @@ pub struct MocapFrame {
 pub enum MocapError {
     #[error("motion capture is silent")]
     Silent,
+    /// Datagrams arrive but none decodes: a version or format mismatch.
+    #[error("motion capture sends only malformed packets (last: {0})")]
+    Malformed(String),
+    /// Frames arrive but the tool is in none of them.
+    #[error("motion capture does not track the tool (frames arrive, the rigid body is not in them or not tracked)")]
+    Untracked,
     #[error("motion capture I/O failed: {0}")]
     Io(String),
+}
+
+/// How the mocap stream is doing, between and during trials (`/api/status`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, utoipa::ToSchema)]
+pub struct MocapHealth {
+    /// Frames received per second, over the last second.
+    pub rate_hz: f64,
+    /// Frames decoded since the source started.
+    pub frames: u64,
+    /// Frames without a tool pose (the rigid body untracked or absent).
+    pub untracked_frames: u64,
+    /// Datagrams that did not decode.
+    pub malformed: u64,
+    /// Frames accepted although they departed from the published layout.
+    pub tolerated: u64,
+    /// Why the last malformed datagram did not decode.
+    pub last_error: Option<String>,
+    /// Capture-to-transmit latency of the last frame (ms), as the server reports it.
+    pub latency_ms: Option<f64>,
+    /// Time since the last frame (ms); `None` before the first.
+    pub last_frame_age_ms: Option<f64>,
 }
 
 /// A stream of tool frames.
@@ -28,5 +55,9 @@ pub trait MocapSource: Send {
     /// A short name for status displays.
     fn describe(&self) -> String {
         "mocap".into()
+    }
+    /// The stream's health; sources that cannot tell report defaults.
+    fn health(&self) -> MocapHealth {
+        MocapHealth::default()
     }
 }

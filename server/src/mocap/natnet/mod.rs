@@ -24,7 +24,7 @@ use ilc_formats::natnet::{
     encode_keepalive, message_id,
 };
 
-use super::source::{MocapError, MocapFrame, MocapSource};
+use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
 
 #[derive(Debug, Clone, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
@@ -154,8 +154,21 @@ pub struct NatNetCounters {
 struct Shared {
     frames: Vec<MocapFrame>,
     counters: NatNetCounters,
+    /// Arrival of the last decoded frame.
     last_arrival: Option<Instant>,
+    /// Arrival of the first of the frames without a pose since the last with one.
+    untracked_since: Option<Instant>,
+    last_malformed: Option<Instant>,
+    /// Arrivals over the last second, for the measured rate.
+    recent: std::collections::VecDeque<Instant>,
+    untracked: u64,
+    latency_s: Option<f64>,
 }
+
+/// Silence for longer than this, in a trial, aborts it.
+const SILENCE: Duration = Duration::from_millis(500);
+/// Frames without the tool for longer than this abort a trial.
+const UNTRACKED: Duration = Duration::from_secs(1);
 
 enum Source {
     RigidBody(i32),
@@ -229,6 +242,11 @@ impl NatNetClient {
             frames: Vec::new(),
             counters: NatNetCounters::default(),
             last_arrival: None,
+            untracked_since: None,
+            last_malformed: None,
+            recent: std::collections::VecDeque::new(),
+            untracked: 0,
+            latency_s: None,
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let convert = Converter {
@@ -386,23 +404,38 @@ fn receive(socket: UdpSocket, convert: Converter, shared: Arc<Mutex<Shared>>, st
         let mut s = shared.lock().expect("natnet lock");
         match decode_frame(&buf[..n], convert.version) {
             Ok(f) => {
-                let capture_time_s = crate::clock::seconds_at(arrival) - convert.latency_s(&f);
+                let latency_s = convert.latency_s(&f);
+                let capture_time_s = crate::clock::seconds_at(arrival) - latency_s;
                 // Between trials nobody polls: keep the last few seconds only.
                 if s.frames.len() > 8192 {
                     s.frames.drain(..4096);
                 }
-                s.frames.push(MocapFrame {
-                    capture_time_s,
-                    pose: convert.pose(&f),
-                });
+                let pose = convert.pose(&f);
+                if pose.is_some() {
+                    s.untracked_since = None;
+                } else {
+                    s.untracked += 1;
+                    s.untracked_since.get_or_insert(arrival);
+                }
+                s.frames.push(MocapFrame { capture_time_s, pose });
                 s.counters.frames += 1;
                 s.counters.missing_end_tag += u64::from(f.tolerated.missing_end_tag);
                 s.counters.longer_records += u64::from(f.tolerated.longer_records);
                 s.last_arrival = Some(arrival);
+                s.latency_s = Some(latency_s);
+                s.recent.push_back(arrival);
+                while s
+                    .recent
+                    .front()
+                    .is_some_and(|t| arrival.duration_since(*t) > Duration::from_secs(1))
+                {
+                    s.recent.pop_front();
+                }
             }
             Err(e) => {
                 s.counters.malformed += 1;
                 s.counters.last_error = Some(e.to_string());
+                s.last_malformed = Some(arrival);
             }
         }
     }
@@ -412,11 +445,36 @@ impl MocapSource for NatNetClient {
     fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
         let mut s = self.shared.lock().expect("natnet lock");
         if let Some(t) = s.last_arrival
-            && t.elapsed() > Duration::from_millis(500)
+            && t.elapsed() > SILENCE
         {
-            return Err(MocapError::Silent);
+            // Silence, or a stream of packets that do not decode?
+            return Err(match (s.last_malformed, &s.counters.last_error) {
+                (Some(m), Some(e)) if m.elapsed() < SILENCE => MocapError::Malformed(e.clone()),
+                _ => MocapError::Silent,
+            });
+        }
+        if s.untracked_since.is_some_and(|t| t.elapsed() > UNTRACKED) {
+            return Err(MocapError::Untracked);
         }
         Ok(std::mem::take(&mut s.frames))
+    }
+    fn health(&self) -> MocapHealth {
+        let s = self.shared.lock().expect("natnet lock");
+        let now = Instant::now();
+        MocapHealth {
+            rate_hz: s
+                .recent
+                .iter()
+                .filter(|t| now.duration_since(**t) <= Duration::from_secs(1))
+                .count() as f64,
+            frames: s.counters.frames,
+            untracked_frames: s.untracked,
+            malformed: s.counters.malformed,
+            tolerated: s.counters.missing_end_tag + s.counters.longer_records,
+            last_error: s.counters.last_error.clone(),
+            latency_ms: s.latency_s.map(|l| l * 1e3),
+            last_frame_age_ms: s.last_arrival.map(|t| now.duration_since(t).as_secs_f64() * 1e3),
+        }
     }
     fn rate_hz(&self) -> f64 {
         self.rate_hz
