@@ -33,6 +33,9 @@ struct Faults {
     nan_pose_from_poll: AtomicU64,
     /// Scale every mocap position by this (a units mistake); `None`: as measured.
     mocap_scale: Mutex<Option<f64>>,
+    /// Move the first pose delivered at or after this poll by 1 m (a marker
+    /// swap), once (0: never).
+    jump_from_poll: AtomicU64,
     /// Turn every mocap pose by this, in the world (a registration mistake).
     mocap_turn: Mutex<Option<ilc_core::nalgebra::UnitQuaternion<f64>>>,
     sends: AtomicU64,
@@ -101,6 +104,14 @@ impl MocapSource for FaultyMocap {
             for p in frames.iter_mut().filter_map(|f| f.pose.as_mut()) {
                 p.translation.vector *= k;
             }
+        }
+        let jump = self.faults.jump_from_poll.load(Ordering::SeqCst);
+        if jump > 0
+            && n >= jump
+            && let Some(p) = frames.iter_mut().find_map(|f| f.pose.as_mut())
+        {
+            p.translation.vector.x += 1.0;
+            self.faults.jump_from_poll.store(0, Ordering::SeqCst);
         }
         if let Some(r) = *self.faults.mocap_turn.lock().unwrap() {
             for p in frames.iter_mut().filter_map(|f| f.pose.as_mut()) {
@@ -751,4 +762,31 @@ fn recording_times_are_the_trials_own_wall_clock_times() {
     // Mocap poses sit on the same timeline.
     assert!(!measured_pose.is_empty());
     assert!(measured_pose.iter().all(|&ns| ns >= first && ns <= last));
+}
+
+#[test]
+fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let console = console_with(dir.path(), hw);
+    let id = session(&console);
+    let clean = run_trial(&console, id);
+    assert_eq!(console.hardware_status().last_mocap_jumps, 0);
+    // Mid-trial, one frame jumps 1 m (a marker swap): far beyond what the
+    // arm can move in one mocap period.
+    faults
+        .jump_from_poll
+        .store(faults.polls.load(Ordering::SeqCst) + 300, Ordering::SeqCst);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
+    assert_eq!(faults.jump_from_poll.load(Ordering::SeqCst), 0, "the jump was injected");
+    let hw = console.hardware_status();
+    assert_eq!(hw.last_mocap_jumps, 1, "{hw:?}");
+    // The learner never saw it: the error stays that of a clean trial, not
+    // one with a metre in it.
+    assert!(t.learned_from);
+    assert!(
+        t.max_position_error_m.unwrap() < clean.max_position_error_m.unwrap() + 0.05,
+        "{t:?}"
+    );
 }

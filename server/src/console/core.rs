@@ -237,6 +237,8 @@ pub(super) fn record_from(data: &TrialData, outcome: Outcome) -> TrialRecord {
         poses,
         mocap_frames: data.mocap_frames,
         invalid_mocap_frames: data.invalid_mocap_frames,
+        // Counted among the invalid frames; not stored on its own.
+        rejected_mocap_jumps: 0,
         started_unix_ns: 0,
         outcome: match (outcome, &data.aborted) {
             (Outcome::Completed, None) => TrialOutcome::Completed,

@@ -42,6 +42,8 @@ pub struct HardwareStatus {
     pub mocap_health: crate::mocap::MocapHealth,
     pub last_mocap_frames: usize,
     pub last_mocap_invalid: usize,
+    /// Of those, frames whose pose jumped farther than the joints' speeds allow.
+    pub last_mocap_jumps: usize,
     pub last_mocap_gap_fraction: Option<f64>,
     pub last_link_error: Option<String>,
 }

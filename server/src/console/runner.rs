@@ -305,6 +305,13 @@ fn run_job(
         st.last_mocap_frames = record.mocap_frames;
         st.mocap_health = hw.mocap.health();
         st.last_mocap_invalid = record.invalid_mocap_frames;
+        st.last_mocap_jumps = record.rejected_mocap_jumps;
+        if record.rejected_mocap_jumps > 0 {
+            tracing::warn!(
+                frames = record.rejected_mocap_jumps,
+                "mocap poses that jumped beyond the joints' speeds were marked invalid"
+            );
+        }
         st.last_mocap_gap_fraction = record.poses.as_ref().map(|p| p.gap_fraction());
         if let crate::trial::TrialOutcome::Aborted {
             cause: crate::trial::StopCause::Link(e),

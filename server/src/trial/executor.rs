@@ -197,6 +197,8 @@ pub struct TrialRecord {
     pub poses: Option<AlignedPoses>,
     pub mocap_frames: usize,
     pub invalid_mocap_frames: usize,
+    /// Frames marked invalid because their pose jumped beyond the joints' speeds.
+    pub rejected_mocap_jumps: usize,
     /// Wall-clock start of the trial's first command period (ns since the
     /// Unix epoch); 0 if it never started.
     pub started_unix_ns: u64,
@@ -215,6 +217,7 @@ impl TrialRecord {
             poses: None,
             mocap_frames: 0,
             invalid_mocap_frames: 0,
+            rejected_mocap_jumps: 0,
             started_unix_ns: 0,
             outcome: TrialOutcome::Completed,
         }
@@ -316,7 +319,7 @@ fn check_tool(
     model: &RobotModel,
     options: &ExecOptions,
     requested: &dyn Fn() -> Option<Stop>,
-) -> Result<(), Stop> {
+) -> Result<Option<(f64, Pose)>, Stop> {
     // Only frames from now on describe where the tool is.
     mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
     for _ in 0..options.tool_check_periods {
@@ -327,7 +330,7 @@ fn check_tool(
         let state = link.state()?;
         check_state(&state, 0, usize::MAX, 0)?;
         let frames = mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
-        let Some(measured) = frames.iter().rev().find_map(|f| f.pose) else {
+        let Some((time_s, measured)) = frames.iter().rev().find_map(|f| f.pose.map(|p| (f.capture_time_s, p))) else {
             continue;
         };
         if !pose_is_finite(&measured) {
@@ -348,10 +351,49 @@ fn check_tool(
                 cause: LikelyCause::of(&measured, &expected, distance_m, angle_rad),
             }));
         }
-        return Ok(());
+        return Ok(Some((time_s, measured)));
     }
     tracing::warn!("no valid mocap pose before motion; the tool check was skipped");
-    Ok(())
+    Ok(None)
+}
+
+/// The fastest the tool can move (m/s) if every joint ran at its URDF
+/// velocity limit: each revolute joint's speed times the reach, plus each
+/// prismatic joint's speed. `None` when a joint has no limit.
+fn tool_speed_limit(model: &RobotModel) -> Option<f64> {
+    let (_, reach) = model.reach();
+    model.joints().iter().try_fold(0.0, |sum, j| {
+        let v = j.velocity_limit?;
+        Some(
+            sum + match j.kind {
+                ilc_core::kinematics::JointKind::Revolute => v * reach,
+                ilc_core::kinematics::JointKind::Prismatic => v,
+            },
+        )
+    })
+}
+
+/// Mocap noise and latency jitter a jump may add beyond the speed bound (m).
+const JUMP_MARGIN_M: f64 = 0.01;
+
+/// Marks frames whose pose jumped farther from the last accepted one than
+/// the joints' speeds allow (a marker swap, a reflection): `pose = None`, so
+/// the learner never sees them. Returns how many.
+fn reject_jumps(frames: &mut [MocapFrame], last: &mut Option<(f64, Pose)>, speed_m_s: f64) -> usize {
+    let mut rejected = 0;
+    for f in frames {
+        let Some(p) = f.pose else { continue };
+        if let Some((t0, p0)) = last {
+            let allowed = speed_m_s * (f.capture_time_s - *t0).max(0.0) + JUMP_MARGIN_M;
+            if (p.translation.vector - p0.translation.vector).norm() > allowed {
+                f.pose = None;
+                rejected += 1;
+                continue;
+            }
+        }
+        *last = Some((f.capture_time_s, p));
+    }
+    rejected
 }
 
 /// Checks one state read during streaming: faults always stop; `holding`
@@ -450,9 +492,11 @@ fn stream_trial(
         }
     }
 
-    if let Some(model) = plan.model {
-        check_tool(link, mocap, pacer, &mut seq, &start, model, options, &requested)?;
-    }
+    let mut last_pose = match plan.model {
+        Some(model) => check_tool(link, mocap, pacer, &mut seq, &start, model, options, &requested)?,
+        None => None,
+    };
+    let tool_speed = plan.model.and_then(tool_speed_limit);
 
     // Approach and settle: not part of the trial's data.
     let distance = start.iter().zip(first).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
@@ -495,6 +539,10 @@ fn stream_trial(
                 what: "mocap pose",
                 sample: j,
             }));
+        }
+        let mut f = f;
+        if let Some(speed) = tool_speed {
+            record.rejected_mocap_jumps += reject_jumps(&mut f, &mut last_pose, speed);
         }
         let latest_pose = f.iter().rev().find_map(|f| f.pose);
         frames.extend(f);
