@@ -320,8 +320,15 @@ fn check_tool(
     options: &ExecOptions,
     requested: &dyn Fn() -> Option<Stop>,
 ) -> Result<Option<(f64, Pose)>, Stop> {
-    // Only frames from now on describe where the tool is.
-    mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+    // Only frames from now on describe where the tool is. A stream that is
+    // silent now (restarting, say) gets the window to come back; whether it
+    // did is decided where the trial itself reads mocap, as before the check.
+    let poll = |mocap: &mut dyn MocapSource| match mocap.poll() {
+        Ok(frames) => Ok(frames),
+        Err(crate::mocap::MocapError::Silent) => Ok(Vec::new()),
+        Err(e) => Err(Stop::Abort(StopCause::Mocap(e.to_string()))),
+    };
+    poll(mocap)?;
     for _ in 0..options.tool_check_periods {
         if let Some(stop) = requested() {
             return Err(stop);
@@ -329,7 +336,7 @@ fn check_tool(
         stream(link, pacer, seq, start)?;
         let state = link.state()?;
         check_state(&state, 0, usize::MAX, 0)?;
-        let frames = mocap.poll().map_err(|e| Stop::Abort(StopCause::Mocap(e.to_string())))?;
+        let frames = poll(mocap)?;
         let Some((time_s, measured)) = frames.iter().rev().find_map(|f| f.pose.map(|p| (f.capture_time_s, p))) else {
             continue;
         };
