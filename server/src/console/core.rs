@@ -1181,7 +1181,7 @@ impl Console {
         let console = self.clone();
         self.interlock.clear_request();
         let job = TrialJob {
-            model: Some(self.robot.model.clone()),
+            model: Some(Box::new(self.robot.model.clone())),
             commands: pending.planned.joints(),
             observer,
             stop_check,

@@ -24,7 +24,7 @@ const HEARTBEAT: Duration = Duration::from_millis(100);
 pub struct TrialJob {
     pub commands: Vec<Vec<f64>>,
     /// The model for the pre-motion mocap check (`None`: no check).
-    pub model: Option<ilc_core::kinematics::RobotModel>,
+    pub model: Option<Box<ilc_core::kinematics::RobotModel>>,
     /// Called on the control thread after every sample: must not block.
     pub observer: Box<dyn FnMut(LiveSample<'_>) + Send>,
     /// Extra reasons to stop (e.g. the recording failed); checked every period.
@@ -252,7 +252,7 @@ fn run_job(
         let plan = TrialPlan {
             commands: &commands,
             held: held.positions.as_deref(),
-            model: model.as_ref(),
+            model: model.as_deref(),
         };
         let abort = || {
             let requested = interlock.stop_requested();
