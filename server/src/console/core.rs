@@ -261,18 +261,8 @@ pub(super) fn pose_row(p: &Pose) -> [f64; 7] {
 }
 
 fn view(core: &SessionCore, reference: &Trajectory) -> SessionView {
-    let m = &core.manifest;
     SessionView {
-        id: m.id,
         state: core.phase.name().into(),
-        task: m.task.name().into(),
-        robot: m.robot.clone(),
-        created_unix_s: m.created_unix_s,
-        created_by: m.created_by.clone(),
-        settings: m.current.clone(),
-        changes: m.changes.clone(),
-        trials: m.trials.clone(),
-        rejected: m.rejected.clone(),
         best_trial: core.learned.best.map(|b| b.0),
         best_e_norm: core.learned.best.map(|b| b.1),
         stopped_because: core
@@ -280,21 +270,28 @@ fn view(core: &SessionCore, reference: &Trajectory) -> SessionView {
             .converged()
             .or(core.learned.stopped)
             .map(|r| r.as_str().into()),
-        next_trial: m.trials.len() + 1,
         samples: reference.len(),
         sample_period_s: reference.sample_period_s,
         pending_plan_id: core.phase.pending().map(|(_, id)| id.0.clone()),
         executing: core.phase.executing().map(|(trial, id)| (trial, id.0.clone())),
-        read_only: None,
+        ..stored_view(&core.manifest)
     }
 }
 
 /// What a read-only session shows: its manifest as stored.
 fn read_only_view(r: &ReadOnlySession) -> SessionView {
-    let m = &r.manifest;
+    SessionView {
+        state: "read_only".into(),
+        read_only: Some(r.note.clone()),
+        ..stored_view(&r.manifest)
+    }
+}
+
+/// The view of a manifest alone: nothing learned, nothing pending.
+fn stored_view(m: &Manifest) -> SessionView {
     SessionView {
         id: m.id,
-        state: "read_only".into(),
+        state: String::new(),
         task: m.task.name().into(),
         robot: m.robot.clone(),
         created_unix_s: m.created_unix_s,
@@ -311,7 +308,7 @@ fn read_only_view(r: &ReadOnlySession) -> SessionView {
         sample_period_s: 0.0,
         pending_plan_id: None,
         executing: None,
-        read_only: Some(r.note.clone()),
+        read_only: None,
     }
 }
 
@@ -714,11 +711,14 @@ impl Console {
             .ok_or(ConsoleError::NoSession(id))
     }
 
-    /// The stored manifest of a session, runnable or read-only.
-    pub(super) fn manifest(&self, id: u64) -> Result<Manifest> {
+    /// Whether session `id` (runnable or read-only) recorded `trial`:
+    /// checked in place, since a manifest may hold 100 000 task rows and
+    /// callers run on the async runtime.
+    pub(super) fn has_stored_trial(&self, id: u64, trial: usize) -> Result<bool> {
+        let has = |m: &Manifest| m.trials.iter().any(|t| t.trial == trial);
         match self.read_only.get(&id) {
-            Some(r) => Ok(r.manifest.clone()),
-            None => Ok(lock(&self.entry(id)?.core).manifest.clone()),
+            Some(r) => Ok(has(&r.manifest)),
+            None => Ok(has(&lock(&self.entry(id)?.core).manifest)),
         }
     }
 

@@ -36,7 +36,7 @@ impl Console {
 
     /// A trial's MCAP; read-only sessions' recordings too.
     pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
-        if !self.manifest(id)?.trials.iter().any(|t| t.trial == trial) {
+        if !self.has_stored_trial(id, trial)? {
             return Err(ConsoleError::NoTrial { session: id, trial });
         }
         Ok(self.store.trial_mcap(id, trial))
