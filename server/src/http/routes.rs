@@ -171,6 +171,21 @@ pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<Tas
     Json(out)
 }
 
+/// Reasons (for a forced takeover, a rejection) are journalled and shown:
+/// at most this many characters.
+pub const MAX_REASON_CHARS: usize = 500;
+
+fn check_reason(reason: Option<&str>) -> ApiResult<()> {
+    if reason.is_some_and(|r| r.chars().count() > MAX_REASON_CHARS) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            format!("reason: at most {MAX_REASON_CHARS} characters"),
+        ));
+    }
+    Ok(())
+}
+
 #[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TakeControlBody {
@@ -203,13 +218,7 @@ pub async fn take_control(
     Caller(p): Caller,
     OptionalBody(body): OptionalBody<TakeControlBody>,
 ) -> ApiResult<Json<ControlBody>> {
-    if body.reason.as_ref().is_some_and(|r| r.chars().count() > 500) {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid",
-            "reason: at most 500 characters",
-        ));
-    }
+    check_reason(body.reason.as_deref())?;
     let force = body.force.then(|| body.reason.as_deref().unwrap_or(""));
     // Only the lease's small lock; the journal entry is written on a thread of its own.
     let how = s.console.take_control(&p, force)?;
@@ -589,13 +598,7 @@ pub async fn reject(
     Params(id): Params<u64>,
     OptionalBody(body): OptionalBody<RejectBody>,
 ) -> ApiResult<Json<SessionView>> {
-    if body.reason.as_ref().is_some_and(|r| r.chars().count() > 500) {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid",
-            "reason: at most 500 characters",
-        ));
-    }
+    check_reason(body.reason.as_deref())?;
     let c = s.console.clone();
     Ok(Json(blocking(move || c.reject(&p, id, body.reason)).await??))
 }
@@ -816,21 +819,21 @@ pub struct PlotQuery {
     pub trial: Option<usize>,
 }
 
-/// The plots a session has (the `{file}` of the plot route, for the document).
-#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
-#[allow(dead_code)] // the route parses the name itself, to answer 404 for others
-pub enum PlotFile {
-    #[serde(rename = "path-xy.png")]
-    PathXy,
-    #[serde(rename = "path-xz.png")]
-    PathXz,
-    #[serde(rename = "convergence.png")]
-    Convergence,
-    #[serde(rename = "errors.png")]
-    Errors,
-    #[serde(rename = "joints.png")]
-    Joints,
+/// The `{file}` of the plot route, for the document: one name per
+/// [`PlotKind`](crate::plots::PlotKind), so the list cannot drift.
+pub struct PlotFile;
+
+impl utoipa::PartialSchema for PlotFile {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, Type};
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(crate::plots::PlotKind::ALL.map(|k| format!("{}.png", k.name()))))
+            .into()
+    }
 }
+
+impl utoipa::ToSchema for PlotFile {}
 
 #[utoipa::path(
     get,
@@ -860,9 +863,11 @@ pub async fn plot_png(
         .strip_suffix(".png")
         .and_then(crate::plots::PlotKind::parse)
         .ok_or_else(|| {
-            ApiError::not_found(format!(
-                "no plot `{file}`; plots: path-xy.png, path-xz.png, convergence.png, errors.png, joints.png"
-            ))
+            let names: Vec<String> = crate::plots::PlotKind::ALL
+                .iter()
+                .map(|k| format!("{}.png", k.name()))
+                .collect();
+            ApiError::not_found(format!("no plot `{file}`; plots: {}", names.join(", ")))
         })?;
     let (w, h, dpi) = (q.width.unwrap_or(1200), q.height.unwrap_or(800), q.dpi.unwrap_or(96.0));
     if !(64..=4096).contains(&w) || !(64..=4096).contains(&h) {

@@ -28,23 +28,15 @@ fn same_origin(headers: &HeaderMap) -> bool {
     !host.is_empty() && origin_host == host
 }
 
-/// How a client may authenticate the upgrade (besides the bearer header).
-#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
-#[into_params(parameter_in = Query)]
-#[allow(dead_code)] // read by `WsCaller`; here for the document
-pub struct WsQuery {
-    /// A single-use ticket from `POST /api/ws-ticket` (what the browser uses).
-    pub ticket: Option<String>,
-    /// A bearer token, for clients that can send neither header nor ticket.
-    pub token: Option<String>,
-}
-
 #[utoipa::path(
     get,
     path = "/api/ws",
     summary = "Live events over a WebSocket",
     description = "State changes, trial results, control takeovers and decimated live samples as JSON text messages. Clients may send at most 20 messages a second of at most 4096 bytes (pings); beyond that the socket is closed.",
-    params(WsQuery),
+    params(
+        ("ticket" = Option<String>, Query, description = "a single-use ticket from `POST /api/ws-ticket` (what the browser uses)"),
+        ("token" = Option<String>, Query, description = "a bearer token, for clients that can send neither header nor ticket"),
+    ),
     responses(
         (status = 101, description = "switching to the WebSocket protocol"),
         (status = 400, description = "not a WebSocket upgrade request", body = ErrorBody),
