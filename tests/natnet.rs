@@ -303,6 +303,29 @@ fn the_encoder_round_trips_every_version() {
     assert!(natnet::decode_server_info(&natnet::encode_server_info(&info)[..100]).is_err());
 }
 
+/// Waits for a client's NAT_CONNECT on `socket` and answers it as Motive
+/// streaming `version` unicast (1 MHz clock); returns the client's address.
+fn answer_connect(socket: &UdpSocket, version: Version) -> std::net::SocketAddr {
+    let mut buf = [0u8; 2048];
+    let client = loop {
+        let (n, from) = socket.recv_from(&mut buf).unwrap();
+        if natnet::message_id(&buf[..n]) == Some(natnet::NAT_CONNECT) {
+            break from;
+        }
+    };
+    let info = ServerInfo {
+        app_name: "Motive".into(),
+        app_version: [3, 1, 0, 0],
+        natnet_version: [version.0, version.1, 0, 0],
+        clock_frequency_hz: 1_000_000,
+        data_port: socket.local_addr().unwrap().port(),
+        multicast: false,
+        multicast_group: [0; 4],
+    };
+    socket.send_to(&natnet::encode_server_info(&info), client).unwrap();
+    client
+}
+
 /// A fake Motive: answers NAT_CONNECT, then streams `frames` to the client.
 fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinHandle<usize>) {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -310,22 +333,7 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
     let port = socket.local_addr().unwrap().port();
     let handle = std::thread::spawn(move || {
         let mut buf = [0u8; 2048];
-        let (_, client) = loop {
-            let (n, from) = socket.recv_from(&mut buf).unwrap();
-            if natnet::message_id(&buf[..n]) == Some(natnet::NAT_CONNECT) {
-                break (n, from);
-            }
-        };
-        let info = ServerInfo {
-            app_name: "Motive".into(),
-            app_version: [3, 1, 0, 0],
-            natnet_version: [version.0, version.1, 0, 0],
-            clock_frequency_hz: 1_000_000,
-            data_port: port,
-            multicast: false,
-            multicast_group: [0; 4],
-        };
-        socket.send_to(&natnet::encode_server_info(&info), client).unwrap();
+        let client = answer_connect(&socket, version);
         let mut keepalives = 0;
         socket.set_nonblocking(true).unwrap();
         for f in &frames {
@@ -433,23 +441,7 @@ fn scripted_motive(version: Version, script: Vec<(Vec<u8>, u64)>) -> (u16, std::
     socket.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let port = socket.local_addr().unwrap().port();
     let handle = std::thread::spawn(move || {
-        let mut buf = [0u8; 2048];
-        let client = loop {
-            let (n, from) = socket.recv_from(&mut buf).unwrap();
-            if natnet::message_id(&buf[..n]) == Some(natnet::NAT_CONNECT) {
-                break from;
-            }
-        };
-        let info = ServerInfo {
-            app_name: "Motive".into(),
-            app_version: [3, 1, 0, 0],
-            natnet_version: [version.0, version.1, 0, 0],
-            clock_frequency_hz: 1_000_000,
-            data_port: port,
-            multicast: false,
-            multicast_group: [0; 4],
-        };
-        socket.send_to(&natnet::encode_server_info(&info), client).unwrap();
+        let client = answer_connect(&socket, version);
         for (datagram, wait_ms) in script {
             socket.send_to(&datagram, client).unwrap();
             std::thread::sleep(Duration::from_millis(wait_ms));
