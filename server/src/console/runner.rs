@@ -295,6 +295,8 @@ fn run_job(
             };
         }
         let (p50, p99, max, missed) = jitter_summary(pacer.jitter_s(), link.period_s());
+        // Read before the status lock: the mocap source has a lock of its own.
+        let mocap_health = mocap.health();
         let mut st = guard(status);
         st.jitter_p50_ms = p50;
         st.jitter_p99_ms = p99;
@@ -303,7 +305,7 @@ fn run_job(
         st.trial_missed_periods = Some(missed);
         st.link_stats = link.stats();
         st.last_mocap_frames = record.mocap_frames;
-        st.mocap_health = hw.mocap.health();
+        st.mocap_health = mocap_health;
         st.last_mocap_invalid = record.invalid_mocap_frames;
         st.last_mocap_jumps = record.rejected_mocap_jumps;
         if record.rejected_mocap_jumps > 0 {
