@@ -6,8 +6,9 @@
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use ilc_console::config::load_robot;
+use ilc_console::config::{LoadedRobot, load_robot};
 use ilc_core::ik::{Ik, IkSettings};
+use ilc_core::kinematics::Pose;
 use ilc_core::nalgebra::Matrix6xX;
 use ilc_core::random::Rng;
 
@@ -42,38 +43,18 @@ fn benches(c: &mut Criterion) {
     group.finish();
 
     // Cold targets: forward kinematics of uniform random configurations
-    // over the whole joint range, each solved from the reference pose.
-    let mut rng = Rng::new(2026);
-    let targets: Vec<_> = (0..1000)
-        .map(|_| {
-            let q: Vec<f64> = robot
-                .model
-                .joints()
-                .iter()
-                .map(|j| rng.range(j.lower, j.upper))
-                .collect();
-            robot.model.forward(&q)
-        })
-        .collect();
+    // over the whole joint range, each solved from the reference pose. The
+    // success rate and the time distribution are printed; criterion times
+    // the humanoid's batch.
+    let targets = cold_targets(&robot, 2026);
+    print_cold_stats("humanoid", &robot, &targets);
+    let arm = load_robot(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/arm7.toml"
+    )))
+    .unwrap();
+    print_cold_stats("arm7", &arm, &cold_targets(&arm, 2026));
     let mut ik = robot.solver();
-    let mut times = Vec::with_capacity(targets.len());
-    let mut solved = 0;
-    for t in &targets {
-        let started = std::time::Instant::now();
-        let s = ik.solve(t, robot.model.reference()).unwrap();
-        times.push(started.elapsed().as_secs_f64() * 1e3);
-        solved += usize::from(s.status.is_solved());
-    }
-    times.sort_by(f64::total_cmp);
-    let mean = times.iter().sum::<f64>() / times.len() as f64;
-    println!(
-        "ik/cold_random_targets: solved {solved}/{} ({:.1} %), mean {mean:.3} ms, p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        targets.len(),
-        100.0 * solved as f64 / targets.len() as f64,
-        times[times.len() / 2],
-        times[times.len() * 99 / 100],
-        times[times.len() - 1]
-    );
     let mut group = c.benchmark_group("ik");
     group.sample_size(10);
     group.throughput(Throughput::Elements(targets.len() as u64));
@@ -85,6 +66,43 @@ fn benches(c: &mut Criterion) {
         })
     });
     group.finish();
+}
+
+fn cold_targets(robot: &LoadedRobot, seed: u64) -> Vec<Pose> {
+    let mut rng = Rng::new(seed);
+    (0..1000)
+        .map(|_| {
+            let q: Vec<f64> = robot
+                .model
+                .joints()
+                .iter()
+                .map(|j| rng.range(j.lower, j.upper))
+                .collect();
+            robot.model.forward(&q)
+        })
+        .collect()
+}
+
+fn print_cold_stats(name: &str, robot: &LoadedRobot, targets: &[Pose]) {
+    let mut ik = robot.solver();
+    let mut times = Vec::with_capacity(targets.len());
+    let mut solved = 0;
+    for t in targets {
+        let started = std::time::Instant::now();
+        let s = ik.solve(t, robot.model.reference()).unwrap();
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+        solved += usize::from(s.status.is_solved());
+    }
+    times.sort_by(f64::total_cmp);
+    let mean = times.iter().sum::<f64>() / times.len() as f64;
+    println!(
+        "ik/cold_random_targets/{name}: solved {solved}/{} ({:.1} %), mean {mean:.3} ms, p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        targets.len(),
+        100.0 * solved as f64 / targets.len() as f64,
+        times[times.len() / 2],
+        times[times.len() * 99 / 100],
+        times[times.len() - 1]
+    );
 }
 
 criterion_group!(kinematics, benches);
