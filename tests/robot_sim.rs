@@ -369,3 +369,40 @@ fn natnet_multicast_works_on_the_loopback_interface_alone() {
         std::net::Ipv4Addr::LOCALHOST
     );
 }
+
+#[test]
+fn robot_sim_serves_the_version_the_console_forces_and_its_rigid_body_by_name() {
+    for (serves, forced) in [("4.1", "3.1"), ("3.1", "4.1")] {
+        let (link, natnet) = (free_udp_port(), free_udp_port());
+        let _sim = start_robot_sim_with(link, natnet, serves, &["--natnet-rigid-body", "pen"]);
+        let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
+        udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+        let config = NatNetConfig {
+            version: Some(forced.into()),
+            rigid_body: Some("pen".into()),
+            rigid_body_id: None,
+            rate_hz: 100.0,
+            ..NatNetConfig::rigid_body("127.0.0.1", natnet, 0)
+        };
+        let mut mocap = NatNetClient::connect(&config).unwrap();
+        assert!(
+            mocap.describe().contains(&format!("natnet {forced}")),
+            "{}",
+            mocap.describe()
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut poses = 0;
+        while poses < 20 {
+            assert!(
+                Instant::now() < deadline,
+                "{poses} frames in 10 s ({serves} → {forced})"
+            );
+            udp.heartbeat().unwrap();
+            poses += mocap.poll().unwrap().iter().filter(|f| f.pose.is_some()).count();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let counters = mocap.counters();
+        assert_eq!(counters.malformed, 0, "every frame decoded in the forced layout");
+        assert_eq!(counters.model_definitions, 1);
+    }
+}

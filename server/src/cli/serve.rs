@@ -48,9 +48,13 @@ pub struct RobotSimArgs {
     /// Also stream the simulated mocap as NatNet from this command address.
     #[arg(long)]
     pub natnet: Option<String>,
-    /// NatNet version to stream ("3.1", "4.0", "4.1").
+    /// NatNet version to stream ("3.1", "4.0", "4.1") unless a unicast
+    /// client asks for another one (connect bytes or `Bitstream,x.y`).
     #[arg(long, default_value = "4.1")]
     pub natnet_version: String,
+    /// The tool's rigid-body name in the model definitions (streaming id 1).
+    #[arg(long, default_value = "tool")]
+    pub natnet_rigid_body: String,
     /// Also send NatNet frames to this multicast group:port.
     #[arg(long)]
     pub natnet_multicast: Option<String>,
@@ -427,6 +431,7 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
             version: Version::parse(&args.natnet_version)
                 .ok_or_else(|| format!("bad --natnet-version `{}`", args.natnet_version))?,
             rigid_body_id: 1,
+            rigid_body_name: args.natnet_rigid_body.clone(),
             multicast: args
                 .natnet_multicast
                 .as_ref()

@@ -22,8 +22,12 @@ const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
 
 pub struct NatNetStream {
     pub bind: String,
+    /// The version streamed unless a unicast client asks for another (its
+    /// connect bytes, or `Bitstream,x.y`); the multicast stream's.
     pub version: Version,
     pub rigid_body_id: i32,
+    /// The rigid body's name in the model definitions.
+    pub rigid_body_name: String,
     pub multicast: Option<SocketAddr>,
     /// Marker positions in the tool frame, streamed as labeled markers 1..n.
     pub markers_in_tool_m: Vec<[f64; 3]>,
@@ -32,20 +36,38 @@ pub struct NatNetStream {
 struct NatNetServer {
     socket: UdpSocket,
     config: NatNetStream,
-    clients: Vec<(SocketAddr, Instant)>,
+    clients: Vec<Client>,
     frame_number: i32,
+}
+
+/// A unicast client: where it is, when it was last heard, what it is streamed.
+struct Client {
+    addr: SocketAddr,
+    seen: Instant,
+    version: Version,
+}
+
+/// The stream versions robot-sim can serve.
+fn servable(v: Version) -> bool {
+    (Version(3, 0)..=Version(4, 1)).contains(&v)
 }
 
 impl NatNetServer {
     fn poll_requests(&mut self) {
         let mut buf = [0u8; 2048];
         while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
-            match natnet::message_id(&buf[..n]) {
+            let datagram = &buf[..n];
+            match natnet::message_id(datagram) {
                 Some(natnet::NAT_CONNECT) => {
+                    // The connect bytes choose the stream, as in Motive.
+                    let version = natnet::connect_requested_version(datagram)
+                        .filter(|v| servable(*v))
+                        .unwrap_or(self.config.version);
+                    self.touch(from).version = version;
                     let info = ServerInfo {
                         app_name: "ilc-console robot-sim".into(),
                         app_version: [0, 1, 0, 0],
-                        natnet_version: [self.config.version.0, self.config.version.1, 0, 0],
+                        natnet_version: [version.0, version.1, 0, 0],
                         clock_frequency_hz: 1_000_000_000,
                         data_port: self.socket.local_addr().map(|a| a.port()).unwrap_or(0),
                         multicast: self.config.multicast.is_some(),
@@ -55,20 +77,90 @@ impl NatNetServer {
                         },
                     };
                     let _ = self.socket.send_to(&natnet::encode_server_info(&info), from);
+                }
+                Some(natnet::NAT_KEEPALIVE) => {
                     self.touch(from);
                 }
-                Some(natnet::NAT_KEEPALIVE) => self.touch(from),
+                Some(natnet::NAT_REQUEST) => {
+                    let reply = match natnet::decode_request(datagram) {
+                        Ok(command) => self.command(from, &command),
+                        Err(_) => natnet::Response::Code(-1),
+                    };
+                    let _ = self.socket.send_to(&natnet::encode_response(&reply), from);
+                }
+                Some(natnet::NAT_REQUEST_MODELDEF) => {
+                    let version = self.touch(from).version;
+                    let _ = self
+                        .socket
+                        .send_to(&natnet::encode_model_definitions(&self.definitions(), version), from);
+                }
                 _ => {}
             }
         }
-        self.clients.retain(|(_, seen)| seen.elapsed() < CLIENT_TIMEOUT);
+        self.clients.retain(|c| c.seen.elapsed() < CLIENT_TIMEOUT);
     }
 
-    fn touch(&mut self, from: SocketAddr) {
-        match self.clients.iter_mut().find(|(a, _)| *a == from) {
-            Some(c) => c.1 = Instant::now(),
-            None => self.clients.push((from, Instant::now())),
+    /// `Bitstream` reports the client's stream version, `Bitstream,x.y`
+    /// switches it (0 = done, 1 = a version robot-sim cannot serve).
+    fn command(&mut self, from: SocketAddr, command: &str) -> natnet::Response {
+        let client = self.touch(from);
+        match command.split_once(',') {
+            None if command == "Bitstream" => natnet::Response::Text(natnet::bitstream_command(client.version)),
+            Some(("Bitstream", v)) => match Version::parse(v).filter(|v| servable(*v)) {
+                Some(v) => {
+                    client.version = v;
+                    natnet::Response::Code(0)
+                }
+                None => natnet::Response::Code(1),
+            },
+            _ => natnet::Response::Code(-1),
         }
+    }
+
+    fn definitions(&self) -> natnet::ModelDefinitions {
+        let markers: Vec<natnet::RigidBodyMarker> = self
+            .config
+            .markers_in_tool_m
+            .iter()
+            .enumerate()
+            .map(|(i, m)| natnet::RigidBodyMarker {
+                offset: m.map(|c| c as f32),
+                label: 0,
+                name: format!("Marker{}", i + 1),
+            })
+            .collect();
+        let name = self.config.rigid_body_name.clone();
+        natnet::ModelDefinitions {
+            marker_sets: vec![natnet::MarkerSetDescription {
+                name: name.clone(),
+                markers: markers.iter().map(|m| m.name.clone()).collect(),
+            }],
+            rigid_bodies: vec![natnet::RigidBodyDescription {
+                name,
+                id: self.config.rigid_body_id,
+                parent_id: -1,
+                offset: [0.0; 3],
+                markers,
+            }],
+            stopped_at_type: None,
+        }
+    }
+
+    fn touch(&mut self, from: SocketAddr) -> &mut Client {
+        let at = match self.clients.iter().position(|c| c.addr == from) {
+            Some(i) => i,
+            None => {
+                self.clients.push(Client {
+                    addr: from,
+                    seen: Instant::now(),
+                    version: self.config.version,
+                });
+                self.clients.len() - 1
+            }
+        };
+        let c = &mut self.clients[at];
+        c.seen = Instant::now();
+        c
     }
 
     fn send(&mut self, frame: &crate::mocap::MocapFrame, now_s: f64) {
@@ -125,12 +217,11 @@ impl NatNetServer {
             params: 0,
             tolerated: Default::default(),
         };
-        let bytes = natnet::encode_frame(&f, self.config.version);
-        for (addr, _) in &self.clients {
-            let _ = self.socket.send_to(&bytes, addr);
+        for c in &self.clients {
+            let _ = self.socket.send_to(&natnet::encode_frame(&f, c.version), c.addr);
         }
         if let Some(m) = self.config.multicast {
-            let _ = self.socket.send_to(&bytes, m);
+            let _ = self.socket.send_to(&natnet::encode_frame(&f, self.config.version), m);
         }
     }
 }

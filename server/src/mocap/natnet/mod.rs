@@ -1,9 +1,14 @@
 //! OptiTrack Motive streaming over NatNet 3.x/4.x: the console's client.
 //!
-//! Unicast: the client sends NAT_CONNECT to the server's command port, learns
-//! the NatNet version and clock from NAT_SERVERINFO, receives frames on the
-//! same socket, and sends NAT_KEEPALIVE every second. Multicast: frames are
-//! read from the data port joined to the group. The pose comes from one rigid
+//! Unicast: the client sends NAT_CONNECT to the server's command port (with
+//! the forced stream version in the connect bytes, as the SDK clients do),
+//! learns the NatNet version and clock from NAT_SERVERINFO, switches the
+//! stream with `Bitstream,x.y` when the server did not take the connect
+//! bytes (checking its answer), receives frames on the same socket, and sends
+//! NAT_KEEPALIVE every second. Multicast: frames are read from the data port
+//! joined to the group. A rigid body named in Motive is found through the
+//! model definitions, requested at connect and again whenever a frame says
+//! the tracked models changed. The pose comes from one rigid
 //! body (its tracking-valid flag respected) or from three labeled markers by
 //! a least-squares fit, then `base_from_world · world_from_body · body_from_tool`.
 //! Capture time = arrival − (transmit − mid-exposure) on the console clock.
@@ -20,8 +25,10 @@ use ilc_core::nalgebra::Vector3;
 use serde::Deserialize;
 
 use ilc_formats::natnet::{
-    Frame, NAT_FRAMEOFDATA, NAT_SERVERINFO, Version, decode_frame, decode_server_info, encode_connect,
-    encode_keepalive, message_id,
+    Frame, ModelDefinitions, NAT_FRAMEOFDATA, NAT_MODELDEF, NAT_RESPONSE, NAT_SERVERINFO, NAT_UNRECOGNIZED_REQUEST,
+    PARAMS_MODELS_CHANGED, Response, ServerInfo, Version, bitstream_command, decode_frame, decode_model_definitions,
+    decode_response, decode_server_info, encode_connect, encode_keepalive, encode_request,
+    encode_request_model_definitions, message_id,
 };
 
 use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
@@ -72,7 +79,11 @@ pub struct NatNetConfig {
     /// Force a NatNet version ("3.1", "4.1"); by default the server's.
     #[serde(default)]
     pub version: Option<String>,
-    /// Take the pose from this rigid body ...
+    /// Take the pose from the rigid body of this name in Motive (found
+    /// through the model definitions) ...
+    #[serde(default)]
+    pub rigid_body: Option<String>,
+    /// ... or of this streaming id ...
     #[serde(default)]
     pub rigid_body_id: Option<i32>,
     /// ... or fit it to these labeled markers, at these body-frame positions (m).
@@ -106,6 +117,7 @@ impl NatNetConfig {
             multicast_interface: None,
             data_port: default_data_port(),
             version: None,
+            rigid_body: None,
             rigid_body_id: Some(id),
             marker_ids: None,
             marker_positions_m: None,
@@ -149,6 +161,8 @@ pub struct NatNetCounters {
     pub longer_records: u64,
     /// Why the last malformed datagram did not decode.
     pub last_error: Option<String>,
+    /// Model definitions received (at connect, and after each change).
+    pub model_definitions: u64,
 }
 
 struct Shared {
@@ -172,7 +186,16 @@ const UNTRACKED: Duration = Duration::from_secs(1);
 
 enum Source {
     RigidBody(i32),
-    Markers { ids: Vec<i32>, body: Vec<Vector3<f64>> },
+    /// A rigid body by name, and its id in the latest model definitions
+    /// (`None` while the name is in none).
+    Named {
+        name: String,
+        id: Option<i32>,
+    },
+    Markers {
+        ids: Vec<i32>,
+        body: Vec<Vector3<f64>>,
+    },
 }
 
 /// The console's NatNet client.
@@ -191,15 +214,24 @@ fn io(e: std::io::Error) -> MocapError {
 
 impl NatNetClient {
     pub fn connect(config: &NatNetConfig) -> Result<NatNetClient, MocapError> {
-        let source = match (&config.rigid_body_id, &config.marker_ids, &config.marker_positions_m) {
-            (Some(id), None, _) => Source::RigidBody(*id),
-            (None, Some(ids), Some(pos)) if ids.len() == pos.len() && ids.len() >= 3 => Source::Markers {
+        let mut source = match (
+            &config.rigid_body,
+            &config.rigid_body_id,
+            &config.marker_ids,
+            &config.marker_positions_m,
+        ) {
+            (Some(name), None, None, _) => Source::Named {
+                name: name.clone(),
+                id: None,
+            },
+            (None, Some(id), None, _) => Source::RigidBody(*id),
+            (None, None, Some(ids), Some(pos)) if ids.len() == pos.len() && ids.len() >= 3 => Source::Markers {
                 ids: ids.clone(),
                 body: pos.iter().map(|p| Vector3::from(*p)).collect(),
             },
             _ => {
                 return Err(MocapError::Io(
-                    "give either rigid_body_id, or marker_ids with as many (≥ 3) marker_positions_m".into(),
+                    "give one of rigid_body (its name in Motive), rigid_body_id, or marker_ids with as many (≥ 3) marker_positions_m".into(),
                 ));
             }
         };
@@ -217,30 +249,62 @@ impl NatNetClient {
             .transpose()?;
         // Handshake: learn the server's version and clock.
         let mut buf = vec![0u8; 65536];
-        let mut info = None;
-        for _ in 0..10 {
-            command
-                .send_to(&encode_connect("ilc-console", wanted.unwrap_or(Version(4, 1))), server)
-                .map_err(io)?;
-            if let Ok((n, _)) = command.recv_from(&mut buf)
-                && message_id(&buf[..n]) == Some(NAT_SERVERINFO)
-            {
-                info = Some(decode_server_info(&buf[..n]).map_err(|e| MocapError::Io(e.to_string()))?);
-                break;
+        let info = request(
+            &command,
+            server,
+            &encode_connect("ilc-console", wanted),
+            NAT_SERVERINFO,
+            &mut buf,
+        )
+        .ok_or_else(|| MocapError::Io(format!("no NatNet server answered at {server}")))?;
+        let info: ServerInfo = decode_server_info(&info).map_err(|e| MocapError::Io(e.to_string()))?;
+        let streamed = Version(info.natnet_version[0], info.natnet_version[1]);
+        let version = match wanted {
+            Some(w) if w != streamed => {
+                if config.multicast_group.is_some() {
+                    return Err(MocapError::Io(format!(
+                        "the server streams NatNet {streamed} to its multicast group and version {w} is forced; \
+                         the stream version can be switched only for unicast (set Motive's to {w}, or drop `version`)"
+                    )));
+                }
+                switch_bitstream(&command, server, w, streamed, &mut buf)?;
+                w
             }
-        }
-        let info = info.ok_or_else(|| MocapError::Io(format!("no NatNet server answered at {server}")))?;
-        let version = wanted.unwrap_or(Version(info.natnet_version[0], info.natnet_version[1]));
+            Some(w) => w,
+            None => streamed,
+        };
         if version < Version(3, 0) {
             return Err(MocapError::Io(format!(
-                "NatNet {}.{} is too old; 3.0 or later is needed",
-                version.0, version.1
+                "NatNet {version} is too old; 3.0 or later is needed"
             )));
+        }
+        let mut definitions = 0;
+        if let Source::Named { name, id } = &mut source {
+            let reply = request(
+                &command,
+                server,
+                &encode_request_model_definitions(),
+                NAT_MODELDEF,
+                &mut buf,
+            )
+            .ok_or_else(|| MocapError::Io(format!("{server} sent no model definitions to find `{name}` in")))?;
+            let defs = decode_model_definitions(&reply, version)
+                .map_err(|e| MocapError::Io(format!("model definitions did not decode: {e}")))?;
+            definitions += 1;
+            *id = Some(defs.rigid_body_id(name).ok_or_else(|| {
+                MocapError::Io(format!(
+                    "Motive streams no rigid body named `{name}` (it has: {})",
+                    rigid_body_names(&defs)
+                ))
+            })?);
         }
         let clock_hz = info.clock_frequency_hz;
         let shared = Arc::new(Mutex::new(Shared {
             frames: Vec::new(),
-            counters: NatNetCounters::default(),
+            counters: NatNetCounters {
+                model_definitions: definitions,
+                ..NatNetCounters::default()
+            },
             last_arrival: None,
             untracked_since: None,
             last_malformed: None,
@@ -255,6 +319,11 @@ impl NatNetClient {
             base_from_world: config.registration(),
             clock_hz,
             version,
+        };
+        let requests = Requests {
+            socket: command.try_clone().map_err(io)?,
+            server,
+            last_model_request: None,
         };
         let data = match &config.multicast_group {
             None => command.try_clone().map_err(io)?,
@@ -281,7 +350,7 @@ impl NatNetClient {
             threads.push(
                 std::thread::Builder::new()
                     .name("natnet-rx".into())
-                    .spawn(move || receive(data, convert, shared, stop))
+                    .spawn(move || receive(data, requests, convert, shared, stop))
                     .map_err(io)?,
             );
         }
@@ -317,10 +386,7 @@ impl NatNetClient {
             stop,
             threads,
             rate_hz: config.rate_hz,
-            description: format!(
-                "natnet {}.{} {} from {server} ({})",
-                version.0, version.1, mode, info.app_name
-            ),
+            description: format!("natnet {version} {mode} from {server} ({})", info.app_name),
             version,
         })
     }
@@ -328,6 +394,104 @@ impl NatNetClient {
     /// Frames received, datagrams that did not decode, and what was tolerated.
     pub fn counters(&self) -> NatNetCounters {
         self.shared.lock().expect("natnet lock").counters.clone()
+    }
+}
+
+/// Sends `datagram` up to ten times until a reply of message `expect`
+/// arrives (other datagrams, e.g. frames, are skipped); `None` if none did.
+fn request(socket: &UdpSocket, server: SocketAddr, datagram: &[u8], expect: u16, buf: &mut [u8]) -> Option<Vec<u8>> {
+    for _ in 0..10 {
+        socket.send_to(datagram, server).ok()?;
+        let deadline = Instant::now() + Duration::from_millis(200);
+        while Instant::now() < deadline {
+            if let Ok((n, _)) = socket.recv_from(buf) {
+                match message_id(&buf[..n]) {
+                    Some(id) if id == expect => return Some(buf[..n].to_vec()),
+                    // The server does not know the request: asking again will not help.
+                    Some(NAT_UNRECOGNIZED_REQUEST) if expect == NAT_RESPONSE => {
+                        return Some(buf[..n].to_vec());
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    None
+}
+
+/// `Bitstream,x.y`, as the SDK does when the server streams another version
+/// than the one wanted; the server's answer is checked, and the version it
+/// then reports (`Bitstream` query) must be the one asked for.
+fn switch_bitstream(
+    socket: &UdpSocket,
+    server: SocketAddr,
+    wanted: Version,
+    streamed: Version,
+    buf: &mut [u8],
+) -> Result<(), MocapError> {
+    let refused = |why: String| {
+        MocapError::Io(format!(
+            "the server streams NatNet {streamed} and did not switch to the forced {wanted}: {why}"
+        ))
+    };
+    let answer = |command: &str, buf: &mut [u8]| -> Result<Response, MocapError> {
+        let reply = request(socket, server, &encode_request(command), NAT_RESPONSE, buf)
+            .ok_or_else(|| refused(format!("no answer to `{command}`")))?;
+        if message_id(&reply) == Some(NAT_UNRECOGNIZED_REQUEST) {
+            return Err(refused(format!("`{command}` is not a request it knows")));
+        }
+        decode_response(&reply).map_err(|e| refused(format!("its answer did not decode: {e}")))
+    };
+    match answer(&bitstream_command(wanted), buf)? {
+        Response::Code(0) => {}
+        Response::Code(c) => return Err(refused(format!("it answered code {c}"))),
+        text @ Response::Text(_) if text.bitstream() == Some(wanted) => return Ok(()),
+        Response::Text(t) => return Err(refused(format!("it answered `{t}`"))),
+    }
+    match answer("Bitstream", buf) {
+        Ok(r) => match r.bitstream() {
+            Some(now) if now == wanted => Ok(()),
+            Some(now) => Err(refused(format!("it now reports {now}"))),
+            // A server that does not report its bitstream: its "done" stands.
+            None => Ok(()),
+        },
+        Err(_) => Ok(()),
+    }
+}
+
+fn rigid_body_names(defs: &ModelDefinitions) -> String {
+    if defs.rigid_bodies.is_empty() {
+        return "none".into();
+    }
+    let names: Vec<String> = defs
+        .rigid_bodies
+        .iter()
+        .map(|b| format!("`{}` (id {})", b.name, b.id))
+        .collect();
+    names.join(", ")
+}
+
+/// The receive thread's way back to the server's command port: model
+/// definitions are requested again when the tracked models change.
+struct Requests {
+    socket: UdpSocket,
+    server: SocketAddr,
+    last_model_request: Option<Instant>,
+}
+
+impl Requests {
+    /// At most every 200 ms: a change is flagged on many frames in a row.
+    fn model_definitions(&mut self) {
+        if self
+            .last_model_request
+            .is_some_and(|t| t.elapsed() < Duration::from_millis(200))
+        {
+            return;
+        }
+        self.last_model_request = Some(Instant::now());
+        if let Err(e) = self.socket.send_to(&encode_request_model_definitions(), self.server) {
+            tracing::warn!(error = %e, "could not request NatNet model definitions");
+        }
     }
 }
 
@@ -339,25 +503,29 @@ struct Converter {
     version: Version,
 }
 
+/// The world pose of rigid body `id` in frame `f`, if it is there, tracked and finite.
+fn rigid_body_pose(f: &Frame, id: i32) -> Option<Pose> {
+    let rb = f.rigid_bodies.iter().find(|b| b.id == id)?;
+    if !rb.tracking_valid {
+        return None;
+    }
+    let p = rb.position.map(f64::from);
+    let q = rb.orientation.map(f64::from);
+    if !p.iter().chain(&q).all(|v| v.is_finite()) {
+        return None;
+    }
+    let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if norm.is_nan() || norm <= 0.5 {
+        return None;
+    }
+    pose_from_xyz_quat(p, [q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm]).ok()
+}
+
 impl Converter {
     fn pose(&self, f: &Frame) -> Option<Pose> {
         let world_from_body = match &self.source {
-            Source::RigidBody(id) => {
-                let rb = f.rigid_bodies.iter().find(|b| b.id == *id)?;
-                if !rb.tracking_valid {
-                    return None;
-                }
-                let p = rb.position.map(f64::from);
-                let q = rb.orientation.map(f64::from);
-                if !p.iter().chain(&q).all(|v| v.is_finite()) {
-                    return None;
-                }
-                let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-                if norm.is_nan() || norm <= 0.5 {
-                    return None;
-                }
-                pose_from_xyz_quat(p, [q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm]).ok()?
-            }
+            Source::RigidBody(id) => rigid_body_pose(f, *id)?,
+            Source::Named { id, .. } => rigid_body_pose(f, (*id)?)?,
             Source::Markers { ids, body } => {
                 let measured: Option<Vec<Vector3<f64>>> = ids
                     .iter()
@@ -391,19 +559,47 @@ impl Converter {
     }
 }
 
-fn receive(socket: UdpSocket, convert: Converter, shared: Arc<Mutex<Shared>>, stop: Arc<AtomicBool>) {
+fn receive(
+    socket: UdpSocket,
+    mut requests: Requests,
+    mut convert: Converter,
+    shared: Arc<Mutex<Shared>>,
+    stop: Arc<AtomicBool>,
+) {
+    let multicast = socket.local_addr().ok() != requests.socket.local_addr().ok();
+    if multicast {
+        // Replies to our requests come to the command socket: read it between frames.
+        if let Err(e) = requests.socket.set_nonblocking(true) {
+            tracing::error!(error = %e, "NatNet command socket cannot be polled; model changes will not be followed");
+        }
+    }
     let mut buf = vec![0u8; 65536];
     while !stop.load(Ordering::Relaxed) {
+        if multicast {
+            while let Ok((n, _)) = requests.socket.recv_from(&mut buf) {
+                if message_id(&buf[..n]) == Some(NAT_MODELDEF) {
+                    model_definitions(&buf[..n], &mut convert, &shared);
+                }
+            }
+        }
         let Ok((n, _)) = socket.recv_from(&mut buf) else {
             continue;
         };
         let arrival = Instant::now();
-        if message_id(&buf[..n]) != Some(NAT_FRAMEOFDATA) {
-            continue;
+        match message_id(&buf[..n]) {
+            Some(NAT_FRAMEOFDATA) => {}
+            Some(NAT_MODELDEF) => {
+                model_definitions(&buf[..n], &mut convert, &shared);
+                continue;
+            }
+            _ => continue,
         }
         let mut s = shared.lock().expect("natnet lock");
         match decode_frame(&buf[..n], convert.version) {
             Ok(f) => {
+                if f.params & PARAMS_MODELS_CHANGED != 0 && matches!(convert.source, Source::Named { .. }) {
+                    requests.model_definitions();
+                }
                 let latency_s = convert.latency_s(&f);
                 let capture_time_s = crate::clock::seconds_at(arrival) - latency_s;
                 // Between trials nobody polls: keep the last few seconds only.
@@ -437,6 +633,30 @@ fn receive(socket: UdpSocket, convert: Converter, shared: Arc<Mutex<Shared>>, st
                 s.counters.last_error = Some(e.to_string());
                 s.last_malformed = Some(arrival);
             }
+        }
+    }
+}
+
+/// New model definitions: the named rigid body's id follows them.
+fn model_definitions(datagram: &[u8], convert: &mut Converter, shared: &Mutex<Shared>) {
+    let mut s = shared.lock().expect("natnet lock");
+    match decode_model_definitions(datagram, convert.version) {
+        Ok(defs) => {
+            s.counters.model_definitions += 1;
+            if let Source::Named { name, id } = &mut convert.source {
+                let now = defs.rigid_body_id(name);
+                if now != *id {
+                    match now {
+                        Some(n) => tracing::info!(rigid_body = %name, id = n, "the rigid body's streaming id changed"),
+                        None => tracing::warn!(rigid_body = %name, "the rigid body is no longer in Motive's models"),
+                    }
+                }
+                *id = now;
+            }
+        }
+        Err(e) => {
+            s.counters.malformed += 1;
+            s.counters.last_error = Some(format!("model definitions: {e}"));
         }
     }
 }

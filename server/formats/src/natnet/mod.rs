@@ -1,12 +1,28 @@
-//! NatNet 3.x / 4.x packets: the frame of mocap data, server info, connect
-//! and keep-alive. Layout as published in the NatNet SDK's PacketClient;
-//! all little-endian. Decoding is bounds-checked: a truncated or malformed
+//! NatNet 3.x / 4.x packets: the frame of mocap data, server info, connect,
+//! keep-alive, command requests and responses (`Bitstream,x.y`), and model
+//! definitions. Layout as published in the NatNet SDK's PacketClient and
+//! Python client; all little-endian. Decoding is bounds-checked: a truncated or malformed
 //! datagram is an error value, never a panic or a huge allocation.
+
+mod definitions;
+
+pub use definitions::{
+    MarkerSetDescription, ModelDefinitions, RigidBodyDescription, RigidBodyMarker, decode_model_definitions,
+    encode_model_definitions,
+};
 
 pub const NAT_CONNECT: u16 = 0;
 pub const NAT_SERVERINFO: u16 = 1;
+pub const NAT_REQUEST: u16 = 2;
+pub const NAT_RESPONSE: u16 = 3;
+pub const NAT_REQUEST_MODELDEF: u16 = 4;
+pub const NAT_MODELDEF: u16 = 5;
 pub const NAT_FRAMEOFDATA: u16 = 7;
 pub const NAT_KEEPALIVE: u16 = 10;
+pub const NAT_UNRECOGNIZED_REQUEST: u16 = 100;
+/// Frame params bit 1: the tracked models changed since the last frame;
+/// clients request the model definitions again.
+pub const PARAMS_MODELS_CHANGED: u16 = 0x02;
 
 /// A NatNet protocol version (major, minor).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -22,6 +38,12 @@ impl Version {
         let major = it.next()?.trim().parse().ok()?;
         let minor = it.next().map(|m| m.trim().parse().ok()).unwrap_or(Some(0))?;
         Some(Version(major, minor))
+    }
+}
+
+impl std::fmt::Display for Version {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{}", self.0, self.1)
     }
 }
 
@@ -103,6 +125,12 @@ pub struct ServerInfo {
 struct Reader<'a> {
     b: &'a [u8],
     at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn new(b: &'a [u8]) -> Reader<'a> {
+        Reader { b, at: 0 }
+    }
 }
 
 impl<'a> Reader<'a> {
@@ -219,7 +247,7 @@ pub fn decode_frame(datagram: &[u8], v: Version) -> Result<Frame, PacketError> {
     if v < Version(3, 0) {
         return Err(PacketError::UnsupportedVersion(v.0, v.1));
     }
-    let mut r = Reader { b: datagram, at: 0 };
+    let mut r = Reader::new(datagram);
     let id = r.u16()?;
     let declared = r.u16()? as usize;
     if id != NAT_FRAMEOFDATA {
@@ -441,15 +469,118 @@ fn name_field(name: &str) -> [u8; 256] {
     out
 }
 
-/// NAT_CONNECT with the client's name and NatNet version.
-pub fn encode_connect(client: &str, v: Version) -> Vec<u8> {
-    let mut o = Vec::with_capacity(4 + 264);
+/// Payload bytes of the SDK's NAT_CONNECT: a 264-byte name block, a zero,
+/// the requested version (4 bytes) and padding, then the terminating NUL.
+const CONNECT_PAYLOAD: usize = 271;
+/// Where the requested stream version sits in the connect payload.
+const CONNECT_VERSION_AT: usize = 265;
+
+/// NAT_CONNECT as the SDK clients send it: the client's name, then the
+/// requested stream version in the connect bytes (zeros: the server's own).
+pub fn encode_connect(client: &str, requested: Option<Version>) -> Vec<u8> {
+    let mut o = Vec::with_capacity(4 + CONNECT_PAYLOAD);
     o.extend_from_slice(&NAT_CONNECT.to_le_bytes());
-    o.extend_from_slice(&264u16.to_le_bytes());
-    o.extend_from_slice(&name_field(client));
-    o.extend_from_slice(&[0, 1, 0, 0]);
-    o.extend_from_slice(&[v.0, v.1, 0, 0]);
+    o.extend_from_slice(&(CONNECT_PAYLOAD as u16).to_le_bytes());
+    let mut payload = [0u8; CONNECT_PAYLOAD];
+    payload[..256].copy_from_slice(&name_field(client));
+    if let Some(v) = requested {
+        payload[CONNECT_VERSION_AT] = v.0;
+        payload[CONNECT_VERSION_AT + 1] = v.1;
+    }
+    o.extend_from_slice(&payload);
     o
+}
+
+/// The stream version a NAT_CONNECT asks for; `None` when it asks for the
+/// server's own (zeros, or an older client's shorter connect).
+pub fn connect_requested_version(datagram: &[u8]) -> Option<Version> {
+    let payload = datagram.get(4..)?;
+    let v = payload.get(CONNECT_VERSION_AT..CONNECT_VERSION_AT + 2)?;
+    (v != [0, 0]).then_some(Version(v[0], v[1]))
+}
+
+/// NAT_REQUEST: a NUL-terminated command string, e.g. `Bitstream,3.1`.
+pub fn encode_request(command: &str) -> Vec<u8> {
+    let mut o = Vec::with_capacity(5 + command.len());
+    o.extend_from_slice(&NAT_REQUEST.to_le_bytes());
+    o.extend_from_slice(&((command.len() + 1) as u16).to_le_bytes());
+    o.extend_from_slice(command.as_bytes());
+    o.push(0);
+    o
+}
+
+/// The command string of a NAT_REQUEST.
+pub fn decode_request(datagram: &[u8]) -> Result<String, PacketError> {
+    let mut r = Reader::new(datagram);
+    let id = r.u16()?;
+    if id != NAT_REQUEST {
+        return Err(PacketError::UnexpectedMessage(id));
+    }
+    let _n = r.u16()?;
+    r.cstr()
+}
+
+/// NAT_REQUEST_MODELDEF: no payload.
+pub fn encode_request_model_definitions() -> Vec<u8> {
+    let mut o = NAT_REQUEST_MODELDEF.to_le_bytes().to_vec();
+    o.extend_from_slice(&0u16.to_le_bytes());
+    o
+}
+
+/// What a server answers to a NAT_REQUEST: a 4-byte code (0 = done) or text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Response {
+    Code(i32),
+    Text(String),
+}
+
+impl Response {
+    /// `Bitstream,x.y`: the version the server now streams, when it says so.
+    pub fn bitstream(&self) -> Option<Version> {
+        match self {
+            Response::Text(t) => t.strip_prefix("Bitstream,").and_then(Version::parse),
+            Response::Code(_) => None,
+        }
+    }
+}
+
+pub fn encode_response(response: &Response) -> Vec<u8> {
+    let mut o = NAT_RESPONSE.to_le_bytes().to_vec();
+    match response {
+        Response::Code(c) => {
+            o.extend_from_slice(&4u16.to_le_bytes());
+            o.extend_from_slice(&c.to_le_bytes());
+        }
+        Response::Text(t) => {
+            o.extend_from_slice(&((t.len() + 1) as u16).to_le_bytes());
+            o.extend_from_slice(t.as_bytes());
+            o.push(0);
+        }
+    }
+    o
+}
+
+/// A NAT_RESPONSE: exactly 4 payload bytes are a code, anything else text
+/// (the SDK's rule).
+pub fn decode_response(datagram: &[u8]) -> Result<Response, PacketError> {
+    let mut r = Reader::new(datagram);
+    let id = r.u16()?;
+    if id != NAT_RESPONSE {
+        return Err(PacketError::UnexpectedMessage(id));
+    }
+    let n = r.u16()?;
+    if n == 4 {
+        return Ok(Response::Code(r.i32()?));
+    }
+    // Text: up to the first NUL, or to the end when a server omits it.
+    let rest = &datagram[r.at..];
+    let end = rest.iter().position(|&c| c == 0).unwrap_or(rest.len());
+    Ok(Response::Text(String::from_utf8_lossy(&rest[..end]).into_owned()))
+}
+
+/// The `Bitstream,x.y` command that switches a unicast stream's version.
+pub fn bitstream_command(v: Version) -> String {
+    format!("Bitstream,{v}")
 }
 
 pub fn encode_keepalive() -> Vec<u8> {
@@ -480,7 +611,7 @@ pub fn encode_server_info(info: &ServerInfo) -> Vec<u8> {
 }
 
 pub fn decode_server_info(datagram: &[u8]) -> Result<ServerInfo, PacketError> {
-    let mut r = Reader { b: datagram, at: 0 };
+    let mut r = Reader::new(datagram);
     let id = r.u16()?;
     if id != NAT_SERVERINFO {
         return Err(PacketError::UnexpectedMessage(id));
