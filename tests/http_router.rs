@@ -39,7 +39,7 @@ fn error_message(v: &Value) -> String {
     v["error"]["message"].as_str().unwrap().to_string()
 }
 
-const PROTECTED: [(&str, &str); 26] = [
+const PROTECTED: [(&str, &str); 29] = [
     ("GET", "/api/status"),
     ("GET", "/api/robot"),
     ("GET", "/api/tasks"),
@@ -66,9 +66,12 @@ const PROTECTED: [(&str, &str); 26] = [
     ("POST", "/api/ws-ticket"),
     ("GET", "/api/journal"),
     ("GET", "/api/restore-failures"),
+    ("GET", "/api/registration"),
+    ("POST", "/api/registration/poses"),
+    ("DELETE", "/api/registration/poses"),
 ];
 
-const OPERATOR_ONLY: [(&str, &str, Option<&str>); 9] = [
+const OPERATOR_ONLY: [(&str, &str, Option<&str>); 11] = [
     ("POST", "/api/control/take", None),
     ("POST", "/api/control/release", None),
     ("POST", "/api/estop/reset", None),
@@ -78,6 +81,8 @@ const OPERATOR_ONLY: [(&str, &str, Option<&str>); 9] = [
     ("POST", "/api/sessions/1/approve", None),
     ("POST", "/api/sessions/1/reject", None),
     ("POST", "/api/sessions/1/abort", None),
+    ("POST", "/api/registration/poses", None),
+    ("DELETE", "/api/registration/poses", None),
 ];
 
 #[tokio::test]
@@ -302,4 +307,42 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
     let (s, v) = call(&router, "POST", "/api/sessions/1/approve", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::CONFLICT);
     assert!(error_message(&v).contains("plan first"));
+}
+
+#[tokio::test]
+async fn registration_poses_are_captured_between_trials_and_solved_once_they_suffice() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState {
+        console: console(dir.path()),
+    });
+    // Without control: refused, nothing captured.
+    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::CONFLICT, "{v}");
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    // The simulated robot holds at its reference pose: one pose captures.
+    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    assert_eq!(v["poses"], 1);
+    assert!(v["solution"].is_null());
+    assert!(v["unsolved"].as_str().unwrap().contains("at least 3 held poses"), "{v}");
+    // The same pose three times turns the tool about no axis: no solution, said why.
+    for _ in 0..2 {
+        call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    }
+    let (s, v) = call(&router, "GET", "/api/registration", Some(VIEWER), None).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(v["poses"], 3);
+    assert!(
+        v["unsolved"].as_str().is_some_and(|u| u.contains("too few axes")),
+        "{v}"
+    );
+    // Latched e-stop: no capture.
+    call(&router, "POST", "/api/estop", Some(VIEWER), None).await;
+    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    assert_eq!(
+        (s, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("estop_latched"))
+    );
+    let (s, v) = call(&router, "DELETE", "/api/registration/poses", Some(OPERATOR), None).await;
+    assert_eq!((s, v["poses"].as_u64()), (StatusCode::OK, Some(0)));
 }

@@ -406,3 +406,171 @@ fn robot_sim_serves_the_version_the_console_forces_and_its_rigid_body_by_name() 
         assert_eq!(counters.model_definitions, 1);
     }
 }
+
+/// Moves robot-sim's arm to `target` over `seconds` as a teach pendant
+/// would (straight in joint space, one command per period), then holds.
+fn jog(udp: &mut UdpLink, from: &[f64], target: &[f64], seconds: f64, seq: &mut u64) {
+    use ilc_console::trial::{Pacer, RealTime};
+    let periods = (seconds * 120.0) as usize;
+    let mut pacer = RealTime::new();
+    for k in 1..=periods {
+        let s = k as f64 / periods as f64;
+        let q: Vec<f64> = from.iter().zip(target).map(|(a, b)| a + (b - a) * s).collect();
+        pacer.wait_period(1.0 / 120.0);
+        *seq += 1;
+        udp.send(*seq, &q).unwrap();
+    }
+    // Settle on the target, then hold still.
+    for _ in 0..30 {
+        pacer.wait_period(1.0 / 120.0);
+        *seq += 1;
+        udp.send(*seq, target).unwrap();
+    }
+    udp.hold().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while udp.state().unwrap().status != ilc_console::robot::RobotStatus::Holding {
+        assert!(Instant::now() < deadline, "robot-sim did not report holding");
+        udp.heartbeat().unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_poses() {
+    use ilc_console::mocap::natnet::{Offset, UpAxis};
+    use ilc_console::registration::{CaptureSettings, capture_held_pose, solve};
+    use ilc_console::trial::RealTime;
+    use ilc_core::kinematics::pose_error;
+    // robot-sim streams Motive-style: a Y-up world 1.5 m in front of and
+    // rotated about the robot, and the rigid body 4 cm off the tool. Its
+    // robot is built exactly to the model (no geometry, offset, sensor or
+    // compliance errors): otherwise the model's own errors, which the hand–eye
+    // problem cannot tell from the registration, would blur what is tested.
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = std::fs::read_to_string(repo().join("config/humanoid.toml")).unwrap();
+    for key in [
+        "link_length_error_m",
+        "axis_misalignment_rad",
+        "joint_offset_rad",
+        "pot_gain_error",
+        "pot_bias_rad",
+        "body_compliance_rad_per_nm",
+        "arm_compliance_rad_per_nm",
+    ] {
+        let start = config.find(&format!("\n{key} = ")).expect(key) + 1;
+        let end = start + config[start..].find('\n').unwrap();
+        config.replace_range(start..end, &format!("{key} = 0.0"));
+    }
+    let urdf = repo().join("assets/humanoid/humanoid.urdf");
+    config = config.replace(
+        "\"../assets/humanoid/humanoid.urdf\"",
+        &format!("{:?}", urdf.display().to_string()),
+    );
+    let exact = dir.path().join("exact.toml");
+    std::fs::write(&exact, config).unwrap();
+    let (link, natnet) = (free_udp_port(), free_udp_port());
+    let world = Offset {
+        xyz: [1.5, -0.3, 0.2],
+        rpy: [0.0, 0.0, 2.0],
+    };
+    let body = Offset {
+        xyz: [0.0, 0.04, -0.02],
+        rpy: [0.3, 0.0, 0.0],
+    };
+    let six = |o: &Offset| {
+        format!(
+            "{},{},{},{},{},{}",
+            o.xyz[0], o.xyz[1], o.xyz[2], o.rpy[0], o.rpy[1], o.rpy[2]
+        )
+    };
+    let _sim = start_robot_sim_with(
+        link,
+        natnet,
+        "4.1",
+        &[
+            "--config",
+            exact.to_str().unwrap(),
+            "--natnet-up-axis",
+            "y",
+            "--natnet-base-from-world",
+            &six(&world),
+            "--natnet-body-from-tool",
+            &six(&body),
+        ],
+    );
+    let robot = humanoid();
+    let dof = robot.model.dof();
+    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(dof, 100)).unwrap();
+    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    // The console is told nothing about the world: identity registration.
+    let mut mocap = NatNetClient::connect(&NatNetConfig {
+        rate_hz: 120.0,
+        ..NatNetConfig::rigid_body("127.0.0.1", natnet, 1)
+    })
+    .unwrap();
+    let start = udp.state().unwrap().positions;
+    let (lo, hi) = (robot.model.lower_limits(), robot.model.upper_limits());
+    // Six held poses that turn the tool far about different axes.
+    let mut targets = Vec::new();
+    for k in 0..6usize {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        let mut q = start.clone();
+        for (j, qj) in q.iter_mut().enumerate() {
+            let delta = if (j + k) % 3 == 0 { 0.7 * sign } else { -0.3 * sign };
+            *qj = (*qj + delta).clamp(lo[j] + 0.05, hi[j] - 0.05);
+        }
+        targets.push(q);
+    }
+    let mut seq = 1u64 << 40;
+    let mut from = start;
+    let mut poses = Vec::new();
+    for target in &targets {
+        jog(&mut udp, &from, target, 0.7, &mut seq);
+        let mut pacer = RealTime::new();
+        let settings = CaptureSettings::default();
+        let pose = capture_held_pose(&mut udp, &mut mocap, &mut pacer, &robot.model, &settings).unwrap();
+        poses.push(pose);
+        from = target.clone();
+    }
+    let report = solve(&poses, UpAxis::Y).unwrap();
+    let hidden = NatNetConfig {
+        base_from_world: world.clone(),
+        up_axis: UpAxis::Y,
+        ..NatNetConfig::rigid_body("", 0, 1)
+    }
+    .registration();
+    let found = NatNetConfig {
+        base_from_world: Offset {
+            xyz: report.base_from_world.xyz,
+            rpy: report.base_from_world.rpy,
+        },
+        up_axis: UpAxis::Y,
+        ..NatNetConfig::rigid_body("", 0, 1)
+    }
+    .registration();
+    let e = pose_error(&hidden, &found);
+    assert!(
+        e.fixed_rows::<3>(0).norm() < 0.002 && e.fixed_rows::<3>(3).norm() < 0.1f64.to_radians(),
+        "base_from_world off by {e:?}: {report:?}"
+    );
+    let found_body = Offset {
+        xyz: report.body_from_tool.xyz,
+        rpy: report.body_from_tool.rpy,
+    }
+    .pose();
+    let eb = pose_error(&body.pose(), &found_body);
+    assert!(
+        eb.fixed_rows::<3>(0).norm() < 0.002 && eb.fixed_rows::<3>(3).norm() < 0.1f64.to_radians(),
+        "body_from_tool off by {eb:?}: {report:?}"
+    );
+    assert_eq!(report.poses, 6);
+    assert!(report.rms_position_m < 0.001, "{report:?}");
+    assert!(report.toml.contains("up_axis = \"y\"") && report.toml.contains("[server.mocap.base_from_world]"));
+    eprintln!(
+        "registration: rms {:.4} m, {:.3}°, condition {:.1e}; world off {:.4} m",
+        report.rms_position_m,
+        report.rms_rotation_deg,
+        report.condition,
+        e.fixed_rows::<3>(0).norm()
+    );
+}

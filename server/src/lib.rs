@@ -8,6 +8,7 @@
 //! - `sim`: the embedded simulated robot and motion capture (the plant).
 //! - `trial`: executing one trial on a link while recording mocap.
 //! - `learning`: a learning session: law + IK + trials + stop rule.
+//! - `registration`: mocap registration (hand–eye) from held poses.
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
@@ -20,6 +21,7 @@ pub mod learning;
 pub mod mocap;
 pub mod plots;
 pub mod recording;
+pub mod registration;
 pub mod report;
 pub mod robot;
 pub mod sim;

@@ -16,6 +16,7 @@ pub mod ilc;
 pub mod kinematics;
 pub mod markers;
 pub mod random;
+pub mod registration;
 pub mod tasks;
 
 pub use nalgebra;

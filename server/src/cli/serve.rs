@@ -13,7 +13,7 @@ use crate::config::{
 };
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
-use crate::mocap::natnet::NatNetClient;
+use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
 use crate::robot::{SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::{Scenario, simulate};
@@ -55,6 +55,16 @@ pub struct RobotSimArgs {
     /// The tool's rigid-body name in the model definitions (streaming id 1).
     #[arg(long, default_value = "tool")]
     pub natnet_rigid_body: String,
+    /// Stream in a mocap world other than the robot's base:
+    /// `base_from_world` as "x,y,z,roll,pitch,yaw" (m, rad), for registration tests.
+    #[arg(long)]
+    pub natnet_base_from_world: Option<String>,
+    /// The world's vertical axis ("y": Motive's default, turned as the console turns it).
+    #[arg(long, default_value = "z")]
+    pub natnet_up_axis: String,
+    /// The streamed rigid body relative to the tool: `body_from_tool` as "x,y,z,roll,pitch,yaw".
+    #[arg(long)]
+    pub natnet_body_from_tool: Option<String>,
     /// Also send NatNet frames to this multicast group:port.
     #[arg(long)]
     pub natnet_multicast: Option<String>,
@@ -315,6 +325,10 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         realtime: server.realtime,
         limits: server.limits,
         control_idle_takeover: Duration::from_secs_f64(server.control_idle_takeover_s.max(0.0)),
+        mocap_up_axis: match &server.mocap {
+            MocapConfig::Natnet(n) => n.up_axis,
+            MocapConfig::Sim => Default::default(),
+        },
         ..ConsoleOptions::new(robot, data_dir.clone(), tokens)
     };
     let console = Console::new(options, hardware)?;
@@ -413,6 +427,25 @@ impl Signals {
     }
 }
 
+/// "x,y,z,roll,pitch,yaw" as an offset (identity when absent).
+fn six(flag: &str, text: Option<&str>) -> Result<Offset> {
+    let Some(text) = text else {
+        return Ok(Offset::default());
+    };
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| format!("{flag} must be six numbers \"x,y,z,roll,pitch,yaw\""))?;
+    if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
+        return Err(format!("{flag} must be six finite numbers \"x,y,z,roll,pitch,yaw\"").into());
+    }
+    Ok(Offset {
+        xyz: [v[0], v[1], v[2]],
+        rpy: [v[3], v[4], v[5]],
+    })
+}
+
 pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
     let source = ConfigSource::from_arg(args.config.as_deref());
     let robot = load_robot_from(&source)?;
@@ -439,6 +472,21 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
                 .transpose()
                 .map_err(|_| "bad --natnet-multicast address")?,
             markers_in_tool_m: sim.mocap.markers_in_tool_m.clone(),
+            base_from_world: {
+                let offset = six("--natnet-base-from-world", args.natnet_base_from_world.as_deref())?;
+                let up_axis = match args.natnet_up_axis.as_str() {
+                    "y" => UpAxis::Y,
+                    "z" => UpAxis::Z,
+                    other => return Err(format!("--natnet-up-axis must be `y` or `z`, not `{other}`").into()),
+                };
+                NatNetConfig {
+                    base_from_world: offset,
+                    up_axis,
+                    ..NatNetConfig::rigid_body("", 0, 1)
+                }
+                .registration()
+            },
+            body_from_tool: six("--natnet-body-from-tool", args.natnet_body_from_tool.as_deref())?.pose(),
         }),
         None => None,
     };

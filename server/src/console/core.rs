@@ -38,7 +38,9 @@ use crate::mocap::AlignedPoses;
 use crate::recording::{
     LiveRecording, OpenRecording, RecordingHeader, RecordingTail, SessionStore, TrialData, open_file, recover,
 };
+use crate::registration::{MAX_POSES, RegistrationView};
 use crate::trial::{ExecOptions, Fault, RealtimeRequest, StopCause, TrialOutcome, TrialRecord};
+use ilc_core::registration::HeldPose;
 
 pub(super) type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -63,6 +65,8 @@ pub struct ConsoleOptions {
     pub control_idle_takeover: Duration,
     /// Where recordings are written (a test double can fail).
     pub open_recording: OpenRecording,
+    /// The mocap world's vertical axis, for the registration's settings.
+    pub mocap_up_axis: crate::mocap::natnet::UpAxis,
 }
 
 impl ConsoleOptions {
@@ -77,6 +81,7 @@ impl ConsoleOptions {
             limits: InputLimits::default(),
             control_idle_takeover: Duration::from_secs(300),
             open_recording: open_file(),
+            mocap_up_axis: Default::default(),
         }
     }
 }
@@ -210,6 +215,9 @@ pub struct Console {
     activity: Arc<Activity>,
     limits: InputLimits,
     open_recording: OpenRecording,
+    /// Held poses captured for mocap registration (at most [`MAX_POSES`]).
+    registration: Mutex<Vec<HeldPose>>,
+    mocap_up_axis: crate::mocap::natnet::UpAxis,
     /// Created on the first plot request and kept warm; `Err` says why not.
     pub(super) renderer: Mutex<Option<std::result::Result<Arc<ilc_plot::Renderer>, String>>>,
 }
@@ -395,6 +403,8 @@ impl Console {
             activity: Arc::new(Activity::default()),
             limits: options.limits,
             open_recording: options.open_recording,
+            registration: Mutex::new(Vec::new()),
+            mocap_up_axis: options.mocap_up_axis,
             renderer: Mutex::new(None),
         };
         let stored = console.journal.sessions().map_err(|e| e.to_string())?;
@@ -1405,6 +1415,46 @@ impl Console {
 
     pub fn robot(&self) -> &LoadedRobot {
         &self.robot
+    }
+
+    // ----- mocap registration -----
+
+    /// Captures the robot's held pose (measured joints and mocap, averaged
+    /// for half a second) between trials. Blocks for the capture: call it
+    /// off the async runtime.
+    pub fn capture_registration_pose(&self, p: &Principal) -> Result<RegistrationView> {
+        self.lease.require(p)?;
+        if self.interlock.latched() {
+            return Err(ConsoleError::EstopLatched);
+        }
+        if self.trial_running() {
+            return Err(ConsoleError::RobotBusy);
+        }
+        if lock(&self.registration).len() >= MAX_POSES {
+            return Err(ConsoleError::Invalid {
+                field: "poses".into(),
+                message: format!("at most {MAX_POSES} held poses; clear them to start again"),
+            });
+        }
+        let pose = self
+            .runner
+            .capture(&self.robot.model)
+            .map_err(|e| ConsoleError::Registration(e.to_string()))?;
+        let mut poses = lock(&self.registration);
+        poses.push(pose);
+        Ok(RegistrationView::of(&poses, self.mocap_up_axis))
+    }
+
+    /// The held poses so far and, once they determine it, the registration.
+    pub fn registration(&self) -> RegistrationView {
+        let poses = lock(&self.registration).clone();
+        RegistrationView::of(&poses, self.mocap_up_axis)
+    }
+
+    pub fn clear_registration(&self, p: &Principal) -> Result<RegistrationView> {
+        self.lease.require(p)?;
+        lock(&self.registration).clear();
+        Ok(self.registration())
     }
 
     /// Stops the robot first: any trial stops with a hold, its bookkeeping

@@ -41,6 +41,9 @@ pub enum ConsoleError {
     /// The learner or the IK refused the plan (e.g. an unreachable path).
     #[error("{0}")]
     PlanRefused(String),
+    /// A held pose could not be captured, or the poses do not register.
+    #[error("registration: {0}")]
+    Registration(String),
     /// The journal or the data folder failed.
     #[error("storage failed: {0}")]
     Storage(String),

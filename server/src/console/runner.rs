@@ -7,6 +7,8 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+
+use crate::registration::{CaptureError, CaptureSettings, capture_held_pose};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -35,6 +37,11 @@ pub struct TrialJob {
 
 pub(super) enum Command {
     Run(Box<TrialJob>),
+    /// Capture a held pose for registration (nothing is commanded).
+    Capture {
+        model: Box<ilc_core::kinematics::RobotModel>,
+        reply: Sender<Result<ilc_core::registration::HeldPose, CaptureError>>,
+    },
     Wake,
     Stop,
 }
@@ -116,6 +123,23 @@ impl TrialRunner {
         })
     }
 
+    /// Captures a held pose on the control thread (between trials), waiting
+    /// for it: call off the async runtime.
+    pub fn capture(
+        &self,
+        model: &ilc_core::kinematics::RobotModel,
+    ) -> Result<ilc_core::registration::HeldPose, CaptureError> {
+        let (reply, rx) = std::sync::mpsc::channel();
+        let stopped = || CaptureError::Link("the control thread has stopped".into());
+        self.tx
+            .send(Command::Capture {
+                model: Box::new(model.clone()),
+                reply,
+            })
+            .map_err(|_| stopped())?;
+        rx.recv().map_err(|_| stopped())?
+    }
+
     /// A copy of the hardware status (short lock).
     pub fn status(&self) -> HardwareStatus {
         guard(&self.status).clone()
@@ -181,6 +205,23 @@ fn control_loop(
                 run_job(&mut hw, &interlock, &exec, &status, &mut held, *job);
                 // Trips seen during the trial were held by the trial itself.
                 handled_trips = interlock.trips();
+            }
+            Ok(Command::Capture { model, reply }) => {
+                let mut pacer = hw.pacing.pacer();
+                let Hardware { link, mocap, .. } = &mut hw;
+                let captured = if interlock.latched() {
+                    Err(CaptureError::Link("the emergency stop is latched".into()))
+                } else {
+                    capture_held_pose(
+                        link.as_mut(),
+                        mocap.as_mut(),
+                        pacer.as_mut(),
+                        &model,
+                        &CaptureSettings::default(),
+                    )
+                };
+                // The asker may have gone (request cancelled): nothing to tell.
+                let _ = reply.send(captured);
             }
             Ok(Command::Wake) => {}
             Ok(Command::Stop) | Err(RecvTimeoutError::Disconnected) => {

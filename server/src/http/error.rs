@@ -58,6 +58,7 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
+            ConsoleError::Registration(_) => (StatusCode::CONFLICT, "registration"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {

@@ -108,6 +108,11 @@ pub fn app(state: AppState) -> Router {
         .route("/api/sessions/{id}/bundle.zip", get(routes::bundle_zip))
         .route("/api/journal", get(routes::journal))
         .route("/api/restore-failures", get(routes::restore_failures))
+        .route("/api/registration", get(routes::registration))
+        .route(
+            "/api/registration/poses",
+            post(routes::capture_registration_pose).delete(routes::clear_registration),
+        )
         .route("/api/ws-ticket", post(routes::ws_ticket))
         .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)

@@ -26,6 +26,7 @@ use super::{routes, web, ws};
         routes::trials, routes::trial_json, routes::trial_csv, routes::trial_mcap,
         routes::plot_png, routes::report_html, routes::bundle_zip,
         routes::journal, routes::restore_failures, routes::ws_ticket, ws::upgrade,
+        routes::registration, routes::capture_registration_pose, routes::clear_registration,
     ),
     components(schemas(routes::PlotFile, crate::console::EntryKind)),
     modifiers(&Bearer)

@@ -1046,3 +1046,61 @@ fn receiver_stream(
 ) -> impl futures_util::Stream<Item = std::io::Result<Vec<u8>>> {
     futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|item| (item, rx)) })
 }
+
+#[utoipa::path(
+    get,
+    path = "/api/registration",
+    summary = "Mocap registration in progress",
+    responses(
+        (status = 200, description = "held poses captured, and the registration once they determine it", body = crate::registration::RegistrationView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn registration(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+) -> ApiResult<Json<crate::registration::RegistrationView>> {
+    let c = s.console.clone();
+    // The solve is small (a few poses, 12 unknowns) but not free: off the runtime.
+    Ok(Json(blocking(move || c.registration()).await?))
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/registration/poses",
+    summary = "Capture a held pose for registration",
+    description = "Between trials, with the robot holding still: averages the measured joints and the mocap rigid body over half a second. Nothing is commanded.",
+    responses(
+        (status = 201, description = "captured; the registration from the poses so far", body = crate::registration::RegistrationView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "no control, the e-stop latched, a trial running, or the capture failed (robot moving, tool untracked)", body = ErrorBody),
+        (status = 422, description = "64 held poses already", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn capture_registration_pose(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let view = blocking(move || c.capture_registration_pose(&p)).await??;
+    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+#[utoipa::path(
+    delete,
+    path = "/api/registration/poses",
+    summary = "Forget the held poses",
+    responses(
+        (status = 200, description = "cleared", body = crate::registration::RegistrationView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 409, description = "no control", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn clear_registration(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+) -> ApiResult<Json<crate::registration::RegistrationView>> {
+    Ok(Json(s.console.clear_registration(&p)?))
+}

@@ -60,4 +60,12 @@ pub trait MocapSource: Send {
     fn health(&self) -> MocapHealth {
         MocapHealth::default()
     }
+    /// `(base_from_world, body_from_tool)` the source applies to what it
+    /// measures (identity for sources that measure the tool in the base frame).
+    fn registration(&self) -> (Pose, Pose) {
+        (Pose::identity(), Pose::identity())
+    }
+    /// Lets `duration_s` pass while nothing is commanded: real sources do
+    /// nothing (time passes anyway), a simulated one advances its clock.
+    fn idle(&mut self, _duration_s: f64) {}
 }

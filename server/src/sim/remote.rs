@@ -31,6 +31,11 @@ pub struct NatNetStream {
     pub multicast: Option<SocketAddr>,
     /// Marker positions in the tool frame, streamed as labeled markers 1..n.
     pub markers_in_tool_m: Vec<[f64; 3]>,
+    /// The mocap world robot-sim streams in (identity: the robot's base),
+    /// for registration tests: the console must find it, not be told it.
+    pub base_from_world: ilc_core::kinematics::Pose,
+    /// Where the streamed rigid body sits relative to the tool.
+    pub body_from_tool: ilc_core::kinematics::Pose,
 }
 
 struct NatNetServer {
@@ -166,8 +171,10 @@ impl NatNetServer {
     fn send(&mut self, frame: &crate::mocap::MocapFrame, now_s: f64) {
         self.frame_number += 1;
         let ns = |s: f64| (s.max(0.0) * 1e9) as u64;
+        let world_from_base = self.config.base_from_world.inverse();
         let (rigid_bodies, labeled_markers) = match frame.pose {
-            Some(p) => {
+            Some(tool) => {
+                let p = world_from_base * tool * self.config.body_from_tool.inverse();
                 let t = p.translation.vector;
                 let q = p.rotation.coords;
                 let rb = RigidBody {
@@ -183,7 +190,7 @@ impl NatNetServer {
                     .iter()
                     .enumerate()
                     .map(|(i, m)| {
-                        let w = p * Point3::from(*m);
+                        let w = world_from_base * tool * Point3::from(*m);
                         LabeledMarker {
                             id: (self.config.rigid_body_id << 16) | (i as i32 + 1),
                             position: [w.x as f32, w.y as f32, w.z as f32],

@@ -213,6 +213,9 @@ impl MocapSource for SimMocap {
     fn rate_hz(&self) -> f64 {
         self.rate_hz
     }
+    fn idle(&mut self, duration_s: f64) {
+        self.wait(duration_s);
+    }
     fn describe(&self) -> String {
         "simulator (in-process)".into()
     }

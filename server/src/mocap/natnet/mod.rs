@@ -205,6 +205,8 @@ pub struct NatNetClient {
     threads: Vec<std::thread::JoinHandle<()>>,
     rate_hz: f64,
     description: String,
+    /// `(base_from_world, body_from_tool)`, as configured.
+    registration: (Pose, Pose),
     pub version: Version,
 }
 
@@ -386,6 +388,7 @@ impl NatNetClient {
             stop,
             threads,
             rate_hz: config.rate_hz,
+            registration: (config.registration(), config.body_from_tool.pose()),
             description: format!("natnet {version} {mode} from {server} ({})", info.app_name),
             version,
         })
@@ -698,6 +701,9 @@ impl MocapSource for NatNetClient {
     }
     fn rate_hz(&self) -> f64 {
         self.rate_hz
+    }
+    fn registration(&self) -> (Pose, Pose) {
+        self.registration
     }
     fn describe(&self) -> String {
         self.description.clone()
