@@ -322,6 +322,16 @@ async function login() {
   } catch (e) { show(e.status === 401 ? "That token is not valid." : e.message); }
 }
 
+// Mocap registration: held poses and, once they determine it, the settings to paste.
+function showRegistration(v) {
+  const sol = v.solution;
+  $("reg-status").textContent = sol
+    ? `${v.poses} poses: residual ${(sol.rms_position_m * 1000).toFixed(2)} mm, ${sol.rms_rotation_deg.toFixed(2)}° rms (worst ${(sol.max_position_m * 1000).toFixed(2)} mm, ${sol.max_rotation_deg.toFixed(2)}°); conditioning ${sol.condition.toExponential(1)}`
+    : `${v.poses} poses. ${v.unsolved || ""}`;
+  $("reg-toml").hidden = !sol;
+  $("reg-toml").textContent = sol ? sol.toml : "";
+}
+
 function logout() { sessionStorage.removeItem("ilc-token"); location.reload(); }
 
 window.addEventListener("DOMContentLoaded", () => {
@@ -329,6 +339,9 @@ window.addEventListener("DOMContentLoaded", () => {
   $("token").addEventListener("keydown", (e) => e.key === "Enter" && login());
   $("estop").onclick = () => act(async () => { await api("POST", "/api/estop"); show("Emergency stop sent: the robot holds.", "danger"); refreshStatus(); });
   $("estop-reset").onclick = () => act(async () => { await api("POST", "/api/estop/reset"); refreshStatus(); });
+  $("reg-capture").onclick = () => act(async () => { $("reg-status").textContent = "Capturing…"; showRegistration(await api("POST", "/api/registration/poses")); });
+  $("reg-clear").onclick = () => act(async () => showRegistration(await api("DELETE", "/api/registration/poses")));
+  $("registration").addEventListener("toggle", () => $("registration").open && act(async () => showRegistration(await api("GET", "/api/registration"))));
   $("take").onclick = () => act(async () => { await api("POST", "/api/control/take"); refreshStatus(); });
   $("release").onclick = () => act(async () => { await api("POST", "/api/control/release"); refreshStatus(); });
   $("new-session").onsubmit = createSession;

@@ -177,6 +177,25 @@ try {
     await op.screenshot({ path: join(artifacts, "markup-name.png"), fullPage: true });
   });
 
+  await test("an operator captures held poses for mocap registration and is told why they do not register yet", async () => {
+    const op = await browserPage(browser, hostile.url, HOSTILE_TOKEN);
+    // This operator may hold control already (the test before): take it if not.
+    await op.waitForFunction(() => document.querySelector("#holder").textContent !== "");
+    if (await op.isEnabled("#take")) await op.click("#take");
+    await op.waitForFunction((n) => document.querySelector("#holder").textContent.includes(n), HOSTILE_NAME);
+    await op.click("#registration summary");
+    await op.waitForFunction(() => /\d+ poses/.test(document.querySelector("#reg-status").textContent));
+    const before = Number((await text(op, "#reg-status")).match(/(\d+) poses/)[1]);
+    await op.click("#reg-capture");
+    await op.waitForFunction((n) => document.querySelector("#reg-status").textContent.startsWith(`${n + 1} poses`), before);
+    // One held pose (the robot holds where it is) cannot determine a registration.
+    assert.match(await text(op, "#reg-status"), /at least 3 held poses|too few axes/);
+    assert.equal(await op.isHidden("#reg-toml"), true);
+    await op.screenshot({ path: join(artifacts, "registration.png"), fullPage: true });
+    await op.click("#reg-clear");
+    await op.waitForFunction(() => document.querySelector("#reg-status").textContent.startsWith("0 poses"));
+  });
+
   await test("pages carry a CSP without inline script, and the WebSocket uses a ticket", async () => {
     const r = await fetch(fast.url + "/");
     const csp = r.headers.get("content-security-policy");
