@@ -53,8 +53,10 @@ pub struct Interlock {
     wake: Box<dyn Fn() + Send + Sync>,
 }
 
+/// Never 0: 0 means "not yet" in the trip and hold stamps, and the clock's
+/// first reading (an e-stop before anything else used it) is 0.
 fn clock_ns() -> u64 {
-    (crate::clock::now_s() * 1e9) as u64
+    ((crate::clock::now_s() * 1e9) as u64).max(1)
 }
 
 impl Interlock {
