@@ -38,6 +38,8 @@ struct Faults {
     jump_from_poll: AtomicU64,
     /// Turn every mocap pose by this, in the world (a registration mistake).
     mocap_turn: Mutex<Option<ilc_core::nalgebra::UnitQuaternion<f64>>>,
+    /// Panic on this mocap poll (1-based; 0: never). Cleared once it fired.
+    panic_at_poll: AtomicU64,
     sends: AtomicU64,
     holds: AtomicU64,
     polls: AtomicU64,
@@ -99,6 +101,10 @@ struct FaultyMocap {
 impl MocapSource for FaultyMocap {
     fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
         let n = self.faults.polls.fetch_add(1, Ordering::SeqCst) + 1;
+        if self.faults.panic_at_poll.load(Ordering::SeqCst) == n {
+            self.faults.panic_at_poll.store(0, Ordering::SeqCst);
+            panic!("injected panic at poll {n}");
+        }
         let mut frames = self.inner.poll()?;
         if let Some(k) = *self.faults.mocap_scale.lock().unwrap() {
             for p in frames.iter_mut().filter_map(|f| f.pose.as_mut()) {
@@ -130,6 +136,9 @@ impl MocapSource for FaultyMocap {
     }
     fn rate_hz(&self) -> f64 {
         self.inner.rate_hz()
+    }
+    fn idle(&mut self, duration_s: f64) {
+        self.inner.idle(duration_s);
     }
 }
 
@@ -789,4 +798,54 @@ fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
         t.max_position_error_m.unwrap() < clean.max_position_error_m.unwrap() + 0.05,
         "{t:?}"
     );
+}
+
+#[test]
+fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    // Real-time pacing: a capture takes its whole half-second window.
+    let (hw, faults) = faulty_hardware(Pacing::Realtime);
+    let console = console_with(dir.path(), hw);
+    console.take_control(&alice(), None).unwrap();
+    assert_eq!(console.capture_registration_pose(&alice()).unwrap().poses, 1);
+    let window = faults.polls.load(Ordering::SeqCst);
+
+    // An e-stop a few periods into a capture ends it at once.
+    let before = faults.polls.load(Ordering::SeqCst);
+    let capturing = {
+        let console = console.clone();
+        std::thread::spawn(move || console.capture_registration_pose(&alice()))
+    };
+    wait_until("the capture polls", Duration::from_secs(10), || {
+        faults.polls.load(Ordering::SeqCst) > before + 5
+    });
+    console.emergency_stop(&viewer());
+    let err = capturing.join().unwrap().unwrap_err().to_string();
+    assert!(err.contains("emergency stop"), "{err}");
+    let polled = faults.polls.load(Ordering::SeqCst) - before;
+    assert!(polled < window / 2, "{polled} polls of a {window}-poll window");
+    wait_until("the e-stop's hold", Duration::from_secs(5), || {
+        console.last_estop_to_hold_ms().is_some()
+    });
+    assert_eq!(console.registration().poses, 1, "nothing half-captured was kept");
+    console.reset_emergency_stop(&alice()).unwrap();
+
+    // A panic inside a capture holds the robot, and the control thread
+    // (which carries the e-stop) goes on.
+    let holds = faults.holds.load(Ordering::SeqCst);
+    faults
+        .panic_at_poll
+        .store(faults.polls.load(Ordering::SeqCst) + 3, Ordering::SeqCst);
+    let err = console.capture_registration_pose(&alice()).unwrap_err().to_string();
+    assert!(err.contains("injected panic"), "{err}");
+    assert!(
+        faults.holds.load(Ordering::SeqCst) > holds,
+        "the robot was told to hold"
+    );
+    assert_eq!(console.capture_registration_pose(&alice()).unwrap().poses, 2);
+    let trips = faults.holds.load(Ordering::SeqCst);
+    console.emergency_stop(&viewer());
+    wait_until("the e-stop's hold after the panic", Duration::from_secs(5), || {
+        faults.holds.load(Ordering::SeqCst) > trips
+    });
 }

@@ -528,7 +528,7 @@ fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_pos
         jog(&mut udp, &from, target, 0.7, &mut seq);
         let mut pacer = RealTime::new();
         let settings = CaptureSettings::default();
-        let pose = capture_held_pose(&mut udp, &mut mocap, &mut pacer, &robot.model, &settings).unwrap();
+        let pose = capture_held_pose(&mut udp, &mut mocap, &mut pacer, &robot.model, &settings, &|| false).unwrap();
         poses.push(pose);
         from = target.clone();
     }

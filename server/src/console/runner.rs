@@ -207,21 +207,11 @@ fn control_loop(
                 handled_trips = interlock.trips();
             }
             Ok(Command::Capture { model, reply }) => {
-                let mut pacer = hw.pacing.pacer();
-                let Hardware { link, mocap, .. } = &mut hw;
-                let captured = if interlock.latched() {
-                    Err(CaptureError::Link("the emergency stop is latched".into()))
-                } else {
-                    capture_held_pose(
-                        link.as_mut(),
-                        mocap.as_mut(),
-                        pacer.as_mut(),
-                        &model,
-                        &CaptureSettings::default(),
-                    )
-                };
+                let captured = capture(&mut hw, &interlock, &model);
                 // The asker may have gone (request cancelled): nothing to tell.
                 let _ = reply.send(captured);
+                // A trip during the capture is held at the top of the loop,
+                // within the period in which the capture noticed it.
             }
             Ok(Command::Wake) => {}
             Ok(Command::Stop) | Err(RecvTimeoutError::Disconnected) => {
@@ -232,6 +222,38 @@ fn control_loop(
             Err(RecvTimeoutError::Timeout) => idle_tick(&mut hw, &status, &mut held, exec.held_settle_s),
         }
     }
+}
+
+/// A registration capture on the control thread: it stops within a period
+/// of an e-stop or shutdown, and a panic in it holds the robot instead of
+/// ending the thread that carries the e-stop.
+fn capture(
+    hw: &mut Hardware,
+    interlock: &Interlock,
+    model: &ilc_core::kinematics::RobotModel,
+) -> Result<ilc_core::registration::HeldPose, CaptureError> {
+    if interlock.latched() {
+        return Err(CaptureError::Stopped);
+    }
+    let mut pacer = hw.pacing.pacer();
+    let Hardware { link, mocap, .. } = hw;
+    let stop = || interlock.stop_requested().is_some();
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        capture_held_pose(
+            link.as_mut(),
+            mocap.as_mut(),
+            pacer.as_mut(),
+            model,
+            &CaptureSettings::default(),
+            &stop,
+        )
+    }));
+    result.unwrap_or_else(|p| {
+        let text = panic_text(p.as_ref());
+        tracing::error!(panic = %text, "the registration capture panicked; holding");
+        hold(link.as_mut(), "registration capture panicked");
+        Err(CaptureError::Link(format!("the capture failed: {text}")))
+    })
 }
 
 fn idle_tick(hw: &mut Hardware, status: &Mutex<HardwareStatus>, held: &mut Held, settle_s: f64) {

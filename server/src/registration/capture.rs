@@ -39,6 +39,8 @@ impl Default for CaptureSettings {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CaptureError {
+    #[error("the emergency stop (or a shutdown) ended the capture")]
+    Stopped,
     #[error("the robot is not holding (it says {0:?}); capture a pose only while it holds still")]
     NotHolding(RobotStatus),
     #[error("the robot link failed: {0}")]
@@ -66,20 +68,27 @@ fn mean_rotation(qs: &[UnitQuaternion<f64>]) -> UnitQuaternion<f64> {
 /// Captures one held pose: `base_from_tool` from the measured joints (the
 /// model's forward kinematics) and `world_from_body` as mocap streams it,
 /// the source's present registration undone. Nothing is commanded: the link
-/// gets heartbeats, one per control period of the window.
+/// gets heartbeats, one per control period of the window. `stop` is asked
+/// every period (the e-stop): the capture ends at once when it says so.
 pub fn capture_held_pose(
     link: &mut dyn RobotLink,
     mocap: &mut dyn MocapSource,
     pacer: &mut dyn Pacer,
     model: &RobotModel,
     settings: &CaptureSettings,
+    stop: &dyn Fn() -> bool,
 ) -> Result<HeldPose, CaptureError> {
-    let _ = mocap.poll(); // drop what arrived before the window
+    // Drop what arrived before the window; an error here (silence, say)
+    // recurs on the first poll in the window and is reported there.
+    let _ = mocap.poll();
     let period = link.period_s();
     let periods = (settings.window.as_secs_f64() / period).ceil().max(1.0) as usize;
     let mut joints: Vec<Vec<f64>> = Vec::new();
     let mut poses: Vec<Pose> = Vec::new();
     for _ in 0..periods {
+        if stop() {
+            return Err(CaptureError::Stopped);
+        }
         pacer.wait_period(period);
         mocap.idle(period);
         link.heartbeat().map_err(|e| CaptureError::Link(e.to_string()))?;
