@@ -1440,8 +1440,12 @@ impl Console {
             .runner
             .capture(&self.robot.model)
             .map_err(|e| ConsoleError::Registration(e.to_string()))?;
-        let mut poses = lock(&self.registration);
-        poses.push(pose);
+        let poses = {
+            let mut kept = lock(&self.registration);
+            kept.push(pose);
+            kept.clone()
+        };
+        // Solved outside the lock: a reader never waits for the solve.
         Ok(RegistrationView::of(&poses, self.mocap_up_axis))
     }
 
@@ -1454,7 +1458,8 @@ impl Console {
     pub fn clear_registration(&self, p: &Principal) -> Result<RegistrationView> {
         self.lease.require(p)?;
         lock(&self.registration).clear();
-        Ok(self.registration())
+        // No poses: nothing to solve (cheap enough for an async handler).
+        Ok(RegistrationView::of(&[], self.mocap_up_axis))
     }
 
     /// Stops the robot first: any trial stops with a hold, its bookkeeping
