@@ -176,11 +176,7 @@ fn fake_motive(
                         let command = natnet::decode_request(d).unwrap();
                         heard.requests.push(command.clone());
                         let reply = match forcing {
-                            Forcing::Unrecognized => {
-                                let mut r = natnet::NAT_UNRECOGNIZED_REQUEST.to_le_bytes().to_vec();
-                                r.extend_from_slice(&0u16.to_le_bytes());
-                                r
-                            }
+                            Forcing::Unrecognized => natnet::encode_unrecognized_request(),
                             Forcing::Bitstream | Forcing::Lies => {
                                 let response = match command.split_once(',') {
                                     Some(("Bitstream", v)) => {
@@ -311,6 +307,29 @@ fn a_server_that_will_not_switch_is_refused_at_connect_instead_of_dropping_every
             "{err}"
         );
     }
+}
+
+#[test]
+fn a_forced_version_is_not_switched_for_a_multicast_stream() {
+    // The SDK switches the bitstream only for unicast: with multicast the
+    // console refuses at connect rather than change every client's stream.
+    let (port, heard) = fake_motive(
+        Version(4, 1),
+        Forcing::Bitstream,
+        vec![],
+        |_| vec![],
+        Duration::from_millis(50),
+    );
+    let config = NatNetConfig {
+        version: Some("3.1".into()),
+        multicast_group: Some("239.255.42.99".into()),
+        multicast_interface: Some("127.0.0.1".into()),
+        ..NatNetConfig::rigid_body("127.0.0.1", port, 1)
+    };
+    let err = NatNetClient::connect(&config).err().expect("refused").to_string();
+    assert!(err.contains("switched only for unicast"), "{err}");
+    let heard = heard.recv_timeout(Duration::from_secs(20)).unwrap();
+    assert!(heard.requests.is_empty(), "no Bitstream was sent: {:?}", heard.requests);
 }
 
 #[test]

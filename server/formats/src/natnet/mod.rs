@@ -475,20 +475,25 @@ const CONNECT_PAYLOAD: usize = 271;
 /// Where the requested stream version sits in the connect payload.
 const CONNECT_VERSION_AT: usize = 265;
 
+/// A short client or server message: id, payload size, payload.
+fn message(id: u16, payload: &[u8]) -> Vec<u8> {
+    let mut o = Vec::with_capacity(4 + payload.len());
+    o.extend_from_slice(&id.to_le_bytes());
+    o.extend_from_slice(&(payload.len() as u16).to_le_bytes());
+    o.extend_from_slice(payload);
+    o
+}
+
 /// NAT_CONNECT as the SDK clients send it: the client's name, then the
 /// requested stream version in the connect bytes (zeros: the server's own).
 pub fn encode_connect(client: &str, requested: Option<Version>) -> Vec<u8> {
-    let mut o = Vec::with_capacity(4 + CONNECT_PAYLOAD);
-    o.extend_from_slice(&NAT_CONNECT.to_le_bytes());
-    o.extend_from_slice(&(CONNECT_PAYLOAD as u16).to_le_bytes());
     let mut payload = [0u8; CONNECT_PAYLOAD];
     payload[..256].copy_from_slice(&name_field(client));
     if let Some(v) = requested {
         payload[CONNECT_VERSION_AT] = v.0;
         payload[CONNECT_VERSION_AT + 1] = v.1;
     }
-    o.extend_from_slice(&payload);
-    o
+    message(NAT_CONNECT, &payload)
 }
 
 /// The stream version a NAT_CONNECT asks for; `None` when it asks for the
@@ -501,12 +506,7 @@ pub fn connect_requested_version(datagram: &[u8]) -> Option<Version> {
 
 /// NAT_REQUEST: a NUL-terminated command string, e.g. `Bitstream,3.1`.
 pub fn encode_request(command: &str) -> Vec<u8> {
-    let mut o = Vec::with_capacity(5 + command.len());
-    o.extend_from_slice(&NAT_REQUEST.to_le_bytes());
-    o.extend_from_slice(&((command.len() + 1) as u16).to_le_bytes());
-    o.extend_from_slice(command.as_bytes());
-    o.push(0);
-    o
+    message(NAT_REQUEST, &[command.as_bytes(), &[0]].concat())
 }
 
 /// The command string of a NAT_REQUEST.
@@ -522,9 +522,12 @@ pub fn decode_request(datagram: &[u8]) -> Result<String, PacketError> {
 
 /// NAT_REQUEST_MODELDEF: no payload.
 pub fn encode_request_model_definitions() -> Vec<u8> {
-    let mut o = NAT_REQUEST_MODELDEF.to_le_bytes().to_vec();
-    o.extend_from_slice(&0u16.to_le_bytes());
-    o
+    message(NAT_REQUEST_MODELDEF, &[])
+}
+
+/// NAT_UNRECOGNIZED_REQUEST: a server's answer to a request it does not know.
+pub fn encode_unrecognized_request() -> Vec<u8> {
+    message(NAT_UNRECOGNIZED_REQUEST, &[])
 }
 
 /// What a server answers to a NAT_REQUEST: a 4-byte code (0 = done) or text.
@@ -545,19 +548,10 @@ impl Response {
 }
 
 pub fn encode_response(response: &Response) -> Vec<u8> {
-    let mut o = NAT_RESPONSE.to_le_bytes().to_vec();
     match response {
-        Response::Code(c) => {
-            o.extend_from_slice(&4u16.to_le_bytes());
-            o.extend_from_slice(&c.to_le_bytes());
-        }
-        Response::Text(t) => {
-            o.extend_from_slice(&((t.len() + 1) as u16).to_le_bytes());
-            o.extend_from_slice(t.as_bytes());
-            o.push(0);
-        }
+        Response::Code(c) => message(NAT_RESPONSE, &c.to_le_bytes()),
+        Response::Text(t) => message(NAT_RESPONSE, &[t.as_bytes(), &[0]].concat()),
     }
-    o
 }
 
 /// A NAT_RESPONSE: exactly 4 payload bytes are a code, anything else text
@@ -584,9 +578,7 @@ pub fn bitstream_command(v: Version) -> String {
 }
 
 pub fn encode_keepalive() -> Vec<u8> {
-    let mut o = NAT_KEEPALIVE.to_le_bytes().to_vec();
-    o.extend_from_slice(&0u16.to_le_bytes());
-    o
+    message(NAT_KEEPALIVE, &[])
 }
 
 /// Message id of a datagram, if it has a header.

@@ -326,7 +326,12 @@ impl NatNetClient {
             socket: command.try_clone().map_err(io)?,
             server,
             last_model_request: None,
+            replies_apart: config.multicast_group.is_some(),
         };
+        if requests.replies_apart {
+            // Read between frames, so never waited on.
+            requests.socket.set_nonblocking(true).map_err(io)?;
+        }
         let data = match &config.multicast_group {
             None => command.try_clone().map_err(io)?,
             Some(group) => {
@@ -458,7 +463,10 @@ fn switch_bitstream(
             // A server that does not report its bitstream: its "done" stands.
             None => Ok(()),
         },
-        Err(_) => Ok(()),
+        Err(e) => {
+            tracing::warn!(version = %wanted, error = %e, "the server switched the stream but would not confirm it");
+            Ok(())
+        }
     }
 }
 
@@ -480,6 +488,10 @@ struct Requests {
     socket: UdpSocket,
     server: SocketAddr,
     last_model_request: Option<Instant>,
+    /// Multicast: frames come to the data socket and replies to this one,
+    /// which the receive thread then reads between frames (unicast: one
+    /// socket carries both).
+    replies_apart: bool,
 }
 
 impl Requests {
@@ -569,16 +581,9 @@ fn receive(
     shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
 ) {
-    let multicast = socket.local_addr().ok() != requests.socket.local_addr().ok();
-    if multicast {
-        // Replies to our requests come to the command socket: read it between frames.
-        if let Err(e) = requests.socket.set_nonblocking(true) {
-            tracing::error!(error = %e, "NatNet command socket cannot be polled; model changes will not be followed");
-        }
-    }
     let mut buf = vec![0u8; 65536];
     while !stop.load(Ordering::Relaxed) {
-        if multicast {
+        if requests.replies_apart {
             while let Ok((n, _)) = requests.socket.recv_from(&mut buf) {
                 if message_id(&buf[..n]) == Some(NAT_MODELDEF) {
                     model_definitions(&buf[..n], &mut convert, &shared);
