@@ -245,6 +245,26 @@ fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {
     }
 }
 
+/// The UDP link to a robot-sim on `port` with `joints` joints, once it answers.
+fn robot_sim_link(port: u16, joints: usize) -> UdpLink {
+    let mut udp = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", udp_options(joints, 100)).unwrap();
+    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    udp
+}
+
+/// Polls until 20 tool poses arrived (within 10 s), keeping the simulated
+/// robot's link alive while frames flow.
+fn wait_for_poses(udp: &mut UdpLink, mocap: &mut NatNetClient, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut poses = 0;
+    while poses < 20 {
+        assert!(Instant::now() < deadline, "{poses} frames in 10 s ({what})");
+        udp.heartbeat().unwrap();
+        poses += mocap.poll().unwrap().iter().filter(|f| f.pose.is_some()).count();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn the_udp_link_counts_garbage_and_reports_silence() {
     // A fake robot that answers with garbage, a wrong joint count, and then
@@ -322,8 +342,7 @@ fn natnet_multicast_works_on_the_loopback_interface_alone() {
     let (link, natnet, data) = (free_udp_port(), free_udp_port(), free_udp_port());
     let group = "239.255.42.99";
     let _sim = start_robot_sim_with(link, natnet, "4.1", &["--natnet-multicast", &format!("{group}:{data}")]);
-    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
-    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    let mut udp = robot_sim_link(link, 15);
     let config = NatNetConfig {
         multicast_group: Some(group.into()),
         multicast_interface: Some("127.0.0.1".into()),
@@ -337,15 +356,7 @@ fn natnet_multicast_works_on_the_loopback_interface_alone() {
             .describe()
             .contains(&format!("multicast {group}:{data} on 127.0.0.1"))
     );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let mut poses = 0;
-    while poses < 20 {
-        assert!(Instant::now() < deadline, "{poses} multicast frames in 10 s");
-        // Keep the simulated robot's link alive while frames flow.
-        udp.heartbeat().unwrap();
-        poses += mocap.poll().unwrap().iter().filter(|f| f.pose.is_some()).count();
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_poses(&mut udp, &mut mocap, "multicast");
 
     // The sender's interface option, read back: loopback.
     let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -375,8 +386,7 @@ fn robot_sim_serves_the_version_the_console_forces_and_its_rigid_body_by_name() 
     for (serves, forced) in [("4.1", "3.1"), ("3.1", "4.1")] {
         let (link, natnet) = (free_udp_port(), free_udp_port());
         let _sim = start_robot_sim_with(link, natnet, serves, &["--natnet-rigid-body", "pen"]);
-        let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
-        udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+        let mut udp = robot_sim_link(link, 15);
         let config = NatNetConfig {
             version: Some(forced.into()),
             rigid_body: Some("pen".into()),
@@ -390,17 +400,7 @@ fn robot_sim_serves_the_version_the_console_forces_and_its_rigid_body_by_name() 
             "{}",
             mocap.describe()
         );
-        let deadline = Instant::now() + Duration::from_secs(10);
-        let mut poses = 0;
-        while poses < 20 {
-            assert!(
-                Instant::now() < deadline,
-                "{poses} frames in 10 s ({serves} → {forced})"
-            );
-            udp.heartbeat().unwrap();
-            poses += mocap.poll().unwrap().iter().filter(|f| f.pose.is_some()).count();
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_for_poses(&mut udp, &mut mocap, &format!("{serves} → {forced}"));
         let counters = mocap.counters();
         assert_eq!(counters.malformed, 0, "every frame decoded in the forced layout");
         assert_eq!(counters.model_definitions, 1);
@@ -500,8 +500,7 @@ fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_pos
     );
     let robot = humanoid();
     let dof = robot.model.dof();
-    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(dof, 100)).unwrap();
-    udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
+    let mut udp = robot_sim_link(link, dof);
     // The console is told nothing about the world: identity registration.
     let mut mocap = NatNetClient::connect(&NatNetConfig {
         rate_hz: 120.0,
