@@ -1430,11 +1430,13 @@ impl Console {
         if self.trial_running() {
             return Err(ConsoleError::RobotBusy);
         }
+        let full = || ConsoleError::Invalid {
+            field: "poses".into(),
+            message: format!("at most {MAX_POSES} held poses; clear them to start again"),
+        };
+        // Checked before the half-second capture, and again when keeping it.
         if lock(&self.registration).len() >= MAX_POSES {
-            return Err(ConsoleError::Invalid {
-                field: "poses".into(),
-                message: format!("at most {MAX_POSES} held poses; clear them to start again"),
-            });
+            return Err(full());
         }
         let pose = self
             .runner
@@ -1442,6 +1444,9 @@ impl Console {
             .map_err(|e| ConsoleError::Registration(e.to_string()))?;
         let poses = {
             let mut kept = lock(&self.registration);
+            if kept.len() >= MAX_POSES {
+                return Err(full());
+            }
             kept.push(pose);
             kept.clone()
         };
