@@ -830,6 +830,13 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     assert_eq!(console.registration().poses, 1, "nothing half-captured was kept");
     console.reset_emergency_stop(&alice()).unwrap();
 
+    // A joint sensor reading NaN is refused, not averaged into the solve.
+    *faults.drift.lock().unwrap() = f64::NAN;
+    let err = console.capture_registration_pose(&alice()).unwrap_err().to_string();
+    assert!(err.contains("non-finite"), "{err}");
+    *faults.drift.lock().unwrap() = 0.0;
+    assert_eq!(console.registration().poses, 1);
+
     // A panic inside a capture holds the robot, and the control thread
     // (which carries the e-stop) goes on.
     let holds = faults.holds.load(Ordering::SeqCst);

@@ -45,6 +45,8 @@ pub enum CaptureError {
     NotHolding(RobotStatus),
     #[error("the robot link failed: {0}")]
     Link(String),
+    #[error("joint {joint} measured a non-finite position")]
+    NonFinite { joint: usize },
     #[error("motion capture failed: {0}")]
     Mocap(String),
     #[error("only {got} tracked mocap frames in the window (at least {needed}): is the rigid body visible?")]
@@ -95,6 +97,10 @@ pub fn capture_held_pose(
         let s = link.state().map_err(|e| CaptureError::Link(e.to_string()))?;
         if s.status != RobotStatus::Holding {
             return Err(CaptureError::NotHolding(s.status));
+        }
+        // A NaN would pass every spread check and poison the solve for good.
+        if let Some(joint) = s.positions.iter().position(|v| !v.is_finite()) {
+            return Err(CaptureError::NonFinite { joint });
         }
         joints.push(s.positions);
         let frames = mocap.poll().map_err(|e| CaptureError::Mocap(e.to_string()))?;
