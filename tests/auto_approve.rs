@@ -1,7 +1,7 @@
 //! Auto-approval: off by default; within operator-set bounds it approves
 //! the next command itself, and a command outside the bounds still waits.
 
-mod common;
+use crate::common;
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};

@@ -1,6 +1,6 @@
 //! `ilc-console ik` end to end: CSV in, CSV out, summary, errors.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

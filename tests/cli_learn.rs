@@ -1,6 +1,6 @@
 //! `ilc-console learn` end to end: outputs on disk and refusals.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -3,6 +3,8 @@
 //! process on the default simulated robot in real time; the test talks to
 //! it over HTTP and a WebSocket, then restarts it on the same data folder.
 
+use crate::common;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -152,13 +154,8 @@ fn wait_exit(child: &mut Child, within: Duration) -> std::process::ExitStatus {
     }
 }
 
-/// Messages per topic as Python's `mcap` reader sees them, when it is
-/// installed (`tests/run.sh` installs it into `target/test-venv`).
+/// Messages per topic as Python's `mcap` reader sees them.
 fn python_topic_counts(path: &Path) -> Option<Value> {
-    let venv = repo().join("target/test-venv/bin/python");
-    let python = std::env::var("ILC_TEST_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or(if venv.exists() { venv } else { "python3".into() });
     let script = r#"
 import json, sys
 from mcap.reader import make_reader
@@ -170,18 +167,7 @@ with open(sys.argv[1], "rb") as f:
     summary = reader.get_summary()
     print(json.dumps({"counts": counts, "has_summary": summary is not None}))
 "#;
-    let out = Command::new(&python).arg("-c").arg(script).arg(path).output().ok()?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains("No module named 'mcap'") && std::env::var_os("ILC_REQUIRE_PYTHON_MCAP").is_none(),
-            "python's mcap reader failed on {}: {err}",
-            path.display()
-        );
-        eprintln!("note: python's mcap package is missing; checked with the Rust reader only");
-        return None;
-    }
-    Some(serde_json::from_slice(&out.stdout).unwrap())
+    common::python_mcap(script, path)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

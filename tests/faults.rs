@@ -4,7 +4,7 @@
 //! the e-stop in every phase. Each ends the trial with a reason, leaves the
 //! robot holding, and the console usable.
 
-mod common;
+use crate::common;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};

@@ -3,7 +3,7 @@
 //! once; foreign pages cannot open the WebSocket; a gone operator's control
 //! can be taken over; pages carry security headers.
 
-mod common;
+use crate::common;
 
 use std::f64::consts::FRAC_1_SQRT_2;
 use std::time::Duration;
@@ -265,7 +265,7 @@ async fn pages_and_api_answers_carry_security_headers() {
     let router = router_for(console(dir.path()));
     for (uri, token) in [
         ("/", None),
-        ("/app.js", None),
+        ("/web/js/main.js", None),
         ("/api/status", Some(VIEWER)),
         ("/api/nothing", Some(VIEWER)),
     ] {

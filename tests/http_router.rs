@@ -1,6 +1,6 @@
 //! Router tests with `oneshot`: authentication, roles and input validation.
 
-mod common;
+use crate::common;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
@@ -345,4 +345,96 @@ async fn registration_poses_are_captured_between_trials_and_solved_once_they_suf
     );
     let (s, v) = call(&router, "DELETE", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!((s, v["poses"].as_u64()), (StatusCode::OK, Some(0)));
+}
+
+/// The front end's modules are all served, with the type a module needs,
+/// and the page loads only what is served.
+#[tokio::test]
+async fn every_front_end_module_is_served_and_the_dispatch_table_matches_the_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState {
+        console: console(dir.path()),
+    });
+    for (file, content_type, text) in ilc_console::http::web::FILES {
+        let req = Request::builder()
+            .uri(format!("/web/{file}"))
+            .body(Body::empty())
+            .unwrap();
+        let resp = router.clone().oneshot(req).await.unwrap();
+        assert_eq!(resp.status(), StatusCode::OK, "{file}");
+        assert_eq!(resp.headers()["content-type"], *content_type, "{file}");
+        let body = axum::body::to_bytes(resp.into_body(), 1 << 24).await.unwrap();
+        assert_eq!(body.len(), text.len(), "{file}");
+        // Every relative import of a module resolves to a served file.
+        if file.ends_with(".js") && !file.starts_with("vendor/") {
+            let base = std::path::Path::new(file).parent().unwrap();
+            for line in text.lines().filter(|l| l.starts_with("import ")) {
+                let target = line.split('"').nth(1).unwrap();
+                let resolved = normalise(&base.join(target));
+                assert!(
+                    ilc_console::http::web::FILES.iter().any(|f| f.0 == resolved),
+                    "{file} imports {target} ({resolved}), which is not served"
+                );
+            }
+        }
+    }
+    // Every script and style sheet in web/ is served: none is forgotten.
+    let mut on_disk = Vec::new();
+    let mut dirs = vec![common::repo().join("web")];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "js" || e == "css") {
+                on_disk.push(normalise(path.strip_prefix(common::repo().join("web")).unwrap()));
+            }
+        }
+    }
+    for file in &on_disk {
+        assert!(
+            ilc_console::http::web::FILES.iter().any(|f| f.0 == file),
+            "web/{file} is not served"
+        );
+    }
+    let req = Request::builder()
+        .uri("/web/js/nothing.js")
+        .body(Body::empty())
+        .unwrap();
+    assert_eq!(
+        router.clone().oneshot(req).await.unwrap().status(),
+        StatusCode::NOT_FOUND
+    );
+    let index = std::fs::read_to_string(common::repo().join("web/index.html")).unwrap();
+    assert!(index.contains(r#"<script type="module" src="/web/js/main.js">"#));
+
+    let table = std::fs::read_to_string(common::repo().join("web/js/events.js")).unwrap();
+    let body = &table[table.find("return {").unwrap()..];
+    let body = &body[..body.find("\n  };").unwrap()];
+    let mut handled: Vec<&str> = body
+        .lines()
+        .filter_map(|l| l.strip_prefix("    ")?.split_once(':').map(|(k, _)| k))
+        .filter(|k| k.chars().all(|c| c.is_ascii_lowercase() || c == '_'))
+        .collect();
+    handled.sort();
+    let mut types = ilc_console::console::Event::TYPES.to_vec();
+    types.sort();
+    assert_eq!(
+        handled, types,
+        "web/js/events.js handles exactly the server's event types"
+    );
+}
+
+fn normalise(p: &std::path::Path) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    for c in p.components() {
+        match c {
+            std::path::Component::ParentDir => {
+                parts.pop();
+            }
+            std::path::Component::Normal(s) => parts.push(s.to_string_lossy().into()),
+            _ => {}
+        }
+    }
+    parts.join("/")
 }

@@ -1,7 +1,7 @@
 //! Whole sessions over real sockets: REST to convergence with a WebSocket
 //! viewer, approval gating, e-stop mid-trial, recordings, restart.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 
@@ -230,6 +230,9 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
         "/error/filtered",
         "/trial/metrics",
         "/tf",
+        "/tool/tf",
+        "/robot_description",
+        "/log",
     ] {
         assert!(topics.iter().any(|x| x == t), "{t} missing: {topics:?}");
     }
@@ -298,6 +301,15 @@ async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
         .call("POST", "/api/sessions", OPERATOR, Some(json!({"task": "glass"})))
         .await;
     let id = session["id"].as_u64().unwrap();
+    let (s, _) = api
+        .call(
+            "POST",
+            &format!("/api/sessions/{id}/notes"),
+            OPERATOR,
+            Some(json!({"text": "glass full, go slow"})),
+        )
+        .await;
+    assert_eq!(s, 201);
     let (_, p) = api
         .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
         .await;
@@ -337,6 +349,7 @@ async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
         .await;
     assert_eq!(s, 200);
     assert_eq!(data["data"]["times_s"].as_array().unwrap().len() as u64, kept);
+    foxglove_shows_the_moving_robot(&dir.path().join("sessions/000001/trial-001.mcap"), kept, &p["plan_id"]);
     // Latched: nothing runs until the operator resets it; then the session goes on.
     let (_, p) = api
         .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
@@ -362,4 +375,84 @@ async fn emergency_stop_mid_trial_holds_the_robot_and_keeps_the_data() {
         .await;
     assert_eq!(s, 200);
     assert_eq!(v["state"], "ready");
+}
+
+/// What Foxglove needs to draw the stopped trial as a moving robot, read by
+/// Python's `mcap` reader: the URDF (attachment, metadata, topic), every
+/// link on `/tf` at each kept sample, the settings, and the approval, note
+/// and e-stop as `foxglove.Log`.
+fn foxglove_shows_the_moving_robot(path: &std::path::Path, kept: u64, plan_id: &Value) {
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+out = {"attachments": [], "metadata": {}, "tf": [], "logs": [], "description": ""}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for a in reader.iter_attachments():
+        out["attachments"].append({"name": a.name, "media_type": a.media_type, "data": a.data.decode()})
+    for m in reader.iter_metadata():
+        out["metadata"][m.name] = dict(m.metadata)
+    for schema, channel, message in reader.iter_messages():
+        if channel.topic == "/tf" and schema.name == "foxglove.FrameTransforms":
+            v = json.loads(message.data)
+            out["tf"].append(sorted(t["child_frame_id"] for t in v["transforms"]))
+        elif channel.topic == "/log" and schema.name == "foxglove.Log":
+            v = json.loads(message.data)
+            out["logs"].append([v["name"], v["level"], v["message"]])
+        elif channel.topic == "/robot_description":
+            out["description"] = json.loads(message.data)["data"]
+print(json.dumps(out))
+"#;
+    let Some(v) = common::python_mcap(script, path) else {
+        return;
+    };
+    let robot = common::humanoid();
+    let urdf = std::fs::read_to_string(common::repo().join("assets/humanoid/humanoid.urdf")).unwrap();
+    let attachments = v["attachments"].as_array().unwrap();
+    assert_eq!(attachments.len(), 1, "{attachments:?}");
+    assert_eq!(attachments[0]["name"], "robot.urdf");
+    assert_eq!(attachments[0]["data"], urdf.as_str());
+    assert_eq!(v["metadata"]["robot_description"]["urdf"], urdf.as_str());
+    // The topic's URDF draws a stick figure for links without visuals; its kinematics are the same.
+    let display = v["description"].as_str().unwrap();
+    assert_eq!(
+        display.matches("<visual").count(),
+        robot.tree.joints.len() * 2 + 1 - fixed_zero_offsets(&robot)
+    );
+    let again =
+        ilc_core::kinematics::LinkTree::from_urdf(display, &robot.config.controlled_joints, &robot.config.reference)
+            .unwrap();
+    assert_eq!(again.joints.len(), robot.tree.joints.len());
+    let settings = &v["metadata"]["settings"];
+    assert_eq!(settings["law"], "paper", "{settings}");
+    assert_eq!(settings["operator"], "alice", "{settings}");
+    assert_eq!(&settings["plan_id"], plan_id);
+    for key in ["gamma", "filter_cutoff_hz", "patience", "max_trials"] {
+        assert!(settings[key].is_string(), "settings lack {key}: {settings}");
+    }
+    // Every link but the URDF root is some joint's child; the root hangs off `base`.
+    let mut links: Vec<String> = robot.tree.joints.iter().map(|j| j.child.clone()).collect();
+    links.push(robot.tree.root.clone());
+    links.sort();
+    let tf = v["tf"].as_array().unwrap();
+    assert_eq!(tf.len() as u64, kept, "one FrameTransforms per sample");
+    for frames in tf {
+        let frames: Vec<String> = serde_json::from_value(frames.clone()).unwrap();
+        assert_eq!(frames, links);
+    }
+    let logs = v["logs"].as_array().unwrap();
+    let names: Vec<&str> = logs.iter().map(|l| l[0].as_str().unwrap()).collect();
+    assert_eq!(names, ["note", "approval", "estop"], "{logs:?}");
+    assert_eq!(logs[2][1], 4, "an e-stop is logged as an error");
+    assert!(logs[0][2].as_str().unwrap().contains("glass full, go slow"));
+}
+
+/// Joints whose origin coincides with their parent's frame get no rod.
+fn fixed_zero_offsets(robot: &ilc_console::config::LoadedRobot) -> usize {
+    robot
+        .tree
+        .joints
+        .iter()
+        .filter(|j| j.origin.translation.vector.norm() < 1e-4)
+        .count()
 }

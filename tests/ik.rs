@@ -1,6 +1,6 @@
 //! Inverse kinematics: round trips, limits, velocity limits, failures, bad input.
 
-mod common;
+use crate::common;
 
 use common::*;
 use ilc_core::ik::{ActiveConstraint, Ik, IkError, IkSettings, IkStatus};

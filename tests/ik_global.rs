@@ -2,7 +2,7 @@
 //! humanoid and on a 7-DOF arm with asymmetric limits, honest statuses,
 //! determinism, and continuity reported in trajectories.
 
-mod common;
+use crate::common;
 
 use common::*;
 use ilc_console::config::{LoadedRobot, load_robot};

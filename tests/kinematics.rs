@@ -1,6 +1,6 @@
 //! Forward kinematics and the Jacobian.
 
-mod common;
+use crate::common;
 
 use common::*;
 use ilc_core::kinematics::{ModelError, RobotModel, pose_error};

@@ -1,7 +1,7 @@
 //! Learning sessions on the simulated humanoid: the paper's results, the
 //! second law, joint limits, determinism and mocap gaps.
 
-mod common;
+use crate::common;
 
 use common::*;
 use ilc_console::cli::learn::load_task;
@@ -20,6 +20,7 @@ fn settings(law: LawKind, max_trials: usize) -> SessionSettings {
             patience: 3,
             max_trials,
             min_relative_improvement: 0.0,
+            floor: None,
         },
         max_gap_fraction: 0.05,
     }

@@ -1,7 +1,7 @@
 //! Every plot type and the session report, from a real (simulated) session,
 //! against committed reference images (`UPDATE_REFERENCE=1` rewrites them).
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 
@@ -15,12 +15,16 @@ use ilc_plot::Image;
 use tower::ServiceExt;
 
 fn run_session(console: &std::sync::Arc<Console>, trials: usize) -> u64 {
+    run_task(console, "glass", trials)
+}
+
+fn run_task(console: &std::sync::Arc<Console>, task: &str, trials: usize) -> u64 {
     let op = Principal {
         name: "alice".into(),
         role: Role::Operator,
     };
     console.take_control(&op, None).unwrap();
-    let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": trials})).unwrap();
+    let req = serde_json::from_value(serde_json::json!({"task": task, "max_trials": trials})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     for _ in 0..trials {
         let preview = console.plan(&op, id).unwrap();
@@ -82,7 +86,15 @@ async fn every_plot_type_renders_as_png_and_matches_its_reference() {
     let c = console.clone();
     let id = tokio::task::spawn_blocking(move || run_session(&c, 3)).await.unwrap();
     let router = app(AppState { console });
-    for kind in ["path-xy", "path-xz", "convergence", "errors", "joints"] {
+    for kind in [
+        "path",
+        "path-xy",
+        "path-xz",
+        "path-yz",
+        "convergence",
+        "errors",
+        "joints",
+    ] {
         let (s, png, ct) = get(
             &router,
             &format!("/api/sessions/{id}/plots/{kind}.png?width=900&height=600"),
@@ -126,6 +138,50 @@ async fn every_plot_type_renders_as_png_and_matches_its_reference() {
     );
 }
 
+/// `<time datetime="2026-12-14T09:30:05Z">` somewhere in the page.
+fn regex_like_iso(html: &str) -> bool {
+    html.split("<time datetime=\"").skip(1).any(|rest| {
+        let t: Vec<char> = rest.chars().take(20).collect();
+        t.len() == 20 && t[4] == '-' && t[7] == '-' && t[10] == 'T' && t[13] == ':' && t[16] == ':' && t[19] == 'Z'
+    })
+}
+
+/// The writing task's figure eight lies in the y–z plane: in x–y it is a
+/// line, in its own plane the eight (its width along y, its height along z).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_writing_task_is_drawn_in_its_own_plane() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let c = console.clone();
+    let id = tokio::task::spawn_blocking(move || run_task(&c, "lemniscate", 2))
+        .await
+        .unwrap();
+    let router = app(AppState { console });
+    let (s, png, _) = get(
+        &router,
+        &format!("/api/sessions/{id}/plots/path.png?width=900&height=600"),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let img = Image::from_png(&png).unwrap();
+    check_reference("plot-path-lemniscate", &img);
+    // Dark (reference) pixels in the left panel span a wide, tall region:
+    // the eight, not a line.
+    let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0, u32::MAX, 0);
+    for y in 60..560 {
+        for x in 60..440 {
+            let [r, g, b, _] = img.pixel(x, y);
+            if r < 60 && g < 60 && b < 60 {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            }
+        }
+    }
+    assert!(
+        x1 > x0 + 200 && y1 > y0 + 80,
+        "reference spans x {x0}..{x1}, y {y0}..{y1}"
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
     let dir = tempfile::tempdir().unwrap();
@@ -137,8 +193,16 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
     assert_eq!(s, StatusCode::OK);
     assert!(ct.starts_with("text/html"));
     let html = String::from_utf8(html).unwrap();
-    assert_eq!(html.matches("<img ").count(), 5, "five plots embedded");
-    assert_eq!(html.matches("data:image/png;base64,").count(), 5);
+    assert_eq!(html.matches("<img ").count(), 7, "seven plots embedded");
+    assert_eq!(html.matches("data:image/png;base64,").count(), 7);
+    // The report leads with the task plane, and its header says when in ISO 8601.
+    let first = html.find("<img ").unwrap();
+    assert!(
+        html[first..].starts_with("<img alt=\"Tool path in the task's plane\""),
+        "{}",
+        &html[first..first + 80]
+    );
+    assert!(regex_like_iso(&html), "no ISO 8601 creation time");
     assert!(!html.contains("src=\"http"), "no external resources");
     assert!(html.contains("id=\"trials\"") && html.contains("<td>alice</td>"));
     assert!(html.contains("@media print"));
@@ -152,6 +216,7 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
     assert_eq!(
         names,
         [
+            "foxglove-layout.json",
             "learned_command.csv",
             "report.html",
             "summary.json",
@@ -159,6 +224,19 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
             "trials/trial-002.mcap",
         ]
     );
+    // The layout opens the 3D, plot and log panels on topics the recordings have.
+    let mut layout = String::new();
+    std::io::Read::read_to_string(&mut archive.by_name("foxglove-layout.json").unwrap(), &mut layout).unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&layout).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    for kind in ["3D!", "Plot!", "RosOut!"] {
+        assert!(panels.keys().any(|k| k.starts_with(kind)), "no {kind} panel");
+    }
+    assert_eq!(
+        layout["configById"]["3D!robot"]["layers"]["robot"]["topic"],
+        "/robot_description"
+    );
+    assert_eq!(layout["configById"]["RosOut!log"]["topicToRender"], "/log");
     for trial in [1, 2] {
         let mut inside = Vec::new();
         std::io::Read::read_to_end(
@@ -169,4 +247,25 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
         let on_disk = std::fs::read(dir.path().join(format!("sessions/{id:06}/trial-{trial:03}.mcap"))).unwrap();
         assert_eq!(inside, on_disk, "trial {trial}'s recording");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_comparison_overlay_matches_its_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let c = console.clone();
+    let (a, b) = tokio::task::spawn_blocking(move || (run_session(&c, 3), run_session(&c, 2)))
+        .await
+        .unwrap();
+    let router = app(AppState { console });
+    let (s, png, ct) = get(
+        &router,
+        &format!("/api/compare/convergence.png?sessions={a},{b}&target=0.001"),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{}", String::from_utf8_lossy(&png));
+    assert_eq!(ct, "image/png");
+    let img = Image::from_png(&png).unwrap();
+    assert_eq!((img.width, img.height), (1100, 620));
+    check_reference("plot-comparison", &img);
 }

@@ -2,7 +2,7 @@
 //! process (UDP robot link + NatNet mocap), the console's UDP and NatNet
 //! clients, and trials driven through the HTTP API; then the link dies mid-trial.
 
-mod common;
+use crate::common;
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -9,9 +9,11 @@
 //! - `trial`: executing one trial on a link while recording mocap.
 //! - `learning`: a learning session: law + IK + trials + stop rule.
 //! - `registration`: mocap registration (hand–eye) from held poses.
+//! - `calibration`: kinematic calibration from recorded trials.
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
+pub mod calibration;
 pub mod cli;
 pub mod clock;
 pub mod config;

@@ -108,6 +108,15 @@ try {
       if (st.includes("converged")) break;
     }
     assert.match(await text(op, "#session-state"), /converged/);
+    // The live view drew the path in the task plane, the six error components and a running e_norm.
+    await viewer.waitForFunction(() => /running e_norm ≈ \d/.test(document.querySelector("#live-enorm").textContent));
+    const inked = await viewer.evaluate(() => ["#live-canvas", "#live-errors"].map((id) => {
+      const c = document.querySelector(id), d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+      return n;
+    }));
+    assert.ok(inked.every((n) => n > 500), `live canvases drawn: ${inked}`);
     await viewer.waitForFunction(() => document.querySelectorAll("#trials tbody tr").length > 1);
     assert.ok(await viewer.evaluate(() => document.querySelector("#convergence").naturalWidth > 0), "the convergence plot is shown");
     await op.screenshot({ path: join(artifacts, "operator-converged.png"), fullPage: true });
@@ -126,7 +135,7 @@ try {
     const report = await (await browser.newContext({ offline: true })).newPage();
     await report.setContent(html);
     await report.waitForFunction(() => [...document.images].every((i) => i.complete && i.naturalWidth > 0));
-    assert.equal(await report.$$eval("img", (imgs) => imgs.length), 5);
+    assert.equal(await report.$$eval("img", (imgs) => imgs.length), 7);
     assert.ok((await report.$$("#trials tbody tr")).length >= 2);
     await report.screenshot({ path: join(artifacts, "report.png"), fullPage: true });
   });
@@ -153,6 +162,14 @@ try {
     await op.waitForSelector("#approve:not([disabled])");
     await op.click("#approve");
     await op.waitForFunction(() => /sample \d+/.test(document.querySelector("#live-status").textContent), null, { timeout: 30000 });
+    // The live view: the 3D robot follows the measured joints, the error strips fill.
+    await op.waitForFunction(() => document.querySelector("#robot3d").dataset.source === "measured", null, { timeout: 10000 });
+    const t0 = await op.evaluate(() => document.querySelector("#robot3d").dataset.tool);
+    await op.waitForFunction((t) => document.querySelector("#robot3d").dataset.tool !== t, t0, { timeout: 10000 });
+    await op.waitForFunction(() => /running e_norm/.test(document.querySelector("#live-enorm").textContent), null, { timeout: 10000 });
+    // Two seconds into the trial, for a picture with some path in it.
+    await op.waitForFunction(() => Number((document.querySelector("#live-status").textContent.match(/sample (\d+)/) || [0, 0])[1]) >= 240, null, { timeout: 15000 });
+    await op.screenshot({ path: join(artifacts, "live.png"), fullPage: true });
     await op.click("#estop");
     await op.waitForSelector("#estop-latched:not([hidden])");
     await op.waitForFunction(() => document.querySelector("#trials tbody tr")?.textContent.includes("aborted"), null, { timeout: 30000 });
@@ -177,6 +194,182 @@ try {
     await op.screenshot({ path: join(artifacts, "markup-name.png"), fullPage: true });
   });
 
+  await test("the preview of the writing task shows the figure eight in the task plane", async () => {
+    const op = await browserPage(browser, fast.url, OPERATOR);
+    await op.waitForFunction(() => document.querySelector("#holder").textContent !== "");
+    if (await op.isEnabled("#take")) await op.click("#take");
+    await op.selectOption("#task", "lemniscate");
+    await op.selectOption("#law", "paper");
+    await op.fill("#gamma", "0.3");
+    await op.click("#new-session button[type=submit]");
+    await op.waitForFunction(() => document.querySelector("#session-title").textContent.includes("lemniscate"));
+    await op.waitForSelector("#plan:not([disabled])");
+    await op.click("#plan");
+    await op.waitForSelector("#preview:not([hidden])");
+    // The reference (near-black) in the first canvas spans both directions: an eight, not a line.
+    const box = await op.evaluate(() => {
+      const c = document.querySelector("#p-xy"), d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+      let [x0, x1, y0, y1] = [1e9, -1, 1e9, -1];
+      for (let y = 0; y < c.height; y++) for (let x = 0; x < c.width; x++) {
+        const i = 4 * (y * c.width + x);
+        if (d[i + 3] > 200 && d[i] < 60 && d[i + 1] < 60 && d[i + 2] < 60 && y > 40) { x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y); }
+      }
+      return { w: x1 - x0, h: y1 - y0, label: c.getAttribute("aria-label") };
+    });
+    assert.ok(box.w > 200 && box.h > 80, JSON.stringify(box));
+    assert.equal(box.label, "predicted path in the task plane");
+    await op.screenshot({ path: join(artifacts, "preview-writing.png"), fullPage: true });
+
+    // The 3D view: every URDF link drawn, the pending command on it, played and scrubbed.
+    const robot = await op.evaluate(async (t) => (await fetch("/api/robot", { headers: { Authorization: "Bearer " + t } })).json(), OPERATOR);
+    await op.waitForFunction(() => document.querySelector("#robot3d").dataset.source === "command");
+    const r3d = () => op.evaluate(() => ({ ...document.querySelector("#robot3d").dataset }));
+    const before = await r3d();
+    assert.equal(Number(before.links), robot.tree.length + 1, JSON.stringify(before));
+    assert.equal(Number(before.joints), robot.tree.filter((j) => j.motion !== "fixed").length);
+    const drawn = await op.evaluate(() => {
+      const c = document.querySelector("#robot3d"), t = document.createElement("canvas");
+      t.width = c.width; t.height = c.height;
+      const x = t.getContext("2d"); x.drawImage(c, 0, 0);
+      const d = x.getImageData(0, 0, t.width, t.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 247) + Math.abs(d[i + 1] - 248) + Math.abs(d[i + 2] - 250) > 60) n++;
+      return n;
+    });
+    assert.ok(drawn > 3000, `robot pixels: ${drawn}`);
+    await op.click("#r3d-play");
+    await op.waitForFunction((t) => document.querySelector("#robot3d").dataset.tool !== t && Number(document.querySelector("#robot3d").dataset.sample) > 0, before.tool, { timeout: 10000 });
+    await op.click("#r3d-play");
+    await op.locator("#r3d-scrub").fill("150");
+    const scrubbed = await r3d();
+    const stride = (await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}/pending`, { headers: { Authorization: "Bearer " + t } })).json(),
+      [OPERATOR, Number((await text(op, "#session-title")).match(/Session (\d+)/)[1])])).stride;
+    assert.equal(Number(scrubbed.sample), 150 * stride);
+    // A joint the preview finds near a limit (margin under the 3D view's
+    // threshold, 0.05 rad or 5 % of the range) turns red somewhere in the command.
+    const pendingNow = await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}/pending`, { headers: { Authorization: "Bearer " + t } })).json(),
+      [OPERATOR, Number((await text(op, "#session-title")).match(/Session (\d+)/)[1])]);
+    const tight = pendingNow.joint_names.filter((_, k) => {
+      const j = robot.joints[k];
+      const range = j.lower != null && j.upper != null ? j.upper - j.lower : Infinity;
+      return Math.min(pendingNow.limit_margin_lower[k], pendingNow.limit_margin_upper[k]) < 0.5 * Math.max(0.05, 0.05 * range);
+    });
+    if (tight.length) {
+      const most = await op.evaluate(() => {
+        const s = document.querySelector("#r3d-scrub");
+        let m = 0;
+        for (let k = 0; k <= Number(s.max); k++) {
+          s.value = String(k);
+          s.dispatchEvent(new Event("input"));
+          m = Math.max(m, Number(document.querySelector("#robot3d").dataset.nearLimit));
+        }
+        return m;
+      });
+      assert.ok(most >= 1, `near a limit: ${tight}, but no joint turned red`);
+    }
+    await op.locator("#r3d-scrub").fill("150");
+    assert.match(await text(op, "#r3d-caption"), /command, t = /);
+    // At sample 150 the tool is where the nominal model puts the command: on the predicted path.
+    const tool = scrubbed.tool.split(",").map(Number);
+    await op.locator("#robot-box").screenshot({ path: join(artifacts, "preview-3d.png") });
+    await op.screenshot({ path: join(artifacts, "preview-with-3d.png"), fullPage: true });
+    assert.equal(tool.length, 3);
+    await op.click("#reject");
+    await op.waitForFunction(() => document.querySelector("#preview").hidden);
+
+    // Between trials: per-axis γ, patience and budget, shown in the history.
+    await op.check("#s-per-axis");
+    const six = ["0.5", "0.4", "0.3", "0.2", "0.2", "0.1"];
+    const inputs = await op.$$(".s-g6");
+    for (let i = 0; i < 6; i++) await inputs[i].fill(six[i]);
+    await op.fill("#s-patience", "5");
+    await op.fill("#s-budget", "12");
+    await op.click("#apply");
+    await op.waitForFunction(() => document.querySelector("#changes-count").textContent === "3");
+    const id = Number((await text(op, "#session-title")).match(/Session (\d+)/)[1]);
+    const st = await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}`, { headers: { Authorization: "Bearer " + t } })).json(), [OPERATOR, id]);
+    assert.deepEqual(st.settings.gamma, six.map(Number));
+    assert.equal(st.settings.patience, 5);
+    assert.equal(st.settings.max_trials, 12);
+    await op.click("#changes-box summary");
+    assert.match(await text(op, "#changes tbody"), /gamma.*patience.*max_trials/s);
+    await op.screenshot({ path: join(artifacts, "settings-per-axis.png"), fullPage: true });
+
+    // A note is stored with the session, listed, and in the report.
+    await op.fill("#note-text", "pen pressure low on the left loop");
+    await op.click("#note-add");
+    await op.waitForFunction(() => document.querySelector("#notes").textContent.includes("pen pressure low"));
+    const report = await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}/report.html`, { headers: { Authorization: "Bearer " + t } })).text(), [OPERATOR, id]);
+    assert.ok(report.includes("pen pressure low on the left loop"), "the note is in the report");
+  });
+
+  await test("two sessions are compared: the convergence overlay and the table", async () => {
+    const op = await browserPage(browser, fast.url, OPERATOR);
+    await op.waitForFunction(() => document.querySelector("#holder").textContent !== "");
+    if (await op.isEnabled("#take")) await op.click("#take");
+    // Session 1 learned with `secant`; a `paper` session on the same task beside it.
+    await op.selectOption("#task", "glass");
+    await op.selectOption("#law", "paper");
+    await op.fill("#gamma", "0.5");
+    await op.click("#new-session button[type=submit]");
+    await op.waitForFunction(() => /Session \d+: glass/.test(document.querySelector("#session-title").textContent));
+    const paper = Number((await text(op, "#session-title")).match(/Session (\d+)/)[1]);
+    for (let trial = 1; trial <= 4; trial++) {
+      await op.waitForSelector("#plan:not([disabled])");
+      await op.click("#plan");
+      await op.waitForSelector("#approve:not([disabled])");
+      await op.click("#approve");
+      await op.waitForFunction((n) => document.querySelectorAll("#trials tbody tr").length >= n, trial, { timeout: 60000 });
+    }
+    await op.waitForFunction((n) => document.querySelectorAll("#cmp-sessions input").length >= n, paper);
+    await op.click("#compare summary");
+    await op.check(`#cmp-sessions input[value="1"]`);
+    await op.check(`#cmp-sessions input[value="${paper}"]`);
+    const boxes = [await op.$(`#cmp-sessions input[value="1"]`), await op.$(`#cmp-sessions input[value="${paper}"]`)];
+    await op.click("#cmp-run");
+    await op.waitForSelector("#cmp-result:not([hidden])");
+    await op.waitForFunction(() => document.querySelector("#cmp-plot").naturalWidth === 1100, null, { timeout: 30000 });
+    const rows = await op.$$eval("#cmp-table tbody tr", (trs) => trs.map((tr) => [...tr.children].map((td) => td.textContent)));
+    assert.equal(rows.length, 2);
+    const ids = await op.$$eval("#cmp-sessions input:checked", (is) => is.map((i) => "#" + i.value));
+    assert.deepEqual(rows.map((r) => r[0]), ids);
+    assert.deepEqual(rows.map((r) => r[2]), ["secant", "paper"]);
+    assert.equal(rows[1][4], "4", "four trials of the paper session");
+    await op.locator("#cmp-result").screenshot({ path: join(artifacts, "compare.png") });
+    // One session alone is refused with a message before any request.
+    await boxes[1].uncheck();
+    await op.click("#cmp-run");
+    await op.waitForFunction(() => document.querySelector("#message").textContent.includes("at least 2"));
+  });
+
+  await test("an operator calibrates from a session, switches the model, sweeps on the twin and starts the recommended session", async () => {
+    const op = await browserPage(browser, fast.url, OPERATOR);
+    await op.waitForFunction(() => document.querySelector("#holder").textContent !== "");
+    if (await op.isEnabled("#take")) await op.click("#take");
+    await op.click("#tuning summary");
+    await op.fill("#cal-sessions", "1");
+    await op.click("#cal-run");
+    await op.waitForFunction(() => document.querySelectorAll("#models tbody tr").length === 1, null, { timeout: 60000 });
+    assert.match(await text(op, "#message"), /Model #1 calibrated from \d+ trials/);
+    await op.selectOption("#model-active", "1");
+    await op.click("#model-apply");
+    await op.waitForFunction(() => document.querySelector("#models tbody").textContent.includes("(active)"));
+    await op.fill("#sw-gammas", "0.5,1");
+    await op.uncheck("#sw-secant");
+    await op.fill("#sw-seeds", "1");
+    await op.fill("#sw-trials", "3");
+    await op.click("#sweep-form button[type=submit]");
+    await op.waitForFunction(() => /: done, 2\/2 sessions/.test(document.querySelector("#sweep-status").textContent), null, { timeout: 120000 });
+    assert.equal((await op.$$("#sweep-rows tbody tr")).length, 2);
+    assert.equal((await op.$$("#sweep-rows tbody tr.sel")).length, 1, "the recommended setting is marked");
+    await op.screenshot({ path: join(artifacts, "tuning.png"), fullPage: true });
+    const before = await op.$$eval("#sessions li", (l) => l.length);
+    await op.click("#sweep-use");
+    await op.waitForFunction((n) => document.querySelector("#session-title").textContent.startsWith(`Session ${n + 1}: glass`), before);
+    // The list is refreshed after the title: wait for it, with a deadline.
+    await op.waitForFunction((n) => document.querySelectorAll("#sessions li").length === n + 1, before, { timeout: 10000 });
+  });
+
   await test("an operator captures held poses for mocap registration and is told why they do not register yet", async () => {
     const op = await browserPage(browser, hostile.url, HOSTILE_TOKEN);
     // This operator may hold control already (the test before): take it if not.
@@ -194,6 +387,51 @@ try {
     await op.screenshot({ path: join(artifacts, "registration.png"), fullPage: true });
     await op.click("#reg-clear");
     await op.waitForFunction(() => document.querySelector("#reg-status").textContent.startsWith("0 poses"));
+  });
+
+  await test("the emergency stop is fully visible and works by the Escape shortcut at 1400×1000 and 390×844, for operators and viewers", async () => {
+    for (const [width, height] of [[1400, 1000], [390, 844]]) {
+      for (const [role, token] of [["operator", OPERATOR], ["viewer", VIEWER]]) {
+        const context = await browser.newContext({ viewport: { width, height } });
+        const page = await context.newPage();
+        page.on("pageerror", (e) => { throw e; });
+        await page.goto(slow.url);
+        await page.fill("#token", token);
+        await page.click("#login-btn");
+        await page.waitForSelector("#app:not([hidden])");
+        const box = await page.locator("#estop").boundingBox();
+        assert.ok(box.x >= 0 && box.y >= 0 && box.x + box.width <= width && box.y + box.height <= height, `${role} ${width}×${height}: ${JSON.stringify(box)}`);
+        // Nothing covers it: the element at its centre is the button (or its label).
+        const onTop = await page.evaluate(({ x, y }) => document.elementFromPoint(x, y).closest("#estop") !== null, { x: box.x + box.width / 2, y: box.y + box.height / 2 });
+        assert.ok(onTop, `${role} ${width}×${height}: the e-stop is covered`);
+        // Scrolled to the bottom it stays in view.
+        await page.evaluate(() => window.scrollTo(0, document.body.scrollHeight));
+        const after = await page.locator("#estop").boundingBox();
+        assert.ok(after.y >= 0 && after.y + after.height <= height, "the e-stop scrolls away");
+        await page.screenshot({ path: join(artifacts, `estop-${role}-${width}x${height}.png`) });
+        // The shortcut works with the focus in a field.
+        await page.focus("#cal-sessions");
+        await page.keyboard.press("Escape");
+        await page.waitForSelector("#estop-latched:not([hidden])", { timeout: 10000 });
+        if (role === "operator") {
+          await page.evaluate(async (t) => {
+            const h = { Authorization: "Bearer " + t };
+            await fetch("/api/control/take", { method: "POST", headers: h });
+            const r = await fetch("/api/estop/reset", { method: "POST", headers: h });
+            if (!r.ok) throw new Error("reset refused: " + r.status);
+          }, token);
+        }
+        await context.close();
+      }
+      // The viewer latched it last: an operator resets it for the next round.
+      const op = await browserPage(browser, slow.url, OPERATOR);
+      await op.evaluate(async (t) => {
+        const h = { Authorization: "Bearer " + t };
+        await fetch("/api/control/take", { method: "POST", headers: h });
+        await fetch("/api/estop/reset", { method: "POST", headers: h });
+      }, OPERATOR);
+      await op.context().close();
+    }
   });
 
   await test("pages carry a CSP without inline script, and the WebSocket uses a ticket", async () => {

@@ -12,6 +12,34 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Runs `script` (which prints one JSON value) with the recording's path as
+/// its argument, in the Python that has the `mcap` reader
+/// (`tests/run.sh` installs it into `target/test-venv`). `None` when the
+/// package is missing and `ILC_REQUIRE_PYTHON_MCAP` is unset.
+pub fn python_mcap(script: &str, path: &Path) -> Option<serde_json::Value> {
+    let venv = repo().join("target/test-venv/bin/python");
+    let python = std::env::var("ILC_TEST_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or(if venv.exists() { venv } else { "python3".into() });
+    let out = std::process::Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .arg(path)
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("No module named 'mcap'") && std::env::var_os("ILC_REQUIRE_PYTHON_MCAP").is_none(),
+            "python's mcap reader failed on {}: {err}",
+            path.display()
+        );
+        eprintln!("note: python's mcap package is missing; checked with the Rust reader only");
+        return None;
+    }
+    Some(serde_json::from_slice(&out.stdout).unwrap())
+}
+
 pub fn humanoid() -> LoadedRobot {
     load_robot(&repo().join("config/humanoid.toml")).expect("default robot loads")
 }

@@ -10,6 +10,7 @@
 //! - [`ik`]: the optimisation-based inverse kinematics of the paper's §III-C,
 //!   solved as a sequence of Clarabel QPs.
 
+pub mod calibration;
 pub mod filter;
 pub mod ik;
 pub mod ilc;

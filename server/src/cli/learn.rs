@@ -1,27 +1,31 @@
 //! `ilc-console learn`: a whole learning session, headless, on the simulator.
 
-use std::io::Write as _;
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use ilc_core::ilc::{Gain, LawKind, StopRule};
+use ilc_core::ilc::{FloorTarget, Gain, LawKind, StopRule};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
 use crate::config::{ConfigSource, LoadedRobot, load_robot_from, load_simulation_from};
-pub use crate::learning::load_task;
-use crate::learning::{FilterSettings, Session, SessionSettings, TrialSummary, run_headless};
-use crate::sim::{Scenario, simulate};
-use crate::trial::{ExecOptions, FreeRunning};
+pub use crate::learning::{CONTROL_RATE_HZ, load_task};
+use crate::learning::{FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, run_simulated};
+use crate::recording::{RecordedRobot, RecordingHeader, RecordingTail, write_finished_trial};
+use crate::sim::Scenario;
+use crate::trial::{TrialOutcome, TrialRecord};
 use ilc_formats::csv::write_rows;
-
-/// Control rate of the simulated link (Hz).
-pub const CONTROL_RATE_HZ: f64 = 120.0;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LearnArgs {
     /// Robot config (TOML); the built-in default humanoid without it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// The model the IK and the learner use (a robot config, for example the
+    /// one `calibrate` wrote); the simulated robot still comes from
+    /// `--config` and `--seed`. Default: the same as `--config`.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// `lemniscate`, `glass`, or a CSV of timed poses `t,x,y,z,qx,qy,qz,qw`.
     #[arg(long)]
     pub task: String,
@@ -44,6 +48,12 @@ pub struct LearnArgs {
     /// Seed of the simulated robot's errors and noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Stop as soon as a trial reaches this repeatability floor (e_norm, as
+    /// `floor` measures it) times `--floor-factor`.
+    #[arg(long)]
+    pub floor: Option<f64>,
+    #[arg(long, default_value_t = FloorTarget::DEFAULT_FACTOR)]
+    pub floor_factor: f64,
     /// Zero-phase filter cutoff (Hz); 0 turns filtering off.
     #[arg(long, default_value_t = 1.0)]
     pub cutoff_hz: f64,
@@ -53,12 +63,13 @@ pub struct LearnArgs {
     /// Probability per mocap frame that a marker occlusion starts.
     #[arg(long, default_value_t = 0.0)]
     pub mocap_dropout: f64,
-    /// Output folder for summary.json and learned_command.csv.
+    /// Output folder for summary.json, learned_command.csv and every
+    /// trial's recording (`trials/trial-NNN.mcap`).
     #[arg(long)]
     pub out: PathBuf,
 }
 
-fn parse_gamma(text: &str) -> Result<Gain> {
+pub fn parse_gamma(text: &str) -> Result<Gain> {
     let values = text
         .split(',')
         .map(|v| {
@@ -86,33 +97,218 @@ fn apply_limits(robot: &mut LoadedRobot, limits: &[String]) -> Result<()> {
     Ok(())
 }
 
-fn progress_line(summary: &TrialSummary, budget: usize) {
-    let width = 30;
-    let done = (summary.trial * width / budget.max(1)).min(width);
-    let e = summary
-        .metrics
-        .map(|m| format!("{:.3e}", m.e_norm))
-        .unwrap_or_else(|| "-".into());
-    eprint!(
-        "\r[{}{}] trial {:>2}/{budget}  e_norm {e}   ",
-        "#".repeat(done),
-        ".".repeat(width - done),
-        summary.trial
+/// Trial recordings of a headless run, in `<out>/trials/`, written by the
+/// console's own recorder. The first failure is kept and reported by
+/// [`TrialFiles::finish`]; later trials are then not written.
+pub struct TrialFiles {
+    dir: PathBuf,
+    metadata: BTreeMap<String, String>,
+    settings: BTreeMap<String, String>,
+    robot: RecordedRobot,
+    joint_names: Vec<String>,
+    reference: Arc<Vec<ilc_core::kinematics::Pose>>,
+    period_s: f64,
+    error: Option<String>,
+}
+
+impl TrialFiles {
+    pub fn new(
+        out: &Path,
+        source: &str,
+        robot: &LoadedRobot,
+        model: &LoadedRobot,
+        reference: &ilc_core::tasks::Trajectory,
+    ) -> Result<TrialFiles> {
+        let dir = out.join("trials");
+        std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let mut metadata = BTreeMap::new();
+        metadata.insert("source".to_string(), source.to_string());
+        metadata.insert("config".to_string(), robot.source.path().display().to_string());
+        metadata.insert("model".to_string(), model.source.path().display().to_string());
+        Ok(TrialFiles {
+            dir,
+            metadata,
+            settings: BTreeMap::new(),
+            robot: RecordedRobot::of(robot),
+            joint_names: model.model.joint_names().map(String::from).collect(),
+            reference: Arc::new(reference.poses.clone()),
+            period_s: reference.sample_period_s,
+            error: None,
+        })
+    }
+
+    /// Adds a setting to every recording's `trial` and `settings` metadata.
+    pub fn note(&mut self, key: &str, value: &str) {
+        self.metadata.insert(key.to_string(), value.to_string());
+        self.settings.insert(key.to_string(), value.to_string());
+    }
+
+    pub fn write(
+        &mut self,
+        trial: usize,
+        desired: &[ilc_core::kinematics::Pose],
+        record: &TrialRecord,
+        filtered: Option<Vec<ilc_core::nalgebra::Vector6<f64>>>,
+        metrics: Option<ilc_core::ilc::TrialMetrics>,
+    ) {
+        if self.error.is_some() {
+            return;
+        }
+        let mut metadata = self.metadata.clone();
+        metadata.insert("trial".into(), trial.to_string());
+        let header = RecordingHeader {
+            session_id: 0,
+            trial,
+            joint_names: self.joint_names.clone(),
+            reference: self.reference.clone(),
+            desired: Arc::new(desired.to_vec()),
+            metadata,
+            settings: self.settings.clone(),
+            robot: Some(self.robot.clone()),
+        };
+        let tail = RecordingTail::of_trial(
+            record,
+            &self.reference,
+            self.period_s,
+            filtered,
+            metrics,
+            outcome_name(&record.outcome),
+        );
+        let path = trial_path(&self.dir, trial);
+        if let Err(e) = write_finished_trial(&path, header, record, self.period_s, tail) {
+            self.error = Some(e);
+        }
+    }
+
+    pub fn finish(self) -> Result<()> {
+        match self.error {
+            Some(e) => Err(format!("recording a trial failed: {e}").into()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// `trials/trial-007.mcap`: names sort in trial order.
+pub fn trial_path(dir: &Path, trial: usize) -> PathBuf {
+    dir.join(format!("trial-{trial:03}.mcap"))
+}
+
+pub fn outcome_name(outcome: &TrialOutcome) -> &'static str {
+    match outcome {
+        TrialOutcome::Completed => "completed",
+        TrialOutcome::Aborted { .. } => "aborted",
+        TrialOutcome::Failed { .. } => "failed",
+    }
+}
+
+/// A model for a robot must command the same joints in the same order.
+pub fn check_same_joints(robot: &LoadedRobot, model: &LoadedRobot) -> Result<()> {
+    let a: Vec<&str> = robot.model.joint_names().collect();
+    let b: Vec<&str> = model.model.joint_names().collect();
+    if a != b {
+        return Err(format!(
+            "--model {} controls {:?}; the robot ({}) controls {:?}",
+            model.path.display(),
+            b,
+            robot.path.display(),
+            a
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    let template = format!("[{{bar:30}}] {what} {{pos}}/{{len}}  {{msg}}");
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&template) {
+        bar.set_style(style.progress_chars("#>."));
+    }
+    bar
+}
+
+fn progress_line(bar: &indicatif::ProgressBar, summary: &TrialSummary) {
+    bar.set_position(summary.trial as u64);
+    bar.set_message(
+        summary
+            .metrics
+            .map(|m| format!("e_norm {:.3e}", m.e_norm))
+            .unwrap_or_else(|| "not evaluated".into()),
     );
-    let _ = std::io::stderr().flush();
+}
+
+/// The simulated robot, the learner's model and the task, as the
+/// `learn`, `floor` and `sweep` commands take them.
+pub struct SimSetup {
+    pub robot: LoadedRobot,
+    pub model: LoadedRobot,
+    pub sim: crate::sim::SimConfig,
+    pub scenario: Scenario,
+    pub reference: ilc_core::tasks::Trajectory,
+}
+
+/// Loads `--config` (the plant), `--model` (default: the same), the task
+/// and the scenario; `limits` apply to both.
+pub fn sim_setup(
+    config: Option<&Path>,
+    model: Option<&Path>,
+    task: &str,
+    scenario: &str,
+    limits: &[String],
+) -> Result<SimSetup> {
+    let source = ConfigSource::from_arg(config);
+    let mut robot = load_robot_from(&source)?;
+    apply_limits(&mut robot, limits)?;
+    let mut sim = load_simulation_from(&source)?;
+    let scenario = Scenario::parse(scenario)
+        .ok_or_else(|| format!("--scenario must be `identified` or `pot-miscalibration`, not `{scenario}`"))?;
+    let (reference, payload_kg) = load_task(&robot, task, CONTROL_RATE_HZ)?;
+    sim.payload_kg = payload_kg;
+    let model = match model {
+        Some(path) => {
+            let mut m = load_robot_from(&ConfigSource::File(path.to_path_buf()))?;
+            apply_limits(&mut m, limits)?;
+            check_same_joints(&robot, &m)?;
+            m
+        }
+        None => robot.clone(),
+    };
+    Ok(SimSetup {
+        robot,
+        model,
+        sim,
+        scenario,
+        reference,
+    })
+}
+
+/// `--floor` and `--floor-factor` as the stop rule's floor.
+pub fn floor_target(floor: Option<f64>, factor: f64) -> Result<Option<FloorTarget>> {
+    let Some(e_norm) = floor else { return Ok(None) };
+    if !(e_norm.is_finite() && e_norm > 0.0) {
+        return Err(format!("--floor must be a positive e_norm, got {e_norm}").into());
+    }
+    if !(factor.is_finite() && factor >= 1.0) {
+        return Err(format!("--floor-factor must be at least 1, got {factor}").into());
+    }
+    Ok(Some(FloorTarget { e_norm, factor }))
 }
 
 pub fn run(args: &LearnArgs) -> Result<()> {
-    let source = ConfigSource::from_arg(args.config.as_deref());
-    let mut robot = load_robot_from(&source)?;
-    apply_limits(&mut robot, &args.limits)?;
-    let mut sim = load_simulation_from(&source)?;
-    let scenario = Scenario::parse(&args.scenario).ok_or_else(|| {
-        format!(
-            "--scenario must be `identified` or `pot-miscalibration`, not `{}`",
-            args.scenario
-        )
-    })?;
+    let SimSetup {
+        robot,
+        model,
+        mut sim,
+        scenario,
+        reference,
+    } = sim_setup(
+        args.config.as_deref(),
+        args.model.as_deref(),
+        &args.task,
+        &args.scenario,
+        &args.limits,
+    )?;
     let law =
         LawKind::parse(&args.law).ok_or_else(|| format!("--law must be `paper` or `secant`, not `{}`", args.law))?;
     let gain = match &args.gamma {
@@ -125,45 +321,48 @@ pub fn run(args: &LearnArgs) -> Result<()> {
     if args.max_trials == 0 {
         return Err("--max-trials must be at least 1".into());
     }
-    let (reference, payload_kg) = load_task(&robot, &args.task, CONTROL_RATE_HZ)?;
-    sim.payload_kg = payload_kg;
     sim.mocap.dropout_probability = args.mocap_dropout;
-    let filter = if args.cutoff_hz == 0.0 {
-        FilterSettings {
-            enabled: false,
-            ..FilterSettings::default()
-        }
-    } else {
-        FilterSettings {
-            cutoff_hz: args.cutoff_hz,
-            ..FilterSettings::default()
-        }
-    };
     let settings = SessionSettings {
         law,
         gain,
-        filter,
+        filter: FilterSettings::with_cutoff(args.cutoff_hz),
         stop: StopRule {
             patience: args.patience,
             max_trials: args.max_trials,
             min_relative_improvement: 0.0,
+            floor: floor_target(args.floor, args.floor_factor)?,
         },
         max_gap_fraction: 0.05,
     };
-    let mut session = Session::new(robot.solver(), reference, settings)?;
-    let (mut link, mut mocap) = simulate(&robot.model, &sim, scenario, args.seed, 1.0 / CONTROL_RATE_HZ);
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
-
-    let budget = args.max_trials;
-    let report = run_headless(
-        &mut session,
-        &mut link,
-        &mut mocap,
-        &mut FreeRunning,
-        &ExecOptions::default(),
-        &mut |s| progress_line(s, budget),
-    )?;
-    eprintln!();
+    let bar = progress_bar(args.max_trials as u64, "trial");
+    let mut files = TrialFiles::new(&args.out, "ilc-console learn", &robot, &model, &reference)?;
+    files.note("task", &args.task);
+    files.note("scenario", scenario.as_str());
+    files.note("seed", &args.seed.to_string());
+    files.note("law", law.as_str());
+    files.note("gamma", &format!("{:?}", gain.values()));
+    files.note("cutoff_hz", &args.cutoff_hz.to_string());
+    let run = SimulatedRun {
+        plant: &robot,
+        sim: &sim,
+        scenario,
+        seed: args.seed,
+        model: &model,
+        reference,
+        settings,
+    };
+    let (session, report) = run_simulated(&run, &mut |done: TrialDone<'_>| {
+        progress_line(&bar, done.summary);
+        files.write(
+            done.planned.trial,
+            &done.planned.desired,
+            done.record,
+            done.update.map(|u| u.filtered.clone()),
+            done.summary.metrics,
+        );
+    })?;
+    files.finish()?;
+    bar.finish_and_clear();
 
     println!(
         "{:>5}  {:>11}  {:>12}  {:>14}  {:>8}",
@@ -197,6 +396,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         "law": law.as_str(),
         "gamma": gain.values(),
         "seed": args.seed,
+        "model": model.source.path().display().to_string(),
         "trials": session.trials().iter().map(|t| json!({
             "trial": t.trial,
             "e_norm": t.metrics.map(|m| m.e_norm),

@@ -1,10 +1,13 @@
 //! The `ilc-console` command line.
 
+pub mod calibrate;
 mod doctor;
+pub mod floor;
 mod ik;
 mod init;
 pub mod learn;
 pub mod serve;
+pub mod sweep;
 
 use std::path::PathBuf;
 
@@ -37,6 +40,12 @@ pub enum Command {
     },
     /// Run a whole learning session headless on the simulated robot.
     Learn(learn::LearnArgs),
+    /// Calibrate the robot's kinematics from recorded trials (MCAP).
+    Calibrate(calibrate::CalibrateArgs),
+    /// Tune offline: learning sessions over laws, γ, cutoffs and seeds on the simulated robot, in parallel.
+    Sweep(sweep::SweepArgs),
+    /// Measure the repeatability floor: one command repeated unchanged on the simulated robot.
+    Floor(floor::FloorArgs),
     /// Run the operator console server (the default command).
     Serve(serve::ServeArgs),
     /// Run the simulated robot as its own process (UDP robot link, NatNet mocap).
@@ -60,6 +69,9 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
         Command::RobotSim(args) => serve::robot_sim(&args),
         Command::Ik { config, targets, out } => ik::run(config.as_deref(), &targets, &out),
         Command::Learn(args) => learn::run(&args),
+        Command::Calibrate(args) => calibrate::run(&args),
+        Command::Floor(args) => floor::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
         Command::Init(args) => init::run(&args),
         Command::Doctor(args) => doctor::run(&args),
     }

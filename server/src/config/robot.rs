@@ -34,6 +34,13 @@ pub struct LoadedRobot {
     pub ik: IkSettings,
     pub lemniscate: Option<LemniscateTask>,
     pub glass: Option<GlassTask>,
+    /// The URDF text, as recordings carry it for Foxglove.
+    pub urdf: std::sync::Arc<str>,
+    /// The URDF with a stick figure for links without visuals
+    /// ([`ilc_core::kinematics::display_urdf`]): what recordings give Foxglove to draw.
+    pub display_urdf: std::sync::Arc<str>,
+    /// Every link (not only the tool's chain), for the 3D view and `/tf`.
+    pub tree: std::sync::Arc<ilc_core::kinematics::LinkTree>,
 }
 
 impl LoadedRobot {
@@ -58,6 +65,12 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
         message: e.to_string(),
     })?;
     let (urdf, urdf_path) = source.read_relative(&config.urdf)?;
+    let tree = ilc_core::kinematics::LinkTree::from_urdf(&urdf, &config.controlled_joints, &config.reference).map_err(
+        |source| ConfigError::Model {
+            path: urdf_path.clone(),
+            source,
+        },
+    )?;
     let built = robot_config::build(&config, &urdf).map_err(|e| match e {
         RobotConfigError::Parse(message) => ConfigError::Parse {
             path: path.into(),
@@ -84,5 +97,14 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
         ik: built.ik,
         lemniscate: built.lemniscate,
         glass: built.glass,
+        display_urdf: ilc_core::kinematics::display_urdf(&urdf)
+            .unwrap_or_else(|e| {
+                // Recordings then carry the URDF as loaded: frames, no figure.
+                tracing::warn!(error = %e, "no stick figure for recordings");
+                urdf.clone()
+            })
+            .into(),
+        urdf: urdf.into(),
+        tree: tree.into(),
     })
 }

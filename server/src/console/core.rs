@@ -36,7 +36,8 @@ use crate::config::{InputLimits, LoadedRobot};
 use crate::learning::{PlannedCommand, Session, custom_task, load_task};
 use crate::mocap::AlignedPoses;
 use crate::recording::{
-    LiveRecording, OpenRecording, RecordingHeader, RecordingTail, SessionStore, TrialData, open_file, recover,
+    LiveRecording, LogLevel, LogLine, OpenRecording, RecordedRobot, RecordingHeader, RecordingTail, SessionStore,
+    TrialData, open_file, recover, settings_metadata,
 };
 use crate::registration::{MAX_POSES, RegistrationView};
 use crate::trial::{ExecOptions, Fault, RealtimeRequest, StopCause, TrialOutcome, TrialRecord};
@@ -129,6 +130,8 @@ pub struct SessionView {
     pub created_by: String,
     pub settings: SettingsSpec,
     pub changes: Vec<Change>,
+    /// Operator notes, oldest first.
+    pub notes: Vec<super::notes::Note>,
     pub trials: Vec<TrialMeta>,
     pub rejected: Vec<Rejection>,
     pub best_trial: Option<usize>,
@@ -204,8 +207,8 @@ pub struct Console {
     journal_tx: std::sync::mpsc::Sender<Entry>,
     tokens: TokenStore,
     tickets: Tickets,
-    lease: ControlLease,
-    events: EventBus,
+    pub(super) lease: ControlLease,
+    pub(super) events: EventBus,
     interlock: Arc<Interlock>,
     runner: TrialRunner,
     pub(super) sessions: Mutex<BTreeMap<u64, Arc<SessionEntry>>>,
@@ -218,8 +221,56 @@ pub struct Console {
     /// Held poses captured for mocap registration (at most [`MAX_POSES`]).
     registration: Mutex<Vec<HeldPose>>,
     mocap_up_axis: crate::mocap::natnet::UpAxis,
+    /// Calibrated models, and the one new sessions use (id, loaded).
+    pub(super) models: super::models::ModelStore,
+    pub(super) active_model: Mutex<(Option<u32>, Arc<LoadedRobot>)>,
+    /// Held while a calibration picks its id and writes its folder.
+    pub(super) model_writer: Mutex<()>,
+    /// The offline tuning sweep running or last run.
+    pub(super) sweep: Mutex<Option<super::sweeps::SweepJob>>,
     /// Created on the first plot request and kept warm; `Err` says why not.
     pub(super) renderer: Mutex<Option<std::result::Result<Arc<ilc_plot::Renderer>, String>>>,
+}
+
+/// What a trial's recording logs: its approval, the notes written since the
+/// previous trial ended (`since`, Unix s) or about this trial, and why it
+/// stopped early.
+fn trial_logs(
+    ctx: &TrialContext,
+    trial: usize,
+    notes: &[super::notes::Note],
+    since: f64,
+    stopped: Option<&str>,
+) -> Vec<LogLine> {
+    let ns = |unix_s: f64| (unix_s.max(0.0) * 1e9) as u64;
+    let now = now_unix_s();
+    let mut logs = vec![LogLine {
+        unix_ns: ns(ctx.approved_at_unix_s),
+        level: LogLevel::Info,
+        name: "approval".into(),
+        message: format!("trial {trial} approved by {} (plan {})", ctx.approved_by, ctx.plan_id.0),
+    }];
+    for n in notes {
+        if n.trial == Some(trial) || (n.at_unix_s > since && n.at_unix_s <= now) {
+            logs.push(LogLine {
+                unix_ns: ns(n.at_unix_s),
+                level: LogLevel::Info,
+                name: "note".into(),
+                message: format!("{}: {}", n.by, n.text),
+            });
+        }
+    }
+    if let Some(reason) = stopped {
+        let estop = reason.contains("emergency stop");
+        logs.push(LogLine {
+            unix_ns: ns(now),
+            level: if estop { LogLevel::Error } else { LogLevel::Warning },
+            name: if estop { "estop" } else { "stop" }.into(),
+            message: format!("trial {trial} stopped: {reason}"),
+        });
+    }
+    logs.sort_by_key(|l| l.unix_ns);
+    logs
 }
 
 pub(super) fn record_from(data: &TrialData, outcome: Outcome) -> TrialRecord {
@@ -306,6 +357,7 @@ fn stored_view(m: &Manifest) -> SessionView {
         created_by: m.created_by.clone(),
         settings: m.current.clone(),
         changes: m.changes.clone(),
+        notes: m.notes.clone(),
         trials: m.trials.clone(),
         rejected: m.rejected.clone(),
         best_trial: None,
@@ -385,7 +437,23 @@ impl Console {
             channel,
         )
         .map_err(|e| format!("cannot start the control thread: {e}"))?;
+        let models = super::models::ModelStore::open(&options.data_dir)?;
+        let active = match models.active() {
+            None => (None, Arc::new(options.robot.clone())),
+            Some(id) => match super::models::load_model(&models, &options.robot, id) {
+                Ok(m) => (Some(id), Arc::new(m)),
+                Err(e) => {
+                    // Loudly, and with the config's own model: never a half-loaded one.
+                    tracing::error!(model = id, error = %e, "the active model cannot be loaded; new sessions use the robot config's");
+                    (None, Arc::new(options.robot.clone()))
+                }
+            },
+        };
         let mut console = Console {
+            models,
+            active_model: Mutex::new(active),
+            model_writer: Mutex::new(()),
+            sweep: Mutex::new(None),
             robot: options.robot,
             store,
             journal,
@@ -556,12 +624,9 @@ impl Console {
             self.recover_in_flight(&mut manifest, f)?;
         }
         let reference = self.reference(&manifest.task)?;
-        let mut learning = Session::new(
-            self.robot.solver(),
-            reference.clone(),
-            settings_from(&manifest.initial)?,
-        )
-        .map_err(|e| ConsoleError::Internal(e.to_string()))?;
+        let model = self.model_for(manifest.model)?;
+        let mut learning = Session::new(model.solver(), reference.clone(), settings_from(&manifest.initial)?)
+            .map_err(|e| ConsoleError::Internal(e.to_string()))?;
         let mut spec = manifest.initial.clone();
         for meta in &manifest.trials {
             for c in manifest.changes.iter().filter(|c| c.before_trial == meta.trial) {
@@ -802,7 +867,8 @@ impl Console {
         let spec = spec_for(&req)?;
         let reference = self.reference(&task)?;
         validate_spec(&spec, self.rate_hz, reference.len() as f64 * reference.sample_period_s)?;
-        let learning = Session::new(self.robot.solver(), reference.clone(), settings_from(&spec)?)
+        let (model_id, model) = self.active_model();
+        let learning = Session::new(model.solver(), reference.clone(), settings_from(&spec)?)
             .map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
         let created = now_unix_s();
         let manifest = self.journal.create_session(created, &p.name, |id| Manifest {
@@ -810,6 +876,7 @@ impl Console {
             created_unix_s: created,
             created_by: p.name.clone(),
             robot: self.robot.path.display().to_string(),
+            model: model_id,
             task,
             initial: spec.clone(),
             current: spec,
@@ -817,6 +884,7 @@ impl Console {
             trials: Vec::new(),
             rejected: Vec::new(),
             in_flight: None,
+            notes: Vec::new(),
         })?;
         let id = manifest.id;
         let entry = Arc::new(SessionEntry {
@@ -1139,6 +1207,9 @@ impl Console {
         metadata.insert("approved_by".into(), by.name.clone());
         metadata.insert("plan_id".into(), plan_id.0.clone());
         metadata.insert("settings".into(), serde_json::to_string(&spec).unwrap_or_default());
+        let mut settings = settings_metadata(&serde_json::to_value(&spec).unwrap_or_default());
+        settings.insert("operator".into(), by.name.clone());
+        settings.insert("plan_id".into(), plan_id.0.clone());
         let header = RecordingHeader {
             session_id: id,
             trial,
@@ -1146,6 +1217,8 @@ impl Console {
             reference: Arc::new(entry.reference.poses.clone()),
             desired: Arc::new(pending.planned.desired.clone()),
             metadata,
+            settings,
+            robot: Some(RecordedRobot::of(&self.robot)),
         };
         std::fs::create_dir_all(self.store.session_dir(id)).map_err(|e| {
             ConsoleError::Storage(format!("cannot create {}: {e}", self.store.session_dir(id).display()))
@@ -1171,6 +1244,10 @@ impl Console {
                         .latest_pose
                         .map(|p| [p.translation.x, p.translation.y, p.translation.z]),
                     reference: [r.translation.x, r.translation.y, r.translation.z],
+                    error: sample
+                        .latest_pose
+                        .map(|p| ilc_core::kinematics::pose_error(r, &p).into()),
+                    joints: sample.measured.to_vec(),
                 });
             }
         });
@@ -1274,22 +1351,26 @@ impl Console {
                 .clone();
             (summary, learning.last_update().cloned(), learned(&learning))
         };
-        let reference = &ctx.entry.reference.poses;
-        let errors = record
-            .poses
-            .as_ref()
-            .map(|p| ilc_core::ilc::tracking_errors(&reference[..n], &p.poses[..n]));
-        let tail = RecordingTail {
-            times_unix_ns: (0..n)
-                .map(|j| record.started_unix_ns + (j as f64 * ctx.period_s * 1e9) as u64)
-                .collect(),
-            measured: record.poses.as_ref().map(|p| p.poses.clone()),
-            gap: record.poses.as_ref().map(|p| p.gap.clone()),
-            errors,
-            filtered_errors: update.map(|u| u.filtered),
-            metrics: summary.metrics,
-            outcome: outcome.as_str().into(),
+        let mut tail = RecordingTail::of_trial(
+            record,
+            &ctx.entry.reference.poses,
+            ctx.period_s,
+            update.map(|u| u.filtered),
+            summary.metrics,
+            outcome.as_str(),
+        );
+        let (notes, since) = {
+            let core = lock(&ctx.entry.core);
+            // The previous trial's end: notes since then go into this recording.
+            let since = core
+                .manifest
+                .trials
+                .iter()
+                .rfind(|t| t.trial < planned.trial)
+                .map_or(0.0, |t| t.approved_at_unix_s + t.samples as f64 * ctx.period_s);
+            (core.manifest.notes.clone(), since)
         };
+        tail.logs = trial_logs(ctx, planned.trial, &notes, since, data.aborted.as_deref());
         let recording_error = ctx.finish_recording(tail);
         let meta = TrialMeta {
             trial: planned.trial,
@@ -1468,13 +1549,19 @@ impl Console {
     }
 
     /// Stops the robot first: any trial stops with a hold, its bookkeeping
-    /// is waited for (up to `deadline`), the control thread holds and ends,
+    /// is waited for (up to `deadline`), a running sweep is cancelled and
+    /// waited for (up to `deadline`), the control thread holds and ends,
     /// and the shutdown is journalled. New approvals are refused from the
     /// first instant.
     pub fn shutdown(&self, deadline: Duration) {
         self.interlock.trip(StopRequest::Shutdown);
         if !self.activity.wait_idle(deadline) {
             tracing::error!("trial bookkeeping did not finish before the shutdown deadline");
+        }
+        // The sweep's sessions run on their own threads: stop them too, so
+        // the journal says it was cancelled.
+        if !self.stop_sweep(deadline) {
+            tracing::error!("the sweep did not stop before the shutdown deadline");
         }
         self.runner.stop();
         if let Err(e) = self.journal.append(&Entry::new(EntryKind::Shutdown, "console")) {

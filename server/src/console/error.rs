@@ -44,6 +44,16 @@ pub enum ConsoleError {
     /// A held pose could not be captured, or the poses do not register.
     #[error("registration: {0}")]
     Registration(String),
+    #[error("calibration: {0}")]
+    Calibration(String),
+    #[error("floor: {0}")]
+    Floor(String),
+    #[error("no model {0}")]
+    NoModel(u32),
+    #[error("no sweep has been started")]
+    NoSweep,
+    #[error("a sweep is running; cancel it or wait for it")]
+    SweepRunning,
     /// The journal or the data folder failed.
     #[error("storage failed: {0}")]
     Storage(String),

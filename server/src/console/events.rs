@@ -26,6 +26,12 @@ pub enum Event {
         time_s: f64,
         tool: Option<[f64; 3]>,
         reference: [f64; 3],
+        /// `X_ref − X_act` from the newest mocap pose: position (m), rotation
+        /// vector (rad). A live estimate (the pose is up to one mocap period
+        /// old); the trial's own errors come from aligned poses at its end.
+        error: Option<[f64; 6]>,
+        /// The measured joints (config order): what the 3D view poses.
+        joints: Vec<f64>,
     },
     TrialCompleted {
         session: u64,
@@ -50,6 +56,50 @@ pub enum Event {
         taken_from: Option<String>,
         reason: Option<String>,
     },
+    NoteAdded {
+        session: u64,
+        trial: Option<usize>,
+        by: String,
+        text: String,
+    },
+    /// Progress of the offline tuning sweep.
+    Sweep {
+        id: u64,
+        state: super::sweeps::SweepState,
+        done: usize,
+        total: usize,
+    },
+}
+
+impl Event {
+    /// Every event's `type`, as the browser's dispatch table
+    /// (`web/js/events.js`) must list them.
+    pub const TYPES: [&'static str; 9] = [
+        "session_state",
+        "trial_started",
+        "sample",
+        "trial_completed",
+        "settings_changed",
+        "emergency_stop",
+        "control",
+        "note_added",
+        "sweep",
+    ];
+
+    /// This event's `type` (the match keeps [`Event::TYPES`] complete).
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Event::SessionState { .. } => "session_state",
+            Event::TrialStarted { .. } => "trial_started",
+            Event::Sample { .. } => "sample",
+            Event::TrialCompleted { .. } => "trial_completed",
+            Event::SettingsChanged { .. } => "settings_changed",
+            Event::EmergencyStop { .. } => "emergency_stop",
+            Event::Control { .. } => "control",
+            Event::NoteAdded { .. } => "note_added",
+            Event::Sweep { .. } => "sweep",
+        }
+    }
 }
 
 #[derive(Clone)]
@@ -75,5 +125,22 @@ impl EventBus {
     }
     pub fn subscribers(&self) -> usize {
         self.tx.receiver_count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Event;
+
+    #[test]
+    fn the_type_names_are_what_serde_writes() {
+        let e = Event::Control {
+            holder: None,
+            taken_from: None,
+            reason: None,
+        };
+        let v = serde_json::to_value(&e).unwrap();
+        assert_eq!(v["type"], e.type_name());
+        assert!(Event::TYPES.contains(&e.type_name()));
     }
 }

@@ -53,6 +53,15 @@ pub enum EntryKind {
     Shutdown,
     /// An authenticated write through the API: who, what, the result.
     Audit,
+    /// The model new sessions use was switched.
+    ModelChanged,
+    /// A calibration produced a new model.
+    ModelCalibrated,
+    SweepStarted,
+    /// An operator's note on a session or trial.
+    NoteAdded,
+    /// A sweep finished, failed or was cancelled.
+    SweepEnded,
 }
 
 impl EntryKind {
@@ -73,6 +82,11 @@ impl EntryKind {
             EntryKind::Migrated => "migrated",
             EntryKind::Shutdown => "shutdown",
             EntryKind::Audit => "audit",
+            EntryKind::ModelChanged => "model_changed",
+            EntryKind::ModelCalibrated => "model_calibrated",
+            EntryKind::SweepStarted => "sweep_started",
+            EntryKind::NoteAdded => "note_added",
+            EntryKind::SweepEnded => "sweep_ended",
         }
     }
 }
@@ -421,6 +435,7 @@ mod tests {
             created_unix_s: 1.0,
             created_by: "alice".into(),
             robot: "r".into(),
+            model: None,
             task: TaskSpec::Builtin { name: "glass".into() },
             initial: spec(),
             current: spec(),
@@ -428,6 +443,7 @@ mod tests {
             trials: vec![],
             rejected: vec![],
             in_flight: None,
+            notes: vec![],
         }
     }
     fn spec() -> SettingsSpec {
@@ -442,6 +458,8 @@ mod tests {
             max_trials: 30,
             max_gap_fraction: 0.05,
             auto_approve: None,
+            floor: None,
+            repeat: false,
         }
     }
 

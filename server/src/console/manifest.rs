@@ -37,6 +37,29 @@ pub struct SettingsSpec {
     pub max_gap_fraction: f64,
     /// Approve automatically when the preview stays within these bounds.
     pub auto_approve: Option<AutoApprove>,
+    /// Stop at the measured repeatability floor.
+    #[serde(default)]
+    pub floor: Option<FloorSpec>,
+    /// Repeat the command unchanged (learn nothing) to measure the floor.
+    #[serde(default)]
+    pub repeat: bool,
+}
+
+/// The repeatability floor a session stops at: e_norm × factor.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FloorSpec {
+    /// The measured floor (e_norm of the non-repeatable error), in (0, 1).
+    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
+    pub e_norm: f64,
+    /// Stop at `factor · e_norm`, 1 to 100; 1.5 by default.
+    #[serde(default = "default_floor_factor")]
+    #[schema(minimum = 1.0, maximum = 100.0)]
+    pub factor: f64,
+}
+
+fn default_floor_factor() -> f64 {
+    ilc_core::ilc::FloorTarget::DEFAULT_FACTOR
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
@@ -127,6 +150,9 @@ pub struct Manifest {
     pub created_unix_s: f64,
     pub created_by: String,
     pub robot: String,
+    /// The calibrated model its IK uses (`None`: the robot config's own).
+    #[serde(default)]
+    pub model: Option<u32>,
     pub task: TaskSpec,
     pub initial: SettingsSpec,
     pub current: SettingsSpec,
@@ -136,6 +162,9 @@ pub struct Manifest {
     pub rejected: Vec<Rejection>,
     #[serde(default)]
     pub in_flight: Option<InFlight>,
+    /// Operator notes, oldest first.
+    #[serde(default)]
+    pub notes: Vec<super::notes::Note>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]

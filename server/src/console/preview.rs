@@ -36,6 +36,9 @@ pub struct Preview {
     pub predicted_path: Vec<[f64; 3]>,
     /// The reference path at the same samples.
     pub reference_path: Vec<[f64; 3]>,
+    /// The commanded joints (config order, rad or m) at the same samples:
+    /// what the 3D view animates.
+    pub joint_path: Vec<Vec<f64>>,
     pub stride: usize,
     pub joint_names: Vec<String>,
     /// Smallest distance to the lower and upper limit over the command, per joint.
@@ -48,6 +51,20 @@ pub struct Preview {
     pub ik_failures: Vec<IkFailure>,
     pub ik_jumps: Vec<IkJump>,
     pub ik_seconds: f64,
+    /// The reference's own plane (principal axes), to draw the paths in.
+    pub plane: Option<PlaneView>,
+}
+
+/// A task plane for drawing: origin and unit axes in the base frame.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct PlaneView {
+    pub origin: [f64; 3],
+    pub u: [f64; 3],
+    pub v: [f64; 3],
+    pub normal: [f64; 3],
+    /// `+y`, or the components when the axis is not a coordinate axis.
+    pub u_name: String,
+    pub v_name: String,
 }
 
 impl Preview {
@@ -109,6 +126,7 @@ impl Preview {
             sample_period_s: period_s,
             predicted_path,
             reference_path,
+            joint_path: joints.iter().step_by(stride).cloned().collect(),
             stride,
             joint_names: model.joint_names().map(String::from).collect(),
             limit_margin_lower: finite(lower),
@@ -131,6 +149,18 @@ impl Preview {
                 })
                 .collect(),
             ik_seconds: planned.ik_seconds,
+            plane: {
+                use ilc_core::nalgebra::Vector3;
+                let pts: Vec<Vector3<f64>> = reference.iter().map(|p| p.translation.vector).collect();
+                ilc_core::tasks::TaskPlane::of(&pts).map(|t| PlaneView {
+                    origin: t.origin.into(),
+                    u: t.u.into(),
+                    v: t.v.into(),
+                    normal: t.normal.into(),
+                    u_name: ilc_core::tasks::axis_name(&t.u),
+                    v_name: ilc_core::tasks::axis_name(&t.v),
+                })
+            },
         }
     }
 

@@ -6,7 +6,7 @@ use ilc_core::ilc::{Gain, GainError, LawKind, StopRule};
 use serde::{Deserialize, Serialize};
 
 use super::error::ConsoleError;
-use super::manifest::{AutoApprove, SettingsSpec};
+use super::manifest::{AutoApprove, FloorSpec, SettingsSpec};
 use crate::config::InputLimits;
 use crate::learning::{FilterSettings, Session, SessionSettings};
 
@@ -64,6 +64,9 @@ pub struct CreateSession {
     pub max_trials: Option<usize>,
     #[serde(default)]
     pub auto_approve: Option<AutoApprove>,
+    /// Stop at a measured repeatability floor (see `ilc-console floor`).
+    #[serde(default)]
+    pub floor: Option<FloorSpec>,
 }
 
 /// Which reference a session learns: a task of the robot config or a custom one.
@@ -162,6 +165,15 @@ pub struct SettingsPatch {
     #[serde(default, with = "double_option")]
     #[schema(value_type = Option<AutoApprove>)]
     pub auto_approve: Option<Option<AutoApprove>>,
+    /// `null` stops stopping at the floor.
+    #[serde(default, with = "double_option")]
+    #[schema(value_type = Option<FloorSpec>)]
+    pub floor: Option<Option<FloorSpec>>,
+    /// `true`: the next trials repeat the command unchanged and learn
+    /// nothing (`GET /api/sessions/{id}/floor` then measures the floor);
+    /// `false`: learning resumes from where it was.
+    #[serde(default)]
+    pub repeat: Option<bool>,
 }
 
 /// One custom-task row `[t, x, y, z, qx, qy, qz, qw]`: exactly eight numbers.
@@ -213,6 +225,8 @@ pub enum SettingChange {
     Patience(usize),
     MaxTrials(usize),
     AutoApprove(Option<AutoApprove>),
+    Floor(Option<FloorSpec>),
+    Repeat(bool),
 }
 
 impl SettingChange {
@@ -225,6 +239,8 @@ impl SettingChange {
             SettingChange::Patience(_) => "patience",
             SettingChange::MaxTrials(_) => "max_trials",
             SettingChange::AutoApprove(_) => "auto_approve",
+            SettingChange::Floor(_) => "floor",
+            SettingChange::Repeat(_) => "repeat",
         }
     }
 
@@ -243,6 +259,8 @@ impl SettingChange {
             SettingChange::Patience(p) => spec.patience = p,
             SettingChange::MaxTrials(m) => spec.max_trials = m,
             SettingChange::AutoApprove(a) => spec.auto_approve = a,
+            SettingChange::Floor(f) => spec.floor = f,
+            SettingChange::Repeat(r) => spec.repeat = r,
         }
     }
 
@@ -256,8 +274,11 @@ impl SettingChange {
             SettingChange::FilterCutoffHz(_) | SettingChange::FilterEnabled(_) => learning
                 .set_filter(settings.filter)
                 .map_err(|e| ConsoleError::invalid("filter_cutoff_hz", e))?,
-            SettingChange::Patience(_) | SettingChange::MaxTrials(_) => learning.set_stop_rule(settings.stop),
+            SettingChange::Patience(_) | SettingChange::MaxTrials(_) | SettingChange::Floor(_) => {
+                learning.set_stop_rule(settings.stop)
+            }
             SettingChange::AutoApprove(_) => {}
+            SettingChange::Repeat(r) => learning.set_repeating(*r),
         }
         Ok(())
     }
@@ -287,6 +308,12 @@ impl SettingsPatch {
         }
         if let Some(a) = self.auto_approve {
             out.push(SettingChange::AutoApprove(a));
+        }
+        if let Some(f) = self.floor {
+            out.push(SettingChange::Floor(f));
+        }
+        if let Some(r) = self.repeat {
+            out.push(SettingChange::Repeat(r));
         }
         if out.is_empty() {
             return Err(ConsoleError::invalid("settings", "nothing to change"));
@@ -345,6 +372,10 @@ pub fn settings_from(spec: &SettingsSpec) -> Result<SessionSettings> {
             patience: spec.patience,
             max_trials: spec.max_trials,
             min_relative_improvement: 0.0,
+            floor: spec.floor.map(|f| ilc_core::ilc::FloorTarget {
+                e_norm: f.e_norm,
+                factor: f.factor,
+            }),
         },
         max_gap_fraction: spec.max_gap_fraction,
     })
@@ -369,6 +400,8 @@ pub fn spec_for(req: &CreateSession) -> Result<SettingsSpec> {
         max_trials: req.max_trials.unwrap_or(30),
         max_gap_fraction: 0.05,
         auto_approve: req.auto_approve,
+        floor: req.floor,
+        repeat: false,
     })
 }
 
@@ -408,6 +441,20 @@ pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64, duration_s: f64) -> Resu
         && !(a.max_change_rad > 0.0 && a.max_speed_rad_s > 0.0)
     {
         return Err(ConsoleError::invalid("auto_approve", "bounds must be > 0"));
+    }
+    if let Some(f) = spec.floor {
+        if !(f.e_norm > 0.0 && f.e_norm < 1.0) {
+            return Err(ConsoleError::invalid(
+                "floor",
+                format!("e_norm must be in (0, 1), got {}", f.e_norm),
+            ));
+        }
+        if !(1.0..=100.0).contains(&f.factor) {
+            return Err(ConsoleError::invalid(
+                "floor",
+                format!("factor must be 1 to 100, got {}", f.factor),
+            ));
+        }
     }
     Ok(())
 }

@@ -51,6 +51,52 @@ pub struct RobotBody {
     pub end_effector_link: String,
     pub joints: Vec<JointBody>,
     pub ik_tolerance: f64,
+    /// Every URDF joint, parents first: what a 3D view draws the robot from.
+    pub tree: Vec<TreeJointBody>,
+    /// The tool frame relative to `end_effector_link`.
+    pub tool: FrameBody,
+}
+
+/// A rigid transform: translation (m) and unit quaternion `[x, y, z, w]`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct FrameBody {
+    pub xyz: [f64; 3],
+    pub quat_xyzw: [f64; 4],
+}
+
+impl FrameBody {
+    pub fn of(p: &ilc_core::kinematics::Pose) -> FrameBody {
+        let t = p.translation.vector;
+        let q = p.rotation.coords;
+        FrameBody {
+            xyz: [t.x, t.y, t.z],
+            quat_xyzw: [q.x, q.y, q.z, q.w],
+        }
+    }
+}
+
+/// How a tree joint moves its child.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionBody {
+    Fixed,
+    Revolute,
+    Prismatic,
+}
+
+/// One URDF joint: `parent_from_child = origin · motion(q)`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TreeJointBody {
+    pub name: String,
+    pub parent: String,
+    pub child: String,
+    pub origin: FrameBody,
+    pub motion: MotionBody,
+    pub axis: [f64; 3],
+    /// Index into `joints` (the controlled joints, command order), if controlled.
+    pub controlled: Option<usize>,
+    /// The position a joint that is not controlled holds.
+    pub reference: f64,
 }
 
 #[derive(Debug, Serialize, ToSchema)]

@@ -49,7 +49,10 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::Access(LeaseError::NotOperator) => (StatusCode::FORBIDDEN, "forbidden"),
             ConsoleError::Access(LeaseError::NoReason) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
             ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
-            ConsoleError::NoSession(_) | ConsoleError::NoTrial { .. } => (StatusCode::NOT_FOUND, "not_found"),
+            ConsoleError::NoSession(_)
+            | ConsoleError::NoTrial { .. }
+            | ConsoleError::NoModel(_)
+            | ConsoleError::NoSweep => (StatusCode::NOT_FOUND, "not_found"),
             ConsoleError::WrongPhase { .. }
             | ConsoleError::Converged
             | ConsoleError::TrialStopping
@@ -59,6 +62,9 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
             ConsoleError::Registration(_) => (StatusCode::CONFLICT, "registration"),
+            ConsoleError::Calibration(_) => (StatusCode::CONFLICT, "calibration"),
+            ConsoleError::Floor(_) => (StatusCode::CONFLICT, "floor"),
+            ConsoleError::SweepRunning => (StatusCode::CONFLICT, "busy"),
             ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {

@@ -4,17 +4,19 @@
 //! and shutdown. Every error leaves as one JSON shape with the right status.
 
 mod bodies;
+mod compare;
 mod error;
 mod extract;
 pub mod openapi;
 mod routes;
-mod web;
+mod tuning;
+pub mod web;
 mod ws;
 
 use std::sync::Arc;
 
 use axum::Router;
-use axum::routing::{get, patch, post};
+use axum::routing::{get, patch, post, put};
 
 pub use error::ApiError;
 
@@ -78,8 +80,7 @@ pub struct AppState {
 pub fn app(state: AppState) -> Router {
     Router::new()
         .route("/", get(web::index))
-        .route("/app.js", get(web::app_js))
-        .route("/style.css", get(web::style))
+        .route("/web/{*file}", get(web::file))
         .route("/api/openapi.json", get(openapi::document))
         .route("/api/status", get(routes::status))
         .route("/api/robot", get(routes::robot))
@@ -113,6 +114,16 @@ pub fn app(state: AppState) -> Router {
             "/api/registration/poses",
             post(routes::capture_registration_pose).delete(routes::clear_registration),
         )
+        .route("/api/sessions/{id}/floor", get(tuning::session_floor))
+        .route("/api/sessions/{id}/notes", post(tuning::add_note))
+        .route("/api/models", get(tuning::models).post(tuning::calibrate))
+        .route("/api/models/active", put(tuning::set_active_model))
+        .route("/api/models/{id}/report.html", get(tuning::model_report))
+        .route("/api/compare", get(compare::compare))
+        .route("/api/compare/convergence.png", get(compare::convergence_png))
+        .route("/api/compare/report.html", get(compare::report_html))
+        .route("/api/sweeps", post(tuning::start_sweep))
+        .route("/api/sweeps/current", get(tuning::sweep).delete(tuning::cancel_sweep))
         .route("/api/ws-ticket", post(routes::ws_ticket))
         .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)

@@ -9,7 +9,7 @@ use axum::response::IntoResponse;
 use utoipa::OpenApi;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 
-use super::{routes, web, ws};
+use super::{compare, routes, tuning, web, ws};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -18,7 +18,7 @@ use super::{routes, web, ws};
         description = "Operator console for task-space iterative learning control. Every route but the page, its files and this document needs `Authorization: Bearer <token>`; operators act, viewers read and may press the e-stop. Every refusal is `{\"error\": {\"code\", \"message\"}}` with a 4xx naming the field and the bound.",
     ),
     paths(
-        web::index, web::app_js, web::style, document,
+        web::index, web::file, document,
         routes::status, routes::robot, routes::tasks,
         routes::take_control, routes::release_control, routes::estop, routes::reset_estop,
         routes::list_sessions, routes::create_session, routes::get_session, routes::update_settings,
@@ -27,8 +27,11 @@ use super::{routes, web, ws};
         routes::plot_png, routes::report_html, routes::bundle_zip,
         routes::journal, routes::restore_failures, routes::ws_ticket, ws::upgrade,
         routes::registration, routes::capture_registration_pose, routes::clear_registration,
+        tuning::models, tuning::calibrate, tuning::set_active_model, tuning::model_report,
+        tuning::sweep, tuning::start_sweep, tuning::cancel_sweep, tuning::session_floor, tuning::add_note,
+        compare::compare, compare::convergence_png, compare::report_html,
     ),
-    components(schemas(routes::PlotFile, crate::console::EntryKind)),
+    components(schemas(routes::PlotFile, web::WebFile, crate::console::EntryKind)),
     modifiers(&Bearer)
 )]
 pub struct ApiDoc;

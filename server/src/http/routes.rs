@@ -7,7 +7,8 @@ use serde::Deserialize;
 
 use super::AppState;
 use super::bodies::{
-    ApprovedBody, ControlBody, ErrorBody, EstopBody, JointBody, RobotBody, StatusBody, TaskBody, TicketBody, TrialBody,
+    ApprovedBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
+    TicketBody, TreeJointBody, TrialBody,
 };
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
@@ -19,7 +20,7 @@ type ApiResult<T> = Result<T, ApiError>;
 
 /// Runs `f` on a blocking thread at bulk priority (nice 10): slow work
 /// never holds a runtime thread, and yields the CPU to the ones answering.
-async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
+pub(super) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
     tokio::task::spawn_blocking(move || {
         crate::trial::bulk_priority();
         f()
@@ -43,7 +44,7 @@ static RENDERS: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(MAX_R
 static WAITING: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 /// A render slot, taken before anything is allocated for the plot.
-async fn render_slot() -> ApiResult<tokio::sync::SemaphorePermit<'static>> {
+pub(super) async fn render_slot() -> ApiResult<tokio::sync::SemaphorePermit<'static>> {
     use std::sync::atomic::Ordering;
     let busy = || {
         ApiError::new(
@@ -128,6 +129,32 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
         end_effector_link: r.model.end_effector_link().into(),
         joints,
         ik_tolerance: r.ik.tolerance,
+        tree: r
+            .tree
+            .joints
+            .iter()
+            .map(|j| {
+                use ilc_core::kinematics::{JointKind, TreeMotion};
+                TreeJointBody {
+                    name: j.name.clone(),
+                    parent: j.parent.clone(),
+                    child: j.child.clone(),
+                    origin: FrameBody::of(&j.origin),
+                    motion: match j.motion {
+                        TreeMotion::Fixed => MotionBody::Fixed,
+                        TreeMotion::Moving(JointKind::Revolute) => MotionBody::Revolute,
+                        TreeMotion::Moving(JointKind::Prismatic) => MotionBody::Prismatic,
+                    },
+                    axis: [j.axis.x, j.axis.y, j.axis.z],
+                    controlled: j.controlled,
+                    reference: j.reference,
+                }
+            })
+            .collect(),
+        tool: FrameBody::of(&ilc_core::kinematics::pose_from_xyz_rpy(
+            r.config.tool.xyz,
+            r.config.tool.rpy,
+        )),
     })
 }
 
@@ -923,16 +950,21 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
         crate::report::build(&c, id)
     })
     .await??;
-    // The report is self-contained: inline style, embedded images, no script.
+    Ok(report_page(built.html))
+}
+
+/// A report page (session, calibration, comparison): self-contained, with
+/// inline style and embedded images and no script, which its policy says.
+pub(super) fn report_page(html: String) -> Response {
     let csp = "default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'none'";
-    Ok((
+    (
         [
             (header::CONTENT_TYPE, "text/html; charset=utf-8"),
             (header::CONTENT_SECURITY_POLICY, csp),
         ],
-        built.html,
+        html,
     )
-        .into_response())
+        .into_response()
 }
 
 #[utoipa::path(

@@ -1,15 +1,26 @@
 //! A whole learning session on a link and mocap, without an operator.
 
-use super::session::{PlanError, Session, TrialSummary};
+use super::session::{PlanError, PlannedCommand, Session, TrialSummary};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
-use crate::trial::{ExecOptions, Pacer, run_trial};
+use crate::trial::{ExecOptions, Pacer, TrialRecord, run_trial};
+use ilc_core::ilc::TrialUpdate;
 
 pub struct HeadlessReport {
     pub stopped_because: String,
 }
 
-/// Plans, runs and learns until the stop rule fires. `progress` sees each
+/// One trial as it completed: what was commanded, what happened, and what
+/// the session made of it (for progress lines and recordings).
+pub struct TrialDone<'a> {
+    pub planned: &'a PlannedCommand,
+    pub record: &'a TrialRecord,
+    pub summary: &'a TrialSummary,
+    /// What the learner took from it, when it was learned from.
+    pub update: Option<&'a TrialUpdate>,
+}
+
+/// Plans, runs and learns until the stop rule fires. `on_trial` sees each
 /// trial as it completes.
 pub fn run_headless(
     session: &mut Session,
@@ -17,13 +28,18 @@ pub fn run_headless(
     mocap: &mut dyn MocapSource,
     pacer: &mut dyn Pacer,
     options: &ExecOptions,
-    progress: &mut dyn FnMut(&TrialSummary),
+    on_trial: &mut dyn FnMut(TrialDone<'_>),
 ) -> Result<HeadlessReport, PlanError> {
     loop {
         let planned = session.plan()?;
         let record = run_trial(link, mocap, &planned.joints(), options, pacer, &|| None);
-        let summary = session.complete(&planned, &record, false)?;
-        progress(summary);
+        let summary = session.complete(&planned, &record, false)?.clone();
+        on_trial(TrialDone {
+            planned: &planned,
+            record: &record,
+            summary: &summary,
+            update: session.last_update(),
+        });
         if !record.completed() {
             return Ok(HeadlessReport {
                 stopped_because: format!("trial {} aborted", planned.trial),

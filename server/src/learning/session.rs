@@ -31,6 +31,19 @@ impl Default for FilterSettings {
 }
 
 impl FilterSettings {
+    /// The paper's filter at another cutoff; 0 Hz turns filtering off.
+    pub fn with_cutoff(cutoff_hz: f64) -> FilterSettings {
+        FilterSettings {
+            enabled: cutoff_hz != 0.0,
+            cutoff_hz: if cutoff_hz == 0.0 {
+                FilterSettings::default().cutoff_hz
+            } else {
+                cutoff_hz
+            },
+            ..FilterSettings::default()
+        }
+    }
+
     pub fn build(&self, rate_hz: f64) -> Result<Option<ZeroPhaseFilter>, FilterError> {
         if !self.enabled {
             return Ok(None);
@@ -47,6 +60,19 @@ pub struct SessionSettings {
     pub stop: StopRule,
     /// Trials with a larger fraction of mocap gaps are not learned from.
     pub max_gap_fraction: f64,
+}
+
+impl Default for SessionSettings {
+    /// The paper's: its law and gain, its filter, stop after two trials without improvement.
+    fn default() -> Self {
+        SessionSettings {
+            law: LawKind::Paper,
+            gain: Gain::uniform(LawKind::Paper.default_gain()).expect("the default gain is valid"),
+            filter: FilterSettings::default(),
+            stop: StopRule::default(),
+            max_gap_fraction: 0.05,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -107,6 +133,9 @@ pub struct Session {
     commands: Vec<Vec<Vec<f64>>>,
     stopped: Option<StopReason>,
     last_update: Option<TrialUpdate>,
+    /// Repeat the command unchanged: trials are evaluated, not learned from
+    /// (how the repeatability floor is measured).
+    repeating: bool,
 }
 
 impl Session {
@@ -132,6 +161,7 @@ impl Session {
             commands: Vec::new(),
             stopped: None,
             last_update: None,
+            repeating: false,
         })
     }
 
@@ -195,6 +225,15 @@ impl Session {
         Ok(())
     }
 
+    /// While repeating, every trial runs the same desired trajectory and
+    /// nothing is learned; the stop rule does not count the trials.
+    pub fn set_repeating(&mut self, repeating: bool) {
+        self.repeating = repeating;
+    }
+    pub fn repeating(&self) -> bool {
+        self.repeating
+    }
+
     /// Plans the next trial: IK of the learner's desired trajectory. The first
     /// trial refuses an unreachable path; later ones report IK failures in
     /// the command so that the operator sees them.
@@ -233,7 +272,10 @@ impl Session {
     ) -> Result<&TrialSummary, PlanError> {
         let gap_fraction = record.poses.as_ref().map(|p| p.gap_fraction()).unwrap_or(1.0);
         let full = record.completed() && record.times_s.len() == self.reference.len();
-        let usable = full && record.poses.is_some() && (gap_fraction <= self.settings.max_gap_fraction || force_learn);
+        let usable = !self.repeating
+            && full
+            && record.poses.is_some()
+            && (gap_fraction <= self.settings.max_gap_fraction || force_learn);
         let mut metrics = None;
         self.last_update = None;
         if full && let Some(poses) = &record.poses {

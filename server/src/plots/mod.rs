@@ -21,17 +21,23 @@ pub struct PlotData {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlotKind {
+    /// The path in the task's own plane (its principal axes), with the
+    /// out-of-plane deviation beside it.
+    Path,
     PathXy,
     PathXz,
+    PathYz,
     Convergence,
     Errors,
     Joints,
 }
 
 impl PlotKind {
-    pub const ALL: [PlotKind; 5] = [
+    pub const ALL: [PlotKind; 7] = [
+        PlotKind::Path,
         PlotKind::PathXy,
         PlotKind::PathXz,
+        PlotKind::PathYz,
         PlotKind::Convergence,
         PlotKind::Errors,
         PlotKind::Joints,
@@ -41,8 +47,10 @@ impl PlotKind {
     }
     pub fn name(self) -> &'static str {
         match self {
+            PlotKind::Path => "path",
             PlotKind::PathXy => "path-xy",
             PlotKind::PathXz => "path-xz",
+            PlotKind::PathYz => "path-yz",
             PlotKind::Convergence => "convergence",
             PlotKind::Errors => "errors",
             PlotKind::Joints => "joints",
@@ -50,8 +58,10 @@ impl PlotKind {
     }
     pub fn title(self) -> &'static str {
         match self {
+            PlotKind::Path => "Tool path in the task's plane",
             PlotKind::PathXy => "Tool path, x–y plane",
             PlotKind::PathXz => "Tool path, x–z plane",
+            PlotKind::PathYz => "Tool path, y–z plane",
             PlotKind::Convergence => "Convergence",
             PlotKind::Errors => "Tracking errors",
             PlotKind::Joints => "Joint commands and limits",
@@ -102,13 +112,76 @@ fn path_panel(d: &PlotData, a: usize, b: usize, names: (&str, &str)) -> Panel {
     }
 }
 
+/// The reference's plane: the path drawn in it (equal aspect, cm from the
+/// path's centre) and, beside it, the distance from the plane over time.
+fn task_plane_panels(fig: &mut Figure, d: &PlotData) {
+    use ilc_core::nalgebra::Vector3;
+    use ilc_core::tasks::{TaskPlane, axis_name};
+    let at = |p: &Pose| Vector3::new(p.translation.x, p.translation.y, p.translation.z);
+    let reference: Vec<Vector3<f64>> = d.reference.iter().map(at).collect();
+    let Some(plane) = TaskPlane::of(&reference) else {
+        fig.panels.push(Panel::default());
+        return;
+    };
+    let cm = 100.0;
+    let in_plane = |poses: &[Pose]| {
+        poses
+            .iter()
+            .map(|p| {
+                let q = plane.project(&at(p));
+                [q[0] * cm, q[1] * cm]
+            })
+            .collect::<Vec<_>>()
+    };
+    let out_of_plane = |poses: &[Pose]| {
+        poses
+            .iter()
+            .enumerate()
+            .map(|(j, p)| [j as f64 * d.sample_period_s, plane.project(&at(p))[2] * cm])
+            .collect::<Vec<_>>()
+    };
+    let mut series =
+        vec![Series::line("reference", in_plane(&d.reference), palette::BLACK, LineStyle::Solid).with_width(1.8)];
+    series.extend(trial_series(d, &in_plane, LineStyle::Dashed));
+    fig.cols = 2;
+    fig.panels.push(Panel {
+        title: format!("plane of the reference (normal {})", axis_name(&plane.normal)),
+        x_label: format!("along {} (cm)", axis_name(&plane.u)),
+        y_label: format!("along {} (cm)", axis_name(&plane.v)),
+        series,
+        equal_aspect: true,
+        legend: true,
+        ..Default::default()
+    });
+    let mut side = vec![
+        Series::line(
+            "reference",
+            out_of_plane(&d.reference),
+            palette::BLACK,
+            LineStyle::Solid,
+        )
+        .with_width(1.8),
+    ];
+    side.extend(trial_series(d, &out_of_plane, LineStyle::Dashed));
+    fig.panels.push(Panel {
+        title: "distance from the plane".into(),
+        x_label: "time (s)".into(),
+        y_label: format!("along {} (cm)", axis_name(&plane.normal)),
+        series: side,
+        legend: false,
+        ..Default::default()
+    });
+}
+
 /// Builds a plot of `kind` at the requested size.
 pub fn figure(kind: PlotKind, d: &PlotData, width_px: u32, height_px: u32, dpi: f32) -> Figure {
     let mut fig = Figure::new(width_px, height_px, dpi);
     fig.title = kind.title().into();
     match kind {
+        PlotKind::Path => task_plane_panels(&mut fig, d),
         PlotKind::PathXy => fig.panels.push(path_panel(d, 0, 1, ("x", "y"))),
         PlotKind::PathXz => fig.panels.push(path_panel(d, 0, 2, ("x", "z"))),
+        PlotKind::PathYz => fig.panels.push(path_panel(d, 1, 2, ("y", "z"))),
         PlotKind::Convergence => {
             let pts: Vec<[f64; 2]> = d.e_norms.iter().map(|&(t, e)| [t as f64, e]).collect();
             let hi = pts.last().map(|p| p[0]).unwrap_or(1.0);
@@ -182,4 +255,56 @@ pub fn figure(kind: PlotKind, d: &PlotData, width_px: u32, height_px: u32, dpi: 
         }
     }
     fig
+}
+
+/// The convergence of compared sessions on one log axis, with the target.
+pub fn comparison_figure(c: &crate::console::Comparison, width_px: u32, height_px: u32, dpi: f32) -> Figure {
+    let mut fig = Figure::new(width_px, height_px, dpi);
+    fig.title = "Convergence of the compared sessions".into();
+    let mut series = Vec::new();
+    let mut last = 1.0_f64;
+    for (k, s) in c.sessions.iter().enumerate() {
+        let pts: Vec<[f64; 2]> = s.convergence.iter().map(|&(t, e)| [t as f64, e]).collect();
+        last = pts.iter().map(|p| p[0]).fold(last, f64::max);
+        let style = if k < palette::CYCLE.len() {
+            LineStyle::Solid
+        } else {
+            LineStyle::Dashed
+        };
+        series.push(
+            Series::line(compared_label(s), pts, palette::CYCLE[k % palette::CYCLE.len()], style).with_markers(6.0),
+        );
+    }
+    series.push(Series::line(
+        "target",
+        vec![[0.5, c.target_e_norm], [last + 0.5, c.target_e_norm]],
+        palette::GREY,
+        LineStyle::Dashed,
+    ));
+    fig.panels.push(Panel {
+        x_label: "trial".into(),
+        y_label: "e_norm (eq. 5)".into(),
+        y_log: true,
+        x_range: Some((0.5, last + 0.5)),
+        series,
+        legend: true,
+        ..Default::default()
+    });
+    fig
+}
+
+/// `#3 secant γ 0.5 fc 1 Hz`: what tells compared sessions apart.
+pub fn compared_label(s: &crate::console::ComparedSession) -> String {
+    let g = &s.settings.gamma;
+    let gamma = if g.iter().all(|v| *v == g[0]) {
+        format!("{}", g[0])
+    } else {
+        format!("{g:?}")
+    };
+    let filter = if s.settings.filter_enabled {
+        format!("fc {} Hz", s.settings.filter_cutoff_hz)
+    } else {
+        "no filter".into()
+    };
+    format!("#{} {} γ {gamma} {filter}", s.id, s.settings.law.kind().as_str())
 }

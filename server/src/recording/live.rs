@@ -21,12 +21,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ilc_core::ilc::TrialMetrics;
-use ilc_core::kinematics::Pose;
+use ilc_core::kinematics::{LinkTree, Pose};
 use ilc_core::nalgebra::Vector6;
 use mcap::records::MessageHeader;
 use serde_json::{Value, json};
 
 use super::schemas::{self, pose_json, stamp};
+use crate::trial::TrialRecord;
 
 /// The longest a written sample waits in memory before it is on disk.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
@@ -84,6 +85,49 @@ pub struct RecordingHeader {
     pub desired: Arc<Vec<Pose>>,
     /// Written as the MCAP metadata record `trial`: who approved, the plan id, settings.
     pub metadata: BTreeMap<String, String>,
+    /// Written as the metadata record `settings`: one key per session
+    /// setting (law, gamma, cutoff_hz, ...), each value as JSON text.
+    pub settings: BTreeMap<String, String>,
+    /// The robot Foxglove draws: the URDF as an attachment, as metadata and
+    /// on `/robot_description`, and every link on `/tf` from the measured joints.
+    pub robot: Option<RecordedRobot>,
+}
+
+/// The robot a recording describes.
+#[derive(Clone)]
+pub struct RecordedRobot {
+    pub urdf: Arc<str>,
+    /// The URDF with stick-figure visuals, on `/robot_description`.
+    pub display_urdf: Arc<str>,
+    pub tree: Arc<LinkTree>,
+}
+
+impl RecordedRobot {
+    pub fn of(robot: &crate::config::LoadedRobot) -> RecordedRobot {
+        RecordedRobot {
+            urdf: robot.urdf.clone(),
+            display_urdf: robot.display_urdf.clone(),
+            tree: robot.tree.clone(),
+        }
+    }
+}
+
+/// `key → JSON text` for each top-level field of a settings object, so a
+/// metadata viewer lists law, gamma, cutoff_hz and the rest one per row.
+pub fn settings_metadata(settings: &Value) -> BTreeMap<String, String> {
+    match settings {
+        Value::Object(fields) => fields
+            .iter()
+            .map(|(k, v)| {
+                let text = match v {
+                    Value::String(s) => s.clone(),
+                    other => other.to_string(),
+                };
+                (k.clone(), text)
+            })
+            .collect(),
+        _ => BTreeMap::new(),
+    }
 }
 
 /// What the trial's end adds.
@@ -95,6 +139,83 @@ pub struct RecordingTail {
     pub filtered_errors: Option<Vec<Vector6<f64>>>,
     pub metrics: Option<TrialMetrics>,
     pub outcome: String,
+    /// Approvals, notes and stops, as `foxglove.Log` on `/log`.
+    pub logs: Vec<LogLine>,
+}
+
+/// One `foxglove.Log` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogLine {
+    pub unix_ns: u64,
+    pub level: LogLevel,
+    /// Who or what: `approval`, `note`, `stop`.
+    pub name: String,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogLevel {
+    Info = 2,
+    Warning = 3,
+    Error = 4,
+}
+
+impl RecordingTail {
+    /// The end of an executed trial: sample times from its start at the
+    /// control period, the aligned tool poses and their errors against
+    /// `reference`, and what the learner made of them.
+    pub fn of_trial(
+        record: &TrialRecord,
+        reference: &[Pose],
+        period_s: f64,
+        filtered_errors: Option<Vec<Vector6<f64>>>,
+        metrics: Option<TrialMetrics>,
+        outcome: &str,
+    ) -> RecordingTail {
+        let n = record.times_s.len().min(reference.len());
+        RecordingTail {
+            times_unix_ns: (0..record.times_s.len())
+                .map(|j| sample_unix_ns(record.started_unix_ns, j, period_s))
+                .collect(),
+            measured: record.poses.as_ref().map(|p| p.poses.clone()),
+            gap: record.poses.as_ref().map(|p| p.gap.clone()),
+            errors: record
+                .poses
+                .as_ref()
+                .map(|p| ilc_core::ilc::tracking_errors(&reference[..n], &p.poses[..n.min(p.poses.len())])),
+            filtered_errors,
+            metrics,
+            outcome: outcome.into(),
+            logs: Vec::new(),
+        }
+    }
+}
+
+/// The wall-clock stamp of sample `j` of a trial that started at `started_unix_ns`.
+pub fn sample_unix_ns(started_unix_ns: u64, j: usize, period_s: f64) -> u64 {
+    started_unix_ns + (j as f64 * period_s * 1e9) as u64
+}
+
+/// Writes a trial that has already run (a headless session) through the
+/// same recorder the console uses while a trial runs, so both files read
+/// alike.
+pub fn write_finished_trial(
+    path: &Path,
+    header: RecordingHeader,
+    record: &TrialRecord,
+    period_s: f64,
+    tail: RecordingTail,
+) -> Result<(), String> {
+    let recording = LiveRecording::start(path, header, open_file()).map_err(|e| format!("{}: {e}", path.display()))?;
+    for (j, (commanded, measured)) in record.commanded.iter().zip(&record.measured_joints).enumerate() {
+        recording.sample(
+            j,
+            sample_unix_ns(record.started_unix_ns, j, period_s),
+            commanded,
+            measured,
+        );
+    }
+    recording.finish(tail).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 struct Sample {
@@ -237,6 +358,10 @@ struct Channels {
     raw: u16,
     filtered: u16,
     metrics: u16,
+    log: u16,
+    /// `foxglove.FrameTransforms`: every link, from the measured joints.
+    links: u16,
+    robot_description: u16,
 }
 
 fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Channels> {
@@ -254,16 +379,26 @@ fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Ch
     let joints = w.add_schema("ilc.JointPositions", "jsonschema", schemas::joints().as_bytes())?;
     let error = w.add_schema("ilc.PoseError", "jsonschema", schemas::pose_error().as_bytes())?;
     let metrics = w.add_schema("ilc.TrialMetrics", "jsonschema", schemas::metrics().as_bytes())?;
+    let log = w.add_schema("foxglove.Log", "jsonschema", schemas::log().as_bytes())?;
+    let tfs = w.add_schema(
+        "foxglove.FrameTransforms",
+        "jsonschema",
+        schemas::frame_transforms().as_bytes(),
+    )?;
+    let text = w.add_schema("std_msgs/String", "jsonschema", schemas::string().as_bytes())?;
     Ok(Channels {
         reference: w.add_channel(pose, "/tool/reference", "json", &meta)?,
         desired: w.add_channel(pose, "/tool/desired", "json", &meta)?,
         measured: w.add_channel(pose, "/tool/measured", "json", &meta)?,
-        tf: w.add_channel(tf, "/tf", "json", &meta)?,
+        tf: w.add_channel(tf, "/tool/tf", "json", &meta)?,
         commanded: w.add_channel(joints, "/joints/commanded", "json", &meta)?,
         measured_joints: w.add_channel(joints, "/joints/measured", "json", &meta)?,
         raw: w.add_channel(error, "/error/raw", "json", &meta)?,
         filtered: w.add_channel(error, "/error/filtered", "json", &meta)?,
         metrics: w.add_channel(metrics, "/trial/metrics", "json", &meta)?,
+        log: w.add_channel(log, "/log", "json", &meta)?,
+        links: w.add_channel(tfs, "/tf", "json", &meta)?,
+        robot_description: w.add_channel(text, "/robot_description", "json", &meta)?,
     })
 }
 
@@ -323,7 +458,28 @@ fn write_sample<W: Write + Seek>(
         ch.measured_joints,
         ns,
         &json!({"timestamp": stamp(ns), "sample": s.index, "names": names, "positions": s.measured}),
-    )
+    )?;
+    if let Some(robot) = &h.robot {
+        out.put(ch.links, ns, &link_transforms(&robot.tree, ns, &s.measured))?;
+    }
+    Ok(())
+}
+
+/// One `foxglove.FrameTransforms`: parent → child for every URDF joint, and
+/// `base` → the URDF root so the links sit in the frame the tool poses use.
+fn link_transforms(tree: &LinkTree, ns: u64, q: &[f64]) -> Value {
+    let transform = |parent: &str, child: &str, p: &Pose| {
+        let p = pose_json(p);
+        json!({"timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child, "translation": p["position"], "rotation": p["orientation"]})
+    };
+    let mut transforms = Vec::with_capacity(tree.joints.len() + 1);
+    if tree.root != "base" {
+        transforms.push(transform("base", &tree.root, &Pose::identity()));
+    }
+    for (j, t) in tree.joints.iter().zip(tree.transforms(q)) {
+        transforms.push(transform(&j.parent, &j.child, &t));
+    }
+    json!({ "transforms": transforms })
 }
 
 fn record(
@@ -345,6 +501,13 @@ fn record(
         name: "trial".into(),
         metadata: h.metadata.clone(),
     })?;
+    out.w.write_metadata(&mcap::records::Metadata {
+        name: "settings".into(),
+        metadata: h.settings.clone(),
+    })?;
+    if let Some(robot) = &h.robot {
+        write_robot(&mut out, &ch, robot)?;
+    }
     out.w.flush()?;
     let mut last_flush = Instant::now();
     let mut dirty = false;
@@ -374,6 +537,29 @@ fn record(
     }
 }
 
+/// The URDF three ways, since Foxglove's panels and other readers look in
+/// different places: as loaded in an attachment and a metadata record, and
+/// with stick-figure visuals for links that have none on `/robot_description`
+/// (what the bundle's layout draws).
+fn write_robot<W: Write + Seek>(out: &mut Out<W>, ch: &Channels, robot: &RecordedRobot) -> mcap::McapResult<()> {
+    let now = crate::trial::unix_ns_now();
+    out.w.attach(&mcap::Attachment {
+        log_time: now,
+        create_time: now,
+        name: "robot.urdf".into(),
+        media_type: "application/xml".into(),
+        data: std::borrow::Cow::Borrowed(robot.urdf.as_bytes()),
+    })?;
+    let mut description = BTreeMap::new();
+    description.insert("urdf".to_string(), robot.urdf.to_string());
+    description.insert("root_link".to_string(), robot.tree.root.clone());
+    out.w.write_metadata(&mcap::records::Metadata {
+        name: "robot_description".into(),
+        metadata: description,
+    })?;
+    out.put(ch.robot_description, now, &json!({ "data": &*robot.display_urdf }))
+}
+
 fn write_tail<W: Write + Seek>(
     out: &mut Out<W>,
     ch: &Channels,
@@ -399,6 +585,13 @@ fn write_tail<W: Write + Seek>(
         if let Some(e) = t.filtered_errors.as_ref().and_then(|e| e.get(j)) {
             out.put(ch.filtered, ns, &error_json(ns, j, e, gap))?;
         }
+    }
+    for l in &t.logs {
+        out.put(
+            ch.log,
+            l.unix_ns,
+            &json!({"timestamp": stamp(l.unix_ns), "level": l.level as u8, "message": l.message, "name": l.name, "file": "", "line": 0}),
+        )?;
     }
     let end = t
         .times_unix_ns
@@ -495,6 +688,9 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
         for md in metadata {
             w.write_metadata(&md).map_err(|e| e.to_string())?;
         }
+        for a in read_attachments(&bytes) {
+            w.attach(&a).map_err(|e| e.to_string())?;
+        }
         let mut recovered = BTreeMap::new();
         recovered.insert("recovered".to_string(), "true".to_string());
         recovered.insert("messages".to_string(), messages.len().to_string());
@@ -515,19 +711,44 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
     Ok(found)
 }
 
-/// Metadata records from the start of a (possibly torn) file.
-fn read_metadata(bytes: &[u8]) -> Vec<mcap::records::Metadata> {
+/// Walks a (possibly torn) file's records in order, up to the tear.
+fn each_record(bytes: &[u8], mut f: impl FnMut(mcap::records::Record<'_>)) {
     let Ok(reader) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
     else {
-        return Vec::new();
+        return;
     };
-    let mut out = Vec::new();
     for record in reader {
         match record {
-            Ok(mcap::records::Record::Metadata(m)) => out.push(m),
-            Ok(_) => {}
+            Ok(r) => f(r),
             Err(_) => break,
         }
     }
+}
+
+/// Attachments (the URDF) of a (possibly torn) file.
+fn read_attachments(bytes: &[u8]) -> Vec<mcap::Attachment<'static>> {
+    let mut out = Vec::new();
+    each_record(bytes, |r| {
+        if let mcap::records::Record::Attachment { header, data, .. } = r {
+            out.push(mcap::Attachment {
+                log_time: header.log_time,
+                create_time: header.create_time,
+                name: header.name,
+                media_type: header.media_type,
+                data: std::borrow::Cow::Owned(data.into_owned()),
+            });
+        }
+    });
+    out
+}
+
+/// Metadata records of a (possibly torn) file.
+pub(super) fn read_metadata(bytes: &[u8]) -> Vec<mcap::records::Metadata> {
+    let mut out = Vec::new();
+    each_record(bytes, |r| {
+        if let mcap::records::Record::Metadata(m) = r {
+            out.push(m);
+        }
+    });
     out
 }

@@ -22,6 +22,17 @@ pub fn frame_transform() -> String {
     )
 }
 
+pub fn frame_transforms() -> String {
+    format!(
+        r#"{{"title":"foxglove.FrameTransforms","description":"An array of FrameTransform messages","type":"object","properties":{{"transforms":{{"type":"array","items":{}}}}}}}"#,
+        frame_transform()
+    )
+}
+
+pub fn string() -> &'static str {
+    r#"{"title":"std_msgs/String","type":"object","properties":{"data":{"type":"string"}}}"#
+}
+
 pub fn joints() -> String {
     format!(
         r#"{{"title":"ilc.JointPositions","description":"Controlled joint positions in config order (rad or m)","type":"object","properties":{{"timestamp":{TIME},"sample":{{"type":"integer"}},"names":{{"type":"array","items":{{"type":"string"}}}},"positions":{{"type":"array","items":{{"type":"number"}}}}}}}}"#
@@ -31,6 +42,12 @@ pub fn joints() -> String {
 pub fn pose_error() -> String {
     format!(
         r#"{{"title":"ilc.PoseError","description":"Tracking error X_ref - X_act in the base frame: position (m) and rotation vector (rad)","type":"object","properties":{{"timestamp":{TIME},"sample":{{"type":"integer"}},"position_m":{VEC3},"rotation_rad":{VEC3},"mocap_gap":{{"type":"boolean"}}}}}}"#
+    )
+}
+
+pub fn log() -> String {
+    format!(
+        r#"{{"title":"foxglove.Log","description":"A log message","type":"object","properties":{{"timestamp":{TIME},"level":{{"type":"integer","minimum":0,"maximum":5,"description":"0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"}},"message":{{"type":"string"}},"name":{{"type":"string"}},"file":{{"type":"string"}},"line":{{"type":"integer","minimum":0}}}}}}"#
     )
 }
 

@@ -3,6 +3,7 @@
 //! joint command and every trial's MCAP recording.
 
 mod bundle;
+pub mod compare;
 
 use std::fmt::Write as _;
 
@@ -10,7 +11,7 @@ pub use bundle::{BundleEntry, EntrySource, write_zip};
 
 use crate::console::SessionView;
 
-fn base64(data: &[u8]) -> String {
+pub(crate) fn base64(data: &[u8]) -> String {
     const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
     for c in data.chunks(3) {
@@ -27,7 +28,7 @@ fn base64(data: &[u8]) -> String {
     out
 }
 
-fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
@@ -37,6 +38,15 @@ fn esc(s: &str) -> String {
 fn sci(v: Option<f64>) -> String {
     v.map(|v| format!("{v:.3e}")).unwrap_or_else(|| "–".into())
 }
+
+/// The reports' stylesheet (session and calibration reports look alike).
+pub(crate) const STYLE: &str = r#"body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;color:#1b1d22;margin:2rem auto;max-width:1100px;padding:0 1rem}
+h1{font-size:1.6rem;margin-bottom:.2rem} h2{font-size:1.15rem;margin-top:2rem;border-bottom:1px solid #ccd;padding-bottom:.2rem}
+table{border-collapse:collapse;width:100%;font-variant-numeric:tabular-nums} th,td{border-bottom:1px solid #e3e5ea;padding:.3rem .5rem;text-align:left}
+th{background:#f4f5f8} .muted{color:#667} figure{margin:1rem 0;page-break-inside:avoid} figure img{width:100%;border:1px solid #e3e5ea}
+.aborted{color:#a33} dl{display:grid;grid-template-columns:max-content 1fr;gap:.2rem 1rem} dt{color:#556}
+@media print{body{margin:0;max-width:none} h2{page-break-after:avoid} table{page-break-inside:auto} tr{page-break-inside:avoid}}
+"#;
 
 /// What the report says about the learned command.
 pub struct CommandSummary {
@@ -58,22 +68,18 @@ pub fn html(
     let _ = write!(
         h,
         r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>ILC session {id} report</title>
-<style>
-body{{font:14px/1.45 system-ui,-apple-system,"Segoe UI",sans-serif;color:#1b1d22;margin:2rem auto;max-width:1100px;padding:0 1rem}}
-h1{{font-size:1.6rem;margin-bottom:.2rem}} h2{{font-size:1.15rem;margin-top:2rem;border-bottom:1px solid #ccd;padding-bottom:.2rem}}
-table{{border-collapse:collapse;width:100%;font-variant-numeric:tabular-nums}} th,td{{border-bottom:1px solid #e3e5ea;padding:.3rem .5rem;text-align:left}}
-th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-inside:avoid}} figure img{{width:100%;border:1px solid #e3e5ea}}
-.aborted{{color:#a33}} dl{{display:grid;grid-template-columns:max-content 1fr;gap:.2rem 1rem}} dt{{color:#556}}
-@media print{{body{{margin:0;max-width:none}} h2{{page-break-after:avoid}} table{{page-break-inside:auto}} tr{{page-break-inside:avoid}}}}
-</style></head><body>
+<style>{style}</style></head><body>
 <h1>Session {id}: {task}</h1><p class="muted">Task-space iterative learning control · robot config {robot}</p>
-<dl><dt>Created</dt><dd>{created} by {by}</dd><dt>State</dt><dd>{state}{stopped}</dd><dt>Best trial</dt><dd>{best}</dd>
+<dl><dt>Robot</dt><dd>{robot}</dd><dt>Task</dt><dd>{task}</dd><dt>Created</dt><dd><time datetime="{created}">{created}</time> by {by}</dd><dt>Duration</dt><dd>{duration}</dd><dt>Operators</dt><dd>{operators}</dd><dt>State</dt><dd>{state}{stopped}</dd><dt>Best trial</dt><dd>{best}</dd>
 <dt>Law</dt><dd>{law}</dd><dt>Γ</dt><dd>{gamma:?}</dd><dt>Filter</dt><dd>{filter}</dd><dt>Stop rule</dt><dd>patience {patience}, budget {budget} trials</dd></dl>
 "#,
+        style = STYLE,
         id = view.id,
         task = esc(&view.task),
         robot = esc(robot),
-        created = view.created_unix_s as u64,
+        created = utc(view.created_unix_s),
+        duration = duration(view),
+        operators = esc(&operators(view).join(", ")),
         by = esc(&view.created_by),
         state = esc(&view.state),
         stopped = view
@@ -166,6 +172,23 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
         }
         h.push_str("</tbody></table>");
     }
+    h.push_str("<h2>Notes</h2>");
+    if view.notes.is_empty() {
+        h.push_str("<p class=\"muted\">No notes.</p>");
+    } else {
+        h.push_str("<table id=\"notes\"><thead><tr><th>when (ISO 8601, UTC)</th><th>by</th><th>about</th><th>note</th></tr></thead><tbody>");
+        for n in &view.notes {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                esc(&utc(n.at_unix_s)),
+                esc(&n.by),
+                n.trial.map_or("the session".to_string(), |t| format!("trial {t}")),
+                esc(&n.text).replace('\n', "<br>")
+            );
+        }
+        h.push_str("</tbody></table>");
+    }
     h.push_str("<h2>Plots</h2>");
     for (title, png) in plots {
         let _ = write!(
@@ -198,7 +221,7 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
     if audit.is_empty() {
         h.push_str("<p>No writes were recorded for this session.</p>");
     } else {
-        h.push_str("<table id=\"audit\"><thead><tr><th>when (UTC)</th><th>who</th><th>request</th><th>result</th></tr></thead><tbody>");
+        h.push_str("<table id=\"audit\"><thead><tr><th>when (ISO 8601, UTC)</th><th>who</th><th>request</th><th>result</th></tr></thead><tbody>");
         for r in audit {
             let _ = write!(
                 h,
@@ -216,7 +239,35 @@ th{{background:#f4f5f8}} .muted{{color:#667}} figure{{margin:1rem 0;page-break-i
     h
 }
 
-/// `2026-12-14 09:30:05` from Unix seconds (UTC), without a date library.
+/// From the session's creation to the end of its last trial (its approval
+/// plus its samples at the control rate), as `1 h 02 min 05 s`.
+fn duration(view: &SessionView) -> String {
+    let end = view
+        .trials
+        .iter()
+        .map(|t| t.approved_at_unix_s + t.samples as f64 * view.sample_period_s)
+        .fold(view.created_unix_s, f64::max);
+    let s = (end - view.created_unix_s).max(0.0).round() as u64;
+    match (s / 3600, s % 3600 / 60, s % 60) {
+        (0, 0, sec) => format!("{sec} s"),
+        (0, m, sec) => format!("{m} min {sec:02} s"),
+        (h, m, sec) => format!("{h} h {m:02} min {sec:02} s"),
+    }
+}
+
+/// Who acted: the creator, then every approver, each once.
+fn operators(view: &SessionView) -> Vec<String> {
+    let mut out = vec![view.created_by.clone()];
+    for t in &view.trials {
+        if !t.approved_by.is_empty() && !out.contains(&t.approved_by) {
+            out.push(t.approved_by.clone());
+        }
+    }
+    out
+}
+
+/// ISO 8601 in UTC, `2026-12-14T09:30:05Z`, from Unix seconds, without a
+/// date library (the report runs no script, so it cannot show local time).
 fn utc(unix_s: f64) -> String {
     let secs = unix_s.max(0.0) as i64;
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
@@ -231,12 +282,16 @@ fn utc(unix_s: f64) -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
         rem / 3600,
         rem % 3600 / 60,
         rem % 60
     )
 }
+
+/// A Foxglove layout for the bundle's recordings: the robot in 3D (URDF
+/// from `/robot_description`, links from `/tf`), the tracking error and `/log`.
+pub const FOXGLOVE_LAYOUT: &str = include_str!("../../../assets/foxglove/layout.json");
 
 /// Everything a report needs, gathered from the console.
 pub struct Built {
@@ -325,6 +380,10 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
         }
         files.push(BundleEntry::bytes("learned_command.csv", csv.into_bytes()));
     }
+    files.push(BundleEntry::bytes(
+        "foxglove-layout.json",
+        FOXGLOVE_LAYOUT.as_bytes().to_vec(),
+    ));
     for t in &view.trials {
         // A trial that failed before its recording began has none.
         if let Ok(path) = console.trial_recording(id, t.trial)
@@ -340,8 +399,8 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
 mod tests {
     #[test]
     fn utc_dates() {
-        assert_eq!(super::utc(0.0), "1970-01-01 00:00:00");
-        assert_eq!(super::utc(1_797_204_325.0), "2026-12-13 23:25:25");
+        assert_eq!(super::utc(0.0), "1970-01-01T00:00:00Z");
+        assert_eq!(super::utc(1_797_204_325.0), "2026-12-13T23:25:25Z");
     }
 
     #[test]

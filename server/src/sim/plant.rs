@@ -11,6 +11,15 @@ const GRAVITY_M_S2: f64 = 9.81;
 /// Mechanical stops sit a little beyond the software limits.
 const HARD_STOP_MARGIN: f64 = 0.02;
 
+/// A simulated robot's hidden joint errors: the true joint angle is
+/// `(reading − bias) / gain + offset`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointErrors {
+    pub offsets: Vec<f64>,
+    pub gains: Vec<f64>,
+    pub biases: Vec<f64>,
+}
+
 pub(super) struct Plant {
     truth: RobotModel,
     /// θ_true = θ_servo + offset: the zero of each joint is not where the model says.
@@ -105,6 +114,15 @@ impl Plant {
             joint_noise: config.joint_noise_rad,
             noise: Rng::derive(seed, "sim/joint-noise"),
             pressure_rng: Rng::derive(seed, "sim/pressure"),
+        }
+    }
+
+    /// The hidden joint errors (for [`super::hidden_joint_errors`]).
+    pub(super) fn joint_errors(&self) -> JointErrors {
+        JointErrors {
+            offsets: self.offsets.clone(),
+            gains: self.gain.clone(),
+            biases: self.bias.clone(),
         }
     }
 

@@ -5,12 +5,14 @@
 //! No I/O and no clock: the headless runner and the server drive the very
 //! same code.
 
+mod floor;
 mod gain;
 mod law;
 mod metrics;
 mod stop;
 
+pub use floor::{FloorError, RepeatabilityFloor, repeatability_floor};
 pub use gain::{Gain, GainError};
 pub use law::{LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, compose, offset_from};
 pub use metrics::{TrialMetrics, e_norm, tracking_errors};
-pub use stop::{StopReason, StopRule, StopTracker};
+pub use stop::{FloorTarget, StopReason, StopRule, StopTracker};

@@ -9,6 +9,27 @@ pub struct StopRule {
     pub max_trials: usize,
     /// A trial is an improvement only if it beats the best by this fraction.
     pub min_relative_improvement: f64,
+    /// Stop as soon as a trial reaches the repeatability floor (within a
+    /// factor): below it learning only chases noise, so waiting out the
+    /// patience spends trials for nothing.
+    pub floor: Option<FloorTarget>,
+}
+
+/// The measured repeatability floor and how close to it is close enough.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorTarget {
+    /// e_norm of the non-repeatable error (what repeating one command shows).
+    pub e_norm: f64,
+    /// Stop at `factor · e_norm`; ≥ 1 (the operator's choice, 1.5 by default).
+    pub factor: f64,
+}
+
+impl FloorTarget {
+    pub const DEFAULT_FACTOR: f64 = 1.5;
+    /// The e_norm a trial must reach.
+    pub fn threshold(&self) -> f64 {
+        self.e_norm * self.factor
+    }
 }
 
 impl Default for StopRule {
@@ -19,6 +40,7 @@ impl Default for StopRule {
             patience: 2,
             max_trials: 30,
             min_relative_improvement: 0.0,
+            floor: None,
         }
     }
 }
@@ -29,6 +51,8 @@ pub enum StopReason {
     NoImprovement,
     /// The trial budget is spent.
     MaxTrials,
+    /// A trial reached the repeatability floor (times its factor).
+    AtFloor,
 }
 
 impl StopReason {
@@ -36,6 +60,7 @@ impl StopReason {
         match self {
             StopReason::NoImprovement => "no_improvement",
             StopReason::MaxTrials => "max_trials",
+            StopReason::AtFloor => "at_floor",
         }
     }
 }
@@ -72,7 +97,11 @@ impl StopTracker {
         } else {
             self.since_best += 1;
         }
-        if self.since_best >= self.rule.patience.max(1) {
+        if let Some(floor) = self.rule.floor
+            && e_norm <= floor.threshold()
+        {
+            Some(StopReason::AtFloor)
+        } else if self.since_best >= self.rule.patience.max(1) {
             Some(StopReason::NoImprovement)
         } else if self.trials >= self.rule.max_trials {
             Some(StopReason::MaxTrials)
@@ -106,6 +135,7 @@ mod tests {
             patience: 2,
             max_trials: 100,
             min_relative_improvement: 0.0,
+            floor: None,
         });
         for e in [1.0, 0.5, 0.25] {
             assert_eq!(t.observe(e), None);
@@ -121,6 +151,7 @@ mod tests {
             patience: 5,
             max_trials: 3,
             min_relative_improvement: 0.0,
+            floor: None,
         });
         assert_eq!(t.observe(3.0), None);
         assert_eq!(t.observe(2.0), None);
@@ -133,8 +164,25 @@ mod tests {
             patience: 1,
             max_trials: 10,
             min_relative_improvement: 0.1,
+            floor: None,
         });
         assert_eq!(t.observe(1.0), None);
         assert_eq!(t.observe(0.95), Some(StopReason::NoImprovement));
+    }
+
+    #[test]
+    fn stops_at_the_floor_before_patience_runs_out() {
+        let mut t = StopTracker::new(StopRule {
+            patience: 10,
+            max_trials: 100,
+            min_relative_improvement: 0.0,
+            floor: Some(FloorTarget {
+                e_norm: 1e-4,
+                factor: 1.5,
+            }),
+        });
+        assert_eq!(t.observe(1e-2), None);
+        assert_eq!(t.observe(1.6e-4), None);
+        assert_eq!(t.observe(1.4e-4), Some(StopReason::AtFloor));
     }
 }

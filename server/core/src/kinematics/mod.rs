@@ -2,7 +2,10 @@
 
 mod model;
 mod pose;
+mod tree;
 mod urdf;
 
 pub use model::{Joint, JointKind, ModelError, ModelSpec, RobotModel};
 pub use pose::{Pose, PoseError, pose_error, pose_from_xyz_quat, pose_from_xyz_rpy};
+pub use tree::{LinkTree, TreeJoint, TreeMotion, display_urdf};
+pub use urdf::corrected_urdf;

@@ -226,7 +226,7 @@ impl RobotModel {
         (centre, links + travel + self.tail.translation.vector.norm())
     }
 
-    fn joint_motion(&self, joint: usize, q: f64) -> Isometry3<f64> {
+    pub(crate) fn joint_motion(&self, joint: usize, q: f64) -> Isometry3<f64> {
         let j = &self.joints[joint];
         match j.kind {
             JointKind::Revolute => {

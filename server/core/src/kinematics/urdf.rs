@@ -202,3 +202,24 @@ impl RobotModel {
         })
     }
 }
+
+/// The URDF text with each named joint's `<origin>` replaced by
+/// `origin · correction` (what calibration found). Only joints, links and
+/// origins are read and written: elements urdf-rs does not model (gazebo
+/// tags, transmissions) are not carried over.
+pub fn corrected_urdf(urdf: &str, corrections: &[(String, Isometry3<f64>)]) -> Result<String, ModelError> {
+    let mut robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+    for (name, correction) in corrections {
+        let joint = robot
+            .joints
+            .iter_mut()
+            .find(|j| &j.name == name)
+            .ok_or_else(|| ModelError::UnknownJoint(name.clone()))?;
+        let origin = pose_from_xyz_rpy(joint.origin.xyz.0, joint.origin.rpy.0) * correction;
+        let t = origin.translation.vector;
+        let (r, p, y) = origin.rotation.euler_angles();
+        joint.origin.xyz = urdf_rs::Vec3([t.x, t.y, t.z]);
+        joint.origin.rpy = urdf_rs::Vec3([r, p, y]);
+    }
+    urdf_rs::write_to_string(&robot).map_err(|e| ModelError::UrdfParse(e.to_string()))
+}

@@ -6,9 +6,11 @@
 //! and the robot can start from and stop at standstill.
 
 mod custom;
+mod plane;
 mod shapes;
 
 pub use custom::{TimedPose, TrajectoryError, resample};
+pub use plane::{TaskPlane, axis_name};
 pub use shapes::{GlassTask, LemniscateTask, minimum_jerk};
 
 use crate::kinematics::Pose;

@@ -1,0 +1,12 @@
+//! Calibration from recorded trials: every trial's MCAP is calibration
+//! data. [`data`] turns recordings into samples, [`run`] calibrates with
+//! `ilc-core` and checks the result on held-out recordings, [`output`]
+//! writes the calibrated robot config, URDF, JSON and HTML report.
+
+mod data;
+mod output;
+mod run;
+
+pub use data::{MAX_SAMPLES_PER_RECORDING, RecordingSamples, load_samples};
+pub use output::{CalibrationFiles, write_outputs};
+pub use run::{CalibrationJob, CalibrationOutcome, RecordingUse, run_calibration};

@@ -1,0 +1,247 @@
+//! Calibration and tuning routes: calibrated models, the model new
+//! sessions use, and the offline tuning sweep.
+
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+
+use super::AppState;
+use super::bodies::ErrorBody;
+use super::error::ApiError;
+use super::extract::{Body, Caller, Params};
+use super::routes::{blocking, report_page};
+use crate::console::{FloorView, ModelView, ModelsView, Note, NoteRequest, SweepRequest, SweepView};
+
+type ApiResult<T> = Result<T, ApiError>;
+
+/// `POST /api/models`.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrateBody {
+    /// Sessions whose completed trials are the calibration data (1 to 16,
+    /// at most 64 trials in all).
+    #[schema(min_items = 1, max_items = 16)]
+    pub sessions: Vec<u64>,
+}
+
+/// `PUT /api/models/active`.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ActiveModelBody {
+    /// A calibrated model's id, or null for the robot config's own model.
+    pub model: Option<u32>,
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/models",
+    summary = "Calibrated models and the one new sessions use",
+    responses(
+        (status = 200, description = "the models kept, and the active one (null: the robot config's)", body = ModelsView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<ModelsView>> {
+    let c = s.console.clone();
+    Ok(Json(blocking(move || c.models()).await?))
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/models",
+    summary = "Calibrate the robot from sessions' recorded trials",
+    request_body = CalibrateBody,
+    responses(
+        (status = 201, description = "the new model (not yet active)", body = ModelView),
+        (status = 400, description = "malformed body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session", body = ErrorBody),
+        (status = 409, description = "no control, or the trials cannot calibrate (too few tracked samples)", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "no sessions, more than 16, or more than 64 trials", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn calibrate(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Body(body): Body<CalibrateBody>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let view = blocking(move || c.calibrate_sessions(&p, &body.sessions)).await??;
+    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+#[utoipa::path(
+    put,
+    path = "/api/models/active",
+    summary = "Switch the model new sessions use",
+    request_body = ActiveModelBody,
+    responses(
+        (status = 200, description = "switched (journalled); sessions already created keep theirs", body = ModelsView),
+        (status = 400, description = "malformed body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such model", body = ErrorBody),
+        (status = 409, description = "no control, or the model controls other joints", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "a field of the wrong type, or an unknown field", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn set_active_model(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Body(body): Body<ActiveModelBody>,
+) -> ApiResult<Json<ModelsView>> {
+    let c = s.console.clone();
+    Ok(Json(blocking(move || c.set_active_model(&p, body.model)).await??))
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/models/{id}/report.html",
+    summary = "A model's calibration report",
+    params(("id" = u32, Path, description = "model id", minimum = 0, maximum = 4294967295u32)),
+    responses(
+        (status = 200, description = "a self-contained HTML report", body = String, content_type = "text/html"),
+        (status = 400, description = "malformed path parameter", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such model", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn model_report(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<u32>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let html = blocking(move || {
+        let path = c.model_report(id)?;
+        std::fs::read_to_string(&path)
+            .map_err(|e| crate::console::ConsoleError::Storage(format!("{}: {e}", path.display())))
+    })
+    .await??;
+    Ok(report_page(html))
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/sweeps/current",
+    summary = "The tuning sweep running or last run",
+    responses(
+        (status = 200, description = "its progress, and its results once done", body = SweepView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no sweep has been started", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<SweepView>> {
+    Ok(Json(s.console.sweep()?))
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/sweeps",
+    summary = "Start a tuning sweep on the simulated twin",
+    request_body = SweepRequest,
+    responses(
+        (status = 202, description = "started; progress arrives as `sweep` events", body = SweepView),
+        (status = 400, description = "malformed body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such model", body = ErrorBody),
+        (status = 409, description = "no control, or a sweep is running", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        (status = 503, description = "the simulation section cannot be read, or no thread can start", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn start_sweep(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Body(req): Body<SweepRequest>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let view = blocking(move || c.start_sweep(&p, req)).await??;
+    Ok((StatusCode::ACCEPTED, Json(view)).into_response())
+}
+
+#[utoipa::path(
+    delete,
+    path = "/api/sweeps/current",
+    summary = "Cancel the running sweep",
+    responses(
+        (status = 200, description = "asked to stop: sessions running finish, none starts", body = SweepView),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no sweep has been started", body = ErrorBody),
+        (status = 409, description = "no control", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn cancel_sweep(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<SweepView>> {
+    Ok(Json(s.console.cancel_sweep(&p)?))
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/sessions/{id}/floor",
+    summary = "The repeatability floor from the session's repeat trials",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    responses(
+        (status = 200, description = "measured from the last run of completed trials with `repeat` on", body = FloorView),
+        (status = 400, description = "malformed path parameter", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 404, description = "no such session", body = ErrorBody),
+        (status = 409, description = "fewer than 2 completed repeat trials, or none tracked in common", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn session_floor(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<u64>,
+) -> ApiResult<Json<FloorView>> {
+    let c = s.console.clone();
+    Ok(Json(blocking(move || c.session_floor(id)).await??))
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/sessions/{id}/notes",
+    summary = "Add an operator note to a session or one of its trials",
+    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    request_body = NoteRequest,
+    responses(
+        (status = 201, description = "stored with the session (journalled); shown in the report and written to the trial's recording", body = Note),
+        (status = 400, description = "malformed path parameter or body", body = ErrorBody),
+        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        (status = 404, description = "no such session or trial", body = ErrorBody),
+        (status = 409, description = "the session is read-only", body = ErrorBody),
+        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
+        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        (status = 422, description = "empty, over 2000 characters, control characters, or 1000 notes already", body = ErrorBody)
+    ),
+    security(("bearer" = []))
+)]
+pub async fn add_note(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<u64>,
+    Body(req): Body<NoteRequest>,
+) -> ApiResult<Response> {
+    let c = s.console.clone();
+    let note = blocking(move || c.add_note(&p, id, req)).await??;
+    Ok((StatusCode::CREATED, Json(note)).into_response())
+}

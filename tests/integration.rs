@@ -1,0 +1,31 @@
+//! Every integration test, in one binary: one link instead of one per file,
+//! which is most of the suite's build time and disk. Each file is a module;
+//! run one with `cargo test --test integration <module>::`.
+
+mod common;
+
+mod auto_approve;
+mod calibration;
+mod cli_anywhere;
+mod cli_ik;
+mod cli_learn;
+mod crash;
+mod faults;
+mod filter;
+mod floor;
+mod hostile_input;
+mod http_router;
+mod http_session;
+mod http_tuning;
+mod ik;
+mod ik_global;
+mod ilc_law;
+mod kinematics;
+mod learning;
+mod mocap;
+mod natnet;
+mod natnet_negotiation;
+mod plots;
+mod robot_link;
+mod robot_sim;
+mod sweep;
