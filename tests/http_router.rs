@@ -9,31 +9,6 @@ use ilc_console::http::{AppState, app};
 use serde_json::{Value, json};
 use tower::ServiceExt;
 
-async fn call(
-    router: &axum::Router,
-    method: &str,
-    uri: &str,
-    token: Option<&str>,
-    body: Option<&str>,
-) -> (StatusCode, Value) {
-    let mut req = Request::builder().method(method).uri(uri);
-    if let Some(t) = token {
-        req = req.header("authorization", format!("Bearer {t}"));
-    }
-    let req = match body {
-        Some(b) => req
-            .header("content-type", "application/json")
-            .body(Body::from(b.to_string()))
-            .unwrap(),
-        None => req.body(Body::empty()).unwrap(),
-    };
-    let resp = router.clone().oneshot(req).await.unwrap();
-    let status = resp.status();
-    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 24).await.unwrap();
-    let v = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
-    (status, v)
-}
-
 fn error_message(v: &Value) -> String {
     assert!(v["error"]["code"].is_string(), "error shape: {v}");
     v["error"]["message"].as_str().unwrap().to_string()
@@ -94,14 +69,14 @@ async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
     for (m, uri) in PROTECTED {
         let uri = &uri.replace("{file}", "convergence.png");
         for token in [None, Some("wrong-token")] {
-            let (status, v) = call(&router, m, uri, token, None).await;
+            let (status, v) = call_raw(&router, m, uri, token, None).await;
             assert_eq!(status, StatusCode::UNAUTHORIZED, "{m} {uri} with {token:?}");
             error_message(&v);
         }
     }
     // A session so that per-session endpoints exist.
-    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
-    let (s, _) = call(
+    call_raw(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    let (s, _) = call_raw(
         &router,
         "POST",
         "/api/sessions",
@@ -111,19 +86,19 @@ async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
     .await;
     assert_eq!(s, StatusCode::CREATED);
     for (m, uri, body) in OPERATOR_ONLY {
-        let (status, v) = call(&router, m, uri, Some(VIEWER), body).await;
+        let (status, v) = call_raw(&router, m, uri, Some(VIEWER), body).await;
         assert_eq!(status, StatusCode::FORBIDDEN, "viewer {m} {uri}: {v}");
         assert!(error_message(&v).contains("read-only"));
     }
     // Viewers read, and may trigger the emergency stop.
-    let (s, v) = call(&router, "GET", "/api/sessions/1", Some(VIEWER), None).await;
+    let (s, v) = call_raw(&router, "GET", "/api/sessions/1", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK, "{v}");
-    let (s, _) = call(&router, "POST", "/api/estop", Some(VIEWER), None).await;
+    let (s, _) = call_raw(&router, "POST", "/api/estop", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK);
-    let (_, v) = call(&router, "GET", "/api/status", Some(VIEWER), None).await;
+    let (_, v) = call_raw(&router, "GET", "/api/status", Some(VIEWER), None).await;
     assert_eq!(v["estop_latched"], true);
     // The OpenAPI document needs no token and lists every route.
-    let (s, doc) = call(&router, "GET", "/api/openapi.json", None, None).await;
+    let (s, doc) = call_raw(&router, "GET", "/api/openapi.json", None, None).await;
     assert_eq!(s, StatusCode::OK);
     for (_, uri) in PROTECTED {
         let templ = uri
@@ -142,7 +117,7 @@ async fn only_one_operator_holds_control() {
     let router = app(AppState {
         console: console(dir.path()),
     });
-    let (s, _) = call(
+    let (s, _) = call_raw(
         &router,
         "POST",
         "/api/sessions",
@@ -152,14 +127,16 @@ async fn only_one_operator_holds_control() {
     .await;
     assert_eq!(s, StatusCode::CONFLICT, "operating without control is refused");
     assert_eq!(
-        call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await.0,
+        call_raw(&router, "POST", "/api/control/take", Some(OPERATOR), None)
+            .await
+            .0,
         StatusCode::OK
     );
-    let (s, v) = call(&router, "POST", "/api/control/take", Some(OPERATOR_2), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/control/take", Some(OPERATOR_2), None).await;
     assert_eq!(s, StatusCode::CONFLICT);
     assert!(error_message(&v).contains("alice holds control"));
     assert_eq!(
-        call(
+        call_raw(
             &router,
             "POST",
             "/api/sessions",
@@ -171,18 +148,18 @@ async fn only_one_operator_holds_control() {
         StatusCode::CONFLICT
     );
     assert_eq!(
-        call(&router, "POST", "/api/control/release", Some(OPERATOR), None)
+        call_raw(&router, "POST", "/api/control/release", Some(OPERATOR), None)
             .await
             .0,
         StatusCode::OK
     );
     assert_eq!(
-        call(&router, "POST", "/api/control/take", Some(OPERATOR_2), None)
+        call_raw(&router, "POST", "/api/control/take", Some(OPERATOR_2), None)
             .await
             .0,
         StatusCode::OK
     );
-    let (_, v) = call(&router, "GET", "/api/status", Some(VIEWER), None).await;
+    let (_, v) = call_raw(&router, "GET", "/api/status", Some(VIEWER), None).await;
     assert_eq!(v["control_holder"], "bob");
 }
 
@@ -192,7 +169,7 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
     let router = app(AppState {
         console: console(dir.path()),
     });
-    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    call_raw(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     let cases: Vec<(&str, &str, &str, StatusCode, &str)> = vec![
         ("POST", "/api/sessions", "{not json", StatusCode::BAD_REQUEST, ""),
         (
@@ -267,14 +244,14 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
         ),
     ];
     for (m, uri, body, expected, needle) in cases {
-        let (s, v) = call(&router, m, uri, Some(OPERATOR), Some(body)).await;
+        let (s, v) = call_raw(&router, m, uri, Some(OPERATOR), Some(body)).await;
         assert_eq!(s, expected, "{body}: {v}");
         if s.is_client_error() {
             assert!(error_message(&v).contains(needle), "{body}: {v}");
         }
     }
     // Session 1 exists now (an unreachable custom path); planning it is refused clearly.
-    let (s, v) = call(&router, "POST", "/api/sessions/1/plan", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/sessions/1/plan", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
     assert!(error_message(&v).contains("unreachable"));
     // Unknown ids and malformed ids.
@@ -284,14 +261,14 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
         "/api/sessions/1/trials/5",
         "/api/nothing",
     ] {
-        let (s, v) = call(&router, "GET", uri, Some(OPERATOR), None).await;
+        let (s, v) = call_raw(&router, "GET", uri, Some(OPERATOR), None).await;
         assert_eq!(s, StatusCode::NOT_FOUND, "{uri}: {v}");
         error_message(&v);
     }
-    let (s, v) = call(&router, "GET", "/api/sessions/abc", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "GET", "/api/sessions/abc", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
     // A refused settings patch changes nothing.
-    let (s, _) = call(
+    let (s, _) = call_raw(
         &router,
         "PATCH",
         "/api/sessions/1/settings",
@@ -300,11 +277,11 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
     )
     .await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
-    let (_, v) = call(&router, "GET", "/api/sessions/1", Some(OPERATOR), None).await;
+    let (_, v) = call_raw(&router, "GET", "/api/sessions/1", Some(OPERATOR), None).await;
     assert_eq!(v["settings"]["gamma"], json!([0.3, 0.3, 0.3, 0.3, 0.3, 0.3]));
     assert_eq!(v["changes"], json!([]));
     // Approving without a plan.
-    let (s, v) = call(&router, "POST", "/api/sessions/1/approve", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/sessions/1/approve", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::CONFLICT);
     assert!(error_message(&v).contains("plan first"));
 }
@@ -316,20 +293,20 @@ async fn registration_poses_are_captured_between_trials_and_solved_once_they_suf
         console: console(dir.path()),
     });
     // Without control: refused, nothing captured.
-    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::CONFLICT, "{v}");
-    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    call_raw(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     // The simulated robot holds at its reference pose: one pose captures.
-    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::CREATED, "{v}");
     assert_eq!(v["poses"], 1);
     assert!(v["solution"].is_null());
     assert!(v["unsolved"].as_str().unwrap().contains("at least 3 held poses"), "{v}");
     // The same pose three times turns the tool about no axis: no solution, said why.
     for _ in 0..2 {
-        call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+        call_raw(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
     }
-    let (s, v) = call(&router, "GET", "/api/registration", Some(VIEWER), None).await;
+    let (s, v) = call_raw(&router, "GET", "/api/registration", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(v["poses"], 3);
     assert!(
@@ -337,13 +314,13 @@ async fn registration_poses_are_captured_between_trials_and_solved_once_they_suf
         "{v}"
     );
     // Latched e-stop: no capture.
-    call(&router, "POST", "/api/estop", Some(VIEWER), None).await;
-    let (s, v) = call(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
+    call_raw(&router, "POST", "/api/estop", Some(VIEWER), None).await;
+    let (s, v) = call_raw(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!(
         (s, v["error"]["code"].as_str()),
         (StatusCode::CONFLICT, Some("estop_latched"))
     );
-    let (s, v) = call(&router, "DELETE", "/api/registration/poses", Some(OPERATOR), None).await;
+    let (s, v) = call_raw(&router, "DELETE", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!((s, v["poses"].as_u64()), (StatusCode::OK, Some(0)));
 }
 

@@ -6,57 +6,41 @@ use crate::common;
 
 use std::time::{Duration, Instant};
 
-use axum::body::Body;
-use axum::http::{Request, StatusCode};
+use axum::http::StatusCode;
 use common::server::*;
 use ilc_console::http::{AppState, app};
 use serde_json::{Value, json};
-use tower::ServiceExt;
-
-async fn call(router: &axum::Router, method: &str, uri: &str, token: &str, body: Option<Value>) -> (StatusCode, Value) {
-    let req = Request::builder()
-        .method(method)
-        .uri(uri)
-        .header("authorization", format!("Bearer {token}"));
-    let req = match body {
-        Some(b) => req
-            .header("content-type", "application/json")
-            .body(Body::from(b.to_string()))
-            .unwrap(),
-        None => req.body(Body::empty()).unwrap(),
-    };
-    let resp = router.clone().oneshot(req).await.unwrap();
-    let status = resp.status();
-    let bytes = axum::body::to_bytes(resp.into_body(), 1 << 26).await.unwrap();
-    (
-        status,
-        serde_json::from_slice(&bytes).unwrap_or(Value::String(String::from_utf8_lossy(&bytes).into())),
-    )
-}
 
 /// Plans, approves and waits for one trial; returns its e_norm.
 async fn trial(router: &axum::Router, console: &ilc_console::console::Console, id: u64) -> f64 {
-    let (s, p) = call(router, "POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None).await;
+    let (s, p) = call(
+        router,
+        "POST",
+        &format!("/api/sessions/{id}/plan"),
+        Some(OPERATOR),
+        None,
+    )
+    .await;
     assert_eq!(s, StatusCode::OK, "{p}");
     let body = json!({"plan_id": p["plan_id"]});
     let (s, v) = call(
         router,
         "POST",
         &format!("/api/sessions/{id}/approve"),
-        OPERATOR,
+        Some(OPERATOR),
         Some(body),
     )
     .await;
     assert_eq!(s, StatusCode::ACCEPTED, "{v}");
     assert!(console.wait_idle());
-    let (_, trials) = call(router, "GET", &format!("/api/sessions/{id}/trials"), VIEWER, None).await;
+    let (_, trials) = call(router, "GET", &format!("/api/sessions/{id}/trials"), Some(VIEWER), None).await;
     trials.as_array().unwrap().last().unwrap()["e_norm"].as_f64().unwrap()
 }
 
 async fn sweep_until(router: &axum::Router, state: &str) -> Value {
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
-        let (s, v) = call(router, "GET", "/api/sweeps/current", VIEWER, None).await;
+        let (s, v) = call(router, "GET", "/api/sweeps/current", Some(VIEWER), None).await;
         assert_eq!(s, StatusCode::OK, "{v}");
         if v["state"] == state {
             return v;
@@ -74,8 +58,15 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     let router = app(AppState {
         console: console.clone(),
     });
-    call(&router, "POST", "/api/control/take", OPERATOR, None).await;
-    let (s, v) = call(&router, "POST", "/api/models", OPERATOR, Some(json!({"sessions": [1]}))).await;
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/models",
+        Some(OPERATOR),
+        Some(json!({"sessions": [1]})),
+    )
+    .await;
     assert_eq!(
         (s, v["error"]["code"].as_str()),
         (StatusCode::NOT_FOUND, Some("not_found")),
@@ -87,7 +78,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         &router,
         "POST",
         "/api/sessions",
-        OPERATOR,
+        Some(OPERATOR),
         Some(json!({"task": "glass", "patience": 10})),
     )
     .await;
@@ -96,29 +87,52 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     for _ in 0..4 {
         first.push(trial(&router, &console, 1).await);
     }
-    let (s, v) = call(&router, "POST", "/api/models", VIEWER, Some(json!({"sessions": [1]}))).await;
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/models",
+        Some(VIEWER),
+        Some(json!({"sessions": [1]})),
+    )
+    .await;
     assert_eq!(s, StatusCode::FORBIDDEN, "{v}");
-    let (s, v) = call(&router, "POST", "/api/models", OPERATOR, Some(json!({"sessions": []}))).await;
+    let (s, v) = call(
+        &router,
+        "POST",
+        "/api/models",
+        Some(OPERATOR),
+        Some(json!({"sessions": []})),
+    )
+    .await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
     assert!(v["error"]["message"].as_str().unwrap().starts_with("sessions"), "{v}");
-    let (s, model) = call(&router, "POST", "/api/models", OPERATOR, Some(json!({"sessions": [1]}))).await;
+    let (s, model) = call(
+        &router,
+        "POST",
+        "/api/models",
+        Some(OPERATOR),
+        Some(json!({"sessions": [1]})),
+    )
+    .await;
     assert_eq!(s, StatusCode::CREATED, "{model}");
     assert_eq!((model["id"].as_u64(), model["trials"].as_u64()), (Some(1), Some(4)));
     assert!(
         model["held_out_after_m"].as_f64().unwrap() < model["held_out_before_m"].as_f64().unwrap() / 5.0,
         "{model}"
     );
-    let (s, html) = call(&router, "GET", "/api/models/1/report.html", VIEWER, None).await;
+    let (s, html) = call(&router, "GET", "/api/models/1/report.html", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK);
     assert!(html.as_str().unwrap().contains("Kinematic calibration"));
     assert_eq!(
-        call(&router, "GET", "/api/models/9/report.html", VIEWER, None).await.0,
+        call(&router, "GET", "/api/models/9/report.html", Some(VIEWER), None)
+            .await
+            .0,
         StatusCode::NOT_FOUND
     );
 
     // The floor: refused until two repeat trials ran; then measured from them,
     // and nothing was learned from them.
-    let (s, v) = call(&router, "GET", "/api/sessions/1/floor", VIEWER, None).await;
+    let (s, v) = call(&router, "GET", "/api/sessions/1/floor", Some(VIEWER), None).await;
     assert_eq!(
         (s, v["error"]["code"].as_str()),
         (StatusCode::CONFLICT, Some("floor")),
@@ -128,7 +142,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         &router,
         "PATCH",
         "/api/sessions/1/settings",
-        OPERATOR,
+        Some(OPERATOR),
         Some(json!({"repeat": true})),
     )
     .await;
@@ -140,7 +154,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         }
         r
     };
-    let (s, floor) = call(&router, "GET", "/api/sessions/1/floor", VIEWER, None).await;
+    let (s, floor) = call(&router, "GET", "/api/sessions/1/floor", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK, "{floor}");
     assert_eq!(floor["trials"], json!([5, 6, 7]));
     let f = floor["floor_e_norm"].as_f64().unwrap();
@@ -152,7 +166,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     for e in &repeats {
         assert!((e / repeats[0] - 1.0).abs() < 0.5, "{repeats:?}");
     }
-    let (_, trials) = call(&router, "GET", "/api/sessions/1/trials", VIEWER, None).await;
+    let (_, trials) = call(&router, "GET", "/api/sessions/1/trials", Some(VIEWER), None).await;
     assert!(
         trials.as_array().unwrap()[4..]
             .iter()
@@ -163,16 +177,22 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         &router,
         "PATCH",
         "/api/sessions/1/settings",
-        OPERATOR,
+        Some(OPERATOR),
         Some(json!({"repeat": false})),
     )
     .await;
 
     // Switching: viewers may not; an unknown model is refused; the switch is journalled.
     assert_eq!(
-        call(&router, "PUT", "/api/models/active", VIEWER, Some(json!({"model": 1})))
-            .await
-            .0,
+        call(
+            &router,
+            "PUT",
+            "/api/models/active",
+            Some(VIEWER),
+            Some(json!({"model": 1}))
+        )
+        .await
+        .0,
         StatusCode::FORBIDDEN
     );
     assert_eq!(
@@ -180,7 +200,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
             &router,
             "PUT",
             "/api/models/active",
-            OPERATOR,
+            Some(OPERATOR),
             Some(json!({"model": 7}))
         )
         .await
@@ -191,44 +211,44 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         &router,
         "PUT",
         "/api/models/active",
-        OPERATOR,
+        Some(OPERATOR),
         Some(json!({"model": 1})),
     )
     .await;
     assert_eq!((s, v["active"].as_u64()), (StatusCode::OK, Some(1)), "{v}");
-    let (_, journal) = call(&router, "GET", "/api/journal?kind=model_changed", VIEWER, None).await;
+    let (_, journal) = call(&router, "GET", "/api/journal?kind=model_changed", Some(VIEWER), None).await;
     assert_eq!(journal.as_array().map(Vec::len), Some(1), "{journal}");
 
     // A session created now learns with the calibrated model: its first
     // trial starts far closer than the first session's did. With a floor
     // set it stops there.
     let body = json!({"task": "glass", "patience": 10, "floor": {"e_norm": 1e-3}});
-    let (s, v) = call(&router, "POST", "/api/sessions", OPERATOR, Some(body)).await;
+    let (s, v) = call(&router, "POST", "/api/sessions", Some(OPERATOR), Some(body)).await;
     assert_eq!(s, StatusCode::CREATED, "{v}");
     let calibrated_first = trial(&router, &console, 2).await;
     assert!(calibrated_first * 5.0 < first[0], "{calibrated_first} vs {}", first[0]);
-    let (_, st) = call(&router, "GET", "/api/sessions/2", VIEWER, None).await;
+    let (_, st) = call(&router, "GET", "/api/sessions/2", Some(VIEWER), None).await;
     assert_eq!(
         (st["state"].as_str(), st["stopped_because"].as_str()),
         (Some("converged"), Some("at_floor")),
         "{st}"
     );
     let bad = json!({"floor": {"e_norm": 2.0}});
-    let (s, v) = call(&router, "PATCH", "/api/sessions/1/settings", OPERATOR, Some(bad)).await;
+    let (s, v) = call(&router, "PATCH", "/api/sessions/1/settings", Some(OPERATOR), Some(bad)).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
     assert!(v["error"]["message"].as_str().unwrap().starts_with("floor"), "{v}");
 
     // Sweeps: bounds named; one runs, is polled to the end and recommends.
     assert_eq!(
-        call(&router, "GET", "/api/sweeps/current", VIEWER, None).await.0,
+        call(&router, "GET", "/api/sweeps/current", Some(VIEWER), None).await.0,
         StatusCode::NOT_FOUND
     );
     let bad = json!({"task": "glass", "laws": ["paper"], "gammas": [2.0], "cutoffs_hz": [1.0], "seeds": 1});
-    let (s, v) = call(&router, "POST", "/api/sweeps", OPERATOR, Some(bad)).await;
+    let (s, v) = call(&router, "POST", "/api/sweeps", Some(OPERATOR), Some(bad)).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
     assert!(v["error"]["message"].as_str().unwrap().starts_with("gammas"), "{v}");
     let req = json!({"task": "glass", "laws": ["paper", "secant"], "gammas": [0.5, 1.0], "cutoffs_hz": [1.0], "seeds": 1, "max_trials": 3});
-    let (s, v) = call(&router, "POST", "/api/sweeps", OPERATOR, Some(req.clone())).await;
+    let (s, v) = call(&router, "POST", "/api/sweeps", Some(OPERATOR), Some(req.clone())).await;
     assert_eq!((s, v["total"].as_u64()), (StatusCode::ACCEPTED, Some(4)), "{v}");
     let done = sweep_until(&router, "done").await;
     assert_eq!(done["done"], 4);
@@ -237,25 +257,27 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     // A long one is cancelled.
     let long = json!({"task": "glass", "laws": ["paper"], "gammas": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], "cutoffs_hz": [1.0], "seeds": 8, "max_trials": 50, "patience": 50});
     assert_eq!(
-        call(&router, "POST", "/api/sweeps", OPERATOR, Some(long)).await.0,
+        call(&router, "POST", "/api/sweeps", Some(OPERATOR), Some(long)).await.0,
         StatusCode::ACCEPTED
     );
     assert_eq!(
-        call(&router, "POST", "/api/sweeps", OPERATOR, Some(req)).await.0,
+        call(&router, "POST", "/api/sweeps", Some(OPERATOR), Some(req)).await.0,
         StatusCode::CONFLICT
     );
     assert_eq!(
-        call(&router, "DELETE", "/api/sweeps/current", OPERATOR, None).await.0,
+        call(&router, "DELETE", "/api/sweeps/current", Some(OPERATOR), None)
+            .await
+            .0,
         StatusCode::OK
     );
     let cancelled = sweep_until(&router, "cancelled").await;
     assert!(cancelled["done"].as_u64().unwrap() < 64);
-    let (_, journal) = call(&router, "GET", "/api/journal?kind=sweep_ended", VIEWER, None).await;
+    let (_, journal) = call(&router, "GET", "/api/journal?kind=sweep_ended", Some(VIEWER), None).await;
     assert_eq!(journal.as_array().map(Vec::len), Some(2), "{journal}");
 
     // A sweep running at shutdown is cancelled, and the journal says so.
     let long = json!({"task": "glass", "laws": ["paper"], "gammas": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], "cutoffs_hz": [1.0], "seeds": 8, "max_trials": 50, "patience": 50});
-    let (s, started) = call(&router, "POST", "/api/sweeps", OPERATOR, Some(long)).await;
+    let (s, started) = call(&router, "POST", "/api/sweeps", Some(OPERATOR), Some(long)).await;
     assert_eq!(s, StatusCode::ACCEPTED, "{started}");
     // After a restart the switch holds and both sessions replay.
     drop(router);
@@ -291,14 +313,14 @@ async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
     let router = app(AppState {
         console: console.clone(),
     });
-    call(&router, "POST", "/api/control/take", OPERATOR, None).await;
+    call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     let mut e = Vec::new();
     for law in ["paper", "secant"] {
         let (s, v) = call(
             &router,
             "POST",
             "/api/sessions",
-            OPERATOR,
+            Some(OPERATOR),
             Some(json!({"task": "glass", "law": law})),
         )
         .await;
@@ -316,7 +338,7 @@ async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
         &router,
         "GET",
         &format!("/api/compare?sessions=1,2&target={target}"),
-        VIEWER,
+        Some(VIEWER),
         None,
     )
     .await;
@@ -338,7 +360,14 @@ async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
     assert!(second_below(e[0]), "session 1 learned: {e:?}");
     assert_eq!(sessions[0]["trials_to_target"], 2);
 
-    let (s, html) = call(&router, "GET", "/api/compare/report.html?sessions=1,2", VIEWER, None).await;
+    let (s, html) = call(
+        &router,
+        "GET",
+        "/api/compare/report.html?sessions=1,2",
+        Some(VIEWER),
+        None,
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     let html = html.as_str().unwrap();
     assert!(html.contains("<section id=\"comparison\">"));
@@ -355,14 +384,14 @@ async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
         ("sessions=1,2&target=0", "target"),
         ("sessions=1,2&target=NaN", "target"),
     ] {
-        let (s, v) = call(&router, "GET", &format!("/api/compare?{query}"), VIEWER, None).await;
+        let (s, v) = call(&router, "GET", &format!("/api/compare?{query}"), Some(VIEWER), None).await;
         assert_eq!(s, StatusCode::BAD_REQUEST, "{query}: {v}");
         assert!(
             v["error"]["message"].as_str().unwrap().starts_with(field),
             "{query}: {v}"
         );
     }
-    let (s, _) = call(&router, "GET", "/api/compare?sessions=1,99", VIEWER, None).await;
+    let (s, _) = call(&router, "GET", "/api/compare?sessions=1,99", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
 }
 

@@ -100,6 +100,9 @@ pub mod server {
     use std::path::Path;
     use std::sync::Arc;
 
+    use axum::Router;
+    use axum::body::Body;
+    use axum::http::{HeaderMap, Request, StatusCode};
     use ilc_console::access::{Principal, Role, TokenStore};
     use ilc_console::cli::serve::safety_limits;
     use ilc_console::config::load_simulation;
@@ -108,6 +111,8 @@ pub mod server {
     use ilc_console::robot::SafeLink;
     use ilc_console::sim::{Scenario, simulate};
     use ilc_console::trial::Pacing;
+    use serde_json::Value;
+    use tower::ServiceExt;
 
     pub const OPERATOR: &str = "operator-token";
     pub const OPERATOR_2: &str = "second-operator-token";
@@ -170,6 +175,54 @@ pub mod server {
 
     pub fn console(data_dir: &Path) -> Arc<Console> {
         console_with(data_dir, sim_hardware(Pacing::Fast))
+    }
+
+    /// One request through `router` with `oneshot`: the status, the headers,
+    /// and the body as JSON (a JSON string of the text when it is not JSON,
+    /// so a failing assertion shows what came back).
+    pub async fn send(router: &Router, req: Request<Body>) -> (StatusCode, HeaderMap, Value) {
+        let resp = router.clone().oneshot(req).await.unwrap();
+        let status = resp.status();
+        let headers = resp.headers().clone();
+        let bytes = axum::body::to_bytes(resp.into_body(), 1 << 26).await.unwrap();
+        let body =
+            serde_json::from_slice(&bytes).unwrap_or_else(|_| Value::String(String::from_utf8_lossy(&bytes).into()));
+        (status, headers, body)
+    }
+
+    /// A request with an optional bearer token and an optional raw JSON body
+    /// (raw, so that malformed bodies can be sent).
+    pub async fn call_raw(
+        router: &Router,
+        method: &str,
+        uri: &str,
+        token: Option<&str>,
+        body: Option<&str>,
+    ) -> (StatusCode, Value) {
+        let mut req = Request::builder().method(method).uri(uri);
+        if let Some(t) = token {
+            req = req.header("authorization", format!("Bearer {t}"));
+        }
+        let req = match body {
+            Some(b) => req
+                .header("content-type", "application/json")
+                .body(Body::from(b.to_string()))
+                .unwrap(),
+            None => req.body(Body::empty()).unwrap(),
+        };
+        let (status, _, v) = send(router, req).await;
+        (status, v)
+    }
+
+    /// [`call_raw`] with a JSON value for the body.
+    pub async fn call(
+        router: &Router,
+        method: &str,
+        uri: &str,
+        token: Option<&str>,
+        body: Option<Value>,
+    ) -> (StatusCode, Value) {
+        call_raw(router, method, uri, token, body.map(|b| b.to_string()).as_deref()).await
     }
 
     /// Serves `console` on 127.0.0.1:0 and returns its base URL.

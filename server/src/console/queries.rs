@@ -54,6 +54,15 @@ impl Console {
         }
     }
 
+    /// `fig` rendered on the warm renderer, as a PNG stamped with its dpi.
+    pub fn render_png(&self, fig: &ilc_plot::Figure) -> Result<Vec<u8>> {
+        let img = self
+            .renderer()?
+            .render(fig)
+            .map_err(|e| ConsoleError::Unavailable(e.to_string()))?;
+        Ok(img.to_png(fig.dpi))
+    }
+
     /// Recorded data for the session's plots: trial 1 against `trial` (by
     /// default the best trial, else the latest evaluated one).
     pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<crate::plots::PlotData> {

@@ -93,12 +93,7 @@ pub async fn compare(State(s): State<AppState>, Caller(_): Caller, query: QueryR
 }
 
 fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8>, ConsoleError> {
-    let renderer = c.renderer()?;
-    let fig = crate::plots::comparison_figure(comparison, 1100, 620, 96.0);
-    let img = renderer
-        .render(&fig)
-        .map_err(|e| ConsoleError::Unavailable(e.to_string()))?;
-    Ok(img.to_png(96.0))
+    c.render_png(&crate::plots::comparison_figure(comparison, 1100, 620, 96.0))
 }
 
 #[utoipa::path(

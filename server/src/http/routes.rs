@@ -916,12 +916,7 @@ pub async fn plot_png(
     let png = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
         let _slot = slot;
         let data = c.plot_data(id, q.trial)?;
-        let renderer = c.renderer()?;
-        let fig = crate::plots::figure(kind, &data, w, h, dpi);
-        let img = renderer
-            .render(&fig)
-            .map_err(|e| crate::console::ConsoleError::Unavailable(e.to_string()))?;
-        Ok(img.to_png(dpi))
+        c.render_png(&crate::plots::figure(kind, &data, w, h, dpi))
     })
     .await??;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())

@@ -302,24 +302,14 @@ pub struct Built {
 
 /// Builds the report and the bundle's files for session `id`.
 pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate::console::ConsoleError> {
-    use crate::console::ConsoleError;
     use crate::plots::{PlotKind, figure};
     let view = console.session(id)?;
     let data = console.plot_data(id, None)?;
-    let renderer = console.renderer()?;
     let mut plots = Vec::new();
     for kind in PlotKind::ALL {
-        let fig = figure(
-            kind,
-            &data,
-            1100,
-            if kind == PlotKind::Joints { 900 } else { 620 },
-            96.0,
-        );
-        let img = renderer
-            .render(&fig)
-            .map_err(|e| ConsoleError::Unavailable(e.to_string()))?;
-        plots.push((kind.title().to_string(), img.to_png(96.0)));
+        let height = if kind == PlotKind::Joints { 900 } else { 620 };
+        let png = console.render_png(&figure(kind, &data, 1100, height, 96.0))?;
+        plots.push((kind.title().to_string(), png));
     }
     let names = data.joint_names.clone();
     let learned = view
