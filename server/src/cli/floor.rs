@@ -6,24 +6,16 @@ use std::path::PathBuf;
 use serde_json::json;
 
 use super::anyhow_lite::Result;
-use super::learn::{SimSetup, TrialFiles, sim_setup};
+use super::learn::TrialFiles;
+use super::twin::{SimSetup, TwinArgs};
 use crate::learning::{CONTROL_RATE_HZ, MAX_FLOOR_REPEATS, floor_command, measure_floor};
 use crate::sim::simulate;
 use crate::trial::{ExecOptions, FreeRunning};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct FloorArgs {
-    /// Robot config (TOML) of the simulated robot; the built-in default humanoid without it.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// The model the IK uses (default: `--config`).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// `lemniscate`, `glass`, or a CSV of timed poses.
-    #[arg(long)]
-    pub task: String,
-    #[arg(long, default_value = "identified")]
-    pub scenario: String,
+    #[command(flatten)]
+    pub twin: TwinArgs,
     /// Seed of the simulated robot's errors and noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -45,17 +37,11 @@ pub fn run(args: &FloorArgs) -> Result<()> {
         sim,
         scenario,
         reference,
-    } = sim_setup(
-        args.config.as_deref(),
-        args.model.as_deref(),
-        &args.task,
-        &args.scenario,
-        &[],
-    )?;
+    } = args.twin.load(&[])?;
     let command = floor_command(model.solver(), &reference)?;
     let (mut link, mut mocap) = simulate(&robot.model, &sim, scenario, args.seed, 1.0 / CONTROL_RATE_HZ);
     let mut files = TrialFiles::new(&args.out, "ilc-console floor", &robot, &model, &reference)?;
-    files.note("task", &args.task);
+    files.note("task", &args.twin.task);
     files.note("scenario", scenario.as_str());
     files.note("seed", &args.seed.to_string());
     let bar = super::learn::progress_bar(args.repeats as u64, "repeat");
@@ -80,7 +66,7 @@ pub fn run(args: &FloorArgs) -> Result<()> {
     );
     let path = args.out.join("floor.json");
     let json = json!({
-        "task": args.task,
+        "task": args.twin.task,
         "scenario": scenario.as_str(),
         "seed": args.seed,
         "repeats": args.repeats,

@@ -8,30 +8,18 @@ use ilc_core::ilc::{FloorTarget, Gain, LawKind, StopRule};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
-use crate::config::{ConfigSource, LoadedRobot, load_robot_from, load_simulation_from};
+use super::twin::{SimSetup, TwinArgs};
+use crate::config::LoadedRobot;
 pub use crate::learning::{CONTROL_RATE_HZ, load_task};
 use crate::learning::{FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, run_simulated};
 use crate::recording::{RecordedRobot, RecordingHeader, RecordingTail, write_finished_trial};
-use crate::sim::Scenario;
 use crate::trial::{TrialOutcome, TrialRecord};
 use ilc_formats::csv::write_rows;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LearnArgs {
-    /// Robot config (TOML); the built-in default humanoid without it.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// The model the IK and the learner use (a robot config, for example the
-    /// one `calibrate` wrote); the simulated robot still comes from
-    /// `--config` and `--seed`. Default: the same as `--config`.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// `lemniscate`, `glass`, or a CSV of timed poses `t,x,y,z,qx,qy,qz,qw`.
-    #[arg(long)]
-    pub task: String,
-    /// `identified` or `pot-miscalibration`.
-    #[arg(long, default_value = "identified")]
-    pub scenario: String,
+    #[command(flatten)]
+    pub twin: TwinArgs,
     /// One gain for all six axes, or six comma-separated (x,y,z,rx,ry,rz); each 0 < γ ≤ 1.
     /// Default: the law's own (0.3 for `paper`, 1 for `secant`).
     #[arg(long)]
@@ -79,22 +67,6 @@ pub fn parse_gamma(text: &str) -> Result<Gain> {
         })
         .collect::<std::result::Result<Vec<f64>, String>>()?;
     Ok(Gain::from_slice(&values).map_err(|e| format!("--gamma: {e}"))?)
-}
-
-fn apply_limits(robot: &mut LoadedRobot, limits: &[String]) -> Result<()> {
-    for spec in limits {
-        let bad = || format!("--limit `{spec}`: expected joint=lower:upper");
-        let (name, range) = spec.split_once('=').ok_or_else(bad)?;
-        let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
-        let lo: f64 = lo.trim().parse().map_err(|_| bad())?;
-        let hi: f64 = hi.trim().parse().map_err(|_| bad())?;
-        let k = robot
-            .model
-            .joint_index(name.trim())
-            .ok_or_else(|| format!("--limit: unknown joint `{name}`"))?;
-        robot.model.set_limits(k, lo, hi).map_err(|e| format!("--limit: {e}"))?;
-    }
-    Ok(())
 }
 
 /// Trial recordings of a headless run, in `<out>/trials/`, written by the
@@ -201,23 +173,6 @@ pub fn outcome_name(outcome: &TrialOutcome) -> &'static str {
     }
 }
 
-/// A model for a robot must command the same joints in the same order.
-pub fn check_same_joints(robot: &LoadedRobot, model: &LoadedRobot) -> Result<()> {
-    let a: Vec<&str> = robot.model.joint_names().collect();
-    let b: Vec<&str> = model.model.joint_names().collect();
-    if a != b {
-        return Err(format!(
-            "--model {} controls {:?}; the robot ({}) controls {:?}",
-            model.path.display(),
-            b,
-            robot.path.display(),
-            a
-        )
-        .into());
-    }
-    Ok(())
-}
-
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(len);
@@ -236,51 +191,6 @@ fn progress_line(bar: &indicatif::ProgressBar, summary: &TrialSummary) {
             .map(|m| format!("e_norm {:.3e}", m.e_norm))
             .unwrap_or_else(|| "not evaluated".into()),
     );
-}
-
-/// The simulated robot, the learner's model and the task, as the
-/// `learn`, `floor` and `sweep` commands take them.
-pub struct SimSetup {
-    pub robot: LoadedRobot,
-    pub model: LoadedRobot,
-    pub sim: crate::sim::SimConfig,
-    pub scenario: Scenario,
-    pub reference: ilc_core::tasks::Trajectory,
-}
-
-/// Loads `--config` (the plant), `--model` (default: the same), the task
-/// and the scenario; `limits` apply to both.
-pub fn sim_setup(
-    config: Option<&Path>,
-    model: Option<&Path>,
-    task: &str,
-    scenario: &str,
-    limits: &[String],
-) -> Result<SimSetup> {
-    let source = ConfigSource::from_arg(config);
-    let mut robot = load_robot_from(&source)?;
-    apply_limits(&mut robot, limits)?;
-    let mut sim = load_simulation_from(&source)?;
-    let scenario = Scenario::parse(scenario)
-        .ok_or_else(|| format!("--scenario must be `identified` or `pot-miscalibration`, not `{scenario}`"))?;
-    let (reference, payload_kg) = load_task(&robot, task, CONTROL_RATE_HZ)?;
-    sim.payload_kg = payload_kg;
-    let model = match model {
-        Some(path) => {
-            let mut m = load_robot_from(&ConfigSource::File(path.to_path_buf()))?;
-            apply_limits(&mut m, limits)?;
-            check_same_joints(&robot, &m)?;
-            m
-        }
-        None => robot.clone(),
-    };
-    Ok(SimSetup {
-        robot,
-        model,
-        sim,
-        scenario,
-        reference,
-    })
 }
 
 /// `--floor` and `--floor-factor` as the stop rule's floor.
@@ -302,13 +212,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         mut sim,
         scenario,
         reference,
-    } = sim_setup(
-        args.config.as_deref(),
-        args.model.as_deref(),
-        &args.task,
-        &args.scenario,
-        &args.limits,
-    )?;
+    } = args.twin.load(&args.limits)?;
     let law =
         LawKind::parse(&args.law).ok_or_else(|| format!("--law must be `paper` or `secant`, not `{}`", args.law))?;
     let gain = match &args.gamma {
@@ -336,7 +240,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
     };
     let bar = progress_bar(args.max_trials as u64, "trial");
     let mut files = TrialFiles::new(&args.out, "ilc-console learn", &robot, &model, &reference)?;
-    files.note("task", &args.task);
+    files.note("task", &args.twin.task);
     files.note("scenario", scenario.as_str());
     files.note("seed", &args.seed.to_string());
     files.note("law", law.as_str());
@@ -391,7 +295,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
     );
 
     let summary = json!({
-        "task": args.task,
+        "task": args.twin.task,
         "scenario": scenario.as_str(),
         "law": law.as_str(),
         "gamma": gain.values(),

@@ -8,6 +8,7 @@ mod init;
 pub mod learn;
 pub mod serve;
 pub mod sweep;
+mod twin;
 
 use std::path::PathBuf;
 

@@ -12,23 +12,13 @@ use ilc_plot::{Figure, LineStyle, Panel, Series, palette};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
-use super::learn::{SimSetup, sim_setup};
+use super::twin::{SimSetup, TwinArgs};
 use crate::learning::{MAX_SWEEP_SESSIONS, SettingSummary, SweepPlan, SweepSetting, recommend, run_sweep};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {
-    /// Robot config of the simulated robot (the twin: for example the
-    /// `robot.toml` that `calibrate` wrote); the built-in humanoid without it.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// The model the IK and the learner use (default: `--config`).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// `lemniscate`, `glass`, or a CSV of timed poses.
-    #[arg(long)]
-    pub task: String,
-    #[arg(long, default_value = "identified")]
-    pub scenario: String,
+    #[command(flatten)]
+    pub twin: TwinArgs,
     /// Laws, comma-separated.
     #[arg(long, default_value = "paper,secant")]
     pub law: String,
@@ -151,13 +141,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         sim,
         scenario,
         reference,
-    } = sim_setup(
-        args.config.as_deref(),
-        args.model.as_deref(),
-        &args.task,
-        &args.scenario,
-        &[],
-    )?;
+    } = args.twin.load(&[])?;
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -228,7 +212,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     );
     let setting_json = |s: &SweepSetting| json!({"law": s.law.as_str(), "gamma": s.gamma, "cutoff_hz": s.cutoff_hz});
     let json = json!({
-        "task": args.task,
+        "task": args.twin.task,
         "config": robot.source.path().display().to_string(),
         "model": model.source.path().display().to_string(),
         "scenario": scenario.as_str(),
