@@ -5,27 +5,11 @@
 use crate::common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use common::*;
 use ilc_console::config::{load_robot, load_simulation};
 use ilc_console::sim::{Scenario, hidden_joint_errors};
 use serde_json::Value;
-
-fn cli(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
-        .current_dir(repo())
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// Runs `learn` and returns its summary.
 fn learn(config: &Path, model: Option<&Path>, task: &str, trials: usize, out: &Path) -> Value {
@@ -46,7 +30,7 @@ fn learn(config: &Path, model: Option<&Path>, task: &str, trials: usize, out: &P
     if let Some(m) = model {
         args.extend(["--model", m.to_str().unwrap()]);
     }
-    cli(&args);
+    console_cli_ok(&args);
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
@@ -90,7 +74,7 @@ fn record_and_calibrate(config: &Path, dir: &Path, extra: &[&str]) -> (PathBuf, 
         out.to_str().unwrap(),
     ];
     args.extend(extra);
-    cli(&args);
+    console_cli_ok(&args);
     let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
     (out, report)
 }

@@ -2,15 +2,7 @@
 
 use crate::common;
 
-use std::process::Command;
-
 use common::*;
-
-fn ilc() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ilc-console"));
-    c.current_dir(repo());
-    c
-}
 
 #[test]
 fn ik_command_solves_a_csv_and_reports_failures() {
@@ -27,7 +19,7 @@ fn ik_command_solves_a_csv_and_reports_failures() {
     }
     let input = write_temp(dir.path(), "targets.csv", &csv);
     let out = dir.path().join("joints.csv");
-    let run = ilc()
+    let run = console_cli()
         .args(["ik", "--config", "config/humanoid.toml", "--targets"])
         .arg(&input)
         .arg("--out")
@@ -80,7 +72,7 @@ fn ik_command_solves_a_csv_and_reports_failures() {
 
 /// Runs `ik` with a config and returns what it printed on stderr.
 fn ik_with_config(config: &std::path::Path, targets: &std::path::Path, out: &std::path::Path) -> String {
-    let run = ilc()
+    let run = console_cli()
         .args(["ik", "--config"])
         .arg(config)
         .arg("--targets")
@@ -117,7 +109,7 @@ fn ik_command_refuses_bad_files_clearly() {
     ];
     for (name, text, message) in cases {
         let input = write_temp(dir.path(), name, text);
-        let run = ilc()
+        let run = console_cli()
             .args(["ik", "--targets"])
             .arg(&input)
             .arg("--out")

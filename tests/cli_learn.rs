@@ -2,17 +2,10 @@
 
 use crate::common;
 
-use std::process::Command;
-
 use common::*;
 
 fn learn(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_ilc-console"))
-        .current_dir(repo())
-        .arg("learn")
-        .args(args)
-        .output()
-        .unwrap()
+    console_cli().arg("learn").args(args).output().unwrap()
 }
 
 #[test]

@@ -4,23 +4,12 @@
 use crate::common;
 
 use std::path::Path;
-use std::process::Command;
 
 use common::*;
 use serde_json::Value;
 
 fn cli(args: &[&str]) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
-        .current_dir(repo())
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    console_cli_ok(args);
     let dir = Path::new(args[args.iter().position(|a| *a == "--out").unwrap() + 1]);
     let file = if args[0] == "floor" {
         "floor.json"

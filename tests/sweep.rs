@@ -3,14 +3,11 @@
 
 use crate::common;
 
-use std::process::Command;
-
 use common::*;
 use serde_json::Value;
 
 fn sweep(out: &std::path::Path, jobs: &str) -> Value {
-    let run = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
-        .current_dir(repo())
+    let run = console_cli()
         .args([
             "sweep",
             "--task",

@@ -8,6 +8,25 @@ use ilc_console::config::{LoadedRobot, load_robot};
 use ilc_core::kinematics::{ModelSpec, Pose, RobotModel};
 use ilc_core::random::Rng;
 
+/// The console's binary, run from the repository root.
+pub fn console_cli() -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ilc-console"));
+    c.current_dir(repo());
+    c
+}
+
+/// Runs the console's binary with `args`; panics with its output unless it succeeds.
+pub fn console_cli_ok(args: &[&str]) -> std::process::Output {
+    let out = console_cli().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
