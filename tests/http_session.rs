@@ -168,10 +168,15 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .await;
         assert_eq!(s, 202);
         let events = until(&mut ws, "trial_completed").await;
+        // The start is heard before any of the trial's samples.
+        let started = events
+            .iter()
+            .position(|e| e["type"] == "trial_started" && e["approved_by"] == "alice")
+            .expect("trial_started");
+        let first_sample = events.iter().position(|e| e["type"] == "sample");
         assert!(
-            events
-                .iter()
-                .any(|e| e["type"] == "trial_started" && e["approved_by"] == "alice")
+            first_sample.is_none_or(|k| k > started),
+            "sample at {first_sample:?} before trial_started at {started}"
         );
         samples_seen += events.iter().filter(|e| e["type"] == "sample").count();
         let done = events.last().unwrap();

@@ -1170,20 +1170,17 @@ impl Console {
             let mut core = lock(&entry.core);
             core.manifest.in_flight = None;
             core.phase = Phase::AwaitingApproval { plan: pending, plan_id };
+            let state = core.phase.name().to_string();
+            drop(core);
             tracing::error!(session = id, trial, error = %e, "trial not started");
+            // Viewers may have been told it started (see `launch`).
+            self.events.publish(&Event::SessionState {
+                session: id,
+                state,
+                trial,
+            });
             return Err(e);
         }
-        self.events.publish(&Event::TrialStarted {
-            session: id,
-            trial,
-            samples: pending.planned.ik.samples.len(),
-            approved_by: by.name.clone(),
-        });
-        self.events.publish(&Event::SessionState {
-            session: id,
-            state: "executing".into(),
-            trial,
-        });
         Ok(())
     }
 
@@ -1274,6 +1271,20 @@ impl Console {
             stop_check,
             done: Box::new(move |record| console.finish_trial(ctx, record)),
         };
+        // Published before the hand-off: once the control thread has the job,
+        // its samples and its end are published from there, and a viewer must
+        // hear of the start first.
+        self.events.publish(&Event::TrialStarted {
+            session: id,
+            trial,
+            samples: pending.planned.ik.samples.len(),
+            approved_by: by.name.clone(),
+        });
+        self.events.publish(&Event::SessionState {
+            session: id,
+            state: "executing".into(),
+            trial,
+        });
         self.runner
             .run(job)
             .map_err(|_| ConsoleError::Internal("the control thread has stopped".into()))
