@@ -108,6 +108,18 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
     assert!(preview["predicted_path"].as_array().unwrap().len() > 100);
     assert_eq!(preview["joint_names"].as_array().unwrap().len(), 15);
     assert!(preview["ik_failures"].as_array().unwrap().is_empty());
+    // "Near a limit" is one rule: /api/robot's margin, applied by the preview.
+    let (_, robot) = api.call("GET", "/api/robot", VIEWER, None).await;
+    for (k, j) in robot["joints"].as_array().unwrap().iter().enumerate() {
+        let range = j["upper"].as_f64().unwrap() - j["lower"].as_f64().unwrap();
+        let margin = j["near_limit_margin"].as_f64().unwrap();
+        assert!((margin - (0.05 * range).max(0.05)).abs() < 1e-12, "{j}");
+        let closest = preview["limit_margin_lower"][k]
+            .as_f64()
+            .unwrap()
+            .min(preview["limit_margin_upper"][k].as_f64().unwrap());
+        assert_eq!(preview["near_limit"][k].as_bool(), Some(closest < margin), "{j}");
+    }
     let (_, pending) = api
         .call("GET", &format!("/api/sessions/{id}/pending"), VIEWER, None)
         .await;

@@ -151,3 +151,13 @@ fn model_errors_are_specific() {
         Err(ModelError::InvertedLimits { .. })
     ));
 }
+
+#[test]
+fn near_a_limit_is_five_percent_of_the_range_or_five_hundredths() {
+    let model = planar();
+    let margins: Vec<f64> = model.joints().iter().map(|j| j.near_limit_margin()).collect();
+    // shoulder: range 6 rad → 0.3; elbow: continuous, never near; extend: range 0.3 m → the 0.05 floor.
+    assert!((margins[0] - 0.3).abs() < 1e-12, "{margins:?}");
+    assert_eq!(margins[1], f64::INFINITY);
+    assert!((margins[2] - 0.05).abs() < 1e-12, "{margins:?}");
+}

@@ -245,14 +245,16 @@ try {
     const stride = (await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}/pending`, { headers: { Authorization: "Bearer " + t } })).json(),
       [OPERATOR, Number((await text(op, "#session-title")).match(/Session (\d+)/)[1])])).stride;
     assert.equal(Number(scrubbed.sample), 150 * stride);
-    // A joint the preview finds near a limit (margin under the 3D view's
-    // threshold, 0.05 rad or 5 % of the range) turns red somewhere in the command.
+    // One definition of "near a limit", the server's: the preview table marks
+    // exactly the joints the preview names, and a joint well inside the
+    // margin (the 3D view sees every stride-th sample) turns red somewhere.
     const pendingNow = await op.evaluate(async ([t, n]) => (await fetch(`/api/sessions/${n}/pending`, { headers: { Authorization: "Bearer " + t } })).json(),
       [OPERATOR, Number((await text(op, "#session-title")).match(/Session (\d+)/)[1])]);
+    const marked = await op.$$eval("#p-joints tbody tr", (rows) => rows.filter((r) => r.querySelector("td.fail")).map((r) => r.cells[0].textContent));
+    assert.deepEqual(marked, pendingNow.joint_names.filter((_, k) => pendingNow.near_limit[k]), "the preview marks the joints near a limit");
     const tight = pendingNow.joint_names.filter((_, k) => {
-      const j = robot.joints[k];
-      const range = j.lower != null && j.upper != null ? j.upper - j.lower : Infinity;
-      return Math.min(pendingNow.limit_margin_lower[k], pendingNow.limit_margin_upper[k]) < 0.5 * Math.max(0.05, 0.05 * range);
+      const margin = robot.joints[k].near_limit_margin;
+      return pendingNow.near_limit[k] && Math.min(pendingNow.limit_margin_lower[k], pendingNow.limit_margin_upper[k]) < 0.5 * margin;
     });
     if (tight.length) {
       const most = await op.evaluate(() => {

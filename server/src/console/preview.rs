@@ -44,6 +44,9 @@ pub struct Preview {
     /// Smallest distance to the lower and upper limit over the command, per joint.
     pub limit_margin_lower: Vec<f64>,
     pub limit_margin_upper: Vec<f64>,
+    /// Per joint: the command comes within the joint's near-limit margin
+    /// (5 % of its range or 0.05 rad or m, whichever is larger) of a limit.
+    pub near_limit: Vec<bool>,
     /// Largest |Δθ|/Δt per joint (rad/s).
     pub peak_speed: Vec<f64>,
     /// Largest |θ^i − θ^(i−1)| per joint against the previous trial's command.
@@ -117,6 +120,12 @@ impl Preview {
                 }
             })
             .collect();
+        let near_limit = model
+            .joints()
+            .iter()
+            .zip(lower.iter().zip(&upper))
+            .map(|(j, (&lo, &hi))| lo.min(hi) < j.near_limit_margin())
+            .collect();
         // JSON cannot carry infinity; unlimited joints report a large margin.
         let finite = |v: Vec<f64>| v.into_iter().map(|x| if x.is_finite() { x } else { 1e9 }).collect();
         Preview {
@@ -131,6 +140,7 @@ impl Preview {
             joint_names: model.joint_names().map(String::from).collect(),
             limit_margin_lower: finite(lower),
             limit_margin_upper: finite(upper),
+            near_limit,
             peak_speed: speed,
             change_from_previous,
             ik_failures,
@@ -174,6 +184,7 @@ impl Preview {
             "peak_speed_rad_s": max(&self.peak_speed),
             "largest_change_rad": self.change_from_previous.as_deref().map(max),
             "smallest_limit_margin": min(&self.limit_margin_lower).min(min(&self.limit_margin_upper)),
+            "joints_near_limit": self.joint_names.iter().zip(&self.near_limit).filter(|(_, near)| **near).map(|(n, _)| n).collect::<Vec<_>>(),
             "ik_failures": self.ik_failures.len(),
             "ik_jumps": self.ik_jumps.len(),
         })

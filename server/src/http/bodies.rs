@@ -105,6 +105,9 @@ pub struct JointBody {
     /// `null` for an unlimited (continuous) joint.
     pub lower: Option<f64>,
     pub upper: Option<f64>,
+    /// How close to a limit counts as near it (rad or m): 5 % of the range
+    /// or 0.05, whichever is larger; `null` for an unlimited joint.
+    pub near_limit_margin: Option<f64>,
     pub velocity_limit: Option<f64>,
     pub reference: f64,
     pub weight: f64,

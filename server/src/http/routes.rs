@@ -118,6 +118,7 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
             name: j.name.clone(),
             lower: finite(j.lower),
             upper: finite(j.upper),
+            near_limit_margin: finite(j.near_limit_margin()),
             velocity_limit: j.velocity_limit,
             reference,
             weight,

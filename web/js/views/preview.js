@@ -31,7 +31,8 @@ export function renderPreview(p) {
   p.joint_names.forEach((n, k) => {
     const lo = p.limit_margin_lower[k], hi = p.limit_margin_upper[k];
     const ch = p.change_from_previous ? p.change_from_previous[k] : null;
-    const cls = (v) => (v < 0.02 ? "fail" : "");
+    // The server says which joints come near a limit (one definition, shared with the 3D view).
+    const cls = (v) => (p.near_limit[k] && v === Math.min(lo, hi) ? "fail" : "");
     tb.appendChild(row([n, { text: lo.toFixed(3), cls: cls(lo) }, { text: hi.toFixed(3), cls: cls(hi) }, p.peak_speed[k].toFixed(3), ch == null ? "–" : ch.toFixed(4)]));
   });
 }

@@ -7,9 +7,6 @@
 
 import * as THREE from "../../vendor/three/three.module.js";
 
-// A joint counts as near its limit within 5 % of its range or 0.05 rad/m.
-const NEAR_LIMIT_FRACTION = 0.05;
-const NEAR_LIMIT_ABS = 0.05;
 const COLORS = { link: 0x8a94a6, joint: 0x0072b2, near: 0xd62728, tool: 0xe69f00, reference: 0x111111, predicted: 0x0072b2 };
 
 export class RobotView {
@@ -111,9 +108,10 @@ export class RobotView {
       const value = j.spec.controlled == null ? j.spec.reference : q[j.spec.controlled];
       if (j.spec.motion === "revolute") j.motion.quaternion.setFromAxisAngle(j.axis, value);
       else if (j.spec.motion === "prismatic") j.motion.position.copy(j.axis).multiplyScalar(value);
-      if (j.ball && j.limits && j.limits.lower != null && j.limits.upper != null) {
+      // `near_limit_margin` is the server's definition of near (GET /api/robot).
+      if (j.ball && j.limits && j.limits.near_limit_margin != null) {
         const margin = Math.min(value - j.limits.lower, j.limits.upper - value);
-        const isNear = margin < Math.max(NEAR_LIMIT_ABS, NEAR_LIMIT_FRACTION * (j.limits.upper - j.limits.lower));
+        const isNear = margin < j.limits.near_limit_margin;
         j.ball.material.color.setHex(isNear ? COLORS.near : COLORS.joint);
         if (isNear) near++;
       }

@@ -27,6 +27,21 @@ pub struct Joint {
     pub velocity_limit: Option<f64>,
 }
 
+impl Joint {
+    /// How close to a limit counts as near it (rad or m): 5 % of the range
+    /// or 0.05, whichever is larger, so that an operator sees a joint
+    /// approach its limit before the safety limits refuse the command.
+    /// Infinite for a continuous joint, which has no limit to be near.
+    pub fn near_limit_margin(&self) -> f64 {
+        let range = self.upper - self.lower;
+        if range.is_finite() {
+            (0.05 * range).max(0.05)
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
 /// Everything besides the URDF that defines the model: which joints are
 /// controlled, the tool frame and the IK's cost (eq. 1).
 #[derive(Debug, Clone)]
