@@ -5,6 +5,7 @@ use crate::common;
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
+use ilc_console::console::SessionState;
 
 #[test]
 fn auto_approval_applies_only_within_its_bounds() {
@@ -19,7 +20,7 @@ fn auto_approval_applies_only_within_its_bounds() {
     let id = console.create_session(&op, req).unwrap().id;
     // Trial 1 has no previous command to compare with: it waits for a person.
     let preview = console.plan(&op, id).unwrap();
-    assert_eq!(console.session(id).unwrap().state, "pending_approval");
+    assert_eq!(console.session(id).unwrap().state, SessionState::PendingApproval);
     console.approve(&op, id, Some(&preview.plan_id), false).unwrap();
     console.wait_idle();
     // Trial 2 is within the bounds: approved and executed without anyone.
@@ -34,7 +35,7 @@ fn auto_approval_applies_only_within_its_bounds() {
             .unwrap();
     console.update_settings(&op, id, patch).unwrap();
     console.plan(&op, id).unwrap();
-    assert_eq!(console.session(id).unwrap().state, "pending_approval");
+    assert_eq!(console.session(id).unwrap().state, SessionState::PendingApproval);
     assert_eq!(console.session(id).unwrap().trials.len(), 2);
     // And it is off by default.
     let req = serde_json::from_value(serde_json::json!({"task": "glass"})).unwrap();

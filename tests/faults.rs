@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
-use ilc_console::console::{Console, ConsoleError, Hardware};
+use ilc_console::console::{Console, ConsoleError, Hardware, SessionState};
 use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
 use ilc_console::recording::{OpenRecording, RecordingFile};
 use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
@@ -271,7 +271,7 @@ fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
         "the robot was told to hold"
     );
     assert!(!console.trial_running());
-    assert_eq!(console.session(id).unwrap().state, "ready");
+    assert_eq!(console.session(id).unwrap().state, SessionState::Ready);
     // The e-stop still works and resets; the next trial runs normally.
     console.emergency_stop(&viewer());
     console.reset_emergency_stop(&alice()).unwrap();
@@ -552,7 +552,7 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     assert_eq!(t.outcome.as_str(), "failed", "{t:?}");
     assert!(t.abort_reason.as_deref().unwrap().contains("not stored"), "{t:?}");
     console.reset_emergency_stop(&alice()).unwrap();
-    assert_eq!(console.session(id).unwrap().state, "ready");
+    assert_eq!(console.session(id).unwrap().state, SessionState::Ready);
     assert!(!console.trial_running());
 }
 
@@ -620,7 +620,7 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
     let sessions = console.sessions();
     assert_eq!(sessions.len(), 2, "nothing is dropped");
     let stored = console.session(1).unwrap();
-    assert_eq!(stored.state, "read_only");
+    assert_eq!(stored.state, SessionState::ReadOnly);
     let note = stored.read_only.clone().unwrap();
     assert!(note.contains("max_task_duration_s") && note.contains("4 s"), "{note}");
     assert_eq!(stored.trials.len(), 1, "its trials are still listed");

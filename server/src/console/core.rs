@@ -27,7 +27,7 @@ use super::hardware::{Hardware, HardwareStatus};
 use super::interlock::{Interlock, StopRequest};
 use super::journal::{Entry, EntryKind, Journal, JournalRow};
 use super::manifest::{Change, InFlight, Manifest, Outcome, Rejection, SettingsSpec, TaskSpec, TrialMeta};
-use super::phase::{Phase, PlanId};
+use super::phase::{Phase, PlanId, SessionState};
 use super::preview::Preview;
 use super::runner::{self, TrialJob, TrialRunner};
 use super::settings::{CreateSession, SettingsPatch, TaskName, check_points, settings_from, spec_for, validate_spec};
@@ -123,7 +123,7 @@ pub struct RestoreFailure {
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct SessionView {
     pub id: u64,
-    pub state: String,
+    pub state: SessionState,
     pub task: String,
     pub robot: String,
     pub created_unix_s: f64,
@@ -321,7 +321,7 @@ pub(super) fn pose_row(p: &Pose) -> [f64; 7] {
 
 fn view(core: &SessionCore, reference: &Trajectory) -> SessionView {
     SessionView {
-        state: core.phase.name().into(),
+        state: core.phase.state(),
         best_trial: core.learned.best.map(|b| b.0),
         best_e_norm: core.learned.best.map(|b| b.1),
         stopped_because: core
@@ -333,24 +333,23 @@ fn view(core: &SessionCore, reference: &Trajectory) -> SessionView {
         sample_period_s: reference.sample_period_s,
         pending_plan_id: core.phase.pending().map(|(_, id)| id.0.clone()),
         executing: core.phase.executing().map(|(trial, id)| (trial, id.0.clone())),
-        ..stored_view(&core.manifest)
+        ..stored_view(&core.manifest, core.phase.state())
     }
 }
 
 /// What a read-only session shows: its manifest as stored.
 fn read_only_view(r: &ReadOnlySession) -> SessionView {
     SessionView {
-        state: "read_only".into(),
         read_only: Some(r.note.clone()),
-        ..stored_view(&r.manifest)
+        ..stored_view(&r.manifest, SessionState::ReadOnly)
     }
 }
 
 /// The view of a manifest alone: nothing learned, nothing pending.
-fn stored_view(m: &Manifest) -> SessionView {
+fn stored_view(m: &Manifest, state: SessionState) -> SessionView {
     SessionView {
         id: m.id,
-        state: String::new(),
+        state,
         task: m.task.name().into(),
         robot: m.robot.clone(),
         created_unix_s: m.created_unix_s,
@@ -901,7 +900,7 @@ impl Console {
         lock(&self.sessions).insert(id, entry);
         self.events.publish(&Event::SessionState {
             session: id,
-            state: "ready".into(),
+            state: SessionState::Ready,
             trial: 1,
         });
         Ok(v)
@@ -1028,7 +1027,7 @@ impl Console {
         };
         self.events.publish(&Event::SessionState {
             session: id,
-            state: "pending_approval".into(),
+            state: SessionState::PendingApproval,
             trial: preview.trial,
         });
         if let Some(bounds) = auto {
@@ -1080,7 +1079,7 @@ impl Console {
         self.journal.commit(&manifest, &journal_entry)?;
         self.events.publish(&Event::SessionState {
             session: id,
-            state: "ready".into(),
+            state: SessionState::Ready,
             trial,
         });
         Ok(view(&lock(&entry.core), &entry.reference))
@@ -1170,7 +1169,7 @@ impl Console {
             let mut core = lock(&entry.core);
             core.manifest.in_flight = None;
             core.phase = Phase::AwaitingApproval { plan: pending, plan_id };
-            let state = core.phase.name().to_string();
+            let state = core.phase.state();
             drop(core);
             tracing::error!(session = id, trial, error = %e, "trial not started");
             // Viewers may have been told it started (see `launch`).
@@ -1282,7 +1281,7 @@ impl Console {
         });
         self.events.publish(&Event::SessionState {
             session: id,
-            state: "executing".into(),
+            state: SessionState::Executing,
             trial,
         });
         self.runner
@@ -1435,7 +1434,7 @@ impl Console {
         });
         self.events.publish(&Event::SessionState {
             session: id,
-            state: lock(&ctx.entry.core).phase.name().into(),
+            state: lock(&ctx.entry.core).phase.state(),
             trial: meta.trial + 1,
         });
         stored.map_err(ConsoleError::from)

@@ -4,12 +4,14 @@
 use serde::Serialize;
 use tokio::sync::broadcast;
 
+use super::phase::SessionState;
+
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
     SessionState {
         session: u64,
-        state: String,
+        state: SessionState,
         trial: usize,
     },
     TrialStarted {

@@ -46,7 +46,7 @@ pub use journal::{EntryKind, JournalRow};
 pub use manifest::{AutoApprove, FloorSpec, Outcome, TaskSpec, TrialMeta};
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest};
-pub use phase::PlanId;
+pub use phase::{PlanId, SessionState};
 pub use preview::Preview;
 pub use settings::{CreateSession, SettingsPatch};
 pub use sweeps::{MAX_SERVER_SWEEP_SESSIONS, SweepRequest, SweepView};

@@ -50,15 +50,45 @@ pub enum Phase<P> {
     Converged(StopReason),
 }
 
-impl<P> Phase<P> {
-    pub fn name(&self) -> &'static str {
+/// A session's state as the API and its events name it: its phase, or
+/// read-only for a stored session this console will show but never run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionState {
+    Ready,
+    Planning,
+    PendingApproval,
+    Executing,
+    Converged,
+    ReadOnly,
+}
+
+impl SessionState {
+    pub fn as_str(self) -> &'static str {
         match self {
-            Phase::Ready => "ready",
-            Phase::Planning => "planning",
-            Phase::AwaitingApproval { .. } => "pending_approval",
-            Phase::Executing { .. } => "executing",
-            Phase::Converged(_) => "converged",
+            SessionState::Ready => "ready",
+            SessionState::Planning => "planning",
+            SessionState::PendingApproval => "pending_approval",
+            SessionState::Executing => "executing",
+            SessionState::Converged => "converged",
+            SessionState::ReadOnly => "read_only",
         }
+    }
+}
+
+impl<P> Phase<P> {
+    pub fn state(&self) -> SessionState {
+        match self {
+            Phase::Ready => SessionState::Ready,
+            Phase::Planning => SessionState::Planning,
+            Phase::AwaitingApproval { .. } => SessionState::PendingApproval,
+            Phase::Executing { .. } => SessionState::Executing,
+            Phase::Converged(_) => SessionState::Converged,
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        self.state().as_str()
     }
 
     fn wrong(&self, action: &'static str) -> ConsoleError {

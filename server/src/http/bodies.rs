@@ -151,7 +151,7 @@ pub struct EstopBody {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ApprovedBody {
     /// Always `executing`.
-    pub state: String,
+    pub state: crate::console::SessionState,
 }
 
 /// `GET …/trials/{trial}`.

@@ -516,7 +516,7 @@ pub async fn approve(
     Ok((
         StatusCode::ACCEPTED,
         Json(ApprovedBody {
-            state: "executing".into(),
+            state: crate::console::SessionState::Executing,
         }),
     )
         .into_response())

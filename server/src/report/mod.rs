@@ -81,7 +81,7 @@ pub fn html(
         duration = duration(view),
         operators = esc(&operators(view).join(", ")),
         by = esc(&view.created_by),
-        state = esc(&view.state),
+        state = view.state.as_str(),
         stopped = view
             .stopped_because
             .as_ref()
