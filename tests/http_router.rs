@@ -385,20 +385,33 @@ async fn every_front_end_module_is_served_and_the_dispatch_table_matches_the_eve
     let index = std::fs::read_to_string(common::repo().join("web/index.html")).unwrap();
     assert!(index.contains(r#"<script type="module" src="/web/js/main.js">"#));
 
-    let table = std::fs::read_to_string(common::repo().join("web/js/events.js")).unwrap();
-    let body = &table[table.find("return {").unwrap()..];
-    let body = &body[..body.find("\n  };").unwrap()];
-    let mut handled: Vec<&str> = body
-        .lines()
-        .filter_map(|l| l.strip_prefix("    ")?.split_once(':').map(|(k, _)| k))
-        .filter(|k| k.chars().all(|c| c.is_ascii_lowercase() || c == '_'))
-        .collect();
-    handled.sort();
+    let events_js = std::fs::read_to_string(common::repo().join("web/js/events.js")).unwrap();
+    // The keys of the object that function `name` returns.
+    let keys = |name: &str| {
+        let body = &events_js[events_js.find(&format!("function {name}(")).unwrap()..];
+        let body = &body[body.find("return {").unwrap()..];
+        let body = &body[..body.find("\n  };").unwrap()];
+        let mut keys: Vec<&str> = body
+            .lines()
+            .filter_map(|l| l.strip_prefix("    ")?.split_once(':').map(|(k, _)| k))
+            .filter(|k| k.chars().all(|c| c.is_ascii_lowercase() || c == '_'))
+            .collect();
+        keys.sort();
+        keys
+    };
     let mut types = ilc_console::console::Event::TYPES.to_vec();
     types.sort();
     assert_eq!(
-        handled, types,
+        keys("dispatchTable"),
+        types,
         "web/js/events.js handles exactly the server's event types"
+    );
+    let mut socket = ilc_console::http::SOCKET_MESSAGES.to_vec();
+    socket.sort();
+    assert_eq!(
+        keys("socketTable"),
+        socket,
+        "web/js/events.js handles the socket's own messages"
     );
 }
 

@@ -22,10 +22,20 @@ export function dispatchTable(app) {
   };
 }
 
+// The socket's own messages (server/src/http/ws.rs), not console events.
+// `hello` opens every connection: what was missed while disconnected is
+// fetched again. `lagged`: this viewer fell behind and lost messages.
+export function socketTable(app) {
+  return {
+    hello: () => { app.refreshStatus(); app.reloadSession(); },
+    lagged: (e) => app.lagged(e.missed),
+  };
+}
+
 // Connects, dispatches every event by its type and reconnects after a drop.
 // `status(connected)` reports the connection.
 export async function listen(app, status) {
-  const table = dispatchTable(app);
+  const table = { ...dispatchTable(app), ...socketTable(app) };
   const again = () => setTimeout(() => app.signedIn() && listen(app, status), 1500);
   let ws;
   try { ws = await openEvents(); } catch { again(); return; }

@@ -222,6 +222,10 @@ const app = {
     drawLive(state.live, state.pending);
     await selectSession(state.session.id);
   },
+  lagged(missed) {
+    // Only the live view lost messages: the trial's record is kept by the server.
+    $("live-status").textContent = `live view skipped ${missed} messages (slow connection); the recorded trial is complete`;
+  },
   sweep(e) {
     if (e.state === "running") { $("sweep-progress").max = e.total; $("sweep-progress").value = e.done; $("sweep-status").textContent = `sweep ${e.id}: ${e.done}/${e.total} sessions`; }
     else api("GET", "/api/sweeps/current").then(tuning.showSweep).catch(() => {});

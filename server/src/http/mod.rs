@@ -19,6 +19,7 @@ use axum::Router;
 use axum::routing::{get, patch, post, put};
 
 pub use error::ApiError;
+pub use ws::SOCKET_MESSAGES;
 
 use crate::console::Console;
 

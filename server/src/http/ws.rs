@@ -76,12 +76,19 @@ pub async fn upgrade(
     // Subscribe before the upgrade completes so nothing published after the
     // 101 response is missed.
     let rx = s.console.events().subscribe();
-    let hello = json!({"type": "hello", "caller": p, "control_holder": s.console.control_holder(), "estop_latched": s.console.estop_latched()}).to_string();
+    let hello = json!({"type": HELLO, "caller": p, "control_holder": s.console.control_holder(), "estop_latched": s.console.estop_latched()}).to_string();
     // Viewers only listen: small messages, and few of them.
     ws.max_message_size(MAX_INCOMING_BYTES)
         .max_frame_size(MAX_INCOMING_BYTES)
         .on_upgrade(move |socket| forward(socket, rx, hello))
 }
+
+/// The socket's own messages beside the console's events: `hello` opens
+/// every connection (caller, control holder, e-stop latch); `lagged` says the
+/// viewer fell behind and lost `missed` messages.
+pub const SOCKET_MESSAGES: [&str; 2] = [HELLO, LAGGED];
+const HELLO: &str = "hello";
+const LAGGED: &str = "lagged";
 
 /// Largest message a client may send (it has nothing to say but pings).
 const MAX_INCOMING_BYTES: usize = 4096;
@@ -102,7 +109,7 @@ async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver
                     }
                 }
                 Err(RecvError::Lagged(missed)) => {
-                    let note = json!({"type": "lagged", "missed": missed}).to_string();
+                    let note = json!({"type": LAGGED, "missed": missed}).to_string();
                     if socket.send(Message::Text(note.into())).await.is_err() {
                         return;
                     }
