@@ -28,14 +28,7 @@ impl Place {
         c
     }
     fn run(&self, args: &[&str]) -> Output {
-        let out = self.command().args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "ilc-console {args:?} failed:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out
+        crate::common::succeeded(args, self.command().args(args).output().unwrap())
     }
     fn data_dir(&self) -> PathBuf {
         self.home.path().join(".local/share/ilc-console")

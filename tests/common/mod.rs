@@ -17,10 +17,14 @@ pub fn console_cli() -> std::process::Command {
 
 /// Runs the console's binary with `args`; panics with its output unless it succeeds.
 pub fn console_cli_ok(args: &[&str]) -> std::process::Output {
-    let out = console_cli().args(args).output().unwrap();
+    succeeded(args, console_cli().args(args).output().unwrap())
+}
+
+/// `out` of `ilc-console args`; panics with its output unless it succeeded.
+pub fn succeeded(args: &[&str], out: std::process::Output) -> std::process::Output {
     assert!(
         out.status.success(),
-        "{args:?}: {}{}",
+        "ilc-console {args:?} failed:\n{}\n{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
