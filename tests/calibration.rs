@@ -89,6 +89,10 @@ fn a_model_calibrated_on_writing_and_glass_trials_starts_an_unseen_task_far_clos
     }
     let html = std::fs::read_to_string(out.join("calibration.html")).unwrap();
     assert!(html.contains("id=\"parameters\"") && html.contains("Posture advice"));
+    assert!(
+        html.contains("<figure><img") && !html.contains("Plots not drawn"),
+        "the report's figures are drawn"
+    );
     // Every 4th recording is held out: one writing and one glass trial.
     let held: Vec<&Value> = report["recordings"]
         .as_array()

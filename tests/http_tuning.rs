@@ -123,6 +123,11 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     let (s, html) = call(&router, "GET", "/api/models/1/report.html", Some(VIEWER), None).await;
     assert_eq!(s, StatusCode::OK);
     assert!(html.as_str().unwrap().contains("Kinematic calibration"));
+    // Drawn on the console's own renderer.
+    assert!(
+        html.as_str().unwrap().contains("<figure><img") && !html.as_str().unwrap().contains("Plots not drawn"),
+        "the report's figures are drawn"
+    );
     assert_eq!(
         call(&router, "GET", "/api/models/9/report.html", Some(VIEWER), None)
             .await

@@ -27,7 +27,7 @@ export function dispatchTable(app) {
 // fetched again. `lagged`: this viewer fell behind and lost messages.
 export function socketTable(app) {
   return {
-    hello: () => { app.refreshStatus(); app.reloadSession(); },
+    hello: async () => { await app.refreshStatus(); await app.reloadSession(); },
     lagged: (e) => app.lagged(e.missed),
   };
 }

@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 use super::run::CalibrationOutcome;
 use crate::config::LoadedRobot;
 use crate::recording::write_atomic;
-use crate::report::{STYLE, base64, esc};
+use crate::report::{STYLE, esc, figure_html};
 
 /// The files written, in the output folder.
 #[derive(Debug, Clone)]
@@ -287,12 +287,7 @@ pub fn calibration_html(
         let _ = write!(h, "<p class=\"muted\">Plots not drawn: {}</p>", esc(e));
     }
     for (title, png) in plots {
-        let _ = write!(
-            h,
-            "<figure><img alt=\"{t}\" src=\"data:image/png;base64,{}\"><figcaption>{t}</figcaption></figure>",
-            base64(png),
-            t = esc(title)
-        );
+        h.push_str(&figure_html(title, png));
     }
     h.push_str("<h2>Parameters</h2><table id=\"parameters\"><thead><tr><th>parameter</th><th>value</th><th>standard error</th><th>unit</th><th>identifiability</th></tr></thead><tbody>");
     for e in &c.estimates {
@@ -348,11 +343,14 @@ pub fn calibration_html(
 }
 
 /// Writes `robot.toml`, the calibrated URDF, `calibration.json` and
-/// `calibration.html` into `dir` (each atomically).
+/// `calibration.html` into `dir` (each atomically). `render` draws the
+/// report's figures as PNG (the console passes its warm renderer); a figure
+/// it cannot draw is named in the report instead.
 pub fn write_outputs(
     robot: &LoadedRobot,
     outcome: &CalibrationOutcome,
     dir: &Path,
+    render: &dyn Fn(&Figure) -> Result<Vec<u8>, String>,
 ) -> Result<CalibrationFiles, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let c = &outcome.calibration.corrections;
@@ -376,20 +374,14 @@ pub fn write_outputs(
         &files.json,
         serde_json::to_string_pretty(&json).expect("serialises").as_bytes(),
     )?;
-    let (plots, plot_error) = match ilc_plot::Renderer::new() {
-        Ok(renderer) => {
-            let mut plots = Vec::new();
-            let mut error = None;
-            for (title, fig) in figures(robot, outcome) {
-                match renderer.render(&fig) {
-                    Ok(img) => plots.push((title, img.to_png(96.0))),
-                    Err(e) => error = Some(e.to_string()),
-                }
-            }
-            (plots, error)
+    let mut plots = Vec::new();
+    let mut plot_error = None;
+    for (title, fig) in figures(robot, outcome) {
+        match render(&fig) {
+            Ok(png) => plots.push((title, png)),
+            Err(e) => plot_error = Some(e),
         }
-        Err(e) => (Vec::new(), Some(e.to_string())),
-    };
+    }
     write(
         &files.html,
         calibration_html(robot, outcome, &plots, plot_error.as_deref()).as_bytes(),

@@ -56,7 +56,14 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     }
     job.settings.rank_tolerance = args.rank_tolerance;
     let outcome = run_calibration(&robot.model, &recordings, &job)?;
-    let files = write_outputs(&robot, &outcome, &args.out)?;
+    // One renderer for every figure of the report; without one, the report says why.
+    let renderer = ilc_plot::Renderer::new().map_err(|e| e.to_string());
+    let render = |fig: &ilc_plot::Figure| {
+        let renderer = renderer.as_ref().map_err(Clone::clone)?;
+        let img = renderer.render(fig).map_err(|e| e.to_string())?;
+        Ok(img.to_png(fig.dpi))
+    };
+    let files = write_outputs(&robot, &outcome, &args.out, &render)?;
     let c = &outcome.calibration;
     let mm = |m: f64| m * 1000.0;
     println!(

@@ -90,15 +90,14 @@ fn apply_limits(robot: &mut LoadedRobot, limits: &[String]) -> Result<()> {
 
 /// A model for a robot must command the same joints in the same order.
 pub fn check_same_joints(robot: &LoadedRobot, model: &LoadedRobot) -> Result<()> {
-    let a: Vec<&str> = robot.model.joint_names().collect();
-    let b: Vec<&str> = model.model.joint_names().collect();
-    if a != b {
+    if !robot.controls_same_joints(model) {
+        let names = |r: &LoadedRobot| r.model.joint_names().map(String::from).collect::<Vec<_>>();
         return Err(format!(
             "--model {} controls {:?}; the robot ({}) controls {:?}",
             model.path.display(),
-            b,
+            names(model),
             robot.path.display(),
-            a
+            names(robot)
         )
         .into());
     }

@@ -48,6 +48,12 @@ impl LoadedRobot {
     pub fn solver(&self) -> Ik {
         Ik::new(self.model.clone(), self.ik.clone()).expect("settings validated at load")
     }
+
+    /// Whether `other` commands the same joints in the same order: what a
+    /// model for this robot must do.
+    pub fn controls_same_joints(&self, other: &LoadedRobot) -> bool {
+        self.model.joint_names().eq(other.model.joint_names())
+    }
 }
 
 /// Reads a robot config file and its URDF, and builds and validates the model.

@@ -261,7 +261,8 @@ fn trial_logs(
         }
     }
     if let Some(reason) = stopped {
-        let estop = reason.contains("emergency stop");
+        // The interlock's own text for an e-stop (trial stop causes carry text).
+        let estop = reason == StopRequest::EmergencyStop.describe();
         logs.push(LogLine {
             unix_ns: ns(now),
             level: if estop { LogLevel::Error } else { LogLevel::Warning },

@@ -125,9 +125,7 @@ impl ModelStore {
 /// Loads a model for `robot`: it must command the same joints.
 pub(super) fn load_model(store: &ModelStore, robot: &LoadedRobot, id: u32) -> Result<LoadedRobot> {
     let model = load_robot(&store.robot_toml(id)).map_err(|e| ConsoleError::Storage(format!("model {id}: {e}")))?;
-    let a: Vec<&str> = robot.model.joint_names().collect();
-    let b: Vec<&str> = model.model.joint_names().collect();
-    if a != b {
+    if !robot.controls_same_joints(&model) {
         return Err(ConsoleError::Calibration(format!(
             "model {id} controls other joints than the robot"
         )));
@@ -221,7 +219,8 @@ impl Console {
         let _writing = super::core::lock(&self.model_writer);
         let id = self.models.next_id();
         let dir = self.models.dir(id);
-        write_outputs(&self.robot, &outcome, &dir).map_err(ConsoleError::Storage)?;
+        let render = |fig: &ilc_plot::Figure| self.render_png(fig).map_err(|e| e.to_string());
+        write_outputs(&self.robot, &outcome, &dir, &render).map_err(ConsoleError::Storage)?;
         let c = &outcome.calibration;
         let view = ModelView {
             id,

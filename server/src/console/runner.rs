@@ -303,7 +303,9 @@ fn run_job(
             cause: crate::trial::StopCause::Requested(
                 interlock
                     .stop_requested()
-                    .map_or("emergency stop", |r| r.describe())
+                    .map_or(super::interlock::StopRequest::EmergencyStop.describe(), |r| {
+                        r.describe()
+                    })
                     .into(),
             ),
             samples: 0,

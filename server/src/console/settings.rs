@@ -21,6 +21,13 @@ pub enum LawName {
 }
 
 impl LawName {
+    pub fn of(kind: LawKind) -> LawName {
+        match kind {
+            LawKind::Paper => LawName::Paper,
+            LawKind::Secant => LawName::Secant,
+        }
+    }
+
     pub fn kind(self) -> LawKind {
         match self {
             LawName::Paper => LawKind::Paper,

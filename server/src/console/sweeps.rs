@@ -5,7 +5,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 
-use ilc_core::ilc::{FloorTarget, LawKind, StopRule};
+use ilc_core::ilc::{FloorTarget, StopRule};
 use serde::{Deserialize, Serialize};
 
 use super::core::{Console, lock, now_unix_s};
@@ -112,18 +112,11 @@ pub struct SweepJob {
     ended: Arc<(Mutex<bool>, Condvar)>,
 }
 
-fn law_name(law: LawKind) -> LawName {
-    match law {
-        LawKind::Paper => LawName::Paper,
-        LawKind::Secant => LawName::Secant,
-    }
-}
-
 fn rows(summaries: &[SettingSummary]) -> Vec<SweepRow> {
     summaries
         .iter()
         .map(|s| SweepRow {
-            law: law_name(s.setting.law),
+            law: LawName::of(s.setting.law),
             gamma: s.setting.gamma,
             cutoff_hz: s.setting.cutoff_hz,
             median_trials_to_target: s.median_trials_to_target,

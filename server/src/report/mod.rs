@@ -28,6 +28,15 @@ pub(crate) fn base64(data: &[u8]) -> String {
     out
 }
 
+/// A PNG as an embedded `<figure>` with its title as alt text and caption.
+pub(crate) fn figure_html(title: &str, png: &[u8]) -> String {
+    format!(
+        "<figure><img alt=\"{t}\" src=\"data:image/png;base64,{}\"><figcaption>{t}</figcaption></figure>",
+        base64(png),
+        t = esc(title)
+    )
+}
+
 pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -191,12 +200,7 @@ pub fn html(
     }
     h.push_str("<h2>Plots</h2>");
     for (title, png) in plots {
-        let _ = write!(
-            h,
-            "<figure><img alt=\"{t}\" src=\"data:image/png;base64,{}\"><figcaption>{t}</figcaption></figure>",
-            base64(png),
-            t = esc(title)
-        );
+        h.push_str(&figure_html(title, png));
     }
     h.push_str("<h2>Learned command</h2>");
     match command {
