@@ -5,7 +5,7 @@ use crate::common;
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
-use ilc_console::console::SessionState;
+use ilc_console::session::SessionState;
 
 #[test]
 fn auto_approval_applies_only_within_its_bounds() {

@@ -12,10 +12,12 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
-use ilc_console::console::{Console, ConsoleError, Hardware, SessionState};
+use ilc_console::console::{Console, Hardware};
+use ilc_console::error::ConsoleError;
 use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
 use ilc_console::recording::{OpenRecording, RecordingFile};
 use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
+use ilc_console::session::SessionState;
 use ilc_console::trial::Pacing;
 
 /// What a test tells the doubles to do, and what they saw.
@@ -215,7 +217,7 @@ fn session(console: &Arc<Console>) -> u64 {
 }
 
 /// Plans and approves the next trial, waits for it to be booked, returns its row.
-fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::console::TrialMeta {
+fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::session::TrialMeta {
     let preview = console.plan(&alice(), id).unwrap();
     console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
     assert!(console.wait_idle(), "the trial was booked");
@@ -405,12 +407,12 @@ fn an_approval_is_bound_to_the_exact_plan() {
     assert_ne!(first.plan_id, second.plan_id);
     let stale = console.approve(&alice(), id, Some(&first.plan_id), false).unwrap_err();
     assert!(
-        matches!(stale, ilc_console::console::ConsoleError::StalePlan { .. }),
+        matches!(stale, ilc_console::error::ConsoleError::StalePlan { .. }),
         "{stale}"
     );
     assert!(matches!(
         console.approve(&alice(), id, None, false).unwrap_err(),
-        ilc_console::console::ConsoleError::MissingPlanId { .. }
+        ilc_console::error::ConsoleError::MissingPlanId { .. }
     ));
     assert!(!console.trial_running(), "nothing ran");
     // plan -> reject -> change gamma -> plan: gamma acts on the next update,
@@ -423,12 +425,12 @@ fn an_approval_is_bound_to_the_exact_plan() {
     console.approve(&alice(), id, Some(&again.plan_id), false).unwrap();
     assert!(console.wait_idle());
     let t = console.trials(id).unwrap()[1].clone();
-    assert_eq!(t.plan_id.as_deref(), Some(again.plan_id.as_str()));
+    assert_eq!(t.plan_id.as_ref(), Some(&again.plan_id));
     // Trial 3's plan, after the gamma change took effect, differs again.
     let third = console.plan(&alice(), id).unwrap();
     assert_ne!(third.plan_id, again.plan_id);
     let v = console.session(id).unwrap();
-    assert_eq!(v.rejected[0].plan_id.as_deref(), Some(second.plan_id.as_str()));
+    assert_eq!(v.rejected[0].plan_id.as_ref(), Some(&second.plan_id));
     let approvals: Vec<_> = console
         .journal_entries(Some(id), 100)
         .unwrap()
@@ -469,7 +471,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     let refused = console
         .approve(&alice(), id, Some(&preview.plan_id), false)
         .unwrap_err();
-    assert_eq!(refused, ilc_console::console::ConsoleError::EstopLatched);
+    assert_eq!(refused, ilc_console::error::ConsoleError::EstopLatched);
     console.reset_emergency_stop(&alice()).unwrap();
 
     // While pending.
@@ -855,4 +857,46 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     wait_until("the e-stop's hold after the panic", Duration::from_secs(5), || {
         faults.holds.load(Ordering::SeqCst) > trips
     });
+}
+
+/// Approve and abort sent together, the abort 0, 1 or 3 ms after: however
+/// they interleave, the trial never runs to its end. Either the abort drops
+/// the plan first (the approval is then refused) or the trial stops early.
+#[test]
+fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
+    for delay_ms in [0u64, 1, 3, 0, 1, 3] {
+        let dir = tempfile::tempdir().unwrap();
+        let console = Console::new(options(dir.path()), sim_hardware(Pacing::Realtime)).unwrap();
+        let id = session(&console);
+        let preview = console.plan(&alice(), id).unwrap();
+        let approving = {
+            let console = console.clone();
+            let plan_id = preview.plan_id.clone();
+            std::thread::spawn(move || console.approve(&alice(), id, Some(&plan_id), false))
+        };
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let aborted = console.abort(&alice(), id);
+        let approved = approving.join().unwrap();
+        assert!(aborted.is_ok(), "delay {delay_ms} ms: the abort was refused: {aborted:?}");
+        assert!(console.wait_idle(), "delay {delay_ms} ms: the trial was booked");
+        let trials = console.trials(id).unwrap();
+        match approved {
+            Ok(()) => {
+                let t = trials.last().expect("an approved trial is listed");
+                assert_eq!(
+                    t.outcome.as_str(),
+                    "aborted",
+                    "delay {delay_ms} ms: the abort was acknowledged and the trial ran on: {t:?}"
+                );
+                assert!(t.samples < preview.samples, "delay {delay_ms} ms: {} samples", t.samples);
+            }
+            Err(e) => {
+                // The abort dropped the plan before the approval took it.
+                assert!(matches!(e, ConsoleError::NothingPending(_)), "delay {delay_ms} ms: {e}");
+                assert!(trials.is_empty(), "delay {delay_ms} ms: {trials:?}");
+                assert_eq!(console.session(id).unwrap().rejected.len(), 1);
+            }
+        }
+        console.shutdown(Duration::from_secs(10));
+    }
 }

@@ -399,7 +399,7 @@ async fn every_front_end_module_is_served_and_the_dispatch_table_matches_the_eve
         keys.sort();
         keys
     };
-    let mut types = ilc_console::console::Event::TYPES.to_vec();
+    let mut types = ilc_console::events::Event::TYPES.to_vec();
     types.sort();
     assert_eq!(
         keys("dispatchTable"),

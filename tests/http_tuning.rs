@@ -291,7 +291,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         .await
         .unwrap();
     let ended = console
-        .journal_kind(None, ilc_console::console::EntryKind::SweepEnded, 10)
+        .journal_kind(None, ilc_console::journal::EntryKind::SweepEnded, 10)
         .unwrap();
     assert_eq!(ended.len(), 3, "{ended:?}");
     let last = ended

@@ -4,23 +4,20 @@
 
 mod common;
 
+mod architecture;
 mod auto_approve;
 mod calibration;
 mod cli_anywhere;
 mod cli_ik;
 mod cli_learn;
+mod core_fixtures;
 mod crash;
 mod faults;
-mod filter;
 mod floor;
 mod hostile_input;
 mod http_router;
 mod http_session;
 mod http_tuning;
-mod ik;
-mod ik_global;
-mod ilc_law;
-mod kinematics;
 mod learning;
 mod mocap;
 mod natnet;

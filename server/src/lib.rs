@@ -1,15 +1,25 @@
 //! The ilc-console application: adapters around the pure learning logic of
-//! [`ilc_core`]. Each folder is one edge of the system:
+//! [`ilc_core`], in layers; each module imports only those below it (a test,
+//! `tests/architecture.rs`, keeps it so):
 //!
-//! - `config`: reading robot and session configuration files.
-//! - `files`: CSV formats for targets and joint commands.
-//! - `robot`: the robot-link trait and its safety wrapper.
-//! - `mocap`: the motion-capture trait and alignment to the command timeline.
-//! - `sim`: the embedded simulated robot and motion capture (the plant).
+//! - `clock`, `error`: the shared clocks; why a console action was refused.
+//! - `config`: robot, simulation and server configuration files.
+//! - `robot`, `mocap`, `sim`: the robot link (and its safety wrapper), motion
+//!   capture, and the simulated robot behind the same traits.
 //! - `trial`: executing one trial on a link while recording mocap.
-//! - `learning`: a learning session: law + IK + trials + stop rule.
-//! - `registration`: mocap registration (hand–eye) from held poses.
-//! - `calibration`: kinematic calibration from recorded trials.
+//! - `learning`: a learning session (law + IK + trials + stop rule), headless
+//!   and simulated runs, the repeatability floor, the tuning sweep.
+//! - `recording`: live MCAP recording, crash recovery, per-trial data files.
+//! - `registration`, `calibration`: mocap registration from held poses;
+//!   kinematic calibration from recorded trials.
+//! - `access`: tokens, roles, tickets, the control lease.
+//! - `session`: what a console session is (manifest, settings, phase,
+//!   preview, views), as data and rules.
+//! - `journal`: the durable record (SQLite) and its writer thread.
+//! - `events`: what WebSocket viewers are told.
+//! - `plots`, `report`: figures of sessions; the HTML report and ZIP bundle.
+//! - `console`: the application, a front over its components.
+//! - `http`: REST and WebSocket over the console.
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
@@ -18,7 +28,10 @@ pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod console;
+pub mod error;
+pub mod events;
 pub mod http;
+pub mod journal;
 pub mod learning;
 pub mod mocap;
 pub mod plots;
@@ -26,5 +39,6 @@ pub mod recording;
 pub mod registration;
 pub mod report;
 pub mod robot;
+pub mod session;
 pub mod sim;
 pub mod trial;

@@ -1,12 +1,10 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use ilc_console::config::{LoadedRobot, load_robot};
-use ilc_core::kinematics::{ModelSpec, Pose, RobotModel};
-use ilc_core::random::Rng;
+use ilc_core::kinematics::Pose;
 
 /// The console's binary, run from the repository root.
 pub fn console_cli() -> std::process::Command {
@@ -65,38 +63,6 @@ pub fn python_mcap(script: &str, path: &Path) -> Option<serde_json::Value> {
 
 pub fn humanoid() -> LoadedRobot {
     load_robot(&repo().join("config/humanoid.toml")).expect("default robot loads")
-}
-
-pub fn planar_urdf() -> String {
-    std::fs::read_to_string(repo().join("tests/fixtures/planar.urdf")).unwrap()
-}
-
-pub fn planar_spec() -> ModelSpec {
-    ModelSpec {
-        controlled_joints: vec!["shoulder".into(), "elbow".into(), "extend".into()],
-        end_effector_link: "tip".into(),
-        link_from_tool: Pose::identity(),
-        weights: vec![1.0, 1.0, 1.0],
-        reference: HashMap::new(),
-    }
-}
-
-pub fn planar() -> RobotModel {
-    RobotModel::from_urdf(&planar_urdf(), &planar_spec()).unwrap()
-}
-
-/// A random configuration within `fraction` of each joint's range around the reference.
-pub fn random_config(model: &RobotModel, rng: &mut Rng, fraction: f64) -> Vec<f64> {
-    model
-        .joints()
-        .iter()
-        .zip(model.reference())
-        .map(|(j, &r)| {
-            let lo = r + fraction * (j.lower - r);
-            let hi = r + fraction * (j.upper - r);
-            rng.range(lo, hi)
-        })
-        .collect()
 }
 
 /// A figure eight around `centre` in the y-z plane with constant orientation.

@@ -4,14 +4,16 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use ilc_core::ilc::{FloorTarget, Gain, LawKind, StopRule};
+use ilc_core::ilc::{FloorTarget, Gain, LawKind};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
 use super::twin::{SimSetup, TwinArgs};
 use crate::config::LoadedRobot;
 pub use crate::learning::{CONTROL_RATE_HZ, load_task};
-use crate::learning::{FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, run_simulated};
+use crate::learning::{
+    FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, defaults, run_simulated,
+};
 use crate::recording::{RecordedRobot, RecordingHeader, RecordingTail, write_finished_trial};
 use crate::trial::{TrialOutcome, TrialRecord};
 use ilc_formats::csv::write_rows;
@@ -28,10 +30,10 @@ pub struct LearnArgs {
     #[arg(long, default_value = "paper")]
     pub law: String,
     /// Trial budget (trial 1 included).
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = defaults::MAX_TRIALS)]
     pub max_trials: usize,
     /// Stop after this many trials without a new best e_norm.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = defaults::PATIENCE)]
     pub patience: usize,
     /// Seed of the simulated robot's errors and noise.
     #[arg(long, default_value_t = 1)]
@@ -230,13 +232,12 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         law,
         gain,
         filter: FilterSettings::with_cutoff(args.cutoff_hz),
-        stop: StopRule {
-            patience: args.patience,
-            max_trials: args.max_trials,
-            min_relative_improvement: 0.0,
-            floor: floor_target(args.floor, args.floor_factor)?,
-        },
-        max_gap_fraction: 0.05,
+        stop: defaults::stop_rule(
+            args.patience,
+            args.max_trials,
+            floor_target(args.floor, args.floor_factor)?,
+        ),
+        max_gap_fraction: defaults::MAX_GAP_FRACTION,
     };
     let bar = progress_bar(args.max_trials as u64, "trial");
     let mut files = TrialFiles::new(&args.out, "ilc-console learn", &robot, &model, &reference)?;

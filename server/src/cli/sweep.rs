@@ -7,13 +7,13 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use ilc_core::ilc::{FloorTarget, LawKind, StopRule};
+use ilc_core::ilc::{FloorTarget, LawKind};
 use ilc_plot::{Figure, LineStyle, Panel, Series, palette};
 use serde_json::json;
 
 use super::anyhow_lite::Result;
 use super::twin::{SimSetup, TwinArgs};
-use crate::learning::{MAX_SWEEP_SESSIONS, SettingSummary, SweepPlan, SweepSetting, recommend, run_sweep};
+use crate::learning::{MAX_SWEEP_SESSIONS, SettingSummary, SweepPlan, SweepSetting, defaults, recommend, run_sweep};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {
@@ -32,9 +32,9 @@ pub struct SweepArgs {
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
     /// Trial budget per session.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = defaults::SWEEP_MAX_TRIALS)]
     pub max_trials: usize,
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = defaults::PATIENCE)]
     pub patience: usize,
     /// The measured repeatability floor (e_norm, as `floor` reports it):
     /// sessions stop there, and the target defaults to 1.5 × it.
@@ -133,7 +133,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         (Some(t), _) if t.is_finite() && t > 0.0 => t,
         (Some(t), _) => return Err(format!("--target must be a positive e_norm, got {t}").into()),
         (None, Some(f)) => f.threshold(),
-        (None, None) => 1e-4,
+        (None, None) => defaults::TARGET_E_NORM,
     };
     let SimSetup {
         robot,
@@ -154,12 +154,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         reference: &reference,
         settings,
         seeds: (1..=args.seeds).collect(),
-        stop: StopRule {
-            patience: args.patience,
-            max_trials: args.max_trials,
-            min_relative_improvement: 0.0,
-            floor,
-        },
+        stop: defaults::stop_rule(args.patience, args.max_trials, floor),
         target_e_norm: target,
         jobs,
     };

@@ -2,16 +2,16 @@
 //! settings, from a file (paths inside it relative to it) or from the
 //! default robot built into the binary.
 
+mod error;
 mod limits;
 mod robot;
 mod server;
 mod simulation;
 mod source;
 
+pub use error::ConfigError;
 pub use limits::InputLimits;
-pub use robot::{
-    ConfigError, IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot, load_robot_from,
-};
+pub use robot::{IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot, load_robot_from};
 pub use server::{LinkConfig, MocapConfig, ServerConfig, TokenConfig, load_server, load_server_from};
 pub use simulation::{load_simulation, load_simulation_from};
 pub use source::{

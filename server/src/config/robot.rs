@@ -3,25 +3,13 @@
 use std::path::{Path, PathBuf};
 
 use ilc_core::ik::{Ik, IkSettings};
-use ilc_core::kinematics::{ModelError, RobotModel};
+use ilc_core::kinematics::RobotModel;
 use ilc_core::tasks::{GlassTask, LemniscateTask};
 use ilc_formats::robot_config::{self, RobotConfigError};
 pub use ilc_formats::robot_config::{IkConfig, RobotConfig, ToolConfig, VelocityLimits};
 
+use super::error::ConfigError;
 use super::source::ConfigSource;
-
-/// Why a config could not be loaded. Messages name the file and the key.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: {source}")]
-    Model { path: PathBuf, source: ModelError },
-    #[error("{path}: [ik] {message}")]
-    Ik { path: PathBuf, message: String },
-}
 
 /// A loaded robot: the model, the IK settings and its tasks, ready to use.
 #[derive(Debug, Clone)]

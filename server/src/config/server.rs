@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::robot::ConfigError;
+use super::error::ConfigError;
 use super::source::ConfigSource;
 use crate::access::Role;
 use crate::trial::{Pacing, RealtimeRequest};

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::robot::ConfigError;
+use super::error::ConfigError;
 use super::source::ConfigSource;
 use crate::sim::SimConfig;
 

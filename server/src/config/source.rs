@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::robot::ConfigError;
+use super::error::ConfigError;
 
 /// The default robot's files, as the repository holds them (a test checks
 /// that they are byte for byte the files in `config/` and `assets/`).

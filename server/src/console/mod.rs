@@ -1,52 +1,511 @@
-//! The operator console's application state, in parts with one job each:
+//! The operator console: a thin front over components that own their state
+//! and import neither the front nor each other (the way Clarabel's `Solver`
+//! calls `data`, `variables`, `residuals` and `kktsystem` in turn):
 //!
-//! - `phase`: a session's pure state machine (ready → planning → awaiting
-//!   approval → executing → ready or converged) and the plan id an approval
-//!   is bound to.
-//! - `interlock`: the e-stop latch and stop requests, atomics only.
-//! - `runner`: the control thread that owns the hardware.
-//! - `journal`: the durable record (SQLite, WAL) of sessions and events.
-//! - `core`: sessions, approvals and trial bookkeeping over those parts.
-//! - `queries`: read models for plots, CSV and reports.
-//! - `floor`: the repeatability floor from a session's repeat trials.
-//! - `notes`: operator notes on sessions and trials.
-//! - `models`: calibrated models and the one new sessions use.
-//! - `sweeps`: the offline tuning job (sessions on the simulated twin).
-//! - `settings`, `manifest`, `preview`, `events`, `hardware`: the types they share.
+//! - `access`: tokens, tickets, the control lease, the audit log;
+//! - `sessions`: every session, its locks, its durable record;
+//! - `trials`: the control thread, the e-stop interlock, one trial at a time;
+//! - `models`: calibrated models and the one new sessions use;
+//! - `sweeps`: the offline tuning job;
+//! - `registration`: held poses for mocap registration;
+//! - `renderer`: the warm plot renderer.
 //!
-//! Who may do what lives in `crate::access`; the HTTP layer (`crate::http`)
-//! is a thin adapter over this.
+//! What spans components (approve → start a trial → book it) is a short
+//! function here that calls them in order. Shared infrastructure (the
+//! journal and its writer, the event bus) is handed to each at start.
 
-mod compare;
-mod core;
-mod error;
-mod events;
-mod floor;
-mod hardware;
-mod interlock;
-mod journal;
-mod manifest;
+mod access;
 mod models;
-mod notes;
-mod phase;
-mod preview;
-mod queries;
-mod runner;
-pub mod settings;
+mod registration;
+mod renderer;
+mod reports;
+mod sessions;
 mod sweeps;
+mod trials;
 
-pub use self::core::{Console, ConsoleOptions, RestoreFailure, SessionView, TrialView};
-pub use compare::{ComparedSession, Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
-pub use error::ConsoleError;
-pub use events::{Event, EventBus};
-pub use floor::FloorView;
-pub use hardware::{Hardware, HardwareStatus};
-pub use interlock::StopRequest;
-pub use journal::{EntryKind, JournalRow};
-pub use manifest::{AutoApprove, FloorSpec, Outcome, TaskSpec, TrialMeta};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
-pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest};
-pub use phase::{PlanId, SessionState};
-pub use preview::Preview;
-pub use settings::{CreateSession, SettingsPatch};
+pub use sessions::FloorView;
 pub use sweeps::{MAX_SERVER_SWEEP_SESSIONS, SweepRequest, SweepView};
+pub use trials::{Hardware, HardwareStatus};
+
+use self::access::Access;
+use self::models::Models;
+use self::registration::Registration;
+use self::renderer::Renderer;
+use self::sessions::{AbortTarget, Sessions, SessionsOptions};
+use self::sweeps::{SweepTwin, Sweeps};
+use self::trials::{TrialJob, Trials};
+use crate::access::{ControlLease, Principal, Role, Takeover, TokenStore};
+use crate::config::{InputLimits, LoadedRobot};
+use crate::error::ConsoleError;
+use crate::events::{Event, EventBus};
+use crate::journal::{Entry, EntryKind, Journal, JournalRow, JournalWriter};
+use crate::learning::PlanId;
+use crate::recording::{OpenRecording, SessionStore, TrialData, open_file};
+use crate::registration::RegistrationView;
+use crate::session::{
+    Comparison, CreateSession, Note, NoteRequest, Preview, RestoreFailure, SessionView, SettingsPatch, TrialView,
+};
+use crate::trial::{ExecOptions, RealtimeRequest, StopRequest};
+use ilc_core::kinematics::Pose;
+
+type Result<T> = std::result::Result<T, ConsoleError>;
+
+pub struct ConsoleOptions {
+    pub robot: LoadedRobot,
+    pub data_dir: PathBuf,
+    pub tokens: TokenStore,
+    pub control_rate_hz: f64,
+    pub exec: ExecOptions,
+    pub realtime: RealtimeRequest,
+    /// Bounds on requests.
+    pub limits: InputLimits,
+    /// Another operator may take control from a holder idle this long.
+    pub control_idle_takeover: Duration,
+    /// Where recordings are written (a test double can fail).
+    pub open_recording: OpenRecording,
+    /// The mocap world's vertical axis, for the registration's settings.
+    pub mocap_up_axis: crate::mocap::natnet::UpAxis,
+}
+
+impl ConsoleOptions {
+    pub fn new(robot: LoadedRobot, data_dir: PathBuf, tokens: TokenStore) -> ConsoleOptions {
+        ConsoleOptions {
+            robot,
+            data_dir,
+            tokens,
+            control_rate_hz: 120.0,
+            exec: ExecOptions::default(),
+            realtime: RealtimeRequest::default(),
+            limits: InputLimits::default(),
+            control_idle_takeover: Duration::from_secs(300),
+            open_recording: open_file(),
+            mocap_up_axis: Default::default(),
+        }
+    }
+}
+
+pub struct Console {
+    rate_hz: f64,
+    events: EventBus,
+    writer: JournalWriter,
+    access: Access,
+    sessions: Arc<Sessions>,
+    trials: Trials,
+    models: Models,
+    sweeps: Sweeps,
+    registration: Registration,
+    renderer: Renderer,
+}
+
+impl Console {
+    /// Opens the journal, starts the control thread and restores every
+    /// stored session (see `sessions`).
+    pub fn new(options: ConsoleOptions, hardware: Hardware) -> Result<Arc<Console>> {
+        let storage = |what: &str, e: std::io::Error| ConsoleError::Storage(format!("{what}: {e}"));
+        std::fs::create_dir_all(&options.data_dir)
+            .map_err(|e| storage(&format!("cannot create {}", options.data_dir.display()), e))?;
+        let store = SessionStore::open(&options.data_dir)?;
+        let journal = Arc::new(Journal::open(&options.data_dir)?);
+        let writer =
+            JournalWriter::start(journal.clone()).map_err(|e| storage("cannot start the journal writer", e))?;
+        let events = EventBus::new(4096);
+        let status = HardwareStatus::of(&hardware, options.control_rate_hz);
+        let trials = Trials::start(hardware, options.exec, options.realtime, status)
+            .map_err(|e| ConsoleError::Unavailable(format!("cannot start the control thread: {e}")))?;
+        let models = Models::open(&options.data_dir, &options.robot, journal.clone())?;
+        let sessions = SessionsOptions {
+            robot: options.robot,
+            rate_hz: options.control_rate_hz,
+            limits: options.limits,
+            open_recording: options.open_recording,
+        };
+        let sessions = Sessions::open(sessions, store, journal.clone(), events.clone(), &|m| {
+            models.model_for(m)
+        })?;
+        let lease = ControlLease::new(options.control_idle_takeover);
+        Ok(Arc::new(Console {
+            rate_hz: options.control_rate_hz,
+            access: Access::new(options.tokens, lease, writer.clone(), events.clone()),
+            sessions: Arc::new(sessions),
+            trials,
+            models,
+            sweeps: Sweeps::new(journal, events.clone()),
+            registration: Registration::new(options.mocap_up_axis),
+            renderer: Renderer::default(),
+            events,
+            writer,
+        }))
+    }
+
+    /// Sessions that could not be restored, with the reason.
+    pub fn restore_failures(&self) -> &[RestoreFailure] {
+        self.sessions.restore_failures()
+    }
+
+    pub fn events(&self) -> &EventBus {
+        &self.events
+    }
+
+    pub fn robot(&self) -> &LoadedRobot {
+        self.sessions.robot()
+    }
+
+    // ----- access -----
+
+    pub fn authenticate(&self, token: &str) -> Option<Principal> {
+        self.access.authenticate(token)
+    }
+
+    pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {
+        self.access.take_control(p, force)
+    }
+
+    pub fn release_control(&self, p: &Principal) -> Result<()> {
+        self.access.release_control(p)
+    }
+
+    pub fn control_holder(&self) -> Option<String> {
+        self.access.control_holder()
+    }
+
+    pub fn ws_ticket(&self, p: &Principal) -> String {
+        self.access.ws_ticket(p)
+    }
+
+    pub fn redeem_ticket(&self, ticket: &str) -> Option<Principal> {
+        self.access.redeem_ticket(ticket)
+    }
+
+    pub fn audit(&self, who: &Principal, method: &str, path: &str, status: u16) {
+        self.access.audit(who, method, path, status)
+    }
+
+    // ----- emergency stop -----
+
+    /// Stops any trial at once and latches until an operator resets it.
+    /// Honoured from any authenticated caller. Touches only atomics and
+    /// channels: the control thread sends the hold within one period.
+    pub fn emergency_stop(&self, p: &Principal) {
+        self.trials.trip(StopRequest::EmergencyStop);
+        self.events.publish(&Event::EmergencyStop {
+            by: p.name.clone(),
+            latched: true,
+        });
+        self.writer.later(Entry::new(EntryKind::EmergencyStop, p.name.clone()));
+    }
+
+    pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
+        self.access.require(p)?;
+        self.trials.reset()?;
+        self.writer
+            .later(Entry::new(EntryKind::EmergencyStopReset, p.name.clone()));
+        self.events.publish(&Event::EmergencyStop {
+            by: p.name.clone(),
+            latched: false,
+        });
+        Ok(())
+    }
+
+    pub fn estop_latched(&self) -> bool {
+        self.trials.latched()
+    }
+
+    /// From the newest e-stop to the hold the control thread sent for it (ms).
+    pub fn last_estop_to_hold_ms(&self) -> Option<f64> {
+        self.trials.last_estop_to_hold_ms()
+    }
+
+    // ----- sessions -----
+
+    pub fn sessions(&self) -> Vec<SessionView> {
+        self.sessions.views()
+    }
+
+    pub fn session_count(&self) -> usize {
+        self.sessions.count()
+    }
+
+    pub fn session(&self, id: u64) -> Result<SessionView> {
+        self.sessions.view(id)
+    }
+
+    pub fn create_session(&self, p: &Principal, req: CreateSession) -> Result<SessionView> {
+        self.access.require(p)?;
+        self.sessions.create(&p.name, req, self.models.active())
+    }
+
+    pub fn update_settings(&self, p: &Principal, id: u64, patch: SettingsPatch) -> Result<SessionView> {
+        self.access.require(p)?;
+        self.sessions.update_settings(&p.name, id, patch)
+    }
+
+    pub fn add_note(&self, p: &Principal, id: u64, req: NoteRequest) -> Result<Note> {
+        self.access.require_operator(p)?;
+        self.sessions.add_note(&p.name, id, req)
+    }
+
+    /// Runs the law and the IK for the next trial and holds the command for
+    /// approval; within the session's auto-approval bounds it starts at once.
+    pub fn plan(&self, p: &Principal, id: u64) -> Result<Preview> {
+        self.access.require(p)?;
+        let planned = self.sessions.plan(id)?;
+        if let Some(bounds) = planned.auto {
+            let auto = Principal {
+                name: format!("auto ({})", p.name),
+                role: Role::Operator,
+            };
+            tracing::info!(
+                session = id,
+                trial = planned.preview.trial,
+                ?bounds,
+                "auto-approved within bounds"
+            );
+            self.start_trial(id, Some(&planned.preview.plan_id), false, &auto)?;
+        }
+        Ok(planned.preview)
+    }
+
+    pub fn pending(&self, id: u64) -> Result<Preview> {
+        self.sessions.pending(id)
+    }
+
+    pub fn reject(&self, p: &Principal, id: u64, reason: Option<String>) -> Result<SessionView> {
+        self.access.require(p)?;
+        self.sessions.drop_plan(&p.name, id, reason)
+    }
+
+    /// Approves exactly the pending command named by `plan_id`; the trial
+    /// runs on the control thread once the approval is durable.
+    pub fn approve(&self, p: &Principal, id: u64, plan_id: Option<&PlanId>, learn_despite_gaps: bool) -> Result<()> {
+        self.access.require(p)?;
+        self.start_trial(id, plan_id, learn_despite_gaps, p)
+    }
+
+    /// Session, then robot, then session again: the approval made durable
+    /// with the robot reserved, the job handed to the control thread, and
+    /// its record booked by the session when the trial ends.
+    fn start_trial(&self, id: u64, plan_id: Option<&PlanId>, learn_despite_gaps: bool, by: &Principal) -> Result<()> {
+        self.trials.check_accepting()?;
+        let (launch, token) = self
+            .sessions
+            .begin_trial(id, plan_id, &by.name, learn_despite_gaps, || self.trials.begin())?;
+        let sessions = self.sessions.clone();
+        let ctx = launch.ctx;
+        let job = TrialJob {
+            model: Some(Box::new(self.robot().model.clone())),
+            commands: launch.commands,
+            observer: launch.observer,
+            stop_check: launch.stop_check,
+            done: Box::new(move |record| {
+                sessions.finish_trial(ctx, record);
+                // Only now is the robot free for the next trial.
+                drop(token);
+            }),
+        };
+        if let Err(e) = self.trials.run(job) {
+            self.sessions.undo_start(launch.undo, &e);
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Asks the running trial to stop (robot holds, partial data kept) or
+    /// drops a pending plan. A plan approved while this runs is stopped.
+    pub fn abort(&self, p: &Principal, id: u64) -> Result<SessionView> {
+        self.access.require(p)?;
+        match self.sessions.abort_target(id)? {
+            AbortTarget::Nothing(view) => Ok(view),
+            AbortTarget::Executing => {
+                self.trials.trip(StopRequest::OperatorAbort);
+                self.sessions.view(id)
+            }
+            AbortTarget::Pending => match self
+                .sessions
+                .drop_plan(&p.name, id, Some("aborted before execution".into()))
+            {
+                // Approved meanwhile: stop that trial instead.
+                Err(ConsoleError::NothingPending(_)) => {
+                    self.trials.trip(StopRequest::OperatorAbort);
+                    self.sessions.view(id)
+                }
+                other => other,
+            },
+        }
+    }
+
+    pub fn hardware_status(&self) -> HardwareStatus {
+        self.trials.status()
+    }
+
+    pub fn trial_running(&self) -> bool {
+        self.trials.busy()
+    }
+
+    /// Waits until no trial is running or being booked; false on timeout.
+    pub fn wait_idle(&self) -> bool {
+        self.trials.wait_idle(Duration::from_secs(120))
+    }
+
+    // ----- reading sessions -----
+
+    pub fn trials(&self, id: u64) -> Result<Vec<TrialView>> {
+        self.sessions.trials(id)
+    }
+
+    /// A trial's data, the joint names and the reference poses.
+    pub fn trial_data(&self, id: u64, trial: usize) -> Result<(TrialData, Vec<String>, Vec<Pose>)> {
+        self.sessions.trial_data(id, trial)
+    }
+
+    /// A trial's MCAP; read-only sessions' recordings too.
+    pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
+        self.sessions.trial_recording(id, trial)
+    }
+
+    pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<crate::plots::PlotData> {
+        self.sessions.plot_data(id, trial)
+    }
+
+    pub fn session_floor(&self, id: u64) -> Result<FloorView> {
+        self.sessions.session_floor(id)
+    }
+
+    pub fn journal_entries(&self, session: Option<u64>, limit: usize) -> Result<Vec<JournalRow>> {
+        self.sessions.journal_entries(session, limit)
+    }
+
+    pub fn journal_kind(&self, session: Option<u64>, kind: EntryKind, limit: usize) -> Result<Vec<JournalRow>> {
+        self.sessions.journal_kind(session, kind, limit)
+    }
+
+    /// `ids` (2 to `MAX_COMPARED`, distinct; checked by the caller) side by side.
+    pub fn compare(&self, ids: &[u64], target_e_norm: f64) -> Result<Comparison> {
+        let views = ids
+            .iter()
+            .map(|&id| self.sessions.view(id))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Comparison::of(views, target_e_norm))
+    }
+
+    /// The warm plot renderer (created on first use).
+    pub fn renderer(&self) -> Result<Arc<ilc_plot::Renderer>> {
+        self.renderer.get()
+    }
+
+    /// `fig` rendered on the warm renderer, as a PNG stamped with its dpi.
+    pub fn render_png(&self, fig: &ilc_plot::Figure) -> Result<Vec<u8>> {
+        self.renderer.png(fig)
+    }
+
+    // ----- mocap registration -----
+
+    /// Captures the robot's held pose (measured joints and mocap, averaged
+    /// for half a second) between trials. Blocks for the capture: call it
+    /// off the async runtime.
+    pub fn capture_registration_pose(&self, p: &Principal) -> Result<RegistrationView> {
+        self.access.require(p)?;
+        if self.trials.latched() {
+            return Err(ConsoleError::EstopLatched);
+        }
+        if self.trials.busy() {
+            return Err(ConsoleError::RobotBusy);
+        }
+        self.registration.check_room()?;
+        let pose = self
+            .trials
+            .capture(&self.robot().model)
+            .map_err(|e| ConsoleError::Registration(e.to_string()))?;
+        self.registration.keep(pose)
+    }
+
+    /// The held poses so far and, once they determine it, the registration.
+    pub fn registration(&self) -> RegistrationView {
+        self.registration.view()
+    }
+
+    pub fn clear_registration(&self, p: &Principal) -> Result<RegistrationView> {
+        self.access.require(p)?;
+        Ok(self.registration.clear())
+    }
+
+    // ----- models -----
+
+    pub fn models(&self) -> ModelsView {
+        self.models.view()
+    }
+
+    /// Makes `model` (or, with `None`, the robot config's own) the one new
+    /// sessions use. Sessions already created keep theirs.
+    pub fn set_active_model(&self, p: &Principal, model: Option<u32>) -> Result<ModelsView> {
+        self.access.require(p)?;
+        self.models.set_active(&p.name, model)
+    }
+
+    /// Calibrates the robot from the completed trials of `sessions` and
+    /// keeps the result as a new model (not made active).
+    pub fn calibrate_sessions(&self, p: &Principal, sessions: &[u64]) -> Result<ModelView> {
+        self.access.require(p)?;
+        if sessions.is_empty() || sessions.len() > MAX_CALIBRATION_SESSIONS {
+            return Err(ConsoleError::invalid(
+                "sessions",
+                format!("name 1 to {MAX_CALIBRATION_SESSIONS} sessions"),
+            ));
+        }
+        let paths = self.sessions.completed_recordings(sessions)?;
+        let render = |fig: &ilc_plot::Figure| self.renderer.png(fig).map_err(|e| e.to_string());
+        self.models.calibrate(&p.name, sessions, &paths, &render)
+    }
+
+    /// The calibration report of model `id`.
+    pub fn model_report(&self, id: u32) -> Result<PathBuf> {
+        self.models.report(id)
+    }
+
+    // ----- sweeps -----
+
+    /// The sweep running or last run.
+    pub fn sweep(&self) -> Result<SweepView> {
+        self.sweeps.view()
+    }
+
+    /// Starts a sweep on worker threads; refused while one runs.
+    pub fn start_sweep(&self, p: &Principal, req: SweepRequest) -> Result<SweepView> {
+        self.access.require(p)?;
+        let twin = SweepTwin {
+            plant: self.robot().clone(),
+            model: self.models.existing(req.model)?,
+            rate_hz: self.rate_hz,
+        };
+        self.sweeps.start(&p.name, req, twin)
+    }
+
+    /// Asks the running sweep to stop: sessions running finish, no new one starts.
+    pub fn cancel_sweep(&self, p: &Principal) -> Result<SweepView> {
+        self.access.require(p)?;
+        self.sweeps.cancel()
+    }
+
+    // ----- shutdown -----
+
+    /// Stops the robot first: any trial stops with a hold, its bookkeeping
+    /// is waited for (up to `deadline`), a running sweep is cancelled and
+    /// waited for (up to `deadline`), the control thread holds and ends,
+    /// and the shutdown is journalled. New approvals are refused from the
+    /// first instant.
+    pub fn shutdown(&self, deadline: Duration) {
+        self.trials.trip(StopRequest::Shutdown);
+        if !self.trials.wait_idle(deadline) {
+            tracing::error!("trial bookkeeping did not finish before the shutdown deadline");
+        }
+        if !self.sweeps.stop(deadline) {
+            tracing::error!("the sweep did not stop before the shutdown deadline");
+        }
+        self.trials.stop();
+        self.sessions.journal_now(&Entry::new(EntryKind::Shutdown, "console"));
+    }
+}

@@ -6,8 +6,9 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use crate::access::Principal;
-use crate::console::{HardwareStatus, RestoreFailure};
+use crate::console::HardwareStatus;
 use crate::recording::TrialData;
+use crate::session::RestoreFailure;
 
 /// Every refusal: `{"error": {"code", "message"}}`; the message names the
 /// field and the bound.
@@ -151,7 +152,7 @@ pub struct EstopBody {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ApprovedBody {
     /// Always `executing`.
-    pub state: crate::console::SessionState,
+    pub state: crate::session::SessionState,
 }
 
 /// `GET …/trials/{trial}`.

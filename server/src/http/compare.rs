@@ -12,7 +12,8 @@ use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::Caller;
 use super::routes::{MAX_SESSION_ID, blocking, render_slot, report_page};
-use crate::console::{Comparison, ConsoleError, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
+use crate::error::ConsoleError;
+use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
 
 type ApiResult<T> = Result<T, ApiError>;
 

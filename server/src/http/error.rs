@@ -5,7 +5,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde_json::json;
 
-use crate::console::ConsoleError;
+use crate::error::ConsoleError;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ApiError {

@@ -31,7 +31,7 @@ use super::{compare, routes, tuning, web, ws};
         tuning::sweep, tuning::start_sweep, tuning::cancel_sweep, tuning::session_floor, tuning::add_note,
         compare::compare, compare::convergence_png, compare::report_html,
     ),
-    components(schemas(routes::PlotFile, web::WebFile, crate::console::EntryKind)),
+    components(schemas(routes::PlotFile, web::WebFile, crate::journal::EntryKind)),
     modifiers(&Bearer)
 )]
 pub struct ApiDoc;

@@ -12,7 +12,8 @@ use super::bodies::{
 };
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
-use crate::console::{CreateSession, JournalRow, Preview, RestoreFailure, SessionView, SettingsPatch, TrialMeta};
+use crate::journal::JournalRow;
+use crate::session::{CreateSession, Preview, RestoreFailure, SessionView, SettingsPatch, TrialMeta};
 use axum::extract::State;
 use ilc_core::kinematics::pose_error;
 
@@ -480,7 +481,7 @@ pub async fn pending(
 pub struct ApproveBody {
     /// The `plan_id` of the preview the operator reviewed: the hash of the
     /// exact joint command. Missing or stale (another plan is pending): 409.
-    pub plan_id: Option<String>,
+    pub plan_id: Option<crate::learning::PlanId>,
     /// Learn from the trial even if mocap lost too many samples.
     #[serde(default)]
     pub learn_despite_gaps: bool,
@@ -512,11 +513,11 @@ pub async fn approve(
     OptionalBody(body): OptionalBody<ApproveBody>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
-    blocking(move || c.approve(&p, id, body.plan_id.as_deref(), body.learn_despite_gaps)).await??;
+    blocking(move || c.approve(&p, id, body.plan_id.as_ref(), body.learn_despite_gaps)).await??;
     Ok((
         StatusCode::ACCEPTED,
         Json(ApprovedBody {
-            state: crate::console::SessionState::Executing,
+            state: crate::session::SessionState::Executing,
         }),
     )
         .into_response())
@@ -538,7 +539,7 @@ pub struct JournalQuery {
     #[param(minimum = 0, maximum = 2147483647)]
     pub session: Option<u64>,
     /// Only entries of this kind (`audit`, `approved`, `emergency_stop`, …).
-    pub kind: Option<crate::console::EntryKind>,
+    pub kind: Option<crate::journal::EntryKind>,
     /// At most this many entries (default 1000).
     #[param(minimum = 1, maximum = 10000)]
     pub limit: Option<usize>,
@@ -914,7 +915,7 @@ pub async fn plot_png(
     }
     let c = s.console.clone();
     let slot = render_slot().await?;
-    let png = blocking(move || -> Result<Vec<u8>, crate::console::ConsoleError> {
+    let png = blocking(move || -> Result<Vec<u8>, crate::error::ConsoleError> {
         let _slot = slot;
         let data = c.plot_data(id, q.trial)?;
         c.render_png(&crate::plots::figure(kind, &data, w, h, dpi))
@@ -943,7 +944,7 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
     let slot = render_slot().await?;
     let built = blocking(move || {
         let _slot = slot;
-        crate::report::build(&c, id)
+        c.report(id)
     })
     .await??;
     Ok(report_page(built.html))
@@ -984,9 +985,9 @@ pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id)
     // The report and its plots are rendered first (a render slot held);
     // the archive, recordings included, is then streamed chunk by chunk.
     let entries = blocking(
-        move || -> Result<Vec<crate::report::BundleEntry>, crate::console::ConsoleError> {
+        move || -> Result<Vec<crate::report::BundleEntry>, crate::error::ConsoleError> {
             let _slot = slot;
-            let built = crate::report::build(&c, id)?;
+            let built = c.report(id)?;
             let mut entries = vec![crate::report::BundleEntry::bytes(
                 "report.html",
                 built.html.into_bytes(),

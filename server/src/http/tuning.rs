@@ -12,7 +12,8 @@ use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::{Body, Caller, Params};
 use super::routes::{blocking, report_page};
-use crate::console::{FloorView, ModelView, ModelsView, Note, NoteRequest, SweepRequest, SweepView};
+use crate::console::{FloorView, ModelView, ModelsView, SweepRequest, SweepView};
+use crate::session::{Note, NoteRequest};
 
 type ApiResult<T> = Result<T, ApiError>;
 
@@ -126,7 +127,7 @@ pub async fn model_report(
     let html = blocking(move || {
         let path = c.model_report(id)?;
         std::fs::read_to_string(&path)
-            .map_err(|e| crate::console::ConsoleError::Storage(format!("{}: {e}", path.display())))
+            .map_err(|e| crate::error::ConsoleError::Storage(format!("{}: {e}", path.display())))
     })
     .await??;
     Ok(report_page(html))

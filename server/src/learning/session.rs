@@ -2,6 +2,7 @@
 
 use std::time::Instant;
 
+use super::defaults;
 use ilc_core::filter::{FilterError, ZeroPhaseFilter};
 use ilc_core::ik::{Ik, IkError, IkStatus, IkTrajectory};
 use ilc_core::ilc::{Gain, LawKind, LearnError, Learner, StopReason, StopRule, StopTracker, TrialMetrics, TrialUpdate};
@@ -63,14 +64,14 @@ pub struct SessionSettings {
 }
 
 impl Default for SessionSettings {
-    /// The paper's: its law and gain, its filter, stop after two trials without improvement.
+    /// The paper's law, gain and filter; the stop rule of `defaults`.
     fn default() -> Self {
         SessionSettings {
-            law: LawKind::Paper,
-            gain: Gain::uniform(LawKind::Paper.default_gain()).expect("the default gain is valid"),
+            law: defaults::LAW,
+            gain: Gain::uniform(defaults::LAW.default_gain()).expect("the default gain is valid"),
             filter: FilterSettings::default(),
-            stop: StopRule::default(),
-            max_gap_fraction: 0.05,
+            stop: defaults::stop_rule(defaults::PATIENCE, defaults::MAX_TRIALS, None),
+            max_gap_fraction: defaults::MAX_GAP_FRACTION,
         }
     }
 }
@@ -108,6 +109,49 @@ pub struct PlannedCommand {
 impl PlannedCommand {
     pub fn joints(&self) -> Vec<Vec<f64>> {
         self.ik.joints()
+    }
+
+    /// The id an approval of exactly this command names.
+    pub fn plan_id(&self) -> PlanId {
+        PlanId::of(self.trial, &self.joints())
+    }
+}
+
+/// The hash of one exact joint command: what an approval is bound to.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(transparent)]
+pub struct PlanId(String);
+
+impl PlanId {
+    /// SHA-256 over the trial number and every joint value's bits.
+    pub fn of(trial: usize, joints: &[Vec<f64>]) -> PlanId {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        h.update((trial as u64).to_le_bytes());
+        for row in joints {
+            h.update((row.len() as u64).to_le_bytes());
+            for v in row {
+                h.update(v.to_bits().to_le_bytes());
+            }
+        }
+        PlanId(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    }
+}
+
+impl PlanId {
+    /// A plan id as a client sent it, to compare with the pending one.
+    pub fn parse(text: &str) -> PlanId {
+        PlanId(text.to_string())
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for PlanId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
     }
 }
 

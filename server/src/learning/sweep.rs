@@ -16,6 +16,16 @@ use crate::config::LoadedRobot;
 use crate::sim::{Scenario, SimConfig};
 use ilc_core::tasks::Trajectory;
 
+/// Where a sweep job stands.
+#[derive(Debug, Clone, Copy, serde::Serialize, PartialEq, Eq, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SweepState {
+    Running,
+    Done,
+    Cancelled,
+    Failed,
+}
+
 /// The most sessions one sweep runs (settings × seeds).
 pub const MAX_SWEEP_SESSIONS: usize = 2000;
 
@@ -109,7 +119,7 @@ fn run_one(plan: &SweepPlan<'_>, setting: SweepSetting, seed: u64) -> SeedResult
             gain,
             filter,
             stop: plan.stop,
-            max_gap_fraction: 0.05,
+            max_gap_fraction: super::defaults::MAX_GAP_FRACTION,
         },
     };
     match run_simulated(&run, &mut |_| {}) {

@@ -258,7 +258,7 @@ pub fn figure(kind: PlotKind, d: &PlotData, width_px: u32, height_px: u32, dpi: 
 }
 
 /// The convergence of compared sessions on one log axis, with the target.
-pub fn comparison_figure(c: &crate::console::Comparison, width_px: u32, height_px: u32, dpi: f32) -> Figure {
+pub fn comparison_figure(c: &crate::session::Comparison, width_px: u32, height_px: u32, dpi: f32) -> Figure {
     let mut fig = Figure::new(width_px, height_px, dpi);
     fig.title = "Convergence of the compared sessions".into();
     let mut series = Vec::new();
@@ -294,8 +294,8 @@ pub fn comparison_figure(c: &crate::console::Comparison, width_px: u32, height_p
 }
 
 /// `#3 secant γ 0.5 fc 1 Hz`: what tells compared sessions apart.
-pub fn compared_label(s: &crate::console::ComparedSession) -> String {
-    let g = &s.settings.gamma;
+pub fn compared_label(s: &crate::session::ComparedSession) -> String {
+    let g = s.settings.gamma.0.values();
     let gamma = if g.iter().all(|v| *v == g[0]) {
         format!("{}", g[0])
     } else {

@@ -415,7 +415,7 @@ impl<W: Write + Seek> Out<W> {
             sequence: self.seq,
             log_time: log_ns,
             // When the console wrote it down.
-            publish_time: crate::trial::unix_ns_now(),
+            publish_time: crate::clock::unix_ns_now(),
         };
         self.w.write_to_known_channel(&header, v.to_string().as_bytes())
     }
@@ -542,7 +542,7 @@ fn record(
 /// with stick-figure visuals for links that have none on `/robot_description`
 /// (what the bundle's layout draws).
 fn write_robot<W: Write + Seek>(out: &mut Out<W>, ch: &Channels, robot: &RecordedRobot) -> mcap::McapResult<()> {
-    let now = crate::trial::unix_ns_now();
+    let now = crate::clock::unix_ns_now();
     out.w.attach(&mcap::Attachment {
         log_time: now,
         create_time: now,
@@ -597,7 +597,7 @@ fn write_tail<W: Write + Seek>(
         .times_unix_ns
         .last()
         .copied()
-        .unwrap_or_else(crate::trial::unix_ns_now);
+        .unwrap_or_else(crate::clock::unix_ns_now);
     out.put(
         ch.metrics,
         end,

@@ -100,3 +100,9 @@ impl SessionStore {
         })
     }
 }
+
+impl From<StoreError> for crate::error::ConsoleError {
+    fn from(e: StoreError) -> crate::error::ConsoleError {
+        crate::error::ConsoleError::Storage(e.to_string())
+    }
+}

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use super::{STYLE, base64, esc, sci, utc};
-use crate::console::Comparison;
+use crate::session::Comparison;
 
 /// The section alone (`<section id="comparison">…</section>`).
 pub fn section(c: &Comparison, plot_png: &[u8]) -> String {

@@ -6,10 +6,13 @@ mod bundle;
 pub mod compare;
 
 use std::fmt::Write as _;
+use std::path::PathBuf;
 
 pub use bundle::{BundleEntry, EntrySource, write_zip};
 
-use crate::console::SessionView;
+use crate::journal::JournalRow;
+use crate::recording::TrialData;
+use crate::session::{Outcome, SessionView};
 
 pub(crate) fn base64(data: &[u8]) -> String {
     const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -71,7 +74,7 @@ pub fn html(
     robot: &str,
     plots: &[(String, Vec<u8>)],
     command: Option<&CommandSummary>,
-    audit: &[crate::console::JournalRow],
+    audit: &[JournalRow],
 ) -> String {
     let mut h = String::new();
     let _ = write!(
@@ -101,7 +104,7 @@ pub fn html(
             .map(|t| format!("trial {t}, e_norm {}", sci(view.best_e_norm)))
             .unwrap_or_else(|| "–".into()),
         law = esc(view.settings.law.kind().as_str()),
-        gamma = view.settings.gamma,
+        gamma = view.settings.gamma.0.values(),
         filter = if view.settings.filter_enabled {
             format!(
                 "Butterworth order {}, {} Hz, zero phase, {} samples of padding",
@@ -126,11 +129,7 @@ pub fn html(
             esc(t.outcome.as_str()),
             if t.learned_from { "yes" } else { "no" },
             t.mocap_gap_fraction * 100.0,
-            cls = if t.outcome == crate::console::Outcome::Completed {
-                ""
-            } else {
-                "aborted"
-            },
+            cls = if t.outcome == Outcome::Completed { "" } else { "aborted" },
         );
     }
     h.push_str("</tbody></table>");
@@ -297,28 +296,39 @@ fn utc(unix_s: f64) -> String {
 /// from `/robot_description`, links from `/tf`), the tracking error and `/log`.
 pub const FOXGLOVE_LAYOUT: &str = include_str!("../../../assets/foxglove/layout.json");
 
-/// Everything a report needs, gathered from the console.
+/// What a report is built from, gathered by the console.
+pub struct ReportInput {
+    pub view: SessionView,
+    /// The robot config's path.
+    pub robot: String,
+    /// (title, PNG) of every plot, in order.
+    pub plots: Vec<(String, Vec<u8>)>,
+    pub joint_names: Vec<String>,
+    /// The learned trial (the best one) and its data.
+    pub learned: Option<(usize, TrialData)>,
+    pub audit: Vec<JournalRow>,
+    /// (trial, recording) of every recorded trial.
+    pub recordings: Vec<(usize, PathBuf)>,
+}
+
+/// The report and the bundle's files.
 pub struct Built {
     pub html: String,
     /// Extra files of the bundle; recordings stay on disk until streamed.
     pub files: Vec<BundleEntry>,
 }
 
-/// Builds the report and the bundle's files for session `id`.
-pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate::console::ConsoleError> {
-    use crate::plots::{PlotKind, figure};
-    let view = console.session(id)?;
-    let data = console.plot_data(id, None)?;
-    let mut plots = Vec::new();
-    for kind in PlotKind::ALL {
-        let height = if kind == PlotKind::Joints { 900 } else { 620 };
-        let png = console.render_png(&figure(kind, &data, 1100, height, 96.0))?;
-        plots.push((kind.title().to_string(), png));
-    }
-    let names = data.joint_names.clone();
-    let learned = view
-        .best_trial
-        .and_then(|t| console.trial_data(id, t).ok().map(|(d, _, _)| (t, d)));
+/// Builds the report and the bundle's files of one session.
+pub fn build(input: ReportInput) -> Built {
+    let ReportInput {
+        view,
+        robot,
+        plots,
+        joint_names: names,
+        learned,
+        audit,
+        recordings,
+    } = input;
     let summary = learned.as_ref().map(|(t, d)| {
         let n = names.len();
         let period = view.sample_period_s;
@@ -337,10 +347,25 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
             joints,
         }
     });
-    let robot = console.robot().path.display().to_string();
-    let audit = console.journal_kind(Some(id), crate::console::EntryKind::Audit, 10_000)?;
     let html = html(&view, &robot, &plots, summary.as_ref(), &audit);
-    let mut files = Vec::new();
+    let mut files = vec![BundleEntry::bytes("summary.json", summary_json(&view))];
+    if let Some((_, d)) = &learned {
+        files.push(BundleEntry::bytes(
+            "learned_command.csv",
+            command_csv(&names, d, view.sample_period_s),
+        ));
+    }
+    files.push(BundleEntry::bytes(
+        "foxglove-layout.json",
+        FOXGLOVE_LAYOUT.as_bytes().to_vec(),
+    ));
+    for (trial, path) in recordings {
+        files.push(BundleEntry::file(format!("trials/trial-{trial:03}.mcap"), path));
+    }
+    Built { html, files }
+}
+
+fn summary_json(view: &SessionView) -> Vec<u8> {
     let json = serde_json::json!({
         "task": view.task,
         "law": view.settings.law,
@@ -354,39 +379,24 @@ pub fn build(console: &crate::console::Console, id: u64) -> Result<Built, crate:
         "stopped_because": view.stopped_because,
         "changes": view.changes,
     });
-    files.push(BundleEntry::bytes(
-        "summary.json",
-        serde_json::to_vec_pretty(&json).expect("serialises"),
-    ));
-    if let Some((_, d)) = &learned {
-        let mut csv = std::iter::once("t".to_string())
-            .chain(names.iter().cloned())
-            .collect::<Vec<_>>()
-            .join(",");
-        csv.push('\n');
-        for (j, q) in d.commanded.iter().enumerate() {
-            let _ = writeln!(
-                csv,
-                "{:.6},{}",
-                j as f64 * view.sample_period_s,
-                q.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
-            );
-        }
-        files.push(BundleEntry::bytes("learned_command.csv", csv.into_bytes()));
+    serde_json::to_vec_pretty(&json).expect("serialises")
+}
+
+fn command_csv(names: &[String], d: &TrialData, period_s: f64) -> Vec<u8> {
+    let mut csv = std::iter::once("t".to_string())
+        .chain(names.iter().cloned())
+        .collect::<Vec<_>>()
+        .join(",");
+    csv.push('\n');
+    for (j, q) in d.commanded.iter().enumerate() {
+        let _ = writeln!(
+            csv,
+            "{:.6},{}",
+            j as f64 * period_s,
+            q.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+        );
     }
-    files.push(BundleEntry::bytes(
-        "foxglove-layout.json",
-        FOXGLOVE_LAYOUT.as_bytes().to_vec(),
-    ));
-    for t in &view.trials {
-        // A trial that failed before its recording began has none.
-        if let Ok(path) = console.trial_recording(id, t.trial)
-            && path.is_file()
-        {
-            files.push(BundleEntry::file(format!("trials/trial-{:03}.mcap", t.trial), path));
-        }
-    }
-    Ok(Built { html, files })
+    csv.into_bytes()
 }
 
 #[cfg(test)]

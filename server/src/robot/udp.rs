@@ -70,7 +70,7 @@ fn guard(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 /// restarted console continues above every seq it sent before and a robot
 /// that ignores older seqs follows it.
 fn initial_seq() -> u64 {
-    crate::trial::unix_ns_now() / 1000
+    crate::clock::unix_ns_now() / 1000
 }
 
 impl UdpLink {

@@ -4,12 +4,11 @@
 //! streaming at once and tells the robot to hold; the samples recorded so far
 //! are kept.
 
-use std::time::{SystemTime, UNIX_EPOCH};
-
 use ilc_core::kinematics::{Pose, RobotModel, pose_error};
 use ilc_core::tasks::minimum_jerk;
 
 use super::pacing::Pacer;
+use super::stop::StopRequest;
 use crate::mocap::{AlignedPoses, MocapFrame, MocapSource, align_to_timeline};
 use crate::robot::{JointState, LinkError, RobotLink, RobotStatus};
 
@@ -73,9 +72,12 @@ impl Default for ExecOptions {
 /// Why a trial stopped before its end, as a value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StopCause {
-    /// The operator's stop, the e-stop or a shutdown (text from the interlock).
+    /// The operator's stop, the e-stop or a shutdown.
     #[error("{0}")]
-    Requested(String),
+    Requested(StopRequest),
+    /// The live recording failed: the trial stops rather than run unrecorded.
+    #[error("recording failed: {0}")]
+    Recording(String),
     #[error(transparent)]
     Link(#[from] LinkError),
     #[error("the robot reports a fault")]
@@ -230,13 +232,6 @@ impl TrialRecord {
     }
 }
 
-pub fn unix_ns_now() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
-
 fn stream(link: &mut dyn RobotLink, pacer: &mut dyn Pacer, seq: &mut u64, q: &[f64]) -> Result<(), LinkError> {
     pacer.wait_period(link.period_s());
     *seq += 1;
@@ -274,7 +269,7 @@ pub fn run_trial(
     commands: &[Vec<f64>],
     options: &ExecOptions,
     pacer: &mut dyn Pacer,
-    abort_requested: &dyn Fn() -> Option<String>,
+    abort_requested: &dyn Fn() -> Option<StopCause>,
 ) -> TrialRecord {
     let plan = TrialPlan {
         commands,
@@ -430,7 +425,7 @@ pub fn run_trial_into(
     plan: &TrialPlan<'_>,
     options: &ExecOptions,
     pacer: &mut dyn Pacer,
-    abort_requested: &dyn Fn() -> Option<String>,
+    abort_requested: &dyn Fn() -> Option<StopCause>,
     observer: &mut dyn FnMut(LiveSample<'_>),
 ) {
     let mut frames: Vec<MocapFrame> = Vec::new();
@@ -469,13 +464,13 @@ fn stream_trial(
     plan: &TrialPlan<'_>,
     options: &ExecOptions,
     pacer: &mut dyn Pacer,
-    abort_requested: &dyn Fn() -> Option<String>,
+    abort_requested: &dyn Fn() -> Option<StopCause>,
     observer: &mut dyn FnMut(LiveSample<'_>),
     record: &mut TrialRecord,
     frames: &mut Vec<MocapFrame>,
 ) -> Result<(), Stop> {
     let commands = plan.commands;
-    let requested = || abort_requested().map(|r| Stop::Abort(StopCause::Requested(r)));
+    let requested = || abort_requested().map(Stop::Abort);
     let Some(first) = commands.first() else {
         return Err(Stop::Abort(StopCause::EmptyCommand));
     };
@@ -533,7 +528,7 @@ fn stream_trial(
         }
         stream(link, pacer, &mut seq, q)?;
         if j == 0 {
-            record.started_unix_ns = unix_ns_now();
+            record.started_unix_ns = crate::clock::unix_ns_now();
         }
         let s = link.state()?;
         check_state(&s, streamed_before + j + 1, grace, j)?;

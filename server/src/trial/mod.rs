@@ -4,10 +4,11 @@
 mod executor;
 mod pacing;
 mod realtime;
+mod stop;
 
 pub use executor::{
     ExecOptions, Fault, LiveSample, StopCause, TrialOutcome, TrialPlan, TrialRecord, run_trial, run_trial_into,
-    unix_ns_now,
 };
 pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
 pub use realtime::{RealtimeRequest, RealtimeStatus, bulk_priority, enter_realtime};
+pub use stop::StopRequest;

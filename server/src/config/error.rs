@@ -1,0 +1,18 @@
+//! Why a config could not be loaded.
+
+use std::path::PathBuf;
+
+use ilc_core::kinematics::ModelError;
+
+/// Why a config could not be loaded. Messages name the file and the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Model { path: PathBuf, source: ModelError },
+    #[error("{path}: [ik] {message}")]
+    Ik { path: PathBuf, message: String },
+}

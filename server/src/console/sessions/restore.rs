@@ -1,0 +1,182 @@
+//! Rebuilding sessions from their records: the reference a task names,
+//! the bounds a stored session must still meet, the replay of its trials,
+//! and the recovery of a trial the console was running when it stopped.
+
+use std::sync::{Arc, Mutex};
+
+use ilc_core::tasks::Trajectory;
+
+use super::entry::{LearnerView, SessionCore, SessionEntry};
+use super::replay::record_from;
+use super::{ModelFor, Result, Sessions, lock};
+use crate::error::ConsoleError;
+use crate::journal::{Entry, EntryKind};
+use crate::learning::{Session, custom_task, load_task};
+use crate::recording::{Recovered, TrialData, recover};
+use crate::session::{
+    InFlight, Manifest, Outcome, Phase, TaskSpec, TrialMeta, check_points, settings_from, validate_spec,
+};
+use crate::trial::{Fault, TrialRecord};
+
+impl Sessions {
+    /// The reference trajectory a task names, at the control rate.
+    pub(super) fn reference(&self, task: &TaskSpec) -> Result<Trajectory> {
+        match task {
+            TaskSpec::Builtin { name } => load_task(&self.robot, name, self.rate_hz)
+                .map(|(t, _)| t)
+                .map_err(|e| ConsoleError::invalid("task", e)),
+            TaskSpec::Custom { points, .. } => {
+                custom_task(points, self.rate_hz).map_err(|e| ConsoleError::invalid("points", e))
+            }
+        }
+    }
+
+    /// The bounds a new session must meet, checked on a stored one without
+    /// building anything large from it.
+    pub(super) fn check_bounds(&self, manifest: &Manifest) -> Result<()> {
+        let samples = match &manifest.task {
+            TaskSpec::Custom { points, .. } => {
+                check_points(&self.limits, points)?;
+                // The samples the task resamples to, without resampling it.
+                match (points.first(), points.last()) {
+                    (Some(a), Some(b)) => ((b[0] - a[0]) * self.rate_hz).floor().max(0.0) as usize + 1,
+                    _ => 0,
+                }
+            }
+            builtin => self.reference(builtin)?.len(),
+        };
+        validate_spec(&manifest.current, self.rate_hz, samples)
+    }
+
+    /// Replays a stored session's trials into a fresh learner.
+    pub(super) fn restore(&self, mut manifest: Manifest, model_for: ModelFor<'_>) -> Result<SessionEntry> {
+        if let Some(f) = manifest.in_flight.take() {
+            self.recover_in_flight(&mut manifest, f)?;
+        }
+        let model = model_for(manifest.model)?;
+        let reference = self.reference(&manifest.task)?;
+        let learning = self.replay(&manifest, &model, &reference)?;
+        let learned = LearnerView::of(&learning);
+        let phase = match learned.stopped {
+            Some(r) => Phase::Converged(r),
+            None => Phase::Ready,
+        };
+        Ok(SessionEntry {
+            write: Mutex::new(()),
+            core: Mutex::new(SessionCore {
+                manifest,
+                phase,
+                learned,
+            }),
+            learner: Mutex::new(learning),
+            reference: Arc::new(reference),
+            model,
+        })
+    }
+
+    /// The learner after every recorded trial and settings change.
+    fn replay(
+        &self,
+        manifest: &Manifest,
+        model: &crate::config::LoadedRobot,
+        reference: &Trajectory,
+    ) -> Result<Session> {
+        let mut learning = Session::new(model.solver(), reference.clone(), settings_from(&manifest.initial))
+            .map_err(|e| ConsoleError::Internal(e.to_string()))?;
+        let mut spec = manifest.initial.clone();
+        for meta in &manifest.trials {
+            for c in manifest.changes.iter().filter(|c| c.before_trial == meta.trial) {
+                c.change.apply(&mut spec, &mut learning)?;
+            }
+            let planned = learning.plan().map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
+            let record = match self.store.load_trial(manifest.id, meta.trial) {
+                Ok(data) => record_from(&data, meta.outcome),
+                // A trial that failed before its data reached the disk.
+                Err(_) if meta.outcome == Outcome::Failed => TrialRecord::failed(Fault::Recorded("no data".into())),
+                Err(e) => return Err(e.into()),
+            };
+            learning
+                .complete(&planned, &record, meta.learn_despite_gaps)
+                .map_err(|e| ConsoleError::Internal(e.to_string()))?;
+        }
+        let next = manifest.trials.len() + 1;
+        for c in manifest.changes.iter().filter(|c| c.before_trial >= next) {
+            c.change.apply(&mut spec, &mut learning)?;
+        }
+        Ok(learning)
+    }
+
+    /// Replays a session's learner from its manifest (after a failed commit).
+    pub(super) fn rebuild_learner(&self, entry: &SessionEntry, manifest: &Manifest) -> Result<()> {
+        let rebuilt = self.replay(manifest, &entry.model, &entry.reference)?;
+        *lock(&entry.learner) = rebuilt;
+        Ok(())
+    }
+
+    /// Books a trial that was running when the console died: the recording
+    /// is repaired and read back, and the trial listed as `interrupted`.
+    fn recover_in_flight(&self, manifest: &mut Manifest, f: InFlight) -> Result<()> {
+        let path = self.store.trial_mcap(manifest.id, f.trial);
+        let recovered = if path.exists() {
+            recover(&path).map_err(ConsoleError::Storage)?
+        } else {
+            Recovered {
+                messages: 0,
+                samples: Vec::new(),
+                was_complete: false,
+            }
+        };
+        let first_ns = recovered.samples.first().map_or(0, |s| s.0);
+        let reason = "interrupted: the console stopped during the trial".to_string();
+        let data = TrialData {
+            trial: f.trial,
+            times_s: recovered
+                .samples
+                .iter()
+                .map(|s| (s.0 - first_ns) as f64 / 1e9)
+                .collect(),
+            commanded: recovered.samples.iter().map(|s| s.1.clone()).collect(),
+            measured_joints: recovered.samples.iter().map(|s| s.2.clone()).collect(),
+            measured_poses: None,
+            mocap_gap: None,
+            mocap_frames: 0,
+            invalid_mocap_frames: 0,
+            aborted: Some(reason.clone()),
+        };
+        self.store.save_trial(manifest.id, &data)?;
+        let samples = data.times_s.len();
+        manifest.trials.push(TrialMeta {
+            trial: f.trial,
+            approved_by: f.approved_by.clone(),
+            approved_at_unix_s: f.approved_at_unix_s,
+            plan_id: Some(f.plan_id.clone()),
+            outcome: Outcome::Interrupted,
+            abort_reason: Some(reason),
+            learned_from: false,
+            learn_despite_gaps: f.learn_despite_gaps,
+            e_norm: None,
+            max_position_error_m: None,
+            max_orientation_error_rad: None,
+            ik_seconds: 0.0,
+            ik_failures: 0,
+            mocap_gap_fraction: 1.0,
+            samples,
+            recording_error: None,
+        });
+        let entry = Entry::new(EntryKind::TrialInterrupted, "console")
+            .session(manifest.id)
+            .trial(f.trial)
+            .detail(serde_json::json!({
+                "approved_by": f.approved_by, "plan_id": f.plan_id,
+                "samples_recovered": samples, "messages_recovered": recovered.messages,
+            }));
+        self.journal.commit(manifest, &entry)?;
+        tracing::warn!(
+            session = manifest.id,
+            trial = f.trial,
+            samples,
+            "recovered a trial the console was running when it stopped"
+        );
+        Ok(())
+    }
+}

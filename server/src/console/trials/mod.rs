@@ -1,0 +1,135 @@
+//! The `Trials` component: the robot side of the console. It owns the
+//! control thread (`runner`, which alone owns the link and the mocap), the
+//! e-stop latch and stop requests (`interlock`, atomics only) and the
+//! one-trial-at-a-time token (`activity`).
+//!
+//! Locks: `activity` (a flag and a condvar, held for a flip) and the
+//! runner's status mutex (a copy). The e-stop path takes neither: `trip`
+//! touches atomics and a channel.
+
+mod activity;
+mod hardware;
+mod interlock;
+mod runner;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use ilc_core::kinematics::RobotModel;
+use ilc_core::registration::HeldPose;
+
+pub use activity::ActivityToken;
+pub use hardware::{Hardware, HardwareStatus};
+pub use runner::TrialJob;
+
+use self::activity::Activity;
+use self::interlock::Interlock;
+use self::runner::TrialRunner;
+use crate::error::ConsoleError;
+use crate::registration::CaptureError;
+use crate::trial::{ExecOptions, RealtimeRequest, StopRequest};
+
+type Result<T> = std::result::Result<T, ConsoleError>;
+
+pub struct Trials {
+    runner: TrialRunner,
+    interlock: Arc<Interlock>,
+    activity: Arc<Activity>,
+}
+
+impl Trials {
+    /// Starts the control thread on `hardware`.
+    pub fn start(
+        hardware: Hardware,
+        exec: ExecOptions,
+        realtime: RealtimeRequest,
+        status: HardwareStatus,
+    ) -> std::io::Result<Trials> {
+        let channel = runner::channel();
+        let interlock = Arc::new(Interlock::new(runner::waker(&channel.0)));
+        let runner = TrialRunner::start(hardware, interlock.clone(), exec, realtime, status, channel)?;
+        Ok(Trials {
+            runner,
+            interlock,
+            activity: Arc::new(Activity::default()),
+        })
+    }
+
+    /// Whether a new trial may be approved at all.
+    pub fn check_accepting(&self) -> Result<()> {
+        if self.interlock.shutting_down() {
+            return Err(ConsoleError::ShuttingDown);
+        }
+        if self.interlock.latched() {
+            return Err(ConsoleError::EstopLatched);
+        }
+        Ok(())
+    }
+
+    /// Reserves the robot for one trial. Any stop request left from before
+    /// is cleared here, before the caller marks the session executing: a
+    /// stop sent once the session shows the trial stops that trial.
+    pub fn begin(&self) -> Result<ActivityToken> {
+        let token = self.activity.begin().ok_or(ConsoleError::RobotBusy)?;
+        self.interlock.clear_request();
+        // An e-stop between the caller's check and here still latches.
+        self.check_accepting()?;
+        Ok(token)
+    }
+
+    /// Hands an approved trial to the control thread.
+    pub fn run(&self, job: TrialJob) -> Result<()> {
+        self.runner
+            .run(job)
+            .map_err(|_| ConsoleError::Internal("the control thread has stopped".into()))
+    }
+
+    /// Stops any trial at once (the control thread holds within a period).
+    pub fn trip(&self, request: StopRequest) {
+        self.interlock.trip(request);
+    }
+
+    /// Clears the e-stop latch; refused while a trial is still stopping.
+    pub fn reset(&self) -> Result<()> {
+        if self.interlock.shutting_down() {
+            return Err(ConsoleError::ShuttingDown);
+        }
+        if self.activity.busy() {
+            return Err(ConsoleError::TrialStopping);
+        }
+        self.interlock.reset();
+        Ok(())
+    }
+
+    pub fn latched(&self) -> bool {
+        self.interlock.latched()
+    }
+
+    /// From the newest e-stop to the hold the control thread sent for it (ms).
+    pub fn last_estop_to_hold_ms(&self) -> Option<f64> {
+        self.interlock.last_trip_to_hold_ms()
+    }
+
+    pub fn busy(&self) -> bool {
+        self.activity.busy()
+    }
+
+    /// Waits until no trial runs or is booked; false on timeout.
+    pub fn wait_idle(&self, deadline: Duration) -> bool {
+        self.activity.wait_idle(deadline)
+    }
+
+    pub fn status(&self) -> HardwareStatus {
+        self.runner.status()
+    }
+
+    /// Captures the held pose between trials (blocks for the capture).
+    pub fn capture(&self, model: &RobotModel) -> std::result::Result<HeldPose, CaptureError> {
+        self.runner.capture(model)
+    }
+
+    /// Holds the robot and ends the control thread.
+    pub fn stop(&self) {
+        self.runner.stop();
+    }
+}

@@ -1,0 +1,77 @@
+//! Why a console action was refused, in the console's own terms. The HTTP
+//! layer alone chooses status codes for these (`http/error.rs`). Errors of
+//! the adapters below convert where they are defined (`journal`,
+//! `recording`), so this file depends on nothing but the lease's refusals.
+
+use crate::access::LeaseError;
+use crate::learning::PlanId;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConsoleError {
+    /// A request field is out of bounds or malformed.
+    #[error("{field}: {message}")]
+    Invalid { field: String, message: String },
+    #[error(transparent)]
+    Access(#[from] LeaseError),
+    #[error("no session {0}")]
+    NoSession(u64),
+    /// A stored session loaded for reading only.
+    #[error("session {session} is {note}")]
+    ReadOnly { session: u64, note: String },
+    #[error("session {session} has no trial {trial}")]
+    NoTrial { session: u64, trial: usize },
+    /// An action on (or a read of) the pending plan, with none pending.
+    #[error("session {0} has no command awaiting approval; plan first")]
+    NothingPending(u64),
+    /// The action does not fit the session's phase.
+    #[error("cannot {action} while the session is {phase}")]
+    WrongPhase { action: &'static str, phase: &'static str },
+    #[error("the session has converged; change its settings to continue")]
+    Converged,
+    /// The approval names another plan than the one awaiting approval.
+    #[error("plan_id {got} is not the command awaiting approval ({expected}); review the current plan")]
+    StalePlan { expected: PlanId, got: PlanId },
+    #[error("approve needs the plan_id of the command you reviewed (pending: {expected})")]
+    MissingPlanId { expected: PlanId },
+    #[error("the emergency stop is latched; reset it first")]
+    EstopLatched,
+    #[error("another trial is executing on the robot")]
+    RobotBusy,
+    #[error("a trial is still stopping")]
+    TrialStopping,
+    #[error("the console is shutting down")]
+    ShuttingDown,
+    /// The learner or the IK refused the plan (e.g. an unreachable path).
+    #[error("{0}")]
+    PlanRefused(String),
+    /// A held pose could not be captured, or the poses do not register.
+    #[error("registration: {0}")]
+    Registration(String),
+    #[error("calibration: {0}")]
+    Calibration(String),
+    #[error("floor: {0}")]
+    Floor(String),
+    #[error("no model {0}")]
+    NoModel(u32),
+    #[error("no sweep has been started")]
+    NoSweep,
+    #[error("a sweep is running; cancel it or wait for it")]
+    SweepRunning,
+    /// The journal or the data folder failed.
+    #[error("storage failed: {0}")]
+    Storage(String),
+    /// A facility this machine lacks (e.g. any graphics adapter for plots).
+    #[error("{0}")]
+    Unavailable(String),
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl ConsoleError {
+    pub fn invalid(field: &str, message: impl std::fmt::Display) -> ConsoleError {
+        ConsoleError::Invalid {
+            field: field.to_string(),
+            message: message.to_string(),
+        }
+    }
+}

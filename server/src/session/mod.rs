@@ -1,0 +1,24 @@
+//! A console session as data and rules: what is stored (`manifest`), its
+//! settings and the requests that change them (`settings`, `requests`), its
+//! phase as a pure state machine (`phase`), the preview an approval reviews
+//! (`preview`), notes, the views the API shows (`view`) and the comparison
+//! of sessions (`compare`). No locks, no I/O: the console's `sessions`
+//! component owns the live sessions built from these.
+
+mod compare;
+mod manifest;
+mod notes;
+mod phase;
+mod preview;
+mod requests;
+mod settings;
+mod view;
+
+pub use compare::{ComparedSession, Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
+pub use manifest::{Change, InFlight, Manifest, Outcome, Rejection, TaskSpec, TrialMeta};
+pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest, note_text};
+pub use phase::{Phase, SessionState};
+pub use preview::{IkFailure, IkJump, PlaneView, Preview};
+pub use requests::{CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
+pub use settings::{AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec, settings_from, validate_spec};
+pub use view::{RestoreFailure, SessionView, TrialView};
