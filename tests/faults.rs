@@ -877,7 +877,10 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
         std::thread::sleep(Duration::from_millis(delay_ms));
         let aborted = console.abort(&alice(), id);
         let approved = approving.join().unwrap();
-        assert!(aborted.is_ok(), "delay {delay_ms} ms: the abort was refused: {aborted:?}");
+        assert!(
+            aborted.is_ok(),
+            "delay {delay_ms} ms: the abort was refused: {aborted:?}"
+        );
         assert!(console.wait_idle(), "delay {delay_ms} ms: the trial was booked");
         let trials = console.trials(id).unwrap();
         match approved {
@@ -888,7 +891,11 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
                     "aborted",
                     "delay {delay_ms} ms: the abort was acknowledged and the trial ran on: {t:?}"
                 );
-                assert!(t.samples < preview.samples, "delay {delay_ms} ms: {} samples", t.samples);
+                assert!(
+                    t.samples < preview.samples,
+                    "delay {delay_ms} ms: {} samples",
+                    t.samples
+                );
             }
             Err(e) => {
                 // The abort dropped the plan before the approval took it.

@@ -5,6 +5,8 @@
 # Installs schemathesis in a venv (target/schemathesis-venv) when missing.
 #   ILC_CONSOLE_BIN   the binary to serve (default target/debug/ilc-console)
 #   ST_EXAMPLES       examples per operation (default 25)
+#   ST_CONFIG         the allowances file (default tests/schemathesis/schemathesis.toml;
+#                     empty: none, to see what only the schema allows)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 venv=target/schemathesis-venv
@@ -27,7 +29,10 @@ for _ in $(seq 1 100); do
   sleep 0.1
 done
 status=0
-"$venv/bin/schemathesis" --config-file tests/schemathesis/schemathesis.toml run \
+config="${ST_CONFIG-tests/schemathesis/schemathesis.toml}"
+# The allowed refusals are checked by what they say, too (hooks.py).
+export PYTHONPATH="$PWD/tests/schemathesis${PYTHONPATH:+:$PYTHONPATH}" SCHEMATHESIS_HOOKS=hooks
+"$venv/bin/schemathesis" ${config:+--config-file "$config"} run \
   "http://127.0.0.1:$port/api/openapi.json" \
   -H "Authorization: Bearer $operator" \
   --checks all --phases examples,coverage,fuzzing,stateful \

@@ -11,6 +11,7 @@ use super::AppState;
 use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::Caller;
+use super::responses::{RenderUnavailable, Unauthorized};
 use super::routes::{MAX_SESSION_ID, blocking, render_slot, report_page};
 use crate::error::ConsoleError;
 use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
@@ -22,7 +23,15 @@ type ApiResult<T> = Result<T, ApiError>;
 #[into_params(parameter_in = Query)]
 pub struct CompareQuery {
     /// Session ids, comma-separated: 2 to 8 distinct ones, e.g. `1,2`.
-    #[param(example = "1,2", pattern = r"^[0-9]{1,10}(,[0-9]{1,10}){1,7}$")]
+    #[param(
+        value_type = std::collections::BTreeSet<u64>,
+        min_items = 2,
+        max_items = 8,
+        maximum = 2147483647,
+        style = Form,
+        explode = false,
+        example = json!([1, 2])
+    )]
     pub sessions: String,
     /// e_norm that counts as reached (default 1e-4), in (0, 1].
     #[param(exclusive_minimum = 0.0, maximum = 1.0)]
@@ -82,7 +91,7 @@ fn parsed(query: QueryResult) -> ApiResult<(Vec<u64>, f64)> {
     responses(
         (status = 200, description = "the sessions in the order named", body = Comparison),
         (status = 400, description = "malformed query; the message names the field", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -105,9 +114,9 @@ fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8
     responses(
         (status = 200, description = "1100×620 px, rendered on the GPU (or llvmpipe)", body = Vec<u8>, content_type = "image/png"),
         (status = 400, description = "malformed query; the message names the field", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -131,9 +140,9 @@ pub async fn convergence_png(State(s): State<AppState>, Caller(_): Caller, query
     responses(
         (status = 200, description = "the overlay and the table; its `<section id=\"comparison\">` fits into a session report", body = String, content_type = "text/html"),
         (status = 400, description = "malformed query; the message names the field", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]

@@ -8,6 +8,7 @@ mod compare;
 mod error;
 mod extract;
 pub mod openapi;
+mod responses;
 mod routes;
 mod tuning;
 pub mod web;
@@ -16,7 +17,10 @@ mod ws;
 use std::sync::Arc;
 
 use axum::Router;
-use axum::routing::{get, patch, post, put};
+use axum::routing::get;
+use utoipa::OpenApi as _;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 pub use error::ApiError;
 pub use ws::SOCKET_MESSAGES;
@@ -77,56 +81,65 @@ pub struct AppState {
     pub console: Arc<Console>,
 }
 
+/// Every documented route, each declared once: its method and path come
+/// from its `#[utoipa::path]`, and so does its part of the OpenAPI document.
+/// Handlers that share a path go in one `routes!`.
+fn api() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(openapi::ApiDoc::openapi())
+        .routes(routes!(web::index))
+        .routes(routes!(openapi::document))
+        .routes(routes!(routes::status))
+        .routes(routes!(routes::robot))
+        .routes(routes!(routes::tasks))
+        .routes(routes!(routes::take_control))
+        .routes(routes!(routes::release_control))
+        .routes(routes!(routes::estop))
+        .routes(routes!(routes::reset_estop))
+        .routes(routes!(routes::list_sessions, routes::create_session))
+        .routes(routes!(routes::get_session))
+        .routes(routes!(routes::update_settings))
+        .routes(routes!(routes::plan))
+        .routes(routes!(routes::pending))
+        .routes(routes!(routes::approve))
+        .routes(routes!(routes::reject))
+        .routes(routes!(routes::abort))
+        .routes(routes!(routes::trials))
+        .routes(routes!(routes::trial_json))
+        .routes(routes!(routes::trial_csv))
+        .routes(routes!(routes::trial_mcap))
+        .routes(routes!(routes::plot_png))
+        .routes(routes!(routes::report_html))
+        .routes(routes!(routes::bundle_zip))
+        .routes(routes!(routes::journal))
+        .routes(routes!(routes::restore_failures))
+        .routes(routes!(routes::registration))
+        .routes(routes!(routes::capture_registration_pose, routes::clear_registration))
+        .routes(routes!(tuning::session_floor))
+        .routes(routes!(tuning::add_note))
+        .routes(routes!(tuning::models, tuning::calibrate))
+        .routes(routes!(tuning::set_active_model))
+        .routes(routes!(tuning::model_report))
+        .routes(routes!(compare::compare))
+        .routes(routes!(compare::convergence_png))
+        .routes(routes!(compare::report_html))
+        .routes(routes!(tuning::start_sweep))
+        .routes(routes!(tuning::sweep, tuning::cancel_sweep))
+        .routes(routes!(routes::ws_ticket))
+        .routes(routes!(ws::upgrade))
+}
+
+/// The OpenAPI document of [`api`].
+pub(crate) fn document() -> utoipa::openapi::OpenApi {
+    api().split_for_parts().1
+}
+
 /// The console's whole HTTP surface.
 pub fn app(state: AppState) -> Router {
-    Router::new()
-        .route("/", get(web::index))
+    let (router, _) = api().split_for_parts();
+    router
+        // axum's wildcard is no OpenAPI path syntax: this one route is
+        // documented by `web::file`'s annotation through `ApiDoc`.
         .route("/web/{*file}", get(web::file))
-        .route("/api/openapi.json", get(openapi::document))
-        .route("/api/status", get(routes::status))
-        .route("/api/robot", get(routes::robot))
-        .route("/api/tasks", get(routes::tasks))
-        .route("/api/control/take", post(routes::take_control))
-        .route("/api/control/release", post(routes::release_control))
-        .route("/api/estop", post(routes::estop))
-        .route("/api/estop/reset", post(routes::reset_estop))
-        .route("/api/sessions", get(routes::list_sessions).post(routes::create_session))
-        .route("/api/sessions/{id}", get(routes::get_session))
-        .route("/api/sessions/{id}/settings", patch(routes::update_settings))
-        .route("/api/sessions/{id}/plan", post(routes::plan))
-        .route("/api/sessions/{id}/pending", get(routes::pending))
-        .route("/api/sessions/{id}/approve", post(routes::approve))
-        .route("/api/sessions/{id}/reject", post(routes::reject))
-        .route("/api/sessions/{id}/abort", post(routes::abort))
-        .route("/api/sessions/{id}/trials", get(routes::trials))
-        .route("/api/sessions/{id}/trials/{trial}", get(routes::trial_json))
-        .route("/api/sessions/{id}/trials/{trial}/data.csv", get(routes::trial_csv))
-        .route(
-            "/api/sessions/{id}/trials/{trial}/recording.mcap",
-            get(routes::trial_mcap),
-        )
-        .route("/api/sessions/{id}/plots/{file}", get(routes::plot_png))
-        .route("/api/sessions/{id}/report.html", get(routes::report_html))
-        .route("/api/sessions/{id}/bundle.zip", get(routes::bundle_zip))
-        .route("/api/journal", get(routes::journal))
-        .route("/api/restore-failures", get(routes::restore_failures))
-        .route("/api/registration", get(routes::registration))
-        .route(
-            "/api/registration/poses",
-            post(routes::capture_registration_pose).delete(routes::clear_registration),
-        )
-        .route("/api/sessions/{id}/floor", get(tuning::session_floor))
-        .route("/api/sessions/{id}/notes", post(tuning::add_note))
-        .route("/api/models", get(tuning::models).post(tuning::calibrate))
-        .route("/api/models/active", put(tuning::set_active_model))
-        .route("/api/models/{id}/report.html", get(tuning::model_report))
-        .route("/api/compare", get(compare::compare))
-        .route("/api/compare/convergence.png", get(compare::convergence_png))
-        .route("/api/compare/report.html", get(compare::report_html))
-        .route("/api/sweeps", post(tuning::start_sweep))
-        .route("/api/sweeps/current", get(tuning::sweep).delete(tuning::cancel_sweep))
-        .route("/api/ws-ticket", post(routes::ws_ticket))
-        .route("/api/ws", get(ws::upgrade))
         .fallback(routes::not_found)
         // The largest body any route takes: a custom task at its row limit.
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))

@@ -9,7 +9,7 @@ use axum::response::IntoResponse;
 use utoipa::OpenApi;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 
-use super::{compare, routes, tuning, web, ws};
+use super::{routes, web};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -17,20 +17,8 @@ use super::{compare, routes, tuning, web, ws};
         title = "ILC Console",
         description = "Operator console for task-space iterative learning control. Every route but the page, its files and this document needs `Authorization: Bearer <token>`; operators act, viewers read and may press the e-stop. Every refusal is `{\"error\": {\"code\", \"message\"}}` with a 4xx naming the field and the bound.",
     ),
-    paths(
-        web::index, web::file, document,
-        routes::status, routes::robot, routes::tasks,
-        routes::take_control, routes::release_control, routes::estop, routes::reset_estop,
-        routes::list_sessions, routes::create_session, routes::get_session, routes::update_settings,
-        routes::plan, routes::pending, routes::approve, routes::reject, routes::abort,
-        routes::trials, routes::trial_json, routes::trial_csv, routes::trial_mcap,
-        routes::plot_png, routes::report_html, routes::bundle_zip,
-        routes::journal, routes::restore_failures, routes::ws_ticket, ws::upgrade,
-        routes::registration, routes::capture_registration_pose, routes::clear_registration,
-        tuning::models, tuning::calibrate, tuning::set_active_model, tuning::model_report,
-        tuning::sweep, tuning::start_sweep, tuning::cancel_sweep, tuning::session_floor, tuning::add_note,
-        compare::compare, compare::convergence_png, compare::report_html,
-    ),
+    // Every other route is declared once, in `http::api`.
+    paths(web::file),
     components(schemas(routes::PlotFile, web::WebFile, crate::journal::EntryKind)),
     modifiers(&Bearer)
 )]
@@ -52,7 +40,7 @@ impl utoipa::Modify for Bearer {
 /// The document as served (built once).
 pub fn json() -> &'static str {
     static DOC: OnceLock<String> = OnceLock::new();
-    DOC.get_or_init(|| ApiDoc::openapi().to_pretty_json().expect("the document serialises"))
+    DOC.get_or_init(|| super::document().to_pretty_json().expect("the document serialises"))
 }
 
 #[utoipa::path(get, path = "/api/openapi.json", summary = "This document",

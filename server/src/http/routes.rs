@@ -12,6 +12,9 @@ use super::bodies::{
 };
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
+use super::responses::{
+    Conflict, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, TooLarge, Unauthorized,
+};
 use crate::journal::JournalRow;
 use crate::session::{CreateSession, Preview, RestoreFailure, SessionView, SettingsPatch, TrialMeta};
 use axum::extract::State;
@@ -76,7 +79,7 @@ pub async fn not_found() -> ApiError {
     summary = "Console status",
     responses(
         (status = 200, description = "the caller, hardware, control, e-stop and restore failures", body = StatusBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -102,7 +105,7 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
     summary = "The robot",
     responses(
         (status = 200, description = "the robot model: joints, limits, reference pose, weights", body = RobotBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -166,7 +169,7 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
     summary = "Tasks",
     responses(
         (status = 200, description = "the tasks a session can learn", body = Vec<TaskBody>),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -233,12 +236,12 @@ pub struct TakeControlBody {
     request_body = Option<TakeControlBody>,
     responses(
         (status = 200, description = "control taken; `taken_from` after a takeover", body = ControlBody),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        Conflict,
+        TooLarge,
+        OutOfBounds
     ),
     security(("bearer" = []))
 )]
@@ -270,7 +273,7 @@ pub async fn take_control(
     summary = "WebSocket ticket",
     responses(
         (status = 200, description = "a single-use WebSocket ticket valid for 30 s", body = TicketBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -287,9 +290,9 @@ pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<Tic
     summary = "Release control",
     responses(
         (status = 200, description = "control released", body = ControlBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Unauthorized,
+        OperatorsOnly,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -307,7 +310,7 @@ pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> Ap
     summary = "Emergency stop (any role)",
     responses(
         (status = 200, description = "the e-stop is latched and the robot holds", body = EstopBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -325,9 +328,9 @@ pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBo
     summary = "Reset the e-stop",
     responses(
         (status = 200, description = "the e-stop is released", body = EstopBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Unauthorized,
+        OperatorsOnly,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -345,7 +348,7 @@ pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiRes
     summary = "Sessions",
     responses(
         (status = 200, description = "every session, runnable and read-only", body = Vec<SessionView>),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -360,14 +363,13 @@ pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> Json
     request_body = CreateSession,
     responses(
         (status = 201, description = "the new session", body = SessionView),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        Conflict,
+        JsonBody,
+        OutOfBounds,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -388,9 +390,9 @@ pub async fn create_session(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "the session", body = SessionView),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession
     ),
     security(("bearer" = []))
 )]
@@ -410,15 +412,14 @@ pub async fn get_session(
     request_body = SettingsPatch,
     responses(
         (status = 200, description = "the session with the change recorded", body = SessionView),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
+        Conflict,
+        JsonBody,
+        OutOfBounds,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -439,13 +440,13 @@ pub async fn update_settings(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "the next command, awaiting approval", body = Preview),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
+        Conflict,
+        OutOfBounds,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -461,10 +462,10 @@ pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Para
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "the command awaiting approval", body = Preview),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -495,14 +496,14 @@ pub struct ApproveBody {
     request_body = Option<ApproveBody>,
     responses(
         (status = 202, description = "approved: the trial runs", body = ApprovedBody),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
+        Conflict,
+        TooLarge,
+        OutOfBounds,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -553,9 +554,9 @@ pub struct JournalQuery {
     params(JournalQuery),
     responses(
         (status = 200, description = "journal entries, newest last", body = Vec<JournalRow>),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OutOfBounds
     ),
     security(("bearer" = []))
 )]
@@ -595,7 +596,7 @@ pub async fn journal(
     summary = "Restore failures",
     responses(
         (status = 200, description = "stored sessions that could not be restored", body = Vec<RestoreFailure>),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -611,13 +612,13 @@ pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> J
     request_body = Option<RejectBody>,
     responses(
         (status = 200, description = "the plan is dropped", body = SessionView),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
+        Conflict,
+        TooLarge,
+        OutOfBounds
     ),
     security(("bearer" = []))
 )]
@@ -639,11 +640,11 @@ pub async fn reject(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "the trial stops and the robot holds", body = SessionView),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -663,10 +664,10 @@ pub async fn abort(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "every trial of the session", body = Vec<TrialMeta>),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -685,10 +686,10 @@ pub async fn trials(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
         (status = 200, description = "one trial's recorded data", body = TrialBody),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -722,10 +723,10 @@ pub async fn trial_json(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
         (status = 200, description = "the trial as CSV, one row per sample", body = String, content_type = "text/csv"),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict
     ),
     security(("bearer" = []))
 )]
@@ -796,9 +797,9 @@ pub async fn trial_csv(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
         (status = 200, description = "the trial's MCAP recording, streamed", body = Vec<u8>, content_type = "application/octet-stream"),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession
     ),
     security(("bearer" = []))
 )]
@@ -871,12 +872,12 @@ impl utoipa::ToSchema for PlotFile {}
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("file" = PlotFile, Path, description = "the plot"), PlotQuery),
     responses(
         (status = 200, description = "the plot, rendered on the GPU (or llvmpipe)", body = Vec<u8>, content_type = "image/png"),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict,
+        OutOfBounds,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -931,11 +932,11 @@ pub async fn plot_png(
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "a self-contained HTML report", body = String, content_type = "text/html"),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -971,11 +972,11 @@ pub(super) fn report_page(html: String) -> Response {
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
         (status = 200, description = "report, summary, learned command and recordings as a streamed ZIP (ZIP64 past 4 GiB)", body = Vec<u8>, content_type = "application/zip"),
-        (status = 400, description = "malformed path parameter, query or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
-        (status = 409, description = "conflicts with the session's phase, the control lease, the e-stop or a read-only session", body = ErrorBody),
-        (status = 503, description = "too many renders waiting, no graphics adapter, or the console is shutting down", body = ErrorBody)
+        Malformed,
+        Unauthorized,
+        NoSuchSession,
+        Conflict,
+        RenderUnavailable
     ),
     security(("bearer" = []))
 )]
@@ -1082,7 +1083,7 @@ fn receiver_stream(
     summary = "Mocap registration in progress",
     responses(
         (status = 200, description = "held poses captured, and the registration once they determine it", body = crate::registration::RegistrationView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -1102,8 +1103,8 @@ pub async fn registration(
     description = "Between trials, with the robot holding still: averages the measured joints and the mocap rigid body over half a second. Nothing is commanded.",
     responses(
         (status = 201, description = "captured; the registration from the poses so far", body = crate::registration::RegistrationView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 409, description = "no control, the e-stop latched, a trial running, or the capture failed (robot moving, tool untracked)", body = ErrorBody),
         (status = 422, description = "64 held poses already", body = ErrorBody)
     ),
@@ -1121,8 +1122,8 @@ pub async fn capture_registration_pose(State(s): State<AppState>, Caller(p): Cal
     summary = "Forget the held poses",
     responses(
         (status = 200, description = "cleared", body = crate::registration::RegistrationView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 409, description = "no control", body = ErrorBody)
     ),
     security(("bearer" = []))

@@ -11,6 +11,7 @@ use super::AppState;
 use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::{Body, Caller, Params};
+use super::responses::{JsonBody, NoSuchSession, OperatorsOnly, OutOfBounds, Unauthorized};
 use super::routes::{blocking, report_page};
 use crate::console::{FloorView, ModelView, ModelsView, SweepRequest, SweepView};
 use crate::session::{Note, NoteRequest};
@@ -23,7 +24,8 @@ type ApiResult<T> = Result<T, ApiError>;
 pub struct CalibrateBody {
     /// Sessions whose completed trials are the calibration data (1 to 16,
     /// at most 64 trials in all).
-    #[schema(min_items = 1, max_items = 16)]
+    #[serde(deserialize_with = "crate::session::json::integers")]
+    #[schema(min_items = 1, max_items = 16, maximum = 2147483647)]
     pub sessions: Vec<u64>,
 }
 
@@ -32,6 +34,7 @@ pub struct CalibrateBody {
 #[serde(deny_unknown_fields)]
 pub struct ActiveModelBody {
     /// A calibrated model's id, or null for the robot config's own model.
+    #[serde(default, deserialize_with = "crate::session::json::integer")]
     pub model: Option<u32>,
 }
 
@@ -41,7 +44,7 @@ pub struct ActiveModelBody {
     summary = "Calibrated models and the one new sessions use",
     responses(
         (status = 200, description = "the models kept, and the active one (null: the robot config's)", body = ModelsView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody)
+        Unauthorized
     ),
     security(("bearer" = []))
 )]
@@ -58,12 +61,11 @@ pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<J
     responses(
         (status = 201, description = "the new model (not yet active)", body = ModelView),
         (status = 400, description = "malformed body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 404, description = "no such session", body = ErrorBody),
         (status = 409, description = "no control, or the trials cannot calibrate (too few tracked samples)", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        JsonBody,
         (status = 422, description = "no sessions, more than 16, or more than 64 trials", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -86,12 +88,11 @@ pub async fn calibrate(
     responses(
         (status = 200, description = "switched (journalled); sessions already created keep theirs", body = ModelsView),
         (status = 400, description = "malformed body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 404, description = "no such model", body = ErrorBody),
         (status = 409, description = "no control, or the model controls other joints", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        JsonBody,
         (status = 422, description = "a field of the wrong type, or an unknown field", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -113,7 +114,7 @@ pub async fn set_active_model(
     responses(
         (status = 200, description = "a self-contained HTML report", body = String, content_type = "text/html"),
         (status = 400, description = "malformed path parameter", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no such model", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -139,7 +140,7 @@ pub async fn model_report(
     summary = "The tuning sweep running or last run",
     responses(
         (status = 200, description = "its progress, and its results once done", body = SweepView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no sweep has been started", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -156,13 +157,12 @@ pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Js
     responses(
         (status = 202, description = "started; progress arrives as `sweep` events", body = SweepView),
         (status = 400, description = "malformed body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 404, description = "no such model", body = ErrorBody),
         (status = 409, description = "no control, or a sweep is running", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
-        (status = 422, description = "a field out of bounds; the message names the field and the bound", body = ErrorBody),
+        JsonBody,
+        OutOfBounds,
         (status = 503, description = "the simulation section cannot be read, or no thread can start", body = ErrorBody)
     ),
     security(("bearer" = []))
@@ -183,8 +183,8 @@ pub async fn start_sweep(
     summary = "Cancel the running sweep",
     responses(
         (status = 200, description = "asked to stop: sessions running finish, none starts", body = SweepView),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
         (status = 404, description = "no sweep has been started", body = ErrorBody),
         (status = 409, description = "no control", body = ErrorBody)
     ),
@@ -202,7 +202,7 @@ pub async fn cancel_sweep(State(s): State<AppState>, Caller(p): Caller) -> ApiRe
     responses(
         (status = 200, description = "measured from the last run of completed trials with `repeat` on", body = FloorView),
         (status = 400, description = "malformed path parameter", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
+        Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
         (status = 409, description = "fewer than 2 completed repeat trials, or none tracked in common", body = ErrorBody)
     ),
@@ -226,12 +226,11 @@ pub async fn session_floor(
     responses(
         (status = 201, description = "stored with the session (journalled); shown in the report and written to the trial's recording", body = Note),
         (status = 400, description = "malformed path parameter or body", body = ErrorBody),
-        (status = 401, description = "no valid bearer token", body = ErrorBody),
-        (status = 403, description = "a viewer's token: operators only", body = ErrorBody),
-        (status = 404, description = "no such session or trial", body = ErrorBody),
+        Unauthorized,
+        OperatorsOnly,
+        NoSuchSession,
         (status = 409, description = "the session is read-only", body = ErrorBody),
-        (status = 413, description = "request body over 16 MiB", body = ErrorBody),
-        (status = 415, description = "the body is not sent as application/json", body = ErrorBody),
+        JsonBody,
         (status = 422, description = "empty, over 2000 characters, control characters, or 1000 notes already", body = ErrorBody)
     ),
     security(("bearer" = []))

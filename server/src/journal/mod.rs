@@ -337,7 +337,11 @@ impl Journal {
             return Err(JournalError::IdsTaken { skipped });
         }
         if skipped > 0 {
-            tracing::warn!(skipped, id, "session ids skipped: their folders exist without a journal row");
+            tracing::warn!(
+                skipped,
+                id,
+                "session ids skipped: their folders exist without a journal row"
+            );
         }
         let manifest = build(id);
         tx.execute(

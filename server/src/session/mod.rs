@@ -6,6 +6,7 @@
 //! component owns the live sessions built from these.
 
 mod compare;
+pub mod json;
 mod manifest;
 mod notes;
 mod phase;
@@ -19,6 +20,6 @@ pub use manifest::{Change, InFlight, Manifest, Outcome, Rejection, TaskSpec, Tri
 pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest, note_text};
 pub use phase::{Phase, SessionState};
 pub use preview::{IkFailure, IkJump, PlaneView, Preview};
-pub use requests::{CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
+pub use requests::{BuiltinTask, CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
 pub use settings::{AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec, settings_from, validate_spec};
 pub use view::{RestoreFailure, SessionView, TrialView};

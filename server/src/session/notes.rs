@@ -15,11 +15,17 @@ pub const MAX_NOTES: usize = 1000;
 #[derive(Debug, Clone, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NoteRequest {
-    /// 1 to 2000 characters.
-    #[schema(min_length = 1, max_length = 2000)]
+    /// 1 to 2000 characters, not all blank, no control characters but
+    /// newline and tab.
+    #[schema(
+        min_length = 1,
+        max_length = 2000,
+        pattern = r"^[^\u0000-\u0008\u000B-\u001F\u007F-\u009F]*[^\s\u0000-\u001F\u007F-\u009F][^\u0000-\u0008\u000B-\u001F\u007F-\u009F]*$"
+    )]
     pub text: String,
     /// The trial it is about; without it, the session.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::json::integer")]
+    #[schema(minimum = 1, maximum = 1000)]
     pub trial: Option<usize>,
 }
 

@@ -4,6 +4,7 @@
 use ilc_core::ilc::{Gain, GainError};
 use serde::{Deserialize, Serialize};
 
+use super::json;
 use super::settings::{AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec};
 use crate::config::InputLimits;
 use crate::error::ConsoleError;
@@ -24,7 +25,7 @@ pub struct CreateSession {
     /// increasing, spanning at most `max_task_duration_s` (default 600 s),
     /// at most `max_task_points` rows (default 100 000); unit quaternions.
     #[serde(default)]
-    #[schema(max_items = 100_000, value_type = Option<Vec<TaskRow>>)]
+    #[schema(min_items = 2, max_items = 100_000, value_type = Option<Vec<TaskRow>>)]
     pub points: Option<Vec<[f64; 8]>>,
     #[serde(default)]
     pub law: Option<LawName>,
@@ -37,11 +38,11 @@ pub struct CreateSession {
     #[serde(default)]
     pub filter_enabled: Option<bool>,
     /// Trials without improvement before the session stops.
-    #[serde(default, deserialize_with = "integral::option")]
+    #[serde(default, deserialize_with = "json::integer")]
     #[schema(minimum = 1, maximum = 1000)]
     pub patience: Option<usize>,
     /// The trial budget.
-    #[serde(default, deserialize_with = "integral::option")]
+    #[serde(default, deserialize_with = "json::integer")]
     #[schema(minimum = 1, maximum = 1000)]
     pub max_trials: Option<usize>,
     #[serde(default)]
@@ -49,6 +50,23 @@ pub struct CreateSession {
     /// Stop at a measured repeatability floor (see `ilc-console floor`).
     #[serde(default)]
     pub floor: Option<FloorSpec>,
+}
+
+/// A task of the robot config (what a sweep runs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum BuiltinTask {
+    Lemniscate,
+    Glass,
+}
+
+impl BuiltinTask {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BuiltinTask::Lemniscate => "lemniscate",
+            BuiltinTask::Glass => "glass",
+        }
+    }
 }
 
 /// Which reference a session learns: a task of the robot config or a custom one.
@@ -132,29 +150,37 @@ impl GammaInput {
 #[serde(deny_unknown_fields)]
 #[schema(min_properties = 1)]
 pub struct SettingsPatch {
+    #[serde(default, deserialize_with = "json::present")]
+    #[schema(nullable = false)]
     pub law: Option<LawName>,
+    #[serde(default, deserialize_with = "json::present")]
+    #[schema(nullable = false)]
     pub gamma: Option<GammaInput>,
-    #[schema(exclusive_minimum = 0.0, exclusive_maximum = 60.0)]
+    #[serde(default, deserialize_with = "json::present")]
+    #[schema(nullable = false, exclusive_minimum = 0.0, exclusive_maximum = 60.0)]
     pub filter_cutoff_hz: Option<f64>,
+    #[serde(default, deserialize_with = "json::present")]
+    #[schema(nullable = false)]
     pub filter_enabled: Option<bool>,
-    #[serde(default, deserialize_with = "integral::option")]
-    #[schema(minimum = 1, maximum = 1000)]
+    #[serde(default, deserialize_with = "json::present_integer")]
+    #[schema(nullable = false, minimum = 1, maximum = 1000)]
     pub patience: Option<usize>,
-    #[serde(default, deserialize_with = "integral::option")]
-    #[schema(minimum = 1, maximum = 1000)]
+    #[serde(default, deserialize_with = "json::present_integer")]
+    #[schema(nullable = false, minimum = 1, maximum = 1000)]
     pub max_trials: Option<usize>,
     /// `null` turns auto-approval off.
-    #[serde(default, with = "double_option")]
+    #[serde(default, deserialize_with = "json::nullable")]
     #[schema(value_type = Option<AutoApprove>)]
     pub auto_approve: Option<Option<AutoApprove>>,
     /// `null` stops stopping at the floor.
-    #[serde(default, with = "double_option")]
+    #[serde(default, deserialize_with = "json::nullable")]
     #[schema(value_type = Option<FloorSpec>)]
     pub floor: Option<Option<FloorSpec>>,
     /// `true`: the next trials repeat the command unchanged and learn
     /// nothing (`GET /api/sessions/{id}/floor` then measures the floor);
     /// `false`: learning resumes from where it was.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "json::present")]
+    #[schema(nullable = false)]
     pub repeat: Option<bool>,
 }
 
@@ -174,27 +200,6 @@ impl utoipa::PartialSchema for TaskRow {
 }
 
 impl utoipa::ToSchema for TaskRow {}
-
-/// Counts as JSON Schema's `integer` means them: `3` and `3.0` alike, so a
-/// client that writes every number as a float is not refused.
-mod integral {
-    use serde::{Deserialize, Deserializer, de::Error};
-
-    pub fn option<'de, D: Deserializer<'de>>(d: D) -> Result<Option<usize>, D::Error> {
-        match Option::<f64>::deserialize(d)? {
-            None => Ok(None),
-            Some(v) if v.fract() == 0.0 && (0.0..=usize::MAX as f64).contains(&v) => Ok(Some(v as usize)),
-            Some(v) => Err(D::Error::custom(format!("expected a non-negative integer, got {v}"))),
-        }
-    }
-}
-
-mod double_option {
-    use serde::{Deserialize, Deserializer};
-    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(d: D) -> Result<Option<Option<T>>, D::Error> {
-        Option::<T>::deserialize(d).map(Some)
-    }
-}
 
 impl SettingsPatch {
     /// The patch as typed changes, in a fixed order.

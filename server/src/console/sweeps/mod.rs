@@ -70,11 +70,8 @@ impl Sweeps {
     /// Starts a sweep on worker threads; refused while one runs.
     pub fn start(&self, by: &str, req: SweepRequest, twin: SweepTwin) -> Result<SweepView> {
         let (settings, stop, target) = request::check(&req)?;
-        if !matches!(req.task.as_str(), "lemniscate" | "glass") {
-            return Err(ConsoleError::invalid("task", "a sweep runs `lemniscate` or `glass`"));
-        }
         let (reference, payload) =
-            load_task(&twin.plant, &req.task, twin.rate_hz).map_err(|e| ConsoleError::invalid("task", e))?;
+            load_task(&twin.plant, req.task.as_str(), twin.rate_hz).map_err(|e| ConsoleError::invalid("task", e))?;
         let mut sim = load_simulation_from(&twin.plant.source).map_err(|e| ConsoleError::Unavailable(e.to_string()))?;
         sim.payload_kg = payload;
         let cancel = Arc::new(AtomicBool::new(false));

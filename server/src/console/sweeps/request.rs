@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ConsoleError;
 use crate::learning::{SettingSummary, SweepSetting, SweepState, defaults};
-use crate::session::LawName;
+use crate::session::{BuiltinTask, LawName, json};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -20,27 +20,28 @@ const MAX_SWEEP_TRIALS: usize = 50;
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SweepRequest {
-    /// A task of the robot config: `lemniscate` or `glass`.
-    pub task: String,
+    /// A task of the robot config.
+    pub task: BuiltinTask,
     /// 1 or 2 laws.
     #[schema(min_items = 1, max_items = 2)]
     pub laws: Vec<LawName>,
     /// 1 to 8 values of γ (one for all axes), each in (0, 1].
-    #[schema(min_items = 1, max_items = 8)]
+    #[schema(min_items = 1, max_items = 8, exclusive_minimum = 0.0, maximum = 1.0)]
     pub gammas: Vec<f64>,
     /// 1 to 8 filter cutoffs (Hz), each 0 (no filter) to 20.
-    #[schema(min_items = 1, max_items = 8)]
+    #[schema(min_items = 1, max_items = 8, minimum = 0.0, maximum = 20.0)]
     pub cutoffs_hz: Vec<f64>,
     /// Seeds 1..=N of the simulated robot per setting (1 to 8). Settings ×
     /// seeds may not pass 200 sessions.
+    #[serde(deserialize_with = "json::whole")]
     #[schema(minimum = 1, maximum = 8)]
     pub seeds: u64,
     /// Trial budget per session (1 to 50); default 20.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "json::integer")]
     #[schema(minimum = 1, maximum = 50)]
     pub max_trials: Option<usize>,
     /// Patience per session (1 to 50); default 3.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "json::integer")]
     #[schema(minimum = 1, maximum = 50)]
     pub patience: Option<usize>,
     /// A measured repeatability floor (e_norm): sessions stop at 1.5 × it,
@@ -53,7 +54,7 @@ pub struct SweepRequest {
     #[schema(exclusive_minimum = 0.0, exclusive_maximum = 1.0)]
     pub target_e_norm: Option<f64>,
     /// The model the learner uses (a calibrated model id); default the active one.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "json::integer")]
     pub model: Option<u32>,
 }
 
