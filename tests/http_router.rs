@@ -428,3 +428,83 @@ fn normalise(p: &std::path::Path) -> String {
     }
     parts.join("/")
 }
+
+/// Each bound is declared once in Rust; the OpenAPI attributes must write
+/// the same number (utoipa takes only literals there), and this holds them
+/// to it.
+#[test]
+fn the_documents_bounds_are_the_servers() {
+    use ilc_console::config::InputLimits;
+    use ilc_console::console::{MAX_CALIBRATION_SESSIONS, MAX_SEEDS, MAX_SWEEP_TRIALS, MAX_VALUES};
+    use ilc_console::learning::defaults::MAX_SESSION_TRIALS;
+    use ilc_console::session::{MAX_COMPARED, MAX_NOTE_CHARS};
+    let doc: Value = serde_json::from_str(ilc_console::http::openapi::json()).unwrap();
+    let field = |schema: &str, name: &str| doc["components"]["schemas"][schema]["properties"][name].clone();
+    let n = |v: &Value, key: &str| v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));
+    for schema in ["CreateSession", "SettingsPatch"] {
+        for name in ["patience", "max_trials"] {
+            assert_eq!(
+                n(&field(schema, name), "maximum"),
+                MAX_SESSION_TRIALS as f64,
+                "{schema}.{name}"
+            );
+            assert_eq!(n(&field(schema, name), "minimum"), 1.0, "{schema}.{name}");
+        }
+    }
+    let points = field("CreateSession", "points");
+    assert_eq!(n(&points, "maxItems"), InputLimits::default().max_task_points as f64);
+    assert_eq!(n(&points, "minItems"), 2.0);
+    for name in ["gammas", "cutoffs_hz"] {
+        assert_eq!(n(&field("SweepRequest", name), "maxItems"), MAX_VALUES as f64, "{name}");
+    }
+    assert_eq!(n(&field("SweepRequest", "gammas")["items"], "maximum"), 1.0);
+    assert_eq!(n(&field("SweepRequest", "gammas")["items"], "exclusiveMinimum"), 0.0);
+    assert_eq!(n(&field("SweepRequest", "seeds"), "maximum"), MAX_SEEDS as f64);
+    for name in ["max_trials", "patience"] {
+        assert_eq!(
+            n(&field("SweepRequest", name), "maximum"),
+            MAX_SWEEP_TRIALS as f64,
+            "{name}"
+        );
+    }
+    assert_eq!(n(&field("NoteRequest", "text"), "maxLength"), MAX_NOTE_CHARS as f64);
+    assert_eq!(
+        n(&field("CalibrateBody", "sessions"), "maxItems"),
+        MAX_CALIBRATION_SESSIONS as f64
+    );
+    let compared = &doc["paths"]["/api/compare"]["get"]["parameters"][0];
+    assert_eq!(compared["name"], "sessions");
+    assert_eq!(compared["required"], true);
+    assert_eq!(compared["schema"]["uniqueItems"], true);
+    assert_eq!(n(&compared["schema"], "maxItems"), MAX_COMPARED as f64);
+    assert_eq!(
+        n(&compared["schema"]["items"], "maximum"),
+        ilc_console::http::MAX_SESSION_ID as f64
+    );
+}
+
+/// A note's pattern admits what the server keeps and refuses what it refuses.
+#[test]
+fn the_note_pattern_is_the_servers_rule() {
+    let doc: Value = serde_json::from_str(ilc_console::http::openapi::json()).unwrap();
+    let pattern = doc["components"]["schemas"]["NoteRequest"]["properties"]["text"]["pattern"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    for (text, kept) in [
+        ("tool slipped\nat 3 s", true),
+        ("\ttabbed", true),
+        ("   ", false),
+        ("", false),
+        ("bell\u{7}", false),
+        ("c1\u{84}", false),
+        ("ë", true),
+    ] {
+        assert_eq!(ilc_console::session::note_text(text).is_ok(), kept, "{text:?}");
+        assert_eq!(
+            regex::Regex::new(&pattern).unwrap().is_match(text),
+            kept,
+            "{text:?} against {pattern}"
+        );
+    }
+}

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use ilc_core::calibration::CalibrationSample;
 use ilc_core::kinematics::RobotModel;
 
+use super::error::CalibrationError;
 use crate::recording::read_trial;
 
 /// The most samples taken from one recording: neighbouring samples at
@@ -30,19 +31,18 @@ pub fn load_samples(
     model: &RobotModel,
     paths: &[PathBuf],
     per_recording: usize,
-) -> Result<Vec<RecordingSamples>, String> {
+) -> Result<Vec<RecordingSamples>, CalibrationError> {
     let names: Vec<String> = model.joint_names().map(String::from).collect();
     let per_recording = per_recording.clamp(1, MAX_SAMPLES_PER_RECORDING);
     let mut out = Vec::new();
     for (i, path) in paths.iter().enumerate() {
         let trial = read_trial(path)?;
         if trial.joint_names != names {
-            return Err(format!(
-                "{}: recorded joints {:?} are not the config's {:?}",
-                path.display(),
-                trial.joint_names,
-                names
-            ));
+            return Err(CalibrationError::OtherJoints {
+                path: path.clone(),
+                recorded: trial.joint_names,
+                config: names,
+            });
         }
         let tracked: Vec<usize> = (0..trial.measured_joints.len())
             .filter(|&j| trial.tool[j].is_some())

@@ -4,9 +4,11 @@
 //! writes the calibrated robot config, URDF, JSON and HTML report.
 
 mod data;
+mod error;
 mod output;
 mod run;
 
 pub use data::{MAX_SAMPLES_PER_RECORDING, RecordingSamples, load_samples};
+pub use error::CalibrationError;
 pub use output::{CalibrationFiles, write_outputs};
 pub use run::{CalibrationJob, CalibrationOutcome, RecordingUse, run_calibration};

@@ -9,6 +9,7 @@ use ilc_core::kinematics::{Pose, corrected_urdf, pose_from_xyz_rpy};
 use ilc_plot::{Figure, LineStyle, Panel, Series, palette};
 use serde_json::{Value, json};
 
+use super::error::CalibrationError;
 use super::run::CalibrationOutcome;
 use crate::config::LoadedRobot;
 use crate::recording::write_atomic;
@@ -106,23 +107,27 @@ pub fn calibration_json(robot: &LoadedRobot, outcome: &CalibrationOutcome) -> Va
 /// `robot.toml`: the input config with `urdf` pointing at the calibrated
 /// URDF and the tool offset corrected; joints, tasks, IK and simulation
 /// sections as they were.
-fn robot_toml(robot: &LoadedRobot, tool: &Pose) -> Result<String, String> {
-    let text = robot.source.text().map_err(|e| e.to_string())?;
-    let mut table: toml::Table = text.parse().map_err(|e| format!("{}: {e}", robot.path.display()))?;
+fn robot_toml(robot: &LoadedRobot, tool: &Pose) -> Result<String, CalibrationError> {
+    let toml_error = |e: &dyn std::fmt::Display| CalibrationError::Toml {
+        path: robot.path.clone(),
+        message: e.to_string(),
+    };
+    let text = robot.source.text()?;
+    let mut table: toml::Table = text.parse().map_err(|e| toml_error(&e))?;
     table.insert("urdf".into(), toml::Value::String(CALIBRATED_URDF.into()));
     let t = tool.translation.vector;
     let (r, p, y) = tool.rotation.euler_angles();
     let mut tool_table = toml::Table::new();
     tool_table.insert(
         "xyz".into(),
-        toml::Value::try_from([t.x, t.y, t.z]).map_err(|e| e.to_string())?,
+        toml::Value::try_from([t.x, t.y, t.z]).map_err(|e| toml_error(&e))?,
     );
     tool_table.insert(
         "rpy".into(),
-        toml::Value::try_from([r, p, y]).map_err(|e| e.to_string())?,
+        toml::Value::try_from([r, p, y]).map_err(|e| toml_error(&e))?,
     );
     table.insert("tool".into(), toml::Value::Table(tool_table));
-    let body = toml::to_string(&table).map_err(|e| e.to_string())?;
+    let body = toml::to_string(&table).map_err(|e| toml_error(&e))?;
     Ok(format!(
         "# Calibrated by `ilc-console calibrate` from {}.\n# See calibration.json and calibration.html next to this file.\n{body}",
         robot.path.display()
@@ -351,14 +356,14 @@ pub fn write_outputs(
     outcome: &CalibrationOutcome,
     dir: &Path,
     render: &dyn Fn(&Figure) -> Result<Vec<u8>, String>,
-) -> Result<CalibrationFiles, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+) -> Result<CalibrationFiles, CalibrationError> {
+    std::fs::create_dir_all(dir).map_err(|source| CalibrationError::CreateDir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let c = &outcome.calibration.corrections;
-    let (urdf_text, _) = robot
-        .source
-        .read_relative(&robot.config.urdf)
-        .map_err(|e| e.to_string())?;
-    let urdf = corrected_urdf(&urdf_text, &c.origin_corrections(&robot.model)).map_err(|e| e.to_string())?;
+    let (urdf_text, _) = robot.source.read_relative(&robot.config.urdf)?;
+    let urdf = corrected_urdf(&urdf_text, &c.origin_corrections(&robot.model))?;
     let tool = pose_from_xyz_rpy(robot.config.tool.xyz, robot.config.tool.rpy) * c.tool;
     let files = CalibrationFiles {
         robot_toml: dir.join("robot.toml"),
@@ -366,7 +371,7 @@ pub fn write_outputs(
         json: dir.join("calibration.json"),
         html: dir.join("calibration.html"),
     };
-    let write = |p: &Path, bytes: &[u8]| write_atomic(p, bytes).map_err(|e| e.to_string());
+    let write = |p: &Path, bytes: &[u8]| write_atomic(p, bytes);
     write(&files.urdf, urdf.as_bytes())?;
     write(&files.robot_toml, robot_toml(robot, &tool)?.as_bytes())?;
     let json = calibration_json(robot, outcome);

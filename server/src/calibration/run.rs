@@ -11,6 +11,7 @@ use ilc_core::kinematics::RobotModel;
 use ilc_core::random::Rng;
 
 use super::data::RecordingSamples;
+use super::error::CalibrationError;
 
 /// What to run, besides the solver's own settings.
 #[derive(Debug, Clone)]
@@ -84,7 +85,7 @@ pub fn run_calibration(
     model: &RobotModel,
     recordings: &[RecordingSamples],
     job: &CalibrationJob,
-) -> Result<CalibrationOutcome, String> {
+) -> Result<CalibrationOutcome, CalibrationError> {
     let started = Instant::now();
     let held_out =
         |i: usize| job.holdout_every > 0 && recordings.len() > 1 && (i + 1).is_multiple_of(job.holdout_every);
@@ -97,7 +98,7 @@ pub fn run_calibration(
             training.extend(r.samples.iter().cloned());
         }
     }
-    let calibration = calibrate(model, &training, &job.settings).map_err(|e| format!("calibration: {e}"))?;
+    let calibration = calibrate(model, &training, &job.settings)?;
     let nominal = Corrections::none(model.dof());
     let (held_out_before, held_out_after) = if validation.is_empty() {
         (None, None)

@@ -29,7 +29,7 @@ use std::time::Duration;
 
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use sessions::FloorView;
-pub use sweeps::{MAX_SERVER_SWEEP_SESSIONS, SweepRequest, SweepView};
+pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
 pub use trials::{Hardware, HardwareStatus};
 
 use self::access::Access;

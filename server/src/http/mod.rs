@@ -23,6 +23,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 pub use error::ApiError;
+pub use routes::MAX_SESSION_ID;
 pub use ws::SOCKET_MESSAGES;
 
 use crate::console::Console;

@@ -9,6 +9,8 @@ pub const LAW: LawKind = LawKind::Paper;
 /// Trials without a new best e_norm before a session stops. The paper stops
 /// at the first trial that does not improve; three forgive two noisy ones.
 pub const PATIENCE: usize = 3;
+/// The largest patience and trial budget a session accepts.
+pub const MAX_SESSION_TRIALS: usize = 1000;
 /// The trial budget, trial 1 included.
 pub const MAX_TRIALS: usize = 30;
 /// A sweep runs sessions by the hundred: a smaller budget each.

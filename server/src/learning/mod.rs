@@ -17,4 +17,4 @@ pub use simulated::{CONTROL_RATE_HZ, SimulatedRun, run_simulated};
 pub use sweep::{
     MAX_SWEEP_SESSIONS, SeedResult, SettingSummary, SweepPlan, SweepSetting, SweepState, recommend, run_sweep,
 };
-pub use tasks::{custom_task, load_task};
+pub use tasks::{TaskError, custom_task, load_task};

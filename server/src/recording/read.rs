@@ -43,19 +43,45 @@ fn pose_of(v: &Value) -> Option<Pose> {
     .ok()
 }
 
+/// Why recordings could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {bytes} bytes; recordings of at most {MAX_RECORDING_BYTES} bytes are read")]
+    TooLarge { path: PathBuf, bytes: u64 },
+    #[error("{path}: not an MCAP file: {source}")]
+    NotMcap { path: PathBuf, source: mcap::McapError },
+    #[error("{path}: sample {sample}; at most {MAX_RECORDED_SAMPLES} samples per trial are read")]
+    TooManySamples { path: PathBuf, sample: usize },
+    #[error("{0}: no such file or folder")]
+    NotFound(PathBuf),
+    #[error("more than {MAX_RECORDINGS} recordings named; pick fewer")]
+    TooMany,
+    #[error("no recordings (*.mcap) found in the paths given")]
+    None,
+}
+
 /// Reads one trial recording. Only complete samples (both joint channels)
 /// from the first on are kept, as the learner would have seen them.
-pub fn read_trial(path: &Path) -> Result<RecordedTrial, String> {
-    let where_ = || path.display().to_string();
-    let size = std::fs::metadata(path).map_err(|e| format!("{}: {e}", where_()))?.len();
+pub fn read_trial(path: &Path) -> Result<RecordedTrial, ReadError> {
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
     if size > MAX_RECORDING_BYTES {
-        return Err(format!(
-            "{}: {size} bytes; recordings of at most {MAX_RECORDING_BYTES} bytes are read",
-            where_()
-        ));
+        return Err(ReadError::TooLarge {
+            path: path.to_path_buf(),
+            bytes: size,
+        });
     }
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", where_()))?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| format!("{}: not an MCAP file: {e}", where_()))?;
+    let bytes = std::fs::read(path).map_err(io)?;
+    let not_mcap = |source| ReadError::NotMcap {
+        path: path.to_path_buf(),
+        source,
+    };
+    let stream = mcap::MessageStream::new(&bytes).map_err(not_mcap)?;
     let metadata = super::live::read_metadata(&bytes)
         .into_iter()
         .find(|m| m.name == "trial")
@@ -68,7 +94,7 @@ pub fn read_trial(path: &Path) -> Result<RecordedTrial, String> {
     let mut tool_at: HashMap<u64, Pose> = HashMap::new();
     let (mut outcome, mut e_norm) = (None, None);
     for message in stream {
-        let m = message.map_err(|e| format!("{}: {e}", where_()))?;
+        let m = message.map_err(not_mcap)?;
         let topic = m.channel.topic.as_str();
         let Ok(v) = serde_json::from_slice::<Value>(&m.data) else {
             continue;
@@ -80,10 +106,10 @@ pub fn read_trial(path: &Path) -> Result<RecordedTrial, String> {
                 };
                 let j = j as usize;
                 if j >= MAX_RECORDED_SAMPLES {
-                    return Err(format!(
-                        "{}: sample {j}; at most {MAX_RECORDED_SAMPLES} samples per trial are read",
-                        where_()
-                    ));
+                    return Err(ReadError::TooManySamples {
+                        path: path.to_path_buf(),
+                        sample: j,
+                    });
                 }
                 if names.is_empty()
                     && let Some(n) = v["names"].as_array()
@@ -150,7 +176,7 @@ pub const MAX_RECORDINGS: usize = 1000;
 
 /// The trial recordings named: files as given, folders searched (not
 /// recursively, plus their `trials/` folder) for `*.mcap`, in name order.
-pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>, ReadError> {
     let mut found = Vec::new();
     for p in paths {
         if p.is_dir() {
@@ -166,14 +192,14 @@ pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
         } else if p.is_file() {
             found.push(p.clone());
         } else {
-            return Err(format!("{}: no such file or folder", p.display()));
+            return Err(ReadError::NotFound(p.clone()));
         }
         if found.len() > MAX_RECORDINGS {
-            return Err(format!("more than {MAX_RECORDINGS} recordings named; pick fewer"));
+            return Err(ReadError::TooMany);
         }
     }
     if found.is_empty() {
-        return Err("no recordings (*.mcap) found in the paths given".into());
+        return Err(ReadError::None);
     }
     Ok(found)
 }

@@ -221,16 +221,17 @@ pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64, samples: usize) -> Resul
         ZeroPhaseFilter::new(spec.filter_order, spec.filter_cutoff_hz, rate_hz, spec.filter_padlen)
             .map_err(|e| ConsoleError::invalid("filter_cutoff_hz", e))?;
     }
-    if spec.max_trials == 0 || spec.max_trials > 1000 {
+    let max = defaults::MAX_SESSION_TRIALS;
+    if spec.max_trials == 0 || spec.max_trials > max {
         return Err(ConsoleError::invalid(
             "max_trials",
-            format!("must be between 1 and 1000, got {}", spec.max_trials),
+            format!("must be between 1 and {max}, got {}", spec.max_trials),
         ));
     }
-    if spec.patience == 0 || spec.patience > 1000 {
+    if spec.patience == 0 || spec.patience > max {
         return Err(ConsoleError::invalid(
             "patience",
-            format!("must be between 1 and 1000, got {}", spec.patience),
+            format!("must be between 1 and {max}, got {}", spec.patience),
         ));
     }
     if let Some(a) = spec.auto_approve

@@ -146,14 +146,12 @@ impl Models {
                 ),
             ));
         }
-        let recordings =
-            load_samples(&self.robot.model, paths, CALIBRATION_SAMPLES_PER_TRIAL).map_err(ConsoleError::Calibration)?;
-        let outcome = run_calibration(&self.robot.model, &recordings, &CalibrationJob::default())
-            .map_err(ConsoleError::Calibration)?;
+        let recordings = load_samples(&self.robot.model, paths, CALIBRATION_SAMPLES_PER_TRIAL)?;
+        let outcome = run_calibration(&self.robot.model, &recordings, &CalibrationJob::default())?;
         // One calibration at a time picks the next id and writes its folder.
         let _writing = lock(&self.writer);
         let id = self.store.next_id();
-        write_outputs(&self.robot, &outcome, &self.store.dir(id), render).map_err(ConsoleError::Storage)?;
+        write_outputs(&self.robot, &outcome, &self.store.dir(id), render)?;
         let c = &outcome.calibration;
         let view = ModelView {
             id,

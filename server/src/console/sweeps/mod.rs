@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
-pub use request::{MAX_SERVER_SWEEP_SESSIONS, SweepRequest, SweepView};
+pub use request::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
 
 use crate::config::{LoadedRobot, load_simulation_from};
 use crate::error::ConsoleError;

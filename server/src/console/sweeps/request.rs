@@ -12,9 +12,11 @@ type Result<T> = std::result::Result<T, ConsoleError>;
 
 /// Sessions one sweep from the console runs at most (settings × seeds).
 pub const MAX_SERVER_SWEEP_SESSIONS: usize = 200;
-const MAX_VALUES: usize = 8;
-const MAX_SEEDS: u64 = 8;
-const MAX_SWEEP_TRIALS: usize = 50;
+/// γ values, cutoffs: at most this many each.
+pub const MAX_VALUES: usize = 8;
+pub const MAX_SEEDS: u64 = 8;
+/// The largest trial budget and patience of a sweep's sessions.
+pub const MAX_SWEEP_TRIALS: usize = 50;
 
 /// `POST /api/sweeps`: what to try.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq, utoipa::ToSchema)]
