@@ -907,3 +907,59 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
         console.shutdown(Duration::from_secs(10));
     }
 }
+
+/// A crash after the bookkeeping wrote a trial's data file but before it
+/// committed the trial's end: recovery keeps that file as it is (every
+/// sample and pose), never rebuilding it from the recording.
+#[test]
+fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
+    use ilc_console::journal::{Entry, EntryKind, Journal};
+    use ilc_console::session::InFlight;
+    let dir = tempfile::tempdir().unwrap();
+    let (id, samples, data_file) = {
+        let console = common::server::console(dir.path());
+        let id = session(&console);
+        let t = run_trial(&console, id);
+        assert_eq!(t.outcome.as_str(), "completed");
+        console.shutdown(Duration::from_secs(10));
+        let file = dir.path().join(format!("sessions/{id:06}/trial-001.json"));
+        (id, t.samples, std::fs::read(&file).unwrap())
+    };
+    // The state a crash between the data file and the commit leaves.
+    {
+        let journal = Journal::open(dir.path()).unwrap();
+        let (_, manifest) = journal.sessions().unwrap().into_iter().find(|(i, _)| *i == id).unwrap();
+        let mut manifest = manifest.unwrap();
+        let t = manifest.trials.pop().unwrap();
+        manifest.in_flight = Some(InFlight {
+            trial: 1,
+            plan_id: t.plan_id.clone().unwrap(),
+            approved_by: t.approved_by.clone(),
+            approved_at_unix_s: t.approved_at_unix_s,
+            learn_despite_gaps: false,
+        });
+        journal
+            .commit(
+                &manifest,
+                &Entry::new(EntryKind::TrialStarted, "test").session(id).trial(1),
+            )
+            .unwrap();
+    }
+    let console = common::server::console(dir.path());
+    let t = console.trials(id).unwrap()[0].clone();
+    assert_eq!(t.outcome.as_str(), "interrupted", "{t:?}");
+    assert_eq!(t.samples, samples);
+    let file = dir.path().join(format!("sessions/{id:06}/trial-001.json"));
+    assert_eq!(std::fs::read(&file).unwrap(), data_file, "the data file is untouched");
+    let (data, _, _) = console.trial_data(id, 1).unwrap();
+    assert_eq!(data.times_s.len(), samples);
+    assert_eq!(data.measured_poses.map(|p| p.len()), Some(samples), "every pose kept");
+    let row = console
+        .journal_kind(Some(id), EntryKind::TrialInterrupted, 10)
+        .unwrap()
+        .pop()
+        .unwrap();
+    assert_eq!(row.detail["poses_recovered"], samples);
+    assert_eq!(row.detail["data_file_kept"], true);
+    console.shutdown(Duration::from_secs(10));
+}

@@ -155,6 +155,60 @@ async fn tokens_stay_out_of_urls_and_websocket_tickets_work_once() {
         Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 403),
         other => panic!("a foreign origin was let in: {other:?}"),
     }
+    // The Origin is checked before the ticket is redeemed: a refused page
+    // does not spend it.
+    let (_, v) = call(&router, "POST", "/api/ws-ticket", Some(VIEWER), None).await;
+    let ticket = v["ticket"].as_str().unwrap().to_string();
+    let mut req = format!("{ws}/api/ws?ticket={ticket}").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("origin", "http://evil.example".parse().unwrap());
+    assert!(tokio_tungstenite::connect_async(req).await.is_err());
+    assert!(
+        tokio_tungstenite::connect_async(format!("{ws}/api/ws?ticket={ticket}"))
+            .await
+            .is_ok(),
+        "the refused upgrade left the ticket unspent"
+    );
+}
+
+#[tokio::test]
+async fn one_caller_cannot_open_sockets_without_bound() {
+    use ilc_console::access::{Principal, Role};
+    use ilc_console::http::ws_limits::MAX_SOCKETS_PER_CALLER;
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    // A caller of its own: the bound is per name, and other tests open sockets too.
+    options.tokens.add_token(
+        "socket-hoarder-token",
+        Principal {
+            name: "socket-hoarder".into(),
+            role: Role::Viewer,
+        },
+    );
+    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let ws = spawn(console).await.replace("http://", "ws://");
+    let url = format!("{ws}/api/ws?token=socket-hoarder-token");
+    let mut open = Vec::new();
+    for _ in 0..MAX_SOCKETS_PER_CALLER {
+        open.push(tokio_tungstenite::connect_async(&url).await.unwrap().0);
+    }
+    match tokio_tungstenite::connect_async(&url).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 429),
+        other => panic!("socket {} was let in: {other:?}", MAX_SOCKETS_PER_CALLER + 1),
+    }
+    // Closing one gives its place back (once the server has seen it close).
+    open.pop().unwrap().close(None).await.unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        if tokio_tungstenite::connect_async(&url).await.is_ok() {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "a closed socket's place never came back"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
 }
 
 #[tokio::test]
@@ -343,4 +397,43 @@ async fn every_authenticated_write_is_in_the_audit_log_and_the_report() {
         // No graphics adapter on this machine: plots, and so reports, are 503.
         assert_eq!(resp.status(), StatusCode::SERVICE_UNAVAILABLE);
     }
+}
+
+/// A viewer flooding writes (refused, to unknown routes, with long paths)
+/// cannot flood the audit log: a burst is logged, the rest counted; no row
+/// of an unknown route is put on a session; paths are cut short.
+#[tokio::test]
+async fn an_audit_flood_is_bounded_counted_and_never_pinned_on_a_session() {
+    use ilc_console::journal::EntryKind;
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(dir.path());
+    let router = router_for(console.clone());
+    let long = "x".repeat(5000);
+    for i in 0..600 {
+        let uri = format!("/api/sessions/1/no-such-route-{i}/{long}");
+        let (s, _) = call(&router, "POST", &uri, Some(VIEWER), None).await;
+        assert_eq!(s, StatusCode::NOT_FOUND);
+    }
+    let (_, status) = call(&router, "GET", "/api/status", Some(VIEWER), None).await;
+    let dropped = status["audit_dropped"].as_u64().unwrap();
+    assert!(
+        dropped >= 600 - 200 - 20,
+        "at most a burst is logged: {dropped} dropped"
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let rows = loop {
+        let rows = console.journal_kind(None, EntryKind::Audit, 10_000).unwrap();
+        if rows.len() as u64 + dropped >= 600 {
+            break rows;
+        }
+        assert!(std::time::Instant::now() < deadline, "{} rows", rows.len());
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert!(rows.len() <= 220, "{} rows logged", rows.len());
+    for r in &rows {
+        assert_eq!(r.session, None, "an unknown route was put on session 1: {r:?}");
+        assert!(r.detail["path"].as_str().unwrap().chars().count() <= 256);
+        assert_eq!(r.detail["truncated"], true);
+    }
+    assert!(console.journal_kind(Some(1), EntryKind::Audit, 10).unwrap().is_empty());
 }

@@ -3,6 +3,11 @@
 //! writing. Locks: the lease's and the tickets' own mutexes, each held for
 //! a lookup; the journal is written by its writer thread, never here.
 
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Instant;
+
 use crate::access::{ControlLease, Principal, Takeover, Tickets, TokenStore};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
@@ -10,12 +15,27 @@ use crate::journal::{Entry, EntryKind, JournalWriter};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
+/// Audited requests one caller may log per second, on average…
+pub const AUDIT_RATE_PER_S: f64 = 20.0;
+/// …and in a burst.
+pub const AUDIT_BURST: f64 = 200.0;
+/// A logged path keeps at most this many characters.
+pub const MAX_AUDIT_PATH_CHARS: usize = 256;
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 pub struct Access {
     tokens: TokenStore,
     tickets: Tickets,
     lease: ControlLease,
     writer: JournalWriter,
     events: EventBus,
+    /// Each caller's audit budget: tokens left, and when it was last filled.
+    audit_budget: Mutex<HashMap<String, (f64, Instant)>>,
+    /// Audit entries not logged: over a caller's rate, or the queue full.
+    audit_dropped: AtomicU64,
 }
 
 impl Access {
@@ -26,6 +46,8 @@ impl Access {
             lease,
             writer,
             events,
+            audit_budget: Mutex::new(HashMap::new()),
+            audit_dropped: AtomicU64::new(0),
         }
     }
 
@@ -93,17 +115,51 @@ impl Access {
         self.tickets.redeem(ticket)
     }
 
-    /// Records an authenticated write through the API (off the caller's thread).
-    pub fn audit(&self, who: &Principal, method: &str, path: &str, status: u16) {
+    /// Records an authenticated write through the API (off the caller's
+    /// thread). `route` is the route it matched (`None`: no route, and so
+    /// no session either); the path is kept to [`MAX_AUDIT_PATH_CHARS`].
+    /// Past a caller's rate, or with the queue full, it is counted instead.
+    pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {
+        if !self.audit_allowed(&who.name) {
+            self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
         // `/api/sessions/{id}/…` belongs to that session.
-        let session = path
-            .strip_prefix("/api/sessions/")
-            .and_then(|rest| rest.split('/').next())
-            .and_then(|id| id.parse::<u64>().ok());
+        let session = route.filter(|r| r.starts_with("/api/sessions/{id}")).and_then(|_| {
+            path.strip_prefix("/api/sessions/")
+                .and_then(|rest| rest.split('/').next())
+                .and_then(|id| id.parse::<u64>().ok())
+        });
+        let kept: String = path.chars().take(MAX_AUDIT_PATH_CHARS).collect();
         let mut entry = Entry::new(EntryKind::Audit, who.name.clone()).detail(serde_json::json!({
-            "method": method, "path": path, "status": status, "role": who.role,
+            "method": method, "path": kept, "truncated": kept.len() < path.len(),
+            "route": route, "status": status, "role": who.role,
         }));
         entry.session = session;
-        self.writer.later(entry);
+        if !self.writer.later_audit(entry) {
+            self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// A token bucket per caller: [`AUDIT_BURST`] at once, then
+    /// [`AUDIT_RATE_PER_S`].
+    fn audit_allowed(&self, who: &str) -> bool {
+        let now = Instant::now();
+        let mut budgets = lock(&self.audit_budget);
+        let (tokens, at) = budgets.entry(who.to_string()).or_insert((AUDIT_BURST, now));
+        *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * AUDIT_RATE_PER_S).min(AUDIT_BURST);
+        *at = now;
+        if *tokens >= 1.0 {
+            *tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Audit entries not logged since start (over a caller's rate, or the
+    /// journal's queue full).
+    pub fn audit_dropped(&self) -> u64 {
+        self.audit_dropped.load(Ordering::Relaxed)
     }
 }

@@ -181,8 +181,14 @@ impl Console {
         self.access.redeem_ticket(ticket)
     }
 
-    pub fn audit(&self, who: &Principal, method: &str, path: &str, status: u16) {
-        self.access.audit(who, method, path, status)
+    pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {
+        self.access.audit(who, method, path, route, status)
+    }
+
+    /// Audit entries not logged since start (over a caller's rate, or the
+    /// journal's queue full), and other journal entries the full queue lost.
+    pub fn journal_dropped(&self) -> (u64, u64) {
+        (self.access.audit_dropped(), self.writer.dropped())
     }
 
     // ----- emergency stop -----

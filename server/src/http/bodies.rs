@@ -41,6 +41,12 @@ pub struct StatusBody {
     pub restore_failures: Vec<RestoreFailure>,
     /// WebSocket subscribers.
     pub viewers: usize,
+    /// Audited requests not logged since start: over a caller's rate (20/s,
+    /// bursts of 200) or with the journal's queue full.
+    pub audit_dropped: u64,
+    /// Other journal entries lost to a full queue since start (0 unless the
+    /// disk stalls for minutes).
+    pub journal_dropped: u64,
     pub version: String,
 }
 

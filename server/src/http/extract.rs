@@ -2,6 +2,7 @@
 
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{FromRequest, FromRequestParts, Path, Request};
+use axum::http::HeaderMap;
 use axum::http::request::Parts;
 use serde::de::DeserializeOwned;
 
@@ -41,6 +42,20 @@ impl FromRequestParts<AppState> for Caller {
     }
 }
 
+/// A page from another origin may not open the console's WebSocket with the
+/// user's credentials: when a browser sends `Origin`, it must be this host.
+fn same_origin(headers: &HeaderMap) -> bool {
+    let Some(origin) = headers.get("origin").and_then(|v| v.to_str().ok()) else {
+        return true; // not a browser
+    };
+    let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
+    let origin_host = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .unwrap_or("");
+    !host.is_empty() && origin_host == host
+}
+
 /// The caller of the WebSocket upgrade: the bearer header, a single-use
 /// `?ticket=` from `POST /api/ws-ticket` (what the browser uses), or
 /// `?token=` for clients that can do neither.
@@ -49,6 +64,14 @@ pub struct WsCaller(pub Principal);
 impl FromRequestParts<AppState> for WsCaller {
     type Rejection = ApiError;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        // Before any ticket is redeemed: a refused page never spends one.
+        if !same_origin(&parts.headers) {
+            return Err(ApiError::new(
+                axum::http::StatusCode::FORBIDDEN,
+                "forbidden",
+                "the WebSocket's Origin is not this console",
+            ));
+        }
         if let Some(ticket) = query_param(parts, "ticket") {
             return state.console.redeem_ticket(&ticket).map(WsCaller).ok_or_else(|| {
                 ApiError::new(

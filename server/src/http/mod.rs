@@ -5,6 +5,7 @@
 
 mod bodies;
 mod compare;
+mod downloads;
 mod error;
 mod extract;
 pub mod openapi;
@@ -25,6 +26,11 @@ use utoipa_axum::routes;
 pub use error::ApiError;
 pub use routes::MAX_SESSION_ID;
 pub use ws::SOCKET_MESSAGES;
+
+/// The bounds on WebSocket connections.
+pub mod ws_limits {
+    pub use super::ws::{MAX_SOCKETS, MAX_SOCKETS_PER_CALLER};
+}
 
 use crate::console::Console;
 
@@ -52,9 +58,15 @@ async fn audit(
         })
         .flatten();
     let (method, path) = (req.method().to_string(), req.uri().path().to_string());
+    let route = req
+        .extensions()
+        .get::<axum::extract::MatchedPath>()
+        .map(|m| m.as_str().to_string());
     let resp = next.run(req).await;
     if let Some(who) = who {
-        state.console.audit(&who, &method, &path, resp.status().as_u16());
+        state
+            .console
+            .audit(&who, &method, &path, route.as_deref(), resp.status().as_u16());
     }
     resp
 }

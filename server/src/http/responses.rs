@@ -81,3 +81,17 @@ pub enum RenderUnavailable {
     )]
     Unavailable(ErrorBody),
 }
+
+/// A streamed download (a trial's CSV or JSON, a bundle).
+#[derive(IntoResponses)]
+pub enum TooManyDownloads {
+    #[response(status = 429, description = "two downloads of this caller are streaming already")]
+    TooManyDownloads(ErrorBody),
+}
+
+/// A streamed download that renders nothing.
+#[derive(IntoResponses)]
+pub enum DownloadsBusy {
+    #[response(status = 503, description = "eight downloads are streaming already")]
+    Busy(ErrorBody),
+}

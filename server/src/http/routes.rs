@@ -10,10 +10,12 @@ use super::bodies::{
     ApprovedBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
     TicketBody, TreeJointBody, TrialBody,
 };
+use super::downloads::{DownloadSlot, stream};
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
 use super::responses::{
-    Conflict, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, TooLarge, Unauthorized,
+    Conflict, DownloadsBusy, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable,
+    TooLarge, TooManyDownloads, Unauthorized,
 };
 use crate::journal::JournalRow;
 use crate::session::{CreateSession, Preview, RestoreFailure, SessionView, SettingsPatch, TrialMeta};
@@ -21,6 +23,9 @@ use axum::extract::State;
 use ilc_core::kinematics::pose_error;
 
 type ApiResult<T> = Result<T, ApiError>;
+
+/// A recording is streamed in reads of this size.
+const MCAP_READ_CHUNK: usize = 64 * 1024;
 
 /// Runs `f` on a blocking thread at bulk priority (nice 10): slow work
 /// never holds a runtime thread, and yields the CPU to the ones answering.
@@ -95,6 +100,8 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
         sessions: c.session_count(),
         restore_failures: c.restore_failures().to_vec(),
         viewers: c.events().subscribers(),
+        audit_dropped: c.journal_dropped().0,
+        journal_dropped: c.journal_dropped().1,
         version: env!("CARGO_PKG_VERSION").into(),
     })
 }
@@ -352,8 +359,12 @@ pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiRes
     ),
     security(("bearer" = []))
 )]
-pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<SessionView>> {
-    Json(s.console.sessions())
+pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Response> {
+    let c = s.console.clone();
+    // A custom task's rows are in its view: serialised off the async workers.
+    let json = blocking(move || serde_json::to_vec(&c.sessions())).await?;
+    let json = json.map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string()))?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
 }
 
 #[utoipa::path(
@@ -689,31 +700,38 @@ pub async fn trials(
         Malformed,
         Unauthorized,
         NoSuchSession,
-        Conflict
+        Conflict,
+        TooManyDownloads, DownloadsBusy
     ),
     security(("bearer" = []))
 )]
 pub async fn trial_json(
     State(s): State<AppState>,
-    Caller(_): Caller,
+    Caller(p): Caller,
     Params((id, trial)): Params<(u64, usize)>,
-) -> ApiResult<Json<TrialBody>> {
+) -> ApiResult<Response> {
+    let slot = DownloadSlot::take(&p)?;
     let c = s.console.clone();
     let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
-    let n = data.times_s.len();
-    let reference_rows: Vec<[f64; 7]> = reference[..n.min(reference.len())]
-        .iter()
-        .map(|p| {
-            let t = p.translation.vector;
-            let q = p.rotation.coords;
-            [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
-        })
-        .collect();
-    Ok(Json(TrialBody {
-        joint_names: names,
-        reference_poses: reference_rows,
-        data,
-    }))
+    // Serialised on the download's own thread, streamed as it is written.
+    let body = stream(slot, "trial.json", move |out| {
+        let n = data.times_s.len();
+        let reference_poses = reference[..n.min(reference.len())]
+            .iter()
+            .map(|p| {
+                let t = p.translation.vector;
+                let q = p.rotation.coords;
+                [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+            })
+            .collect();
+        let body = TrialBody {
+            joint_names: names,
+            reference_poses,
+            data,
+        };
+        serde_json::to_writer(out, &body).map_err(std::io::Error::other)
+    });
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 #[utoipa::path(
@@ -726,17 +744,30 @@ pub async fn trial_json(
         Malformed,
         Unauthorized,
         NoSuchSession,
-        Conflict
+        Conflict,
+        TooManyDownloads, DownloadsBusy
     ),
     security(("bearer" = []))
 )]
 pub async fn trial_csv(
     State(s): State<AppState>,
-    Caller(_): Caller,
+    Caller(p): Caller,
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
+    let slot = DownloadSlot::take(&p)?;
     let c = s.console.clone();
     let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
+    let body = stream(slot, "data.csv", move |out| write_csv(out, &data, &names, &reference));
+    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
+}
+
+/// A trial as CSV, one row per sample, written as it goes.
+fn write_csv(
+    out: &mut impl std::io::Write,
+    data: &crate::recording::TrialData,
+    names: &[String],
+    reference: &[ilc_core::kinematics::Pose],
+) -> std::io::Result<()> {
     let mut header: Vec<String> = vec!["t".into()];
     header.extend(names.iter().map(|n| format!("cmd_{n}")));
     header.extend(names.iter().map(|n| format!("meas_{n}")));
@@ -752,8 +783,7 @@ pub async fn trial_csv(
             .iter()
             .map(|s| s.to_string()),
     );
-    let mut out = header.join(",");
-    out.push('\n');
+    writeln!(out, "{}", header.join(","))?;
     // Stored data are checked, not trusted: rows stop at the shortest series.
     let n = data
         .times_s
@@ -784,10 +814,9 @@ pub async fn trial_csv(
             }
             None => row.extend(std::iter::repeat_n(String::new(), 13).chain(["true".to_string()])),
         }
-        out.push_str(&row.join(","));
-        out.push('\n');
+        writeln!(out, "{}", row.join(","))?;
     }
-    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response())
+    Ok(())
 }
 
 #[utoipa::path(
@@ -816,7 +845,7 @@ pub async fn trial_mcap(
     // Streamed in 64 KiB reads: a long recording is never held in memory.
     let chunks = futures_util::stream::try_unfold(file, |mut file| async move {
         use tokio::io::AsyncReadExt;
-        let mut buf = vec![0u8; STREAM_CHUNK];
+        let mut buf = vec![0u8; MCAP_READ_CHUNK];
         let n = file.read(&mut buf).await?;
         buf.truncate(n);
         Ok::<_, std::io::Error>((n > 0).then_some((buf, file)))
@@ -976,11 +1005,13 @@ pub(super) fn report_page(html: String) -> Response {
         Unauthorized,
         NoSuchSession,
         Conflict,
-        RenderUnavailable
+        RenderUnavailable,
+        TooManyDownloads
     ),
     security(("bearer" = []))
 )]
-pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+pub async fn bundle_zip(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+    let download = DownloadSlot::take(&p)?;
     let c = s.console.clone();
     let slot = render_slot().await?;
     // The report and its plots are rendered first (a render slot held);
@@ -998,19 +1029,8 @@ pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id)
         },
     )
     .await??;
-    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<Vec<u8>>>(STREAM_CHUNKS_QUEUED);
-    tokio::task::spawn_blocking(move || {
-        crate::trial::bulk_priority();
-        let sink = ChannelWriter::new(tx.clone());
-        match crate::report::write_zip(&entries, sink).and_then(ChannelWriter::finish) {
-            Ok(()) => {}
-            // The client went away: nothing to tell anyone.
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
-            Err(e) => {
-                tracing::error!(session = id, error = %e, "bundle stream failed");
-                let _ = tx.blocking_send(Err(e));
-            }
-        }
+    let body = stream(download, "bundle.zip", move |out| {
+        crate::report::write_zip(&entries, out).map(|_| ())
     });
     let name = format!("attachment; filename=\"session-{id}.zip\"");
     Ok((
@@ -1018,63 +1038,9 @@ pub async fn bundle_zip(State(s): State<AppState>, Caller(_): Caller, Params(id)
             (header::CONTENT_TYPE, "application/zip".to_string()),
             (header::CONTENT_DISPOSITION, name),
         ],
-        axum::body::Body::from_stream(receiver_stream(rx)),
+        body,
     )
         .into_response())
-}
-
-/// Chunks a streamed download may have in flight: with 64 KiB chunks a
-/// slow client holds at most half a megabyte of it in memory.
-const STREAM_CHUNKS_QUEUED: usize = 8;
-const STREAM_CHUNK: usize = 64 * 1024;
-
-/// A blocking `Write` that hands 64 KiB chunks to an async response body,
-/// waiting while the client is slow; a dropped body is a broken pipe.
-struct ChannelWriter {
-    tx: tokio::sync::mpsc::Sender<std::io::Result<Vec<u8>>>,
-    buf: Vec<u8>,
-}
-
-impl ChannelWriter {
-    fn new(tx: tokio::sync::mpsc::Sender<std::io::Result<Vec<u8>>>) -> ChannelWriter {
-        ChannelWriter {
-            tx,
-            buf: Vec::with_capacity(STREAM_CHUNK),
-        }
-    }
-    fn send(&mut self) -> std::io::Result<()> {
-        if self.buf.is_empty() {
-            return Ok(());
-        }
-        let chunk = std::mem::replace(&mut self.buf, Vec::with_capacity(STREAM_CHUNK));
-        self.tx
-            .blocking_send(Ok(chunk))
-            .map_err(|_| std::io::Error::from(std::io::ErrorKind::BrokenPipe))
-    }
-    fn finish(mut self) -> std::io::Result<()> {
-        self.send()
-    }
-}
-
-impl std::io::Write for ChannelWriter {
-    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
-        let room = STREAM_CHUNK - self.buf.len();
-        let n = room.min(data.len());
-        self.buf.extend_from_slice(&data[..n]);
-        if self.buf.len() == STREAM_CHUNK {
-            self.send()?;
-        }
-        Ok(n)
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-fn receiver_stream(
-    rx: tokio::sync::mpsc::Receiver<std::io::Result<Vec<u8>>>,
-) -> impl futures_util::Stream<Item = std::io::Result<Vec<u8>>> {
-    futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|item| (item, rx)) })
 }
 
 #[utoipa::path(

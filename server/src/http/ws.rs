@@ -11,22 +11,9 @@ use super::AppState;
 use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::WsCaller;
-use axum::http::{HeaderMap, StatusCode};
+use crate::access::Principal;
+use axum::http::StatusCode;
 use axum::response::IntoResponse;
-
-/// A page from another origin may not open the console's WebSocket with the
-/// user's credentials: when a browser sends `Origin`, it must be this host.
-fn same_origin(headers: &HeaderMap) -> bool {
-    let Some(origin) = headers.get("origin").and_then(|v| v.to_str().ok()) else {
-        return true; // not a browser
-    };
-    let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
-    let origin_host = origin
-        .strip_prefix("http://")
-        .or_else(|| origin.strip_prefix("https://"))
-        .unwrap_or("");
-    !host.is_empty() && origin_host == host
-}
 
 #[utoipa::path(
     get,
@@ -43,13 +30,14 @@ fn same_origin(headers: &HeaderMap) -> bool {
         (status = 401, description = "no valid bearer token or ticket", body = ErrorBody),
         (status = 403, description = "the Origin is not this console", body = ErrorBody),
         (status = 426, description = "the connection cannot be upgraded", body = ErrorBody),
+        (status = 429, description = "this caller has 64 sockets open already", body = ErrorBody),
+        (status = 503, description = "the console has 1024 sockets open already", body = ErrorBody),
     ),
     security(("bearer" = []), ())
 )]
 pub async fn upgrade(
     State(s): State<AppState>,
     WsCaller(p): WsCaller,
-    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
     // The upgrade's own refusals (plain text in axum) in the API's error shape.
@@ -65,14 +53,10 @@ pub async fn upgrade(
             return ApiError::new(status, code, e.body_text()).into_response();
         }
     };
-    if !same_origin(&headers) {
-        return ApiError::new(
-            StatusCode::FORBIDDEN,
-            "forbidden",
-            "the WebSocket's Origin is not this console",
-        )
-        .into_response();
-    }
+    let slot = match SocketSlot::take(&p) {
+        Ok(slot) => slot,
+        Err(e) => return e.into_response(),
+    };
     // Subscribe before the upgrade completes so nothing published after the
     // 101 response is missed.
     let rx = s.console.events().subscribe();
@@ -80,7 +64,10 @@ pub async fn upgrade(
     // Viewers only listen: small messages, and few of them.
     ws.max_message_size(MAX_INCOMING_BYTES)
         .max_frame_size(MAX_INCOMING_BYTES)
-        .on_upgrade(move |socket| forward(socket, rx, hello))
+        .on_upgrade(move |socket| async move {
+            let _slot = slot;
+            forward(socket, rx, hello).await
+        })
 }
 
 /// The socket's own messages beside the console's events: `hello` opens
@@ -134,6 +121,51 @@ async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver
                     }
                 }
             },
+        }
+    }
+}
+
+/// Sockets one caller (a token's name) may hold open at once.
+pub const MAX_SOCKETS_PER_CALLER: usize = 64;
+/// Sockets the console holds open at once, over every caller.
+pub const MAX_SOCKETS: usize = 1024;
+
+static OPEN: std::sync::Mutex<Option<std::collections::HashMap<String, usize>>> = std::sync::Mutex::new(None);
+
+/// One open socket's place, given back when the socket closes.
+struct SocketSlot {
+    caller: String,
+}
+
+impl SocketSlot {
+    /// 429 past the caller's share, 503 past the console's.
+    fn take(p: &Principal) -> Result<SocketSlot, ApiError> {
+        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+        let open = open.get_or_insert_with(Default::default);
+        if open.get(&p.name).copied().unwrap_or(0) >= MAX_SOCKETS_PER_CALLER {
+            return Err(ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "too_many_sockets",
+                format!("{MAX_SOCKETS_PER_CALLER} sockets of yours are open; close one first"),
+            ));
+        }
+        if open.values().sum::<usize>() >= MAX_SOCKETS {
+            return Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "busy",
+                format!("{MAX_SOCKETS} sockets are open; retry later"),
+            ));
+        }
+        *open.entry(p.name.clone()).or_default() += 1;
+        Ok(SocketSlot { caller: p.name.clone() })
+    }
+}
+
+impl Drop for SocketSlot {
+    fn drop(&mut self) {
+        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(n) = open.as_mut().and_then(|o| o.get_mut(&self.caller)) {
+            *n -= 1;
         }
     }
 }

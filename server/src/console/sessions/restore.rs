@@ -113,9 +113,15 @@ impl Sessions {
         Ok(())
     }
 
-    /// Books a trial that was running when the console died: the recording
-    /// is repaired and read back, and the trial listed as `interrupted`.
+    /// Books a trial that was running when the console died, listed as
+    /// `interrupted`. A data file the bookkeeping already wrote (it is
+    /// written whole or not at all) is kept as it is, poses and all;
+    /// otherwise the recording is repaired and read back.
     fn recover_in_flight(&self, manifest: &mut Manifest, f: InFlight) -> Result<()> {
+        if let Ok(data) = self.store.load_trial(manifest.id, f.trial) {
+            let reason = "interrupted: the console stopped while booking the trial; its data were kept".to_string();
+            return self.book_interrupted(manifest, f, &data, reason, serde_json::json!({"data_file_kept": true}));
+        }
         let path = self.store.trial_mcap(manifest.id, f.trial);
         let recovered = if path.exists() {
             recover(&path).map_err(ConsoleError::Storage)?
@@ -144,7 +150,21 @@ impl Sessions {
             aborted: Some(reason.clone()),
         };
         self.store.save_trial(manifest.id, &data)?;
+        let detail = serde_json::json!({"messages_recovered": recovered.messages});
+        self.book_interrupted(manifest, f, &data, reason, detail)
+    }
+
+    /// Lists an interrupted trial in `manifest` and journals it.
+    fn book_interrupted(
+        &self,
+        manifest: &mut Manifest,
+        f: InFlight,
+        data: &TrialData,
+        reason: String,
+        mut detail: serde_json::Value,
+    ) -> Result<()> {
         let samples = data.times_s.len();
+        let poses = data.measured_poses.as_ref().map_or(0, Vec::len);
         manifest.trials.push(TrialMeta {
             trial: f.trial,
             approved_by: f.approved_by.clone(),
@@ -163,18 +183,20 @@ impl Sessions {
             samples,
             recording_error: None,
         });
+        detail["approved_by"] = serde_json::json!(f.approved_by);
+        detail["plan_id"] = serde_json::json!(f.plan_id);
+        detail["samples_recovered"] = serde_json::json!(samples);
+        detail["poses_recovered"] = serde_json::json!(poses);
         let entry = Entry::new(EntryKind::TrialInterrupted, "console")
             .session(manifest.id)
             .trial(f.trial)
-            .detail(serde_json::json!({
-                "approved_by": f.approved_by, "plan_id": f.plan_id,
-                "samples_recovered": samples, "messages_recovered": recovered.messages,
-            }));
+            .detail(detail);
         self.journal.commit(manifest, &entry)?;
         tracing::warn!(
             session = manifest.id,
             trial = f.trial,
             samples,
+            poses,
             "recovered a trial the console was running when it stopped"
         );
         Ok(())
