@@ -42,6 +42,8 @@ struct Faults {
     mocap_turn: Mutex<Option<ilc_core::nalgebra::UnitQuaternion<f64>>>,
     /// Panic on this mocap poll (1-based; 0: never). Cleared once it fired.
     panic_at_poll: AtomicU64,
+    /// Panic on the next state read, once (between trials: the idle heartbeat).
+    panic_on_state: std::sync::atomic::AtomicBool,
     sends: AtomicU64,
     holds: AtomicU64,
     polls: AtomicU64,
@@ -70,6 +72,9 @@ impl RobotLink for FaultyLink {
         self.inner.send(seq, positions)
     }
     fn state(&mut self) -> Result<JointState, LinkError> {
+        if self.faults.panic_on_state.swap(false, Ordering::SeqCst) {
+            panic!("injected panic in a state read");
+        }
         let mut s = self.inner.state()?;
         let n = self.faults.sends.load(Ordering::SeqCst);
         let from = |a: &AtomicU64| {
@@ -962,4 +967,32 @@ fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
     assert_eq!(row.detail["poses_recovered"], samples);
     assert_eq!(row.detail["data_file_kept"], true);
     console.shutdown(Duration::from_secs(10));
+}
+
+/// A panic in the idle heartbeat (a backend's state read between trials)
+/// holds the robot and leaves the control thread running: the next trial
+/// runs, and the e-stop still holds at once.
+#[test]
+fn a_panic_in_the_idle_heartbeat_holds_and_the_control_thread_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    let console = Console::new(options(dir.path()), hw).unwrap();
+    let id = session(&console);
+    let ticks = console.hardware_status().idle_ticks;
+    let holds = faults.holds.load(Ordering::SeqCst);
+    faults.panic_on_state.store(true, Ordering::SeqCst);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while faults.panic_on_state.load(Ordering::SeqCst) || console.hardware_status().idle_ticks < ticks + 2 {
+        assert!(Instant::now() < deadline, "the idle heartbeat stopped after the panic");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(faults.holds.load(Ordering::SeqCst) > holds, "the panic held the robot");
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+    let before = faults.holds.load(Ordering::SeqCst);
+    console.emergency_stop(&alice());
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while faults.holds.load(Ordering::SeqCst) == before {
+        assert!(Instant::now() < deadline, "no hold after the e-stop");
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }

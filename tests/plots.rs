@@ -269,3 +269,53 @@ async fn the_comparison_overlay_matches_its_reference() {
     assert_eq!((img.width, img.height), (1100, 620));
     check_reference("plot-comparison", &img);
 }
+
+/// Every plot of the longest trial the bounds allow (600 s at 120 Hz,
+/// 72 001 samples of 15 joints) renders, at the size the report uses.
+#[test]
+fn every_plot_of_a_trial_at_the_duration_bound_renders() {
+    use ilc_console::plots::{PlotData, PlotKind, figure};
+    use ilc_core::kinematics::Pose;
+    use ilc_core::nalgebra::{Translation3, UnitQuaternion};
+    let robot = common::humanoid();
+    let n = 72_001;
+    let pose = |i: usize, wobble: f64| {
+        let t = i as f64 / 120.0;
+        Pose::from_parts(
+            Translation3::new(
+                0.45,
+                -0.22 + 0.15 * (t * 0.7).sin(),
+                1.3 + 0.07 * (t * 1.4).sin() + wobble,
+            ),
+            UnitQuaternion::identity(),
+        )
+    };
+    let reference: Vec<Pose> = (0..n).map(|i| pose(i, 0.0)).collect();
+    let measured: Vec<Pose> = (0..n).map(|i| pose(i, 1e-3 * ((i % 97) as f64 / 97.0))).collect();
+    let joints = robot.model.dof();
+    let command: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..joints)
+                .map(|k| 0.1 * ((i as f64 / 500.0) + k as f64).sin())
+                .collect()
+        })
+        .collect();
+    let data = PlotData {
+        sample_period_s: 1.0 / 120.0,
+        reference,
+        first: Some((1, measured.clone())),
+        latest: Some((2, measured)),
+        e_norms: vec![(1, 1e-3), (2, 1e-4)],
+        command: Some((2, command)),
+        joint_names: robot.model.joint_names().map(String::from).collect(),
+        limits: robot.model.joints().iter().map(|j| (j.lower, j.upper)).collect(),
+    };
+    let renderer = ilc_plot::Renderer::new().expect("a graphics adapter (llvmpipe) for the plot tests");
+    for kind in PlotKind::ALL {
+        let height = if kind == PlotKind::Joints { 900 } else { 620 };
+        let img = renderer
+            .render(&figure(kind, &data, 1100, height, 96.0))
+            .unwrap_or_else(|e| panic!("{} did not render: {e}", kind.name()));
+        assert_eq!((img.width, img.height), (1100, height));
+    }
+}

@@ -22,6 +22,10 @@ pub enum RenderError {
     BadDpi(f32),
     #[error("reading the rendered image back failed: {0}")]
     Readback(String),
+    #[error("the figure needs a {bytes}-byte vertex buffer; the device allows {max}")]
+    TooComplex { bytes: u64, max: u64 },
+    #[error("the graphics device refused the figure: {0}")]
+    Validation(String),
 }
 
 #[repr(C)]
@@ -446,6 +450,13 @@ impl Renderer {
             },
             size,
         );
+        let max = d.limits().max_buffer_size;
+        let bytes = (vertices.len().max(text_quads.len()).max(1) * std::mem::size_of::<Vertex>()) as u64;
+        if bytes > max {
+            return Err(RenderError::TooComplex { bytes, max });
+        }
+        // Whatever else the device refuses is an error here, never a panic.
+        let scope = d.push_error_scope(wgpu::ErrorFilter::Validation);
         let view_buf = d.create_buffer(&wgpu::BufferDescriptor {
             label: Some("view"),
             size: 16,
@@ -548,6 +559,9 @@ impl Renderer {
             size,
         );
         self.queue.submit([enc.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Validation(e.to_string()));
+        }
         let slice = readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {

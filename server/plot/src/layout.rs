@@ -344,7 +344,7 @@ fn panel_scene(
                 None => {
                     if run.len() > 1 && se.width_px > 0.0 {
                         data.push(Prim::Polyline {
-                            points: std::mem::take(&mut run),
+                            points: thin(std::mem::take(&mut run)),
                             color: se.color,
                             width: se.width_px * s,
                             style: se.style,
@@ -356,7 +356,7 @@ fn panel_scene(
         }
         if run.len() > 1 && se.width_px > 0.0 {
             data.push(Prim::Polyline {
-                points: run,
+                points: thin(run),
                 color: se.color,
                 width: se.width_px * s,
                 style: se.style,
@@ -476,5 +476,104 @@ mod tests {
         assert_eq!(nice_ticks(-0.13, 0.27, 4), vec![-0.1, 0.0, 0.1, 0.2]);
         assert_eq!(tick_label(0.25, 0.05), "0.25");
         assert_eq!(tick_label(3e-5, 1e-5), "3.0e-5");
+    }
+}
+
+/// A line's pixel points, thinned to what the pixels can show, so a trial
+/// of any length draws with a bounded number of vertices. Where x never
+/// goes back (a time series), each pixel column keeps its first and last
+/// point and its lowest and highest, in order: a one-sample spike still
+/// shows. Elsewhere (a path), no two kept points in a row are within a
+/// quarter pixel.
+pub fn thin(run: Vec<[f32; 2]>) -> Vec<[f32; 2]> {
+    if run.len() < 5 {
+        return run;
+    }
+    if run.windows(2).all(|w| w[1][0] >= w[0][0]) {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < run.len() {
+            let column = run[i][0].floor();
+            let (mut lo, mut hi, mut j) = (i, i, i);
+            while j < run.len() && run[j][0].floor() == column {
+                if run[j][1] < run[lo][1] {
+                    lo = j;
+                }
+                if run[j][1] > run[hi][1] {
+                    hi = j;
+                }
+                j += 1;
+            }
+            let mut keep = [i, lo, hi, j - 1];
+            keep.sort_unstable();
+            let mut last = usize::MAX;
+            for k in keep {
+                if k != last {
+                    out.push(run[k]);
+                    last = k;
+                }
+            }
+            i = j;
+        }
+        out
+    } else {
+        let mut out = vec![run[0]];
+        for &p in &run[1..run.len() - 1] {
+            let q = out[out.len() - 1];
+            if (p[0] - q[0]).abs() + (p[1] - q[1]).abs() >= 0.25 {
+                out.push(p);
+            }
+        }
+        out.push(run[run.len() - 1]);
+        out
+    }
+}
+
+#[cfg(test)]
+mod thin_tests {
+    use super::thin;
+
+    #[test]
+    fn a_long_series_keeps_a_few_points_per_column_and_its_spike() {
+        // 72 001 samples (600 s at 120 Hz) across 1000 px, one spike.
+        let n = 72_001;
+        let run: Vec<[f32; 2]> = (0..n)
+            .map(|i| {
+                let x = i as f32 * 1000.0 / n as f32;
+                [
+                    x,
+                    if i == 40_000 {
+                        900.0
+                    } else {
+                        100.0 + (i as f32 * 0.01).sin()
+                    },
+                ]
+            })
+            .collect();
+        let thinned = thin(run.clone());
+        assert!(thinned.len() <= 4 * 1001, "{} points", thinned.len());
+        assert!(thinned.contains(&run[40_000]), "the spike is kept");
+        assert_eq!(thinned[0], run[0]);
+        assert_eq!(*thinned.last().unwrap(), run[n - 1]);
+        assert!(thinned.windows(2).all(|w| w[1][0] >= w[0][0]), "order kept");
+    }
+
+    #[test]
+    fn a_path_that_turns_back_keeps_its_ends_and_drops_only_sub_pixel_steps() {
+        let run: Vec<[f32; 2]> = (0..10_000)
+            .map(|i| {
+                let a = i as f32 * 0.001;
+                [100.0 + 50.0 * a.cos(), 100.0 + 50.0 * a.sin()]
+            })
+            .collect();
+        let thinned = thin(run.clone());
+        assert!(thinned.len() < run.len() / 2, "{} points", thinned.len());
+        assert_eq!(thinned[0], run[0]);
+        assert_eq!(*thinned.last().unwrap(), run[run.len() - 1]);
+        assert!(
+            thinned
+                .windows(2)
+                .all(|w| (w[1][0] - w[0][0]).abs() + (w[1][1] - w[0][1]).abs() < 2.0)
+        );
     }
 }

@@ -221,7 +221,18 @@ fn control_loop(
                 interlock.note_hold();
                 return;
             }
-            Err(RecvTimeoutError::Timeout) => idle_tick(&mut hw, &status, &mut held, exec.held_settle_s),
+            Err(RecvTimeoutError::Timeout) => {
+                // A panic in a backend's heartbeat must not end the thread
+                // that carries the e-stop: the robot holds and the loop goes on.
+                let ticked = catch_unwind(AssertUnwindSafe(|| {
+                    idle_tick(&mut hw, &status, &mut held, exec.held_settle_s)
+                }));
+                if let Err(p) = ticked {
+                    tracing::error!(panic = %panic_text(&*p), "the idle heartbeat panicked; holding");
+                    hold(hw.link.as_mut(), "a panic in the idle heartbeat");
+                    held.since = Instant::now();
+                }
+            }
         }
     }
 }
