@@ -38,10 +38,13 @@ fn modules(src: &Path) -> BTreeMap<Vec<String>, String> {
         .collect()
 }
 
-/// The text without comments and string literals.
+/// The text without comments, string and char literals; a string that
+/// is a module path (`deserialize_with = "super::json::integer"`) is kept,
+/// since it is a reference too.
 fn strip(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
     let b = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let ident = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
     let mut i = 0;
     while i < b.len() {
         if b[i..].starts_with(b"//") {
@@ -49,23 +52,65 @@ fn strip(text: &str) -> String {
                 i += 1;
             }
         } else if b[i..].starts_with(b"/*") {
-            i += 2;
-            while i + 1 < b.len() && !b[i..].starts_with(b"*/") {
-                i += 1;
+            // Block comments nest.
+            let mut depth = 0;
+            while i < b.len() {
+                if b[i..].starts_with(b"/*") {
+                    depth += 1;
+                    i += 2;
+                } else if b[i..].starts_with(b"*/") {
+                    depth -= 1;
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                } else {
+                    i += 1;
+                }
             }
-            i += 2;
+        } else if b[i] == b'r' && (i == 0 || !ident(b[i - 1])) && {
+            let hashes = b[i + 1..].iter().take_while(|&&c| c == b'#').count();
+            b.get(i + 1 + hashes) == Some(&b'"')
+        } {
+            // A raw string: r"…", r#"…"#.
+            let hashes = b[i + 1..].iter().take_while(|&&c| c == b'#').count();
+            let start = i + 2 + hashes;
+            let close: Vec<u8> = std::iter::once(b'"').chain(std::iter::repeat_n(b'#', hashes)).collect();
+            let end = (start..b.len())
+                .find(|&k| b[k..].starts_with(&close))
+                .unwrap_or(b.len());
+            out.push_str(&kept(&text[start..end]));
+            i = end + close.len();
         } else if b[i] == b'"' {
+            let start = i + 1;
             i += 1;
             while i < b.len() && b[i] != b'"' {
                 i += if b[i] == b'\\' { 2 } else { 1 };
             }
+            out.push_str(&kept(&text[start..i.min(b.len())]));
+            i += 1;
+        } else if b[i] == b'\'' && (b.get(i + 2) == Some(&b'\'') || b.get(i + 1) == Some(&b'\\')) {
+            // A char literal ('"', '\'', '\u{7f}'), not a lifetime.
+            i += if b[i + 1] == b'\\' { 2 } else { 1 };
+            while i < b.len() && b[i] != b'\'' {
+                i += 1;
+            }
             i += 1;
         } else {
-            out.push(b[i] as char);
-            i += 1;
+            let c = text[i..].chars().next().unwrap();
+            out.push(c);
+            i += c.len_utf8();
         }
     }
     out
+}
+
+/// A string's text if it names a module path, else a space.
+fn kept(s: &str) -> String {
+    let path = (s.starts_with("crate::") || s.starts_with("super::"))
+        && s.chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == ':');
+    if path { format!(" {s} ") } else { " ".to_string() }
 }
 
 /// `a::{b, c::{d, e}}` written out as `a::b a::c::d a::c::e`.
@@ -238,7 +283,7 @@ fn the_check_finds_cycles_between_modules_and_inside_folders() {
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
         std::fs::write(p, text).unwrap();
     };
-    write("lib.rs", "pub mod a; pub mod b; pub mod c;");
+    write("lib.rs", "pub mod a; pub mod b; pub mod c; pub mod d;");
     // a → b through a file deep inside a, b → a through a group import.
     write("a/mod.rs", "mod inner;");
     write("a/inner/deep.rs", "fn f() { crate::b::g(); }");
@@ -248,9 +293,20 @@ fn the_check_finds_cycles_between_modules_and_inside_folders() {
     write("c/mod.rs", "mod x; mod y; mod z;");
     write("c/x.rs", "use super::y::Y; // crate::a in a comment is no reference");
     write("c/y.rs", "use super::{x::X, z};");
-    write("c/z.rs", "const S: &str = \"crate::a::b\";");
+    // Strings are no references, but a path in an attribute's string is;
+    // char literals and raw strings do not hide what follows them.
+    write(
+        "c/z.rs",
+        "const S: &str = \"crate::a::b is text\"; const Q: char = '\"'; const R: &str = r#\"a \"quoted\" b\"#;",
+    );
+    // Inside d/: p → q through a path in an attribute's string, q → p
+    // after a char literal that is a quote.
+    write("d/mod.rs", "mod p; mod q;");
+    write("d/p.rs", "#[serde(with = \"super::q::conv\")] struct A;");
+    write("d/q.rs", "const C: char = '\"'; use super::p::A;");
     let found = cycles_in(dir.path());
-    assert_eq!(found.len(), 2, "{found:?}");
+    assert_eq!(found.len(), 3, "{found:?}");
     assert!(found[0].starts_with("in /: a → b → a"), "{found:?}");
     assert!(found[1].starts_with("in c/: x → y → x"), "{found:?}");
+    assert!(found[2].starts_with("in d/: p → q → p"), "{found:?}");
 }

@@ -996,3 +996,39 @@ fn a_panic_in_the_idle_heartbeat_holds_and_the_control_thread_goes_on() {
         std::thread::sleep(Duration::from_millis(5));
     }
 }
+
+/// A trial whose recording cannot even be created never starts: the
+/// approval is refused, the plan waits again, the robot is free, and the
+/// journal says so, so a restart books no trial that never ran.
+#[test]
+fn a_trial_that_cannot_start_is_stored_as_not_started() {
+    use ilc_console::journal::EntryKind;
+    let dir = tempfile::tempdir().unwrap();
+    let (id, folder) = {
+        let console = Console::new(options(dir.path()), sim_hardware(Pacing::Fast)).unwrap();
+        let id = session(&console);
+        let preview = console.plan(&alice(), id).unwrap();
+        // A file where the session's folder goes: the recording cannot be made.
+        let folder = dir.path().join(format!("sessions/{id:06}"));
+        assert!(!folder.exists());
+        std::fs::write(&folder, b"in the way").unwrap();
+        let refused = console
+            .approve(&alice(), id, Some(&preview.plan_id), false)
+            .unwrap_err();
+        assert!(refused.to_string().contains("cannot create"), "{refused}");
+        assert_eq!(console.session(id).unwrap().state, SessionState::PendingApproval);
+        assert!(!console.trial_running(), "the robot is free again");
+        let rows = console.journal_kind(Some(id), EntryKind::TrialNotStarted, 10).unwrap();
+        assert_eq!(rows.len(), 1, "{rows:?}");
+        console.shutdown(Duration::from_secs(10));
+        (id, folder)
+    };
+    std::fs::remove_file(&folder).unwrap();
+    let console = Console::new(options(dir.path()), sim_hardware(Pacing::Fast)).unwrap();
+    assert!(
+        console.trials(id).unwrap().is_empty(),
+        "no trial was booked for the start that failed"
+    );
+    console.take_control(&alice(), None).unwrap();
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+}

@@ -37,6 +37,9 @@ pub enum ConsoleError {
     EstopLatched,
     #[error("another trial is executing on the robot")]
     RobotBusy,
+    /// Auto-approval was turned off (or narrowed) while the plan was made.
+    #[error("auto-approval no longer admits this plan; approve it by hand")]
+    AutoApprovalWithdrawn,
     #[error("a trial is still stopping")]
     TrialStopping,
     #[error("the console is shutting down")]

@@ -55,6 +55,14 @@ use ilc_core::kinematics::Pose;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
+/// Who approved a trial: an operator, or the session's auto-approval
+/// (journalled as `auto (<operator>)`, the operator who planned it).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum ApprovedBy {
+    Operator,
+    AutoApproval,
+}
+
 pub struct ConsoleOptions {
     pub robot: LoadedRobot,
     pub data_dir: PathBuf,
@@ -197,12 +205,17 @@ impl Console {
     /// Honoured from any authenticated caller. Touches only atomics and
     /// channels: the control thread sends the hold within one period.
     pub fn emergency_stop(&self, p: &Principal) {
+        let was_latched = self.trials.latched();
         self.trials.trip(StopRequest::EmergencyStop);
-        self.events.publish(&Event::EmergencyStop {
-            by: p.name.clone(),
-            latched: true,
-        });
-        self.writer.later(Entry::new(EntryKind::EmergencyStop, p.name.clone()));
+        // Told and journalled once per latch: pressing it again holds the
+        // robot again, but a flood of presses floods no one.
+        if !was_latched {
+            self.events.publish(&Event::EmergencyStop {
+                by: p.name.clone(),
+                latched: true,
+            });
+            self.writer.later(Entry::new(EntryKind::EmergencyStop, p.name.clone()));
+        }
     }
 
     pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
@@ -271,7 +284,12 @@ impl Console {
                 ?bounds,
                 "auto-approved within bounds"
             );
-            self.start_trial(id, Some(&planned.preview.plan_id), false, &auto)?;
+            let plan_id = Some(&planned.preview.plan_id);
+            match self.start_trial(id, plan_id, false, &auto, ApprovedBy::AutoApproval) {
+                // Turned off meanwhile: the plan waits for an operator.
+                Err(ConsoleError::AutoApprovalWithdrawn) => {}
+                other => other?,
+            }
         }
         Ok(planned.preview)
     }
@@ -289,17 +307,27 @@ impl Console {
     /// runs on the control thread once the approval is durable.
     pub fn approve(&self, p: &Principal, id: u64, plan_id: Option<&PlanId>, learn_despite_gaps: bool) -> Result<()> {
         self.access.require(p)?;
-        self.start_trial(id, plan_id, learn_despite_gaps, p)
+        self.start_trial(id, plan_id, learn_despite_gaps, p, ApprovedBy::Operator)
     }
 
     /// Session, then robot, then session again: the approval made durable
     /// with the robot reserved, the job handed to the control thread, and
     /// its record booked by the session when the trial ends.
-    fn start_trial(&self, id: u64, plan_id: Option<&PlanId>, learn_despite_gaps: bool, by: &Principal) -> Result<()> {
+    fn start_trial(
+        &self,
+        id: u64,
+        plan_id: Option<&PlanId>,
+        learn_despite_gaps: bool,
+        by: &Principal,
+        how: ApprovedBy,
+    ) -> Result<()> {
         self.trials.check_accepting()?;
+        let auto = how == ApprovedBy::AutoApproval;
         let (launch, token) = self
             .sessions
-            .begin_trial(id, plan_id, &by.name, learn_despite_gaps, || self.trials.begin())?;
+            .begin_trial(id, plan_id, (&by.name, auto), learn_despite_gaps, || {
+                self.trials.begin()
+            })?;
         let sessions = self.sessions.clone();
         let ctx = launch.ctx;
         let job = TrialJob {
@@ -313,8 +341,10 @@ impl Console {
                 drop(token);
             }),
         };
-        if let Err(e) = self.trials.run(job) {
+        if let Err((e, job)) = self.trials.run(job) {
             self.sessions.undo_start(launch.undo, &e);
+            // The robot's token goes with the job, after the undo.
+            drop(job);
             return Err(e);
         }
         Ok(())
@@ -334,9 +364,11 @@ impl Console {
                 .sessions
                 .drop_plan(&p.name, id, Some("aborted before execution".into()))
             {
-                // Approved meanwhile: stop that trial instead.
+                // Approved meanwhile: stop that trial, if it is still this session's.
                 Err(ConsoleError::NothingPending(_)) => {
-                    self.trials.trip(StopRequest::OperatorAbort);
+                    if matches!(self.sessions.abort_target(id)?, AbortTarget::Executing) {
+                        self.trials.trip(StopRequest::OperatorAbort);
+                    }
                     self.sessions.view(id)
                 }
                 other => other,
@@ -512,6 +544,11 @@ impl Console {
             tracing::error!("the sweep did not stop before the shutdown deadline");
         }
         self.trials.stop();
+        // What was queued (the e-stop, control changes, audit rows) lands
+        // before the shutdown's own entry.
+        if !self.writer.flush(deadline) {
+            tracing::error!("the journal's queue did not drain before the shutdown deadline");
+        }
         self.sessions.journal_now(&Entry::new(EntryKind::Shutdown, "console"));
     }
 }

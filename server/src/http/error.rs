@@ -61,6 +61,7 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
+            ConsoleError::AutoApprovalWithdrawn => (StatusCode::CONFLICT, "conflict"),
             ConsoleError::Registration(_) => (StatusCode::CONFLICT, "registration"),
             ConsoleError::Calibration(_) => (StatusCode::CONFLICT, "calibration"),
             ConsoleError::Floor(_) => (StatusCode::CONFLICT, "floor"),

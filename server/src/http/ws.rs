@@ -82,8 +82,19 @@ const MAX_INCOMING_BYTES: usize = 4096;
 /// Messages a client may send per second before it is disconnected.
 const MAX_INCOMING_PER_S: u32 = 20;
 
+/// A client that takes nothing for this long is dropped (its place freed).
+const SEND_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
+
+/// Sends `message`; false when the client is gone or stopped reading.
+async fn send(socket: &mut WebSocket, message: Message) -> bool {
+    matches!(
+        tokio::time::timeout(SEND_TIMEOUT, socket.send(message)).await,
+        Ok(Ok(()))
+    )
+}
+
 async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<str>>, hello: String) {
-    if socket.send(Message::Text(hello.into())).await.is_err() {
+    if !send(&mut socket, Message::Text(hello.into())).await {
         return;
     }
     let (mut window, mut count) = (std::time::Instant::now(), 0u32);
@@ -91,13 +102,13 @@ async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver
         tokio::select! {
             event = rx.recv() => match event {
                 Ok(text) => {
-                    if socket.send(Message::Text(text.as_ref().into())).await.is_err() {
+                    if !send(&mut socket, Message::Text(text.as_ref().into())).await {
                         return;
                     }
                 }
                 Err(RecvError::Lagged(missed)) => {
                     let note = json!({"type": LAGGED, "missed": missed}).to_string();
-                    if socket.send(Message::Text(note.into())).await.is_err() {
+                    if !send(&mut socket, Message::Text(note.into())).await {
                         return;
                     }
                 }
@@ -116,7 +127,7 @@ async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver
                             code: axum::extract::ws::close_code::POLICY,
                             reason: "more than 20 messages per second".into(),
                         };
-                        let _ = socket.send(Message::Close(Some(close))).await;
+                        send(&mut socket, Message::Close(Some(close))).await;
                         return;
                     }
                 }
@@ -164,8 +175,13 @@ impl SocketSlot {
 impl Drop for SocketSlot {
     fn drop(&mut self) {
         let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(n) = open.as_mut().and_then(|o| o.get_mut(&self.caller)) {
+        if let Some(open) = open.as_mut()
+            && let Some(n) = open.get_mut(&self.caller)
+        {
             *n -= 1;
+            if *n == 0 {
+                open.remove(&self.caller);
+            }
         }
     }
 }

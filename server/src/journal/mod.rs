@@ -59,6 +59,8 @@ pub enum EntryKind {
     TrialStarted,
     TrialEnded,
     TrialInterrupted,
+    /// An approved trial that never reached the control thread.
+    TrialNotStarted,
     EmergencyStop,
     EmergencyStopReset,
     ControlTaken,
@@ -89,6 +91,7 @@ impl EntryKind {
             EntryKind::TrialStarted => "trial_started",
             EntryKind::TrialEnded => "trial_ended",
             EntryKind::TrialInterrupted => "trial_interrupted",
+            EntryKind::TrialNotStarted => "trial_not_started",
             EntryKind::EmergencyStop => "emergency_stop",
             EntryKind::EmergencyStopReset => "emergency_stop_reset",
             EntryKind::ControlTaken => "control_taken",

@@ -73,6 +73,19 @@ impl JournalWriter {
         true
     }
 
+    /// Waits until every queued entry is written; false at `deadline`.
+    pub fn flush(&self, deadline: std::time::Duration) -> bool {
+        let end = std::time::Instant::now() + deadline;
+        while self.counts.queued.load(Ordering::SeqCst) > 0 {
+            if std::time::Instant::now() >= end {
+                return false;
+            }
+            // The writer fsyncs per entry: a millisecond is its own pace.
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        true
+    }
+
     /// Entries other than audit ones refused since start.
     pub fn dropped(&self) -> u64 {
         self.counts.dropped.load(Ordering::Relaxed)

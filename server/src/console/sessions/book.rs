@@ -69,20 +69,35 @@ impl Sessions {
     /// session's lock, after the id is checked: a stale id changes nothing,
     /// not even the robot's availability). The approval is durable and the
     /// recording open before this returns; viewers are told the trial started.
+    ///
+    /// `auto`: the approval is the session's own auto-approval, checked
+    /// again here, under the lock a settings change takes, so a plan made
+    /// before auto-approval was turned off never starts by itself.
     pub fn begin_trial<T>(
         &self,
         id: u64,
         plan_id: Option<&PlanId>,
-        by: &str,
+        approval: (&str, bool),
         learn_despite_gaps: bool,
         reserve: impl FnOnce() -> Result<T>,
     ) -> Result<(Launch, T)> {
+        let (by, auto) = approval;
         let entry = self.entry(id)?;
         let _write = lock(&entry.write);
         let at_unix_s = crate::clock::unix_s_now();
         let (pending, plan_id, manifest, reserved) = {
             let mut core = lock(&entry.core);
-            let plan_id = core.phase.check_approval(id, plan_id)?.1.clone();
+            let (plan, plan_id) = core.phase.check_approval(id, plan_id)?;
+            if auto
+                && !core
+                    .manifest
+                    .current
+                    .auto_approve
+                    .is_some_and(|a| a.admits(&plan.preview))
+            {
+                return Err(ConsoleError::AutoApprovalWithdrawn);
+            }
+            let plan_id = plan_id.clone();
             let reserved = reserve()?;
             let trial = core.manifest.trials.len() + 1;
             let pending = core.phase.execute(trial)?;
@@ -119,7 +134,7 @@ impl Sessions {
                 reserved,
             )),
             Err(e) => {
-                self.undo_start(undo, &e);
+                self.undo_start_locked(undo, &e);
                 Err(e)
             }
         }
@@ -252,9 +267,18 @@ impl Sessions {
         })
     }
 
-    /// Nothing moved: back to awaiting approval, as stored before.
+    /// Nothing moved: back to awaiting approval, in memory and on disk
+    /// (the approval was stored; a restart must not book a trial that
+    /// never ran).
     pub fn undo_start(&self, undo: StartUndo, why: &ConsoleError) {
-        let (state, trial) = {
+        let entry = undo.entry.clone();
+        let _write = lock(&entry.write);
+        self.undo_start_locked(undo, why);
+    }
+
+    /// [`Sessions::undo_start`] with the session's `write` lock held.
+    fn undo_start_locked(&self, undo: StartUndo, why: &ConsoleError) {
+        let (state, trial, manifest) = {
             let mut core = lock(&undo.entry.core);
             core.manifest.in_flight = None;
             let trial = undo.pending.planned.trial;
@@ -262,9 +286,16 @@ impl Sessions {
                 plan: undo.pending,
                 plan_id: undo.plan_id,
             };
-            (core.phase.state(), trial)
+            (core.phase.state(), trial, core.manifest.clone())
         };
         tracing::error!(session = undo.session, trial, error = %why, "trial not started");
+        let entry = Entry::new(EntryKind::TrialNotStarted, "console")
+            .session(undo.session)
+            .trial(trial)
+            .detail(serde_json::json!({"reason": why.to_string()}));
+        if let Err(e) = self.journal.commit(&manifest, &entry) {
+            tracing::error!(error = %e, "the trial that did not start was not journalled");
+        }
         // Viewers may have been told it started.
         self.events.publish(&Event::SessionState {
             session: undo.session,
@@ -352,7 +383,16 @@ impl Sessions {
             summary.metrics,
             outcome.as_str(),
         );
-        tail.logs = ctx.logs(record, data.aborted.as_deref());
+        // An e-stop's log line is an error, unless a fault is what it says.
+        let estop = fault.is_none()
+            && matches!(
+                record.outcome,
+                TrialOutcome::Aborted {
+                    cause: StopCause::Requested(StopRequest::EmergencyStop),
+                    ..
+                }
+            );
+        tail.logs = ctx.logs(data.aborted.as_deref().map(|reason| (reason, estop)));
         let recording_error = ctx.finish_recording(tail);
         let meta = TrialMeta {
             trial: planned.trial,
@@ -469,8 +509,8 @@ impl TrialContext {
 
     /// What the trial's recording logs: its approval, the notes written
     /// since the previous trial ended or about this trial, and why it
-    /// stopped early (`stopped`), an e-stop as an error.
-    fn logs(&self, record: &TrialRecord, stopped: Option<&str>) -> Vec<LogLine> {
+    /// stopped early (`stopped`: the reason, and whether it was the e-stop).
+    fn logs(&self, stopped: Option<(&str, bool)>) -> Vec<LogLine> {
         let trial = self.planned.planned.trial;
         let (notes, since) = {
             let core = lock(&self.entry.core);
@@ -483,14 +523,7 @@ impl TrialContext {
                 .map_or(0.0, |t| t.approved_at_unix_s + t.samples as f64 * self.period_s);
             (core.manifest.notes.clone(), since)
         };
-        let estop = matches!(
-            record.outcome,
-            TrialOutcome::Aborted {
-                cause: StopCause::Requested(StopRequest::EmergencyStop),
-                ..
-            }
-        );
-        trial_logs(self, trial, &notes, since, stopped.map(|s| (s, estop)))
+        trial_logs(self, trial, &notes, since, stopped)
     }
 }
 

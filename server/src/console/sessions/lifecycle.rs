@@ -125,9 +125,9 @@ impl Sessions {
         let before_trial = before.trials.len() + 1;
         let at = crate::clock::unix_s_now();
         let mut manifest = before.clone();
-        let learned = {
+        let applied = {
             let mut learning = lock(&entry.learner);
-            for c in &changes {
+            let applied = changes.iter().try_for_each(|c| {
                 c.apply(&mut manifest.current, &mut learning)?;
                 manifest.changes.push(Change {
                     before_trial,
@@ -135,8 +135,17 @@ impl Sessions {
                     at_unix_s: at,
                     change: c.clone(),
                 });
+                Ok::<_, ConsoleError>(())
+            });
+            applied.map(|()| LearnerView::of(&learning))
+        };
+        let learned = match applied {
+            Ok(learned) => learned,
+            Err(e) => {
+                // A change the learner refused after others took: undo them all.
+                self.rebuild_learner(&entry, &before)?;
+                return Err(e);
             }
-            LearnerView::of(&learning)
         };
         let journal_entry = Entry::new(EntryKind::SettingsChanged, by)
             .session(id)

@@ -118,7 +118,9 @@ impl Sessions {
     /// written whole or not at all) is kept as it is, poses and all;
     /// otherwise the recording is repaired and read back.
     fn recover_in_flight(&self, manifest: &mut Manifest, f: InFlight) -> Result<()> {
-        if let Ok(data) = self.store.load_trial(manifest.id, f.trial) {
+        if let Ok(data) = self.store.load_trial(manifest.id, f.trial)
+            && data.trial == f.trial
+        {
             let reason = "interrupted: the console stopped while booking the trial; its data were kept".to_string();
             return self.book_interrupted(manifest, f, &data, reason, serde_json::json!({"data_file_kept": true}));
         }
