@@ -341,7 +341,8 @@ impl Console {
                 drop(token);
             }),
         };
-        if let Err((e, job)) = self.trials.run(job) {
+        if let Err(refused) = self.trials.run(job) {
+            let (e, job) = *refused;
             self.sessions.undo_start(launch.undo, &e);
             // The robot's token goes with the job, after the undo.
             drop(job);
@@ -355,7 +356,7 @@ impl Console {
     pub fn abort(&self, p: &Principal, id: u64) -> Result<SessionView> {
         self.access.require(p)?;
         match self.sessions.abort_target(id)? {
-            AbortTarget::Nothing(view) => Ok(view),
+            AbortTarget::Nothing(view) => Ok(*view),
             AbortTarget::Executing => {
                 self.trials.trip(StopRequest::OperatorAbort);
                 self.sessions.view(id)

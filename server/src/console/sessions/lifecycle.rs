@@ -28,7 +28,7 @@ pub struct Planned {
 /// What an abort acts on.
 pub enum AbortTarget {
     /// Nothing pending or running: the session as it is.
-    Nothing(SessionView),
+    Nothing(Box<SessionView>),
     /// A trial runs: the robot is to be stopped.
     Executing,
     /// A plan awaits approval: it is to be dropped.
@@ -252,7 +252,7 @@ impl Sessions {
         } else if core.phase.pending().is_some() {
             AbortTarget::Pending
         } else {
-            AbortTarget::Nothing(core.view(&entry.reference))
+            AbortTarget::Nothing(Box::new(core.view(&entry.reference)))
         })
     }
 

@@ -80,10 +80,10 @@ impl Trials {
     /// Hands an approved trial to the control thread; with the control
     /// thread gone, the job comes back (so its caller undoes the start
     /// before the robot's token, inside the job, is released).
-    pub fn run(&self, job: TrialJob) -> std::result::Result<(), (ConsoleError, TrialJob)> {
+    pub fn run(&self, job: TrialJob) -> std::result::Result<(), Box<(ConsoleError, TrialJob)>> {
         self.runner
             .run(job)
-            .map_err(|job| (ConsoleError::Internal("the control thread has stopped".into()), job))
+            .map_err(|job| Box::new((ConsoleError::Internal("the control thread has stopped".into()), job)))
     }
 
     /// Stops any trial at once (the control thread holds within a period).
