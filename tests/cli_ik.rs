@@ -9,7 +9,7 @@ fn ik_command_solves_a_csv_and_reports_failures() {
     let robot = humanoid();
     let dir = tempfile::tempdir().unwrap();
     let centre = robot.model.forward(robot.model.reference());
-    let mut targets = figure_eight(&centre, 0.1, 0.05, 10.0, 240);
+    let mut targets = crate::core_fixtures::core_common::figure_eight(&centre, 0.1, 0.05, 10.0, 240);
     targets[100].translation.vector.x += 2.0; // one unreachable row
     let mut csv = String::from("x,y,z,qx,qy,qz,qw\n");
     for t in &targets {

@@ -8,7 +8,7 @@ use common::*;
 use ilc_console::config::load_robot;
 
 #[path = "../server/core/tests/common/mod.rs"]
-mod core_common;
+pub mod core_common;
 
 #[test]
 fn the_cores_humanoid_is_the_default_config() {

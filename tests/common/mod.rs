@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use ilc_console::config::{LoadedRobot, load_robot};
-use ilc_core::kinematics::Pose;
 
 /// The console's binary, run from the repository root.
 pub fn console_cli() -> std::process::Command {
@@ -63,19 +62,6 @@ pub fn python_mcap(script: &str, path: &Path) -> Option<serde_json::Value> {
 
 pub fn humanoid() -> LoadedRobot {
     load_robot(&repo().join("config/humanoid.toml")).expect("default robot loads")
-}
-
-/// A figure eight around `centre` in the y-z plane with constant orientation.
-pub fn figure_eight(centre: &Pose, width_m: f64, height_m: f64, period_s: f64, samples: usize) -> Vec<Pose> {
-    (0..samples)
-        .map(|j| {
-            let phase = 2.0 * std::f64::consts::PI * j as f64 / 120.0 / period_s;
-            let mut p = *centre;
-            p.translation.vector.y += width_m * phase.sin();
-            p.translation.vector.z += height_m * phase.sin() * phase.cos();
-            p
-        })
-        .collect()
 }
 
 pub fn write_temp(dir: &Path, name: &str, text: &str) -> PathBuf {
