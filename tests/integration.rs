@@ -12,6 +12,7 @@ mod cli_ik;
 mod cli_learn;
 mod core_fixtures;
 mod crash;
+mod fanout;
 mod faults;
 mod floor;
 mod hostile_input;

@@ -16,7 +16,8 @@
 //! - `session`: what a console session is (manifest, settings, phase,
 //!   preview, views), as data and rules.
 //! - `journal`: the durable record (SQLite) and its writer thread.
-//! - `events`: what WebSocket viewers are told.
+//! - `events`: what WebSocket viewers are told; `fanout`: a trial's live
+//!   samples from the control thread's queue to the recording and viewers.
 //! - `plots`, `report`: figures of sessions; the HTML report and ZIP bundle.
 //! - `console`: the application, a front over its components.
 //! - `http`: REST and WebSocket over the console.
@@ -30,6 +31,7 @@ pub mod config;
 pub mod console;
 pub mod error;
 pub mod events;
+pub mod fanout;
 pub mod http;
 pub mod journal;
 pub mod learning;

@@ -4,6 +4,7 @@
 mod executor;
 mod pacing;
 mod realtime;
+mod samples;
 mod stop;
 
 pub use executor::{
@@ -11,4 +12,5 @@ pub use executor::{
 };
 pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
 pub use realtime::{RealtimeRequest, RealtimeStatus, bulk_priority, enter_realtime};
+pub use samples::{QueuedSample, SampleConsumer, SampleProducer, sample_queue};
 pub use stop::StopRequest;

@@ -14,13 +14,18 @@ use super::replay::{pose_row, record_from};
 use super::{Result, Sessions, lock};
 use crate::error::ConsoleError;
 use crate::events::Event;
+use crate::fanout::Sinks;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::PlanId;
 use crate::recording::{
     LiveRecording, LogLevel, LogLine, RecordedRobot, RecordingHeader, RecordingTail, TrialData, settings_metadata,
 };
 use crate::session::{InFlight, Manifest, Note, Outcome, Phase, SessionState, TrialMeta};
-use crate::trial::{Fault, LiveSample, StopCause, StopRequest, TrialOutcome, TrialRecord};
+use crate::trial::{Fault, LiveSample, StopCause, StopRequest, TrialOutcome, TrialRecord, sample_queue};
+
+/// Live samples the control thread may queue ahead of the fan-out: 68 s at
+/// 120 Hz (the fan-out, at normal priority, only has to keep up on average).
+const LIVE_QUEUE_SAMPLES: usize = 8192;
 
 /// What the bookkeeping of one trial needs.
 pub struct TrialContext {
@@ -33,6 +38,8 @@ pub struct TrialContext {
     learn_despite_gaps: bool,
     /// Taken when the recording is closed.
     recording: Mutex<Option<Arc<LiveRecording>>>,
+    /// The live samples' fan-out: joined before the recording is closed.
+    fanout: Mutex<Option<std::thread::JoinHandle<()>>>,
     period_s: f64,
 }
 
@@ -48,7 +55,7 @@ pub struct StartUndo {
 pub struct Launch {
     pub ctx: TrialContext,
     pub commands: Vec<Vec<f64>>,
-    /// Records and publishes every sample (on the control thread).
+    /// Queues every sample for the fan-out (on the control thread).
     pub observer: Box<dyn FnMut(LiveSample<'_>) + Send>,
     /// Why the recording failed, if it did.
     pub stop_check: Box<dyn Fn() -> Option<String> + Send>,
@@ -168,7 +175,7 @@ impl Sessions {
         self.journal
             .append(&Entry::new(EntryKind::TrialStarted, "console").session(id).trial(trial))?;
         let recording = Arc::new(self.start_recording(entry, pending, manifest, &approval)?);
-        let observer = self.observer(entry, id, trial, recording.clone());
+        let (observer, fanout) = self.observer(entry, id, trial, recording.clone())?;
         let rec = recording.clone();
         let stop_check = Box::new(move || rec.failure());
         let ctx = TrialContext {
@@ -180,6 +187,7 @@ impl Sessions {
             approved_at_unix_s: approval.at_unix_s,
             learn_despite_gaps: approval.learn_despite_gaps,
             recording: Mutex::new(Some(recording)),
+            fanout: Mutex::new(Some(fanout)),
             period_s: 1.0 / self.rate_hz,
         };
         // Published before the hand-off: once the control thread has the job,
@@ -234,37 +242,33 @@ impl Sessions {
             .map_err(|e| ConsoleError::Storage(format!("recording not started: {e}")))
     }
 
-    /// Records every sample and publishes every `decimate`-th to viewers.
+    /// What the control thread calls per sample: a push into a queue that a
+    /// fan-out thread (started here) delivers to the recording and viewers.
+    #[allow(clippy::type_complexity)]
     fn observer(
         &self,
         entry: &SessionEntry,
         session: u64,
         trial: usize,
-        rec: Arc<LiveRecording>,
-    ) -> Box<dyn FnMut(LiveSample<'_>) + Send> {
-        let reference = entry.reference.clone();
-        let events = self.events.clone();
-        let decimate = ((self.rate_hz / 30.0).round() as usize).max(1);
-        Box::new(move |sample: LiveSample<'_>| {
-            rec.sample(sample.index, sample.unix_ns, sample.commanded, sample.measured);
-            if sample.index.is_multiple_of(decimate) && events.subscribers() > 0 {
-                let r = &reference.poses[sample.index.min(reference.len() - 1)];
-                events.publish(&Event::Sample {
-                    session,
-                    trial,
-                    index: sample.index,
-                    time_s: sample.time_s,
-                    tool: sample
-                        .latest_pose
-                        .map(|p| [p.translation.x, p.translation.y, p.translation.z]),
-                    reference: [r.translation.x, r.translation.y, r.translation.z],
-                    error: sample
-                        .latest_pose
-                        .map(|p| ilc_core::kinematics::pose_error(r, &p).into()),
-                    joints: sample.measured.to_vec(),
-                });
-            }
-        })
+        recording: Arc<LiveRecording>,
+    ) -> Result<(Box<dyn FnMut(LiveSample<'_>) + Send>, std::thread::JoinHandle<()>)> {
+        let (mut queue, consumer) = sample_queue(self.robot.model.dof(), LIVE_QUEUE_SAMPLES);
+        let sinks = Sinks {
+            recording,
+            events: self.events.clone(),
+            reference: entry.reference.clone(),
+            decimate: ((self.rate_hz / 30.0).round() as usize).max(1),
+            session,
+            trial,
+        };
+        let fanout = crate::fanout::spawn(consumer, sinks)
+            .map_err(|e| ConsoleError::Unavailable(format!("cannot start the live fan-out: {e}")))?;
+        Ok((
+            Box::new(move |sample: LiveSample<'_>| {
+                queue.push(&sample);
+            }),
+            fanout,
+        ))
     }
 
     /// Nothing moved: back to awaiting approval, in memory and on disk
@@ -500,6 +504,12 @@ impl TrialContext {
     /// control thread dropped its handles before the bookkeeping started, so
     /// this is the last one.
     fn finish_recording(&self, tail: RecordingTail) -> Option<String> {
+        // The fan-out holds a handle until it delivered the last sample.
+        if let Some(fanout) = lock(&self.fanout).take()
+            && fanout.join().is_err()
+        {
+            tracing::error!(session = self.session, "the live fan-out panicked");
+        }
         let rec = lock(&self.recording).take()?;
         match Arc::try_unwrap(rec) {
             Ok(r) => r.finish(tail).err(),
