@@ -9,7 +9,12 @@
 //!    two cores while a 120 Hz glass trial runs, with the control thread on
 //!    SCHED_FIFO (as `serve` runs it) and, for comparison, without.
 //!
-//! `cargo bench --bench under_load`.
+//! 3. **Viewers.** 50 and 300 WebSocket viewers (six viewer tokens, each
+//!    within the per-caller socket bound), each reading every message,
+//!    during one 120 Hz writing trial, without and with the four CPU hogs:
+//!    jitter p99 and missed periods from `/api/status`, messages per viewer.
+//!
+//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers` runs one part).
 
 use std::path::Path;
 use std::process::{Child, Command};
@@ -30,6 +35,8 @@ use serde_json::{Value, json};
 
 const OP: &str = "bench-operator";
 const VIEW: &str = "bench-viewer";
+/// Viewer tokens for the viewers bench: 300 sockets in 64 per caller.
+const VIEWER_TOKENS: usize = 6;
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -65,6 +72,15 @@ fn console_with(config: &Path, dir: &Path, realtime: bool, lock_memory: bool, ta
             role: Role::Viewer,
         },
     );
+    for k in 0..VIEWER_TOKENS {
+        tokens.add_token(
+            &format!("{VIEW}-{k}"),
+            Principal {
+                name: format!("view-{k}"),
+                role: Role::Viewer,
+            },
+        );
+    }
     let mut options = ConsoleOptions::new(robot, dir.into(), tokens);
     options.realtime.enabled = realtime;
     options.realtime.lock_memory = lock_memory;
@@ -331,4 +347,109 @@ fn main() {
     if part.is_empty() || part == "estop" {
         estop_under_load(config);
     }
+    if part.is_empty() || part == "viewers" {
+        for hogs in [false, true] {
+            for n in [50, 300] {
+                viewers(config, n, hogs);
+            }
+        }
+    }
+}
+
+/// One writing trial at 120 Hz with `n` WebSocket viewers reading every
+/// message (and with four CPU hogs if `hogs`), the control thread on
+/// SCHED_FIFO where permitted.
+fn viewers(config: &Path, n: usize, hogs: bool) {
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(config, dir.path(), true, 0.05);
+    let _hogs = Hogs(if hogs {
+        (0..4)
+            .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
+            .collect()
+    } else {
+        Vec::new()
+    });
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let c = console.clone();
+    std::thread::spawn(move || {
+        let server_rt = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        server_rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            axum::serve(listener, app(AppState { console: c })).await.unwrap()
+        })
+    });
+    let base = format!("http://{}", addr_rx.recv().unwrap());
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let http = reqwest::Client::new();
+        call(&http, &base, "POST", "/api/control/take", None).await;
+        let (_, s) = call(&http, &base, "POST", "/api/sessions", Some(json!({"task": "lemniscate"}))).await;
+        let id = s["id"].as_u64().unwrap();
+        let ws = base.replace("http://", "ws://");
+        let done = Arc::new(AtomicBool::new(false));
+        let mut clients = Vec::new();
+        for k in 0..n {
+            let url = format!("{ws}/api/ws?token={VIEW}-{}", k % VIEWER_TOKENS);
+            let (mut socket, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+            let done = done.clone();
+            clients.push(tokio::spawn(async move {
+                let mut messages = 0usize;
+                while !done.load(Ordering::Relaxed) {
+                    match tokio::time::timeout(Duration::from_millis(200), socket.next()).await {
+                        Ok(Some(Ok(_))) => messages += 1,
+                        Ok(_) => break,
+                        Err(_) => {}
+                    }
+                }
+                messages
+            }));
+        }
+        let (_, preview) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+        let plan = preview["plan_id"].clone();
+        let steal_before = steal_ms();
+        call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), Some(json!({"plan_id": plan}))).await;
+        wait_state(&http, &base, id, "executing").await;
+        wait_state(&http, &base, id, "ready").await;
+        let steal = steal_ms() - steal_before;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        done.store(true, Ordering::Relaxed);
+        let mut counts = Vec::new();
+        for c in clients {
+            counts.push(c.await.unwrap());
+        }
+        let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+        let h = &st["hardware"];
+        println!(
+            "{n} viewers{}, one writing trial at 120 Hz, control thread {}: jitter p99 {:.3} ms, worst {:.3} ms, missed periods {}; messages per viewer {}–{}; the host took {steal:.0} ms of CPU (steal) during the trial",
+            if hogs { " and 4 CPU-bound processes" } else { "" },
+            h["realtime"]["scheduling"].as_str().unwrap_or("?"),
+            h["jitter_p99_ms"].as_f64().unwrap_or(f64::NAN),
+            h["jitter_max_ms"].as_f64().unwrap_or(f64::NAN),
+            h["trial_missed_periods"],
+            counts.iter().min().unwrap(),
+            counts.iter().max().unwrap(),
+        );
+    });
+}
+
+/// CPU time the hypervisor took from this VM so far (`steal` in
+/// `/proc/stat`, all CPUs), in ms; 0 where there is none to read.
+fn steal_ms() -> f64 {
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let ticks: f64 = stat
+        .lines()
+        .next()
+        .and_then(|l| l.split_whitespace().nth(8))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    // USER_HZ is 100 on Linux.
+    ticks * 10.0
 }
