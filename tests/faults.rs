@@ -44,6 +44,8 @@ struct Faults {
     panic_at_poll: AtomicU64,
     /// Panic on the next state read, once (between trials: the idle heartbeat).
     panic_on_state: std::sync::atomic::AtomicBool,
+    /// Every state read fails (a robot that has not answered yet).
+    silent: std::sync::atomic::AtomicBool,
     sends: AtomicU64,
     holds: AtomicU64,
     polls: AtomicU64,
@@ -74,6 +76,9 @@ impl RobotLink for FaultyLink {
     fn state(&mut self) -> Result<JointState, LinkError> {
         if self.faults.panic_on_state.swap(false, Ordering::SeqCst) {
             panic!("injected panic in a state read");
+        }
+        if self.faults.silent.load(Ordering::SeqCst) {
+            return Err(LinkError::Silent { silent_ms: 1000.0 });
         }
         let mut s = self.inner.state()?;
         let n = self.faults.sends.load(Ordering::SeqCst);
@@ -1030,5 +1035,29 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
         "no trial was booked for the start that failed"
     );
     console.take_control(&alice(), None).unwrap();
+    assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+}
+
+/// The start-state check never skips: with nothing known of where the
+/// robot holds (it has not answered), a trial is refused before any command.
+#[test]
+fn a_trial_never_starts_without_knowing_where_the_robot_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hw, faults) = faulty_hardware(Pacing::Fast);
+    faults.silent.store(true, Ordering::SeqCst);
+    let console = Console::new(options(dir.path()), hw).unwrap();
+    let id = session(&console);
+    let t = run_trial(&console, id);
+    assert_eq!(t.outcome.as_str(), "aborted", "{t:?}");
+    assert!(
+        t.abort_reason
+            .as_deref()
+            .unwrap()
+            .contains("where the robot holds is unknown"),
+        "{t:?}"
+    );
+    assert_eq!(faults.sends.load(Ordering::SeqCst), 0, "nothing was commanded");
+    // Once it answers, trials run.
+    faults.silent.store(false, Ordering::SeqCst);
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
 }

@@ -107,6 +107,10 @@ pub enum StopCause {
     },
     #[error("empty command")]
     EmptyCommand,
+    /// Nothing is known of where the robot holds (it has not answered yet):
+    /// the start-state check cannot be made, so nothing moves.
+    #[error("start refused: where the robot holds is unknown (it has sent no state yet)")]
+    HeldUnknown,
     /// A reason recorded earlier, read back for replay.
     #[error("{0}")]
     Recorded(String),

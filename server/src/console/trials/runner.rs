@@ -309,14 +309,24 @@ fn run_job(
         stop_check,
         done,
     } = job;
+    // The start-state check never skips: a position not known yet is read now.
+    if held.positions.is_none()
+        && let Ok(s) = hw.link.state()
+    {
+        held.positions = Some(s.positions);
+    }
+    let refused = |cause| {
+        let mut r = TrialRecord::empty(0);
+        r.outcome = crate::trial::TrialOutcome::Aborted { cause, samples: 0 };
+        r
+    };
     let record = if interlock.latched() {
         // Latched between approval and start: nothing moves.
-        let mut r = TrialRecord::empty(0);
-        r.outcome = crate::trial::TrialOutcome::Aborted {
-            cause: crate::trial::StopCause::Requested(interlock.stop_requested().unwrap_or(StopRequest::EmergencyStop)),
-            samples: 0,
-        };
-        r
+        refused(StopCause::Requested(
+            interlock.stop_requested().unwrap_or(StopRequest::EmergencyStop),
+        ))
+    } else if held.positions.is_none() {
+        refused(StopCause::HeldUnknown)
     } else {
         let mut pacer = hw.pacing.pacer();
         let Hardware { link, mocap, .. } = hw;
@@ -400,7 +410,9 @@ fn run_job(
     // The recording's last handle must be the bookkeeping's.
     drop(observer);
     drop(stop_check);
-    held.positions = None;
+    // Held where the trial left it; heartbeats in the settle window follow it
+    // while it settles.
+    held.positions = record.measured_joints.last().cloned();
     held.since = Instant::now();
     // Bookkeeping (files, learner, journal) runs on its own thread, so the
     // control thread is back at its heartbeat and e-stop duty at once.
