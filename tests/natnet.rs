@@ -331,6 +331,8 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let port = socket.local_addr().unwrap().port();
+    // Another host on the network (another loopback address) sending frames.
+    let impostor = UdpSocket::bind("127.0.0.2:0").unwrap();
     let handle = std::thread::spawn(move || {
         let mut buf = [0u8; 2048];
         let client = answer_connect(&socket, version);
@@ -338,6 +340,9 @@ fn fake_motive(version: Version, frames: Vec<Frame>) -> (u16, std::thread::JoinH
         socket.set_nonblocking(true).unwrap();
         for f in &frames {
             socket.send_to(&encode_frame(f, version), client).unwrap();
+            impostor
+                .send_to(&encode_frame(&frame(99, true, 9.0), version), client)
+                .unwrap();
             // A garbage datagram between frames must not disturb the client.
             socket.send_to(&[7, 0, 200, 0, 1, 2, 3], client).unwrap();
             std::thread::sleep(Duration::from_millis(5));
@@ -425,6 +430,7 @@ fn client_connects_unicast_applies_registration_and_respects_tracking_flags() {
         assert_eq!(counters.malformed, 4, "the garbage datagrams were counted");
         assert!(counters.last_error.is_some());
         assert_eq!((counters.missing_end_tag, counters.longer_records), (0, 0));
+        assert_eq!(counters.foreign, 4, "frames from another address were dropped, counted");
         let health = client.health();
         assert_eq!((health.frames, health.malformed, health.untracked_frames), (4, 4, 2));
         assert!(health.last_error.is_some() && health.rate_hz >= 1.0, "{health:?}");

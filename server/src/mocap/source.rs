@@ -36,6 +36,8 @@ pub struct MocapHealth {
     pub untracked_frames: u64,
     /// Datagrams that did not decode.
     pub malformed: u64,
+    /// Datagrams from another address than the mocap server's (dropped).
+    pub foreign: u64,
     /// Frames accepted although they departed from the published layout.
     pub tolerated: u64,
     /// Why the last malformed datagram did not decode.

@@ -12,7 +12,10 @@ pub struct RealtimeRequest {
     /// SCHED_FIFO priority, 1–99. 80 sits above interrupt threads' default
     /// (50) and below the kernel's watchdogs (99).
     pub priority: i32,
-    /// `mlockall` so the control thread never waits on a page fault.
+    /// `mlockall(MCL_CURRENT)` when the control thread starts, so what it
+    /// runs on (code, its stack, the heap so far) never waits on a page
+    /// fault; memory allocated later (reports, plots, downloads) is not
+    /// locked, so the locked size stays that of the start.
     pub lock_memory: bool,
 }
 
@@ -64,7 +67,7 @@ pub fn enter_realtime(request: &RealtimeRequest) -> RealtimeStatus {
         }
         if request.lock_memory {
             // SAFETY: mlockall takes flags only.
-            if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+            if unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0 {
                 status.memory_locked = true;
             } else {
                 reasons.push(format!("mlockall refused: {}", std::io::Error::last_os_error()));

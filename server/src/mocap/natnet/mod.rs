@@ -163,6 +163,9 @@ pub struct NatNetCounters {
     pub last_error: Option<String>,
     /// Model definitions received (at connect, and after each change).
     pub model_definitions: u64,
+    /// Datagrams from another address than the configured server's,
+    /// dropped unread (anyone on the network can send to the data port).
+    pub foreign: u64,
 }
 
 struct Shared {
@@ -357,7 +360,7 @@ impl NatNetClient {
             threads.push(
                 std::thread::Builder::new()
                     .name("natnet-rx".into())
-                    .spawn(move || receive(data, requests, convert, shared, stop))
+                    .spawn(move || receive(data, server.ip(), requests, convert, shared, stop))
                     .map_err(io)?,
             );
         }
@@ -576,6 +579,7 @@ impl Converter {
 
 fn receive(
     socket: UdpSocket,
+    server: std::net::IpAddr,
     mut requests: Requests,
     mut convert: Converter,
     shared: Arc<Mutex<Shared>>,
@@ -584,16 +588,26 @@ fn receive(
     let mut buf = vec![0u8; 65536];
     while !stop.load(Ordering::Relaxed) {
         if requests.replies_apart {
-            while let Ok((n, _)) = requests.socket.recv_from(&mut buf) {
+            while let Ok((n, from)) = requests.socket.recv_from(&mut buf) {
+                if from.ip() != server {
+                    shared.lock().expect("natnet lock").counters.foreign += 1;
+                    continue;
+                }
                 if message_id(&buf[..n]) == Some(NAT_MODELDEF) {
                     model_definitions(&buf[..n], &mut convert, &shared);
                 }
             }
         }
-        let Ok((n, _)) = socket.recv_from(&mut buf) else {
+        let Ok((n, from)) = socket.recv_from(&mut buf) else {
             continue;
         };
         let arrival = Instant::now();
+        // Frames only from the server the config names: a forged frame would
+        // move the measured tool, and so the learned command.
+        if from.ip() != server {
+            shared.lock().expect("natnet lock").counters.foreign += 1;
+            continue;
+        }
         match message_id(&buf[..n]) {
             Some(NAT_FRAMEOFDATA) => {}
             Some(NAT_MODELDEF) => {
@@ -698,6 +712,7 @@ impl MocapSource for NatNetClient {
             frames: s.counters.frames,
             untracked_frames: s.untracked,
             malformed: s.counters.malformed,
+            foreign: s.counters.foreign,
             tolerated: s.counters.missing_end_tag + s.counters.longer_records,
             last_error: s.counters.last_error.clone(),
             latency_ms: s.latency_s.map(|l| l * 1e3),
