@@ -258,7 +258,7 @@ async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
         mcap::Summary::read(&bytes).unwrap().is_some(),
         "closed with its summary"
     );
-    let (_, journal) = call(&server.base, "GET", "/api/journal", None).await;
+    let (_, journal) = call(&server.base, "GET", "/api/journal?order=oldest", None).await;
     let kinds = kinds(&journal);
     assert!(kinds.contains(&"shutdown"), "{kinds:?}");
     let ended = kinds.iter().position(|k| *k == "trial_ended").unwrap();

@@ -436,4 +436,22 @@ async fn an_audit_flood_is_bounded_counted_and_never_pinned_on_a_session() {
         assert_eq!(r.detail["truncated"], true);
     }
     assert!(console.journal_kind(Some(1), EntryKind::Audit, 10).unwrap().is_empty());
+    // The API pages newest first, from a cursor.
+    let seqs = |v: &serde_json::Value| {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["seq"].as_i64().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (_, first) = call(&router, "GET", "/api/journal?kind=audit&limit=5", Some(VIEWER), None).await;
+    let first = seqs(&first);
+    assert_eq!(first.len(), 5);
+    assert!(first.windows(2).all(|w| w[0] > w[1]), "newest first: {first:?}");
+    assert_eq!(first[0], rows.last().unwrap().seq, "the newest row comes first");
+    let uri = format!("/api/journal?kind=audit&limit=5&before={}", first[4]);
+    let (_, next) = call(&router, "GET", &uri, Some(VIEWER), None).await;
+    let next = seqs(&next);
+    assert_eq!(next.len(), 5);
+    assert!(next[0] < first[4], "the next page starts before the cursor: {next:?}");
 }

@@ -43,7 +43,7 @@ use crate::access::{ControlLease, Principal, Role, Takeover, TokenStore};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
-use crate::journal::{Entry, EntryKind, Journal, JournalRow, JournalWriter};
+use crate::journal::{Entry, EntryKind, Journal, JournalRow, JournalWriter, Page};
 use crate::learning::PlanId;
 use crate::recording::{OpenRecording, SessionStore, TrialData, open_file};
 use crate::registration::RegistrationView;
@@ -420,6 +420,11 @@ impl Console {
 
     pub fn journal_kind(&self, session: Option<u64>, kind: EntryKind, limit: usize) -> Result<Vec<JournalRow>> {
         self.sessions.journal_kind(session, kind, limit)
+    }
+
+    /// One page of the journal (newest first from a cursor, or oldest first).
+    pub fn journal_page(&self, session: Option<u64>, kind: Option<EntryKind>, page: Page) -> Result<Vec<JournalRow>> {
+        self.sessions.journal_page(session, kind, page)
     }
 
     /// `ids` (2 to `MAX_COMPARED`, distinct; checked by the caller) side by side.

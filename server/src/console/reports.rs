@@ -5,7 +5,7 @@ use super::{Console, Result};
 use crate::plots::{PlotKind, figure};
 use crate::report::{Built, ReportInput, build};
 
-/// The most audit rows a report lists.
+/// The most audit rows a report lists (the newest).
 pub const MAX_REPORT_AUDIT_ROWS: usize = 10_000;
 
 impl Console {
@@ -31,7 +31,17 @@ impl Console {
             .collect();
         Ok(build(ReportInput {
             robot: self.robot().path.display().to_string(),
-            audit: self.journal_kind(Some(id), crate::journal::EntryKind::Audit, MAX_REPORT_AUDIT_ROWS)?,
+            audit: {
+                // The newest rows, shown in the order they happened.
+                let page = crate::journal::Page {
+                    limit: MAX_REPORT_AUDIT_ROWS,
+                    newest_first: true,
+                    before: None,
+                };
+                let mut rows = self.journal_page(Some(id), Some(crate::journal::EntryKind::Audit), page)?;
+                rows.reverse();
+                rows
+            },
             joint_names: data.joint_names,
             view,
             plots,

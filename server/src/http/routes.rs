@@ -543,6 +543,14 @@ pub struct RejectBody {
     pub reason: Option<String>,
 }
 
+/// The order of `GET /api/journal`'s rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JournalOrder {
+    Newest,
+    Oldest,
+}
+
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
@@ -555,6 +563,11 @@ pub struct JournalQuery {
     /// At most this many entries (default 1000).
     #[param(minimum = 1, maximum = 10000)]
     pub limit: Option<usize>,
+    /// `newest` (default): newest first; `oldest`: oldest first.
+    pub order: Option<JournalOrder>,
+    /// Only entries before this `seq`: pass the last row's `seq` for the next page.
+    #[param(minimum = 1)]
+    pub before: Option<i64>,
 }
 
 /// The durable journal: approvals, trials, e-stops, control changes.
@@ -592,12 +605,13 @@ pub async fn journal(
             "limit: must be between 1 and 10000",
         ));
     }
+    let page = crate::journal::Page {
+        limit,
+        newest_first: q.order != Some(JournalOrder::Oldest),
+        before: q.before,
+    };
     let c = s.console.clone();
-    let rows = blocking(move || match q.kind {
-        Some(kind) => c.journal_kind(q.session, kind, limit),
-        None => c.journal_entries(q.session, limit),
-    })
-    .await??;
+    let rows = blocking(move || c.journal_page(q.session, q.kind, page)).await??;
     Ok(Json(rows))
 }
 

@@ -109,6 +109,26 @@ impl EntryKind {
     }
 }
 
+/// Which entries a query returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Page {
+    pub limit: usize,
+    /// Newest first (the default of the API), else oldest first.
+    pub newest_first: bool,
+    /// Only entries before this `seq`: the cursor of the next page.
+    pub before: Option<i64>,
+}
+
+impl Page {
+    pub fn oldest(limit: usize) -> Page {
+        Page {
+            limit,
+            newest_first: false,
+            before: None,
+        }
+    }
+}
+
 /// One record to append.
 #[derive(Debug, Clone)]
 pub struct Entry {
@@ -424,13 +444,35 @@ impl Journal {
         kind: Option<EntryKind>,
         limit: usize,
     ) -> Result<Vec<JournalRow>, JournalError> {
+        self.page(session, kind, Page::oldest(limit))
+    }
+
+    /// One page of entries: oldest first, or newest first from a cursor.
+    pub fn page(
+        &self,
+        session: Option<u64>,
+        kind: Option<EntryKind>,
+        page: Page,
+    ) -> Result<Vec<JournalRow>, JournalError> {
         let conn = self.conn();
-        let sql = "SELECT seq, at_unix_s, kind, session, trial, actor, detail FROM journal
-                   WHERE (?1 IS NULL OR session = ?1) AND (?2 IS NULL OR kind = ?2) ORDER BY seq LIMIT ?3";
+        let sql = if page.newest_first {
+            "SELECT seq, at_unix_s, kind, session, trial, actor, detail FROM journal
+             WHERE (?1 IS NULL OR session = ?1) AND (?2 IS NULL OR kind = ?2) AND (?4 IS NULL OR seq < ?4)
+             ORDER BY seq DESC LIMIT ?3"
+        } else {
+            "SELECT seq, at_unix_s, kind, session, trial, actor, detail FROM journal
+             WHERE (?1 IS NULL OR session = ?1) AND (?2 IS NULL OR kind = ?2) AND (?4 IS NULL OR seq < ?4)
+             ORDER BY seq LIMIT ?3"
+        };
         let mut stmt = conn.prepare(sql).map_err(|e| self.err(e))?;
         let rows = stmt
             .query_map(
-                params![session.map(|s| s as i64), kind.map(|k| k.as_str()), limit as i64],
+                params![
+                    session.map(|s| s as i64),
+                    kind.map(|k| k.as_str()),
+                    page.limit as i64,
+                    page.before
+                ],
                 |r| {
                     Ok(JournalRow {
                         seq: r.get(0)?,
@@ -549,5 +591,29 @@ mod tests {
             j.create_session(3.0, "alice", &all, manifest),
             Err(JournalError::IdsTaken { .. })
         ));
+    }
+
+    #[test]
+    fn pages_run_newest_first_from_a_cursor() {
+        let dir = tempfile::tempdir().unwrap();
+        let j = Journal::open(dir.path()).unwrap();
+        for k in 0..5 {
+            j.append(&Entry::new(EntryKind::Audit, format!("caller-{k}"))).unwrap();
+        }
+        let page = |before| Page {
+            limit: 2,
+            newest_first: true,
+            before,
+        };
+        let first = j.page(None, Some(EntryKind::Audit), page(None)).unwrap();
+        assert_eq!(
+            first.iter().map(|r| r.actor.as_str()).collect::<Vec<_>>(),
+            ["caller-4", "caller-3"]
+        );
+        let next = j.page(None, Some(EntryKind::Audit), page(Some(first[1].seq))).unwrap();
+        assert_eq!(
+            next.iter().map(|r| r.actor.as_str()).collect::<Vec<_>>(),
+            ["caller-2", "caller-1"]
+        );
     }
 }

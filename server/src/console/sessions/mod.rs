@@ -32,7 +32,7 @@ use self::entry::{ReadOnlySession, SessionEntry};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::EventBus;
-use crate::journal::{Entry, EntryKind, Journal, JournalRow};
+use crate::journal::{Entry, EntryKind, Journal, JournalRow, Page};
 use crate::recording::{OpenRecording, SessionStore};
 use crate::session::{Manifest, RestoreFailure, SessionView};
 
@@ -177,6 +177,11 @@ impl Sessions {
 
     pub fn journal_entries(&self, session: Option<u64>, limit: usize) -> Result<Vec<JournalRow>> {
         Ok(self.journal.entries(session, None, limit)?)
+    }
+
+    /// One page of entries, optionally of one kind, in the page's order.
+    pub fn journal_page(&self, session: Option<u64>, kind: Option<EntryKind>, page: Page) -> Result<Vec<JournalRow>> {
+        Ok(self.journal.page(session, kind, page)?)
     }
 
     /// Entries of one kind (for example the audit log), oldest first.
