@@ -455,3 +455,29 @@ async fn an_audit_flood_is_bounded_counted_and_never_pinned_on_a_session() {
     assert_eq!(next.len(), 5);
     assert!(next[0] < first[4], "the next page starts before the cursor: {next:?}");
 }
+
+/// With `allowed_origins` configured, only those pages may open the socket
+/// (behind a proxy the console's own host is not what browsers see).
+#[tokio::test]
+async fn configured_origins_are_the_only_ones_let_in() {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.allowed_origins = vec!["https://console.lab.example/".into()];
+    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let base = spawn(console).await;
+    let ws = base.replace("http://", "ws://");
+    let open = |origin: String| {
+        let mut req = format!("{ws}/api/ws?token={VIEWER}").into_client_request().unwrap();
+        req.headers_mut().insert("origin", origin.parse().unwrap());
+        tokio_tungstenite::connect_async(req)
+    };
+    assert!(
+        open("https://Console.Lab.Example".into()).await.is_ok(),
+        "the configured origin"
+    );
+    match open(base.clone()).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 403),
+        other => panic!("an origin not configured was let in: {other:?}"),
+    }
+}

@@ -325,6 +325,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         realtime: server.realtime,
         limits: server.limits,
         control_idle_takeover: Duration::from_secs_f64(server.control_idle_takeover_s.max(0.0)),
+        allowed_origins: server.allowed_origins.clone(),
         mocap_up_axis: match &server.mocap {
             MocapConfig::Natnet(n) => n.up_axis,
             MocapConfig::Sim => Default::default(),

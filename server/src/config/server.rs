@@ -96,6 +96,10 @@ pub struct ServerConfig {
     pub limits: super::InputLimits,
     /// Another operator may take control from a holder idle this long (s).
     pub control_idle_takeover_s: f64,
+    /// Pages that may open the console's WebSocket, as `scheme://host[:port]`
+    /// (the console's URL as browsers see it, behind a proxy too). Empty
+    /// (the default): the console's own host, as the request names it.
+    pub allowed_origins: Vec<String>,
 }
 
 impl Default for ServerConfig {
@@ -117,6 +121,7 @@ impl Default for ServerConfig {
             shutdown_grace_s: 5.0,
             limits: super::InputLimits::default(),
             control_idle_takeover_s: 300.0,
+            allowed_origins: Vec::new(),
         }
     }
 }

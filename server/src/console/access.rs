@@ -30,6 +30,8 @@ pub struct Access {
     tokens: TokenStore,
     tickets: Tickets,
     lease: ControlLease,
+    /// Pages that may open the WebSocket; empty: the console's own host.
+    allowed_origins: Vec<String>,
     writer: JournalWriter,
     events: EventBus,
     /// Each caller's audit budget: tokens left, and when it was last filled.
@@ -39,11 +41,21 @@ pub struct Access {
 }
 
 impl Access {
-    pub fn new(tokens: TokenStore, lease: ControlLease, writer: JournalWriter, events: EventBus) -> Access {
+    pub fn new(
+        tokens: TokenStore,
+        lease: ControlLease,
+        allowed_origins: Vec<String>,
+        writer: JournalWriter,
+        events: EventBus,
+    ) -> Access {
         Access {
             tokens,
             tickets: Tickets::default(),
             lease,
+            allowed_origins: allowed_origins
+                .into_iter()
+                .map(|o| o.trim_end_matches('/').to_ascii_lowercase())
+                .collect(),
             writer,
             events,
             audit_budget: Mutex::new(HashMap::new()),
@@ -108,6 +120,21 @@ impl Access {
     /// A single-use WebSocket ticket for `p`.
     pub fn ws_ticket(&self, p: &Principal) -> String {
         self.tickets.issue(p)
+    }
+
+    /// Whether a page from `origin` may open the WebSocket of the console
+    /// reached as `host`: one of the configured origins, or, with none
+    /// configured, the console's own host.
+    pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
+        let origin = origin.trim_end_matches('/').to_ascii_lowercase();
+        if !self.allowed_origins.is_empty() {
+            return self.allowed_origins.contains(&origin);
+        }
+        let origin_host = origin
+            .strip_prefix("http://")
+            .or_else(|| origin.strip_prefix("https://"))
+            .unwrap_or("");
+        !host.is_empty() && origin_host == host.to_ascii_lowercase()
     }
 
     /// The caller behind a WebSocket ticket (spent by this call).

@@ -78,6 +78,9 @@ pub struct ConsoleOptions {
     pub open_recording: OpenRecording,
     /// The mocap world's vertical axis, for the registration's settings.
     pub mocap_up_axis: crate::mocap::natnet::UpAxis,
+    /// Pages that may open the WebSocket (`scheme://host[:port]`); empty:
+    /// the console's own host.
+    pub allowed_origins: Vec<String>,
 }
 
 impl ConsoleOptions {
@@ -93,6 +96,7 @@ impl ConsoleOptions {
             control_idle_takeover: Duration::from_secs(300),
             open_recording: open_file(),
             mocap_up_axis: Default::default(),
+            allowed_origins: Vec::new(),
         }
     }
 }
@@ -138,7 +142,13 @@ impl Console {
         let lease = ControlLease::new(options.control_idle_takeover);
         Ok(Arc::new(Console {
             rate_hz: options.control_rate_hz,
-            access: Access::new(options.tokens, lease, writer.clone(), events.clone()),
+            access: Access::new(
+                options.tokens,
+                lease,
+                options.allowed_origins,
+                writer.clone(),
+                events.clone(),
+            ),
             sessions: Arc::new(sessions),
             trials,
             models,
@@ -187,6 +197,12 @@ impl Console {
 
     pub fn redeem_ticket(&self, ticket: &str) -> Option<Principal> {
         self.access.redeem_ticket(ticket)
+    }
+
+    /// Whether a browser page from `origin` may open the WebSocket of a
+    /// console reached as `host`.
+    pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
+        self.access.origin_allowed(origin, host)
     }
 
     pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {

@@ -43,17 +43,14 @@ impl FromRequestParts<AppState> for Caller {
 }
 
 /// A page from another origin may not open the console's WebSocket with the
-/// user's credentials: when a browser sends `Origin`, it must be this host.
-fn same_origin(headers: &HeaderMap) -> bool {
+/// user's credentials: when a browser sends `Origin`, the console must allow
+/// it (see `Access::origin_allowed`).
+fn origin_allowed(headers: &HeaderMap, state: &AppState) -> bool {
     let Some(origin) = headers.get("origin").and_then(|v| v.to_str().ok()) else {
         return true; // not a browser
     };
     let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
-    let origin_host = origin
-        .strip_prefix("http://")
-        .or_else(|| origin.strip_prefix("https://"))
-        .unwrap_or("");
-    !host.is_empty() && origin_host == host
+    state.console.origin_allowed(origin, host)
 }
 
 /// The caller of the WebSocket upgrade: the bearer header, a single-use
@@ -65,7 +62,7 @@ impl FromRequestParts<AppState> for WsCaller {
     type Rejection = ApiError;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
         // Before any ticket is redeemed: a refused page never spends one.
-        if !same_origin(&parts.headers) {
+        if !origin_allowed(&parts.headers, state) {
             return Err(ApiError::new(
                 axum::http::StatusCode::FORBIDDEN,
                 "forbidden",
