@@ -564,6 +564,7 @@ pub struct JournalQuery {
     #[param(minimum = 1, maximum = 10000)]
     pub limit: Option<usize>,
     /// `newest` (default): newest first; `oldest`: oldest first.
+    #[param(inline)]
     pub order: Option<JournalOrder>,
     /// Only entries before this `seq`: pass the last row's `seq` for the next page.
     #[param(minimum = 1)]
@@ -603,6 +604,13 @@ pub async fn journal(
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid",
             "limit: must be between 1 and 10000",
+        ));
+    }
+    if q.before.is_some_and(|b| b < 1) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid",
+            "before: a seq is 1 or more",
         ));
     }
     let page = crate::journal::Page {
