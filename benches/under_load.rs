@@ -139,27 +139,8 @@ async fn wait_state(http: &reqwest::Client, base: &str, id: u64, state: &str) {
 fn estop_under_load(config: &Path) {
     let dir = tempfile::tempdir().unwrap();
     let console = console(config, dir.path(), true, 0.0);
-    // The server on a runtime of its own (as `serve` runs it: one worker per
-    // core), the load and the timing client on another.
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let c = console.clone();
-    std::thread::spawn(move || {
-        let server_rt = tokio::runtime::Builder::new_multi_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        server_rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            axum::serve(listener, app(AppState { console: c })).await.unwrap()
-        })
-    });
-    let base = format!("http://{}", addr_rx.recv().unwrap());
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
+    let base = serve(&console);
+    let rt = client_runtime();
     rt.block_on(async {
         let http = reqwest::Client::new();
         call(&http, &base, "POST", "/api/control/take", None).await;
@@ -280,7 +261,47 @@ fn estop_under_load(config: &Path) {
     });
 }
 
+/// Serves `console` on a runtime of its own (as `serve` runs it: one worker
+/// per core), so the load and the timing clients run on another; its base URL.
+fn serve(console: &Arc<Console>) -> String {
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let c = console.clone();
+    std::thread::spawn(move || {
+        let server_rt = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        server_rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            axum::serve(listener, app(AppState { console: c })).await.unwrap()
+        })
+    });
+    format!("http://{}", addr_rx.recv().unwrap())
+}
+
+/// The clients' runtime: two workers, beside the server's.
+fn client_runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// `n` CPU-bound processes, killed on drop.
 struct Hogs(Vec<Child>);
+
+impl Hogs {
+    fn start(n: usize) -> Hogs {
+        Hogs(
+            (0..n)
+                .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
+                .collect(),
+        )
+    }
+}
+
 impl Drop for Hogs {
     fn drop(&mut self) {
         for c in &mut self.0 {
@@ -294,11 +315,7 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool, lock_memory: bool) {
     let dir = tempfile::tempdir().unwrap();
     let console = console_with(config, dir.path(), realtime, lock_memory, 0.45);
     let mut worst = 0.0f64;
-    let _hogs = Hogs(
-        (0..4)
-            .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
-            .collect(),
-    );
+    let _hogs = Hogs::start(4);
     let op = Principal {
         name: "op".into(),
         role: Role::Operator,
@@ -362,32 +379,9 @@ fn main() {
 fn viewers(config: &Path, n: usize, hogs: bool) {
     let dir = tempfile::tempdir().unwrap();
     let console = console(config, dir.path(), true, 0.05);
-    let _hogs = Hogs(if hogs {
-        (0..4)
-            .map(|_| Command::new("sh").args(["-c", "while :; do :; done"]).spawn().unwrap())
-            .collect()
-    } else {
-        Vec::new()
-    });
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let c = console.clone();
-    std::thread::spawn(move || {
-        let server_rt = tokio::runtime::Builder::new_multi_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        server_rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            axum::serve(listener, app(AppState { console: c })).await.unwrap()
-        })
-    });
-    let base = format!("http://{}", addr_rx.recv().unwrap());
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
+    let _hogs = Hogs::start(if hogs { 4 } else { 0 });
+    let base = serve(&console);
+    let rt = client_runtime();
     rt.block_on(async {
         let http = reqwest::Client::new();
         call(&http, &base, "POST", "/api/control/take", None).await;

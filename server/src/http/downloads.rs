@@ -4,15 +4,11 @@
 //! client that stops reading is dropped after [`SEND_TIMEOUT`], freeing its
 //! thread.
 
-use std::collections::HashMap;
-use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use axum::http::StatusCode;
 use tokio::sync::mpsc;
 
-use super::error::ApiError;
-use crate::access::Principal;
+use super::slots::{Slot, Slots};
 
 /// Downloads streaming at once, over every caller.
 pub const MAX_DOWNLOADS: usize = 8;
@@ -25,61 +21,18 @@ pub const SEND_TIMEOUT: Duration = Duration::from_secs(20);
 const CHUNKS_QUEUED: usize = 8;
 const CHUNK: usize = 64 * 1024;
 
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-static STREAMING: Mutex<Option<HashMap<String, usize>>> = Mutex::new(None);
-
-/// One download's place, released when the stream ends (or its writer drops).
-pub struct DownloadSlot {
-    caller: String,
-}
-
-impl DownloadSlot {
-    /// A place for `p`'s download, or 429 (this caller has its share) or
-    /// 503 (the console has its share), at once: nothing waits.
-    pub fn take(p: &Principal) -> Result<DownloadSlot, ApiError> {
-        let mut slots = lock(&STREAMING);
-        let slots = slots.get_or_insert_with(HashMap::new);
-        let total: usize = slots.values().sum();
-        let mine = slots.get(&p.name).copied().unwrap_or(0);
-        if mine >= MAX_DOWNLOADS_PER_CALLER {
-            return Err(ApiError::new(
-                StatusCode::TOO_MANY_REQUESTS,
-                "too_many_downloads",
-                format!("{MAX_DOWNLOADS_PER_CALLER} downloads of yours are streaming; wait for one to end"),
-            ));
-        }
-        if total >= MAX_DOWNLOADS {
-            return Err(ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "busy",
-                format!("{MAX_DOWNLOADS} downloads are streaming; retry in a moment"),
-            ));
-        }
-        *slots.entry(p.name.clone()).or_default() += 1;
-        Ok(DownloadSlot { caller: p.name.clone() })
-    }
-}
-
-impl Drop for DownloadSlot {
-    fn drop(&mut self) {
-        if let Some(slots) = lock(&STREAMING).as_mut()
-            && let Some(n) = slots.get_mut(&self.caller)
-        {
-            *n -= 1;
-            if *n == 0 {
-                slots.remove(&self.caller);
-            }
-        }
-    }
-}
+/// The downloads streaming now.
+pub static DOWNLOADS: Slots = Slots::new(
+    "downloads",
+    "too_many_downloads",
+    MAX_DOWNLOADS_PER_CALLER,
+    MAX_DOWNLOADS,
+);
 
 /// Streams what `write` writes (on a blocking thread, at bulk priority) as
 /// the response body; `slot` is held until the writing ends.
 pub fn stream(
-    slot: DownloadSlot,
+    slot: Slot,
     what: &'static str,
     write: impl FnOnce(&mut ChannelWriter) -> std::io::Result<()> + Send + 'static,
 ) -> axum::body::Body {
@@ -170,7 +123,7 @@ mod tests {
     use std::time::Instant;
 
     use super::*;
-    use crate::access::Role;
+    use crate::access::{Principal, Role};
 
     #[test]
     fn a_client_that_stops_reading_frees_the_writer() {
@@ -198,16 +151,17 @@ mod tests {
 
     #[test]
     fn downloads_are_bounded_per_caller() {
+        use axum::http::StatusCode;
         let p = Principal {
             name: "downloads-test-caller".into(),
             role: Role::Viewer,
         };
         let held: Vec<_> = (0..MAX_DOWNLOADS_PER_CALLER)
-            .map(|_| DownloadSlot::take(&p).unwrap())
+            .map(|_| DOWNLOADS.take(&p).unwrap())
             .collect();
-        let refused = DownloadSlot::take(&p).err().unwrap();
+        let refused = DOWNLOADS.take(&p).err().unwrap();
         assert_eq!(refused.status, StatusCode::TOO_MANY_REQUESTS);
         drop(held);
-        assert!(DownloadSlot::take(&p).is_ok(), "a slot is freed when its download ends");
+        assert!(DOWNLOADS.take(&p).is_ok(), "a slot is freed when its download ends");
     }
 }

@@ -11,6 +11,7 @@ mod extract;
 pub mod openapi;
 mod responses;
 mod routes;
+mod slots;
 mod tuning;
 pub mod web;
 mod ws;

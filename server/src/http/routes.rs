@@ -10,7 +10,7 @@ use super::bodies::{
     ApprovedBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
     TicketBody, TreeJointBody, TrialBody,
 };
-use super::downloads::{DownloadSlot, stream};
+use super::downloads::{DOWNLOADS, stream};
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
 use super::responses::{
@@ -23,9 +23,6 @@ use axum::extract::State;
 use ilc_core::kinematics::pose_error;
 
 type ApiResult<T> = Result<T, ApiError>;
-
-/// A recording is streamed in reads of this size.
-const MCAP_READ_CHUNK: usize = 64 * 1024;
 
 /// Runs `f` on a blocking thread at bulk priority (nice 10): slow work
 /// never holds a runtime thread, and yields the CPU to the ones answering.
@@ -90,6 +87,7 @@ pub async fn not_found() -> ApiError {
 )]
 pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<StatusBody> {
     let c = &s.console;
+    let (audit_dropped, journal_dropped) = c.journal_dropped();
     Json(StatusBody {
         caller: p,
         hardware: c.hardware_status(),
@@ -100,8 +98,8 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
         sessions: c.session_count(),
         restore_failures: c.restore_failures().to_vec(),
         viewers: c.events().subscribers(),
-        audit_dropped: c.journal_dropped().0,
-        journal_dropped: c.journal_dropped().1,
+        audit_dropped,
+        journal_dropped,
         version: env!("CARGO_PKG_VERSION").into(),
     })
 }
@@ -732,7 +730,7 @@ pub async fn trial_json(
     Caller(p): Caller,
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
-    let slot = DownloadSlot::take(&p)?;
+    let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
     let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
     // Serialised on the download's own thread, streamed as it is written.
@@ -776,7 +774,7 @@ pub async fn trial_csv(
     Caller(p): Caller,
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
-    let slot = DownloadSlot::take(&p)?;
+    let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
     let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
     let body = stream(slot, "data.csv", move |out| write_csv(out, &data, &names, &reference));
@@ -850,34 +848,35 @@ fn write_csv(
         (status = 200, description = "the trial's MCAP recording, streamed", body = Vec<u8>, content_type = "application/octet-stream"),
         Malformed,
         Unauthorized,
-        NoSuchSession
+        NoSuchSession,
+        TooManyDownloads,
+        DownloadsBusy
     ),
     security(("bearer" = []))
 )]
 pub async fn trial_mcap(
     State(s): State<AppState>,
-    Caller(_): Caller,
+    Caller(p): Caller,
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
+    let slot = DOWNLOADS.take(&p)?;
     let path = s.console.trial_recording(id, trial)?;
-    let file = tokio::fs::File::open(&path)
-        .await
+    let file = blocking(move || std::fs::File::open(&path))
+        .await?
         .map_err(|_| ApiError::not_found(format!("trial {trial} of session {id} has no recording")))?;
     let name = format!("attachment; filename=\"session-{id}-trial-{trial:03}.mcap\"");
-    // Streamed in 64 KiB reads: a long recording is never held in memory.
-    let chunks = futures_util::stream::try_unfold(file, |mut file| async move {
-        use tokio::io::AsyncReadExt;
-        let mut buf = vec![0u8; MCAP_READ_CHUNK];
-        let n = file.read(&mut buf).await?;
-        buf.truncate(n);
-        Ok::<_, std::io::Error>((n > 0).then_some((buf, file)))
+    // Streamed in chunks like every download: a long recording is never
+    // held in memory, and a client that stops reading is dropped.
+    let body = stream(slot, "recording.mcap", move |out| {
+        let mut file = file;
+        std::io::copy(&mut file, out).map(|_| ())
     });
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
             (header::CONTENT_DISPOSITION, name),
         ],
-        axum::body::Body::from_stream(chunks),
+        body,
     )
         .into_response())
 }
@@ -1033,7 +1032,7 @@ pub(super) fn report_page(html: String) -> Response {
     security(("bearer" = []))
 )]
 pub async fn bundle_zip(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
-    let download = DownloadSlot::take(&p)?;
+    let download = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
     let slot = render_slot().await?;
     // The report and its plots are rendered first (a render slot held);

@@ -11,7 +11,7 @@ use super::AppState;
 use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::WsCaller;
-use crate::access::Principal;
+use super::slots::Slots;
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
 
@@ -53,7 +53,7 @@ pub async fn upgrade(
             return ApiError::new(status, code, e.body_text()).into_response();
         }
     };
-    let slot = match SocketSlot::take(&p) {
+    let slot = match SOCKETS.take(&p) {
         Ok(slot) => slot,
         Err(e) => return e.into_response(),
     };
@@ -141,47 +141,5 @@ pub const MAX_SOCKETS_PER_CALLER: usize = 64;
 /// Sockets the console holds open at once, over every caller.
 pub const MAX_SOCKETS: usize = 1024;
 
-static OPEN: std::sync::Mutex<Option<std::collections::HashMap<String, usize>>> = std::sync::Mutex::new(None);
-
-/// One open socket's place, given back when the socket closes.
-struct SocketSlot {
-    caller: String,
-}
-
-impl SocketSlot {
-    /// 429 past the caller's share, 503 past the console's.
-    fn take(p: &Principal) -> Result<SocketSlot, ApiError> {
-        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
-        let open = open.get_or_insert_with(Default::default);
-        if open.get(&p.name).copied().unwrap_or(0) >= MAX_SOCKETS_PER_CALLER {
-            return Err(ApiError::new(
-                StatusCode::TOO_MANY_REQUESTS,
-                "too_many_sockets",
-                format!("{MAX_SOCKETS_PER_CALLER} sockets of yours are open; close one first"),
-            ));
-        }
-        if open.values().sum::<usize>() >= MAX_SOCKETS {
-            return Err(ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "busy",
-                format!("{MAX_SOCKETS} sockets are open; retry later"),
-            ));
-        }
-        *open.entry(p.name.clone()).or_default() += 1;
-        Ok(SocketSlot { caller: p.name.clone() })
-    }
-}
-
-impl Drop for SocketSlot {
-    fn drop(&mut self) {
-        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(open) = open.as_mut()
-            && let Some(n) = open.get_mut(&self.caller)
-        {
-            *n -= 1;
-            if *n == 0 {
-                open.remove(&self.caller);
-            }
-        }
-    }
-}
+/// The sockets open now.
+static SOCKETS: Slots = Slots::new("sockets", "too_many_sockets", MAX_SOCKETS_PER_CALLER, MAX_SOCKETS);
