@@ -41,8 +41,11 @@ fn udp_jitter(config: &Path) {
         .port();
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
+    // The authenticated path, as on a real robot.
+    let key = ilc_formats::link::LinkKey::from_hex("00112233445566778899aabbccddeeff");
+    let robot_key = key.clone();
     let server = std::thread::spawn(move || {
-        serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, None, &|| {
+        serve_robot(link, mocap, &format!("127.0.0.1:{port}"), None, robot_key, &|| {
             s2.load(Ordering::Relaxed)
         })
         .unwrap()
@@ -52,7 +55,7 @@ fn udp_jitter(config: &Path) {
         period_s: 1.0 / 120.0,
         silence: Duration::from_millis(50),
         ack_periods: 6,
-        key: None,
+        key,
     };
     let mut udp = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", options).unwrap();
     udp.wait_connected(Duration::from_secs(5)).unwrap();
@@ -72,13 +75,13 @@ fn udp_jitter(config: &Path) {
     stop.store(true, Ordering::Relaxed);
     server.join().unwrap();
     println!(
-        "udp link, 1200 commands at 120 Hz on loopback: jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; missed periods {missed}; states received {}, lost {}, out of order {}, late {}; silent reads {silent}",
+        "udp link, 1200 commands at 120 Hz on loopback: jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; missed periods {missed}; states received {}, lost {}, replayed {}, late {}; silent reads {silent}",
         percentile(&mut j.clone(), 0.5),
         percentile(&mut j.clone(), 0.99),
         percentile(&mut j, 1.0),
         stats.states_received,
         stats.lost,
-        stats.out_of_order,
+        stats.replayed,
         stats.late
     );
 }

@@ -17,7 +17,7 @@ use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
 use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 
-fn free_udp_port() -> u16 {
+pub(crate) fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -25,7 +25,7 @@ fn free_udp_port() -> u16 {
         .port()
 }
 
-struct Sim(Child);
+pub(crate) struct Sim(pub(crate) Child);
 impl Drop for Sim {
     fn drop(&mut self) {
         let _ = self.0.kill();
@@ -33,11 +33,16 @@ impl Drop for Sim {
     }
 }
 
-fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
+pub(crate) fn start_robot_sim(link: u16, natnet: u16, version: &str) -> Sim {
     start_robot_sim_with(link, natnet, version, &[])
 }
 
-fn start_robot_sim_with(link: u16, natnet: u16, version: &str, extra: &[&str]) -> Sim {
+/// The link key the tests' robot-sim and consoles share unless a test says otherwise.
+pub(crate) const LINK_KEY: &str = "a1b2c3d4e5f60718293a4b5c6d7e8f90";
+
+pub(crate) fn start_robot_sim_with(link: u16, natnet: u16, version: &str, extra: &[&str]) -> Sim {
+    let keyed = extra.iter().any(|a| *a == "--link-key" || *a == "--insecure-no-key");
+    let default_key: &[&str] = if keyed { &[] } else { &["--link-key", LINK_KEY] };
     let child = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
         .current_dir(repo())
         .args([
@@ -50,6 +55,7 @@ fn start_robot_sim_with(link: u16, natnet: u16, version: &str, extra: &[&str]) -
             version,
         ])
         .args(extra)
+        .args(default_key)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -75,7 +81,7 @@ fn connect(link: u16, natnet: u16) -> Hardware {
 }
 
 /// A 2.5 s custom task near the glass task's start, sent as timed poses.
-fn short_task() -> Value {
+pub(crate) fn short_task() -> Value {
     let robot = humanoid();
     let glass = robot.glass.as_ref().unwrap();
     let q = glass.orientation.coords;
@@ -90,7 +96,13 @@ fn short_task() -> Value {
     json!({"task": "custom", "points": points, "law": "secant"})
 }
 
-async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+pub(crate) async fn call(
+    http: &reqwest::Client,
+    base: &str,
+    method: &str,
+    path: &str,
+    body: Option<Value>,
+) -> (u16, Value) {
     let mut req = http
         .request(method.parse().unwrap(), format!("{base}{path}"))
         .bearer_auth(OPERATOR);
@@ -103,7 +115,7 @@ async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body
 }
 
 /// Plans trial `trial` and approves exactly that plan.
-async fn plan_and_approve(http: &reqwest::Client, base: &str, id: u64, trial: u64) {
+pub(crate) async fn plan_and_approve(http: &reqwest::Client, base: &str, id: u64, trial: u64) {
     let (s, p) = call(http, base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
     assert_eq!(s, 200, "{p}");
     assert_eq!(p["trial"], trial, "{p}");
@@ -119,7 +131,7 @@ async fn plan_and_approve(http: &reqwest::Client, base: &str, id: u64, trial: u6
     assert_eq!(s, 202, "{v}");
 }
 
-async fn wait_trials(http: &reqwest::Client, base: &str, id: u64, n: usize) -> Vec<Value> {
+pub(crate) async fn wait_trials(http: &reqwest::Client, base: &str, id: u64, n: usize) -> Vec<Value> {
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         let (_, st) = call(http, base, "GET", &format!("/api/sessions/{id}"), None).await;
@@ -210,7 +222,7 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
     // ...until the controller comes back (a reboot: its seq starts over).
     let _sim = start_robot_sim(link_port, natnet_port, "4.1");
     let st = status_until("the link alive again", |hw| {
-        hw["link_alive"] == true && hw["link_stats"]["reconnects"].as_u64().unwrap() >= 1
+        hw["link_alive"] == true && hw["link_stats"]["sessions"].as_u64().unwrap() >= 2
     })
     .await;
     assert_eq!(st["hardware"]["robot_status"], "holding", "{st}");
@@ -234,14 +246,14 @@ async fn learning_over_udp_and_natnet_against_a_robot_sim_process_and_surviving_
     assert_eq!(trials[3]["learned_from"], true, "{}", trials[3]);
 }
 
-fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {
+pub(crate) fn udp_options(joints: usize, silence_ms: u64) -> UdpLinkOptions {
     UdpLinkOptions {
         joints,
         period_s: 1.0 / 120.0,
         silence: Duration::from_millis(silence_ms),
         // Generous on a shared 2-core machine; the product's default is 6.
         ack_periods: 24,
-        key: None,
+        key: ilc_formats::link::LinkKey::from_hex(LINK_KEY),
     }
 }
 
@@ -267,43 +279,57 @@ fn wait_for_poses(udp: &mut UdpLink, mocap: &mut NatNetClient, what: &str) {
 
 #[test]
 fn the_udp_link_counts_garbage_and_reports_silence() {
-    // A fake robot that answers with garbage, a wrong joint count, and then
-    // a valid state, so every counter moves.
-    use ilc_formats::link::{Datagram, Payload, RobotStatus, encode};
+    // A fake robot that answers with garbage, a wrong joint count, a gap, a
+    // replay and then a valid state, so every counter moves.
+    use ilc_console::robot::fresh_nonce;
+    use ilc_formats::link::{Payload, Received, Responder, RobotStatus};
     let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = robot.local_addr().unwrap().port();
-    let mut link = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", udp_options(3, 50)).unwrap();
+    let options = udp_options(3, 50);
+    let mut session = Responder::new(options.key.clone());
+    let mut link = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", options).unwrap();
     let mut buf = [0u8; 1024];
-    let (_, console_addr) = robot.recv_from(&mut buf).unwrap();
+    let clock = Instant::now();
+    let console_addr = loop {
+        let (n, from) = robot.recv_from(&mut buf).unwrap();
+        match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64, fresh_nonce) {
+            Ok(Received::Hello { reply }) => {
+                robot.send_to(&reply, from).unwrap();
+            }
+            Ok(Received::Datagram { new_session: true, .. }) => break from,
+            other => panic!("{other:?}"),
+        }
+    };
     assert!(matches!(
         link.state(),
         Err(ilc_console::robot::LinkError::Silent { .. })
     ));
-    let state = |seq: u64, n: usize| {
-        encode(&Datagram {
-            seq,
-            send_time_ns: seq * 8_333_333,
-            payload: Payload::State {
-                ack_seq: 0,
-                status: RobotStatus::Tracking,
-                positions: vec![0.1; n],
-            },
-        })
+    let mut state = |n: usize| {
+        let payload = Payload::State {
+            ack_seq: 0,
+            status: RobotStatus::Tracking,
+            positions: vec![0.1; n],
+        };
+        session.seal(payload, clock.elapsed().as_nanos() as u64).unwrap().1
     };
+    let (wrong_count, first, lost_a, lost_b, after_gap) = (state(5), state(3), state(3), state(3), state(3));
     robot.send_to(b"garbage", console_addr).unwrap();
-    robot.send_to(&state(1, 5), console_addr).unwrap();
-    robot.send_to(&state(2, 3), console_addr).unwrap();
-    robot.send_to(&state(5, 3), console_addr).unwrap(); // 3 and 4 lost
-    robot.send_to(&state(4, 3), console_addr).unwrap(); // out of order
+    robot.send_to(&wrong_count, console_addr).unwrap();
+    robot.send_to(&first, console_addr).unwrap();
+    robot.send_to(&after_gap, console_addr).unwrap(); // two lost in between
+    robot.send_to(&lost_b, console_addr).unwrap(); // too late: refused as a replay
+    robot.send_to(&first, console_addr).unwrap(); // a replay
+    drop(lost_a);
     link.wait_connected(Duration::from_secs(2)).unwrap();
     let deadline = Instant::now() + Duration::from_secs(2);
-    while link.stats().out_of_order == 0 && Instant::now() < deadline {
+    while link.stats().replayed < 2 && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(5));
     }
     let stats = link.stats();
     assert_eq!(stats.malformed, 2, "{stats:?}");
     assert_eq!(stats.lost, 2, "{stats:?}");
-    assert_eq!(stats.out_of_order, 1, "{stats:?}");
+    assert_eq!(stats.replayed, 2, "{stats:?}");
+    assert_eq!(stats.states_received, 2, "{stats:?}");
     assert_eq!(link.state().unwrap().positions, vec![0.1; 3]);
     std::thread::sleep(Duration::from_millis(80));
     assert!(
@@ -329,7 +355,11 @@ fn robot_sim_with_a_link_key_answers_only_authenticated_datagrams() {
         .expect("robot-sim answers a keyed console");
     assert_eq!(link.stats().unauthenticated, 0);
     // Without it: robot-sim ignores the console, which hears nothing.
-    let mut plain = UdpLink::connect(&addr, "127.0.0.1:0", udp_options(15, 100)).unwrap();
+    let unkeyed = UdpLinkOptions {
+        key: None,
+        ..udp_options(15, 100)
+    };
+    let mut plain = UdpLink::connect(&addr, "127.0.0.1:0", unkeyed).unwrap();
     assert!(plain.wait_connected(Duration::from_millis(500)).is_err());
     assert!(link.state().is_ok(), "the keyed console is still served");
 }

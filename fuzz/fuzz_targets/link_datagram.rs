@@ -1,8 +1,9 @@
 //! Robot-link datagrams, plain and authenticated: decoding never panics,
-//! and what decodes re-encodes to the same bytes' meaning.
+//! what decodes re-encodes to the same bytes' meaning, and neither end's
+//! session accepts anything it did not expect.
 #![no_main]
 
-use ilc_formats::link::{LinkKey, decode, decode_with, encode, encode_with};
+use ilc_formats::link::{Initiator, LinkKey, Responder, decode, decode_with, encode, encode_with};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -15,4 +16,14 @@ fuzz_target!(|data: &[u8]| {
         assert!(decode_with(&signed, Some(&key)).is_ok(), "a signed datagram verifies");
     }
     let _ = decode_with(data, Some(&key));
+    // A console waiting for its welcome and a robot without a session:
+    // random bytes open nothing (a tag cannot be guessed) and never panic.
+    let mut console = Initiator::new(Some(key.clone()));
+    console.hello([1; 16], 0);
+    assert!(console.open(data, 1).is_err());
+    let mut robot = Responder::new(Some(key));
+    let from = "127.0.0.1:9".parse().expect("an address");
+    assert!(robot.open(data, from, 1, || [2; 16]).is_err());
+    let _ = Initiator::new(None).open(data, 1);
+    let _ = Responder::new(None).open(data, from, 1, || [3; 16]);
 });

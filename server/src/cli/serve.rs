@@ -14,7 +14,7 @@ use crate::config::{
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
-use crate::robot::{SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
+use crate::robot::{LinkSecurity, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, Pacing};
@@ -79,6 +79,10 @@ pub struct RobotSimArgs {
     /// its tag are accepted, and every datagram sent carries one.
     #[arg(long)]
     pub link_key: Option<String>,
+    /// Run without a key (an isolated test network only): replays are still
+    /// refused, but anyone who can reach the socket can command the robot.
+    #[arg(long)]
+    pub insecure_no_key: bool,
 }
 
 /// Safety limits around any link: joint limits, twice the URDF speeds, and
@@ -128,6 +132,7 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
                 silence_timeout_ms,
                 ack_periods,
                 key_hex,
+                ..
             },
             MocapConfig::Natnet(natnet),
         ) => {
@@ -135,7 +140,12 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
                 Some(hex) => {
                     Some(LinkKey::from_hex(hex).ok_or("[server.robot_link] key_hex must be hex of at least 16 bytes")?)
                 }
-                None => None,
+                None => {
+                    tracing::warn!(
+                        "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
+                    );
+                    None
+                }
             };
             let options = UdpLinkOptions {
                 joints: robot.model.dof(),
@@ -157,6 +167,10 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
         _ => Err("the simulated robot and simulated mocap go together; a UDP robot needs NatNet mocap".into()),
     }
 }
+
+/// Said once at start-up on a real robot link (docs/safety.md).
+pub const STOP_NOTICE: &str = "The console's stop is a software stop: the robot is told to hold, with power on (a category 2 stop). \
+It never replaces the robot's hardware emergency stop, which must be wired and within reach (docs/safety.md).";
 
 /// Configured or environment tokens shorter than this are refused: 16
 /// random characters are the least that resists guessing over a network.
@@ -314,6 +328,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     }
     let (tokens, notes) = tokens(&server, &data_dir)?;
     let hardware = build_hardware(&source, &robot, &server)?;
+    let link_security = hardware.link.security();
     let options = ConsoleOptions {
         control_rate_hz: server.control_rate_hz,
         exec: ExecOptions {
@@ -350,6 +365,16 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         }
         println!("config: {}", source.describe());
         println!("sessions are stored in {}", data_dir.display());
+        match link_security {
+            LinkSecurity::InProcess => {}
+            LinkSecurity::Authenticated => println!("{STOP_NOTICE}"),
+            LinkSecurity::InsecureNoKey => {
+                println!("{STOP_NOTICE}");
+                println!(
+                    "WARNING: the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
+                );
+            }
+        }
         let state = AppState {
             console: console.clone(),
         };
@@ -499,9 +524,14 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
             .map(|n| format!(", NatNet {} on udp://{n}", args.natnet_version))
             .unwrap_or_default()
     );
-    let key = match &args.link_key {
-        Some(hex) => Some(LinkKey::from_hex(hex).ok_or("--link-key must be hex of at least 16 bytes")?),
-        None => None,
+    let key = match (&args.link_key, args.insecure_no_key) {
+        (Some(hex), false) => Some(LinkKey::from_hex(hex).ok_or("--link-key must be hex of at least 16 bytes")?),
+        (None, true) => {
+            println!("robot-sim: no link key (--insecure-no-key): anyone on this network can command it");
+            None
+        }
+        (None, false) => return Err("robot-sim needs --link-key (hex, at least 16 bytes) or --insecure-no-key".into()),
+        (Some(_), true) => return Err("--link-key and --insecure-no-key contradict each other".into()),
     };
     let stop = Arc::new(AtomicBool::new(false));
     serve_robot(link, mocap, &args.bind, natnet, key, &|| stop.load(Ordering::Relaxed))?;

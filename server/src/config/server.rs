@@ -38,10 +38,15 @@ pub enum LinkConfig {
         /// periods aborts the trial.
         #[serde(default = "default_ack_periods")]
         ack_periods: usize,
-        /// Shared HMAC-SHA256 key, hex (at least 16 bytes), or `None` for
-        /// unauthenticated datagrams. Both ends must agree.
+        /// Shared HMAC-SHA256 key, hex (at least 16 bytes; `openssl rand
+        /// -hex 32`). Both ends must agree. Required unless `insecure_no_key`.
         #[serde(default)]
         key_hex: Option<String>,
+        /// Run without a key: replays are still refused, but anyone on the
+        /// robot network can command or impersonate the robot. `serve` and
+        /// `/api/status` (`hardware.link_security`) say so.
+        #[serde(default)]
+        insecure_no_key: bool,
     },
 }
 
@@ -147,6 +152,26 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
     let mut s = parsed.server;
     if let (Some(d), Some(base)) = (&s.data_dir, source.base_dir()) {
         s.data_dir = Some(base.join(d));
+    }
+    if let LinkConfig::Udp {
+        key_hex,
+        insecure_no_key,
+        ..
+    } = &s.robot_link
+    {
+        let message = match (key_hex, insecure_no_key) {
+            (None, false) => Some(
+                "[server.robot_link] key_hex is required for kind = \"udp\" (or set insecure_no_key = true on an isolated network)",
+            ),
+            (Some(_), true) => Some("[server.robot_link] key_hex and insecure_no_key = true contradict each other"),
+            _ => None,
+        };
+        if let Some(message) = message {
+            return Err(ConfigError::Parse {
+                path: source.path(),
+                message: message.into(),
+            });
+        }
     }
     for (key, v) in [("tool_check_m", s.tool_check_m), ("tool_check_deg", s.tool_check_deg)] {
         if !(v.is_finite() && v > 0.0) {

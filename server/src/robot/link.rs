@@ -29,6 +29,8 @@ pub enum LinkError {
     Stopped,
     #[error("the robot acknowledged command {acked}, {periods} periods behind command {sent}")]
     NotAcknowledged { sent: u64, acked: u64, periods: usize },
+    #[error("no session with the robot: it has not answered the console's hello")]
+    NoSession,
 }
 
 /// Transport counters of a link (zero for in-process backends).
@@ -38,8 +40,14 @@ pub struct LinkStats {
     pub states_received: u64,
     /// State datagrams that never arrived (gaps in their sequence numbers).
     pub lost: u64,
-    /// State datagrams older than one already received.
-    pub out_of_order: u64,
+    /// Datagrams refused because their seq was not above the newest of
+    /// their session: replays (and reordered datagrams, which are too late).
+    pub replayed: u64,
+    /// Datagrams of another session (an earlier run of either end, an
+    /// unanswered handshake) or welcomes to no hello of this console: refused.
+    pub foreign_session: u64,
+    /// Datagrams held back longer than the protocol allows: refused.
+    pub stale: u64,
     /// State datagrams that arrived more than two periods after they were sent.
     pub late: u64,
     /// Datagrams that did not decode.
@@ -49,8 +57,25 @@ pub struct LinkStats {
     pub stray: u64,
     /// Datagrams whose authentication tag was missing or wrong (dropped).
     pub unauthenticated: u64,
-    /// Controller restarts seen (its state seq went back after silence).
-    pub reconnects: u64,
+    /// Hellos sent (one per 100 ms while the robot does not answer).
+    pub hellos_sent: u64,
+    /// Sessions opened: 1 after connecting, one more after each restart of
+    /// either end.
+    pub sessions: u64,
+}
+
+/// How the link's datagrams are protected.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkSecurity {
+    /// Inside the console's process (the simulator): nothing on a network.
+    #[default]
+    InProcess,
+    /// Per-session HMAC-SHA256 keys, replays refused.
+    Authenticated,
+    /// `insecure_no_key = true`: replays are refused, but anyone on the
+    /// robot network can command or impersonate the robot.
+    InsecureNoKey,
 }
 
 /// A joint-position robot at the control rate. `send` is called once per
@@ -73,6 +98,10 @@ pub trait RobotLink: Send {
     /// Transport counters.
     fn stats(&self) -> LinkStats {
         LinkStats::default()
+    }
+    /// How the datagrams are protected.
+    fn security(&self) -> LinkSecurity {
+        LinkSecurity::InProcess
     }
     /// A short name for status displays (`simulator`, `udp 10.0.0.2:7400`).
     fn describe(&self) -> String {

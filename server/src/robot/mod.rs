@@ -7,6 +7,6 @@ mod link;
 mod safety;
 mod udp;
 
-pub use link::{JointState, LinkError, LinkStats, RobotLink, RobotStatus};
+pub use link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
 pub use safety::{SafeLink, SafetyLimits};
-pub use udp::{UdpLink, UdpLinkOptions};
+pub use udp::{UdpLink, UdpLinkOptions, fresh_nonce};

@@ -114,6 +114,9 @@ impl<L: RobotLink> RobotLink for SafeLink<L> {
     fn stats(&self) -> super::LinkStats {
         self.inner.stats()
     }
+    fn security(&self) -> super::LinkSecurity {
+        self.inner.security()
+    }
     fn describe(&self) -> String {
         self.inner.describe()
     }

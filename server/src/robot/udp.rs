@@ -1,11 +1,15 @@
 //! The console side of the UDP robot link.
 //!
-//! A receiver thread decodes state datagrams and keeps the newest; it counts
-//! lost (sequence gaps), out-of-order, late, malformed, stray and
-//! unauthenticated datagrams, and notices a controller restart (its state
-//! `seq` starting over after silence). `state` reports the link silent once
-//! no state arrived for the timeout, and refuses to go on when the robot has
-//! not acknowledged the commands of the last few periods.
+//! The link opens an authenticated session with the robot (hello → welcome,
+//! `ilc_formats::link::Initiator`) and re-opens one whenever the robot has
+//! been silent, so a restart of either end is authenticated afresh, never
+//! trusted. A receiver thread verifies every datagram, keeps the newest
+//! state and counts what it refuses: replays (a `seq` not above the
+//! session's newest), datagrams of another session, stale ones (held back
+//! longer than the protocol allows), unauthenticated, malformed and stray
+//! ones. `state` reports the link silent once no state arrived for the
+//! timeout, and refuses to go on when the robot has not acknowledged the
+//! commands of the last few periods.
 
 use std::collections::VecDeque;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
@@ -13,12 +17,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use super::link::{JointState, LinkError, LinkStats, RobotLink, RobotStatus};
-use ilc_formats::link::{Datagram, LinkKey, Payload, decode_with, encode_with};
+use super::link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
+use ilc_formats::link::{Initiator, LinkKey, Nonce, Opened, Payload, Refusal};
 
-/// A state `seq` this far below the newest is a new stream, not reordering:
-/// one stray datagram with a huge `seq` must not silence the link for good.
-const RESTART_SEQ_GAP: u64 = 1000;
+/// Between hellos while the robot does not answer.
+const HELLO_INTERVAL: Duration = Duration::from_millis(100);
 
 struct Latest {
     arrival: Instant,
@@ -28,10 +31,9 @@ struct Latest {
 }
 
 struct Shared {
+    session: Initiator,
+    last_hello: Option<Instant>,
     latest: Option<Latest>,
-    last_state_seq: Option<u64>,
-    /// Smallest (arrival − send) seen, to judge lateness without synced clocks.
-    min_delay_ns: Option<i128>,
     stats: LinkStats,
 }
 
@@ -44,7 +46,8 @@ pub struct UdpLinkOptions {
     pub silence: Duration,
     /// Commands must be acknowledged within this many periods.
     pub ack_periods: usize,
-    /// HMAC-SHA256 on every datagram, both ways.
+    /// HMAC-SHA256 on every datagram, both ways, with per-session keys.
+    /// `None` only where the config says `insecure_no_key`.
     pub key: Option<LinkKey>,
 }
 
@@ -53,7 +56,6 @@ pub struct UdpLink {
     peer: SocketAddr,
     options: UdpLinkOptions,
     epoch: Instant,
-    seq: u64,
     /// Wire seqs of the commands since the last hold, newest last.
     in_flight: VecDeque<u64>,
     shared: Arc<Mutex<Shared>>,
@@ -65,17 +67,19 @@ fn guard(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     shared.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// The first command seq of this console process: microseconds since the
-/// Unix epoch. One command per period never catches up with the clock, so a
-/// restarted console continues above every seq it sent before and a robot
-/// that ignores older seqs follows it.
-fn initial_seq() -> u64 {
-    crate::clock::unix_ns_now() / 1000
+/// A nonce from the operating system's cryptographic source.
+pub fn fresh_nonce() -> Nonce {
+    let mut nonce = [0u8; 16];
+    getrandom::fill(&mut nonce).expect("the operating system's random source");
+    nonce
+}
+
+fn io(e: std::io::Error) -> LinkError {
+    LinkError::Io(e.to_string())
 }
 
 impl UdpLink {
     pub fn connect(peer: &str, local: &str, options: UdpLinkOptions) -> Result<UdpLink, LinkError> {
-        let io = |e: std::io::Error| LinkError::Io(e.to_string());
         let peer = peer
             .to_socket_addrs()
             .map_err(io)?
@@ -84,9 +88,9 @@ impl UdpLink {
         let socket = UdpSocket::bind(local).map_err(io)?;
         socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
         let shared = Arc::new(Mutex::new(Shared {
+            session: Initiator::new(options.key.clone()),
+            last_hello: None,
             latest: None,
-            last_state_seq: None,
-            min_delay_ns: None,
             stats: LinkStats::default(),
         }));
         let stop = Arc::new(AtomicBool::new(false));
@@ -107,7 +111,6 @@ impl UdpLink {
             peer,
             options,
             epoch,
-            seq: initial_seq(),
             in_flight: VecDeque::new(),
             shared,
             stop,
@@ -122,19 +125,30 @@ impl UdpLink {
     }
 
     fn send_payload(&mut self, payload: Payload) -> Result<u64, LinkError> {
-        self.seq += 1;
-        let d = Datagram {
-            seq: self.seq,
-            send_time_ns: self.now_ns(),
-            payload,
-        };
-        self.socket
-            .send_to(&encode_with(&d, self.options.key.as_ref()), self.peer)
-            .map_err(|e| LinkError::Io(e.to_string()))?;
-        Ok(self.seq)
+        let now = self.now_ns();
+        let sealed = guard(&self.shared).session.seal(payload, now);
+        let (seq, bytes) = sealed.ok_or(LinkError::NoSession)?;
+        self.socket.send_to(&bytes, self.peer).map_err(io)?;
+        Ok(seq)
     }
 
-    /// Waits until the robot has answered at least once.
+    /// Sends a hello unless one went out less than [`HELLO_INTERVAL`] ago.
+    fn hello(&mut self) -> Result<(), LinkError> {
+        let now = self.now_ns();
+        let bytes = {
+            let mut s = guard(&self.shared);
+            if s.last_hello.is_some_and(|t| t.elapsed() < HELLO_INTERVAL) {
+                return Ok(());
+            }
+            s.last_hello = Some(Instant::now());
+            s.stats.hellos_sent += 1;
+            s.session.hello(fresh_nonce(), now)
+        };
+        self.socket.send_to(&bytes, self.peer).map_err(io)?;
+        Ok(())
+    }
+
+    /// Waits until a session is open and the robot has sent a state in it.
     pub fn wait_connected(&mut self, timeout: Duration) -> Result<(), LinkError> {
         let start = Instant::now();
         while start.elapsed() < timeout {
@@ -149,9 +163,20 @@ impl UdpLink {
         })
     }
 
-    /// The wire seq of the next datagram (for tests of seq continuity).
-    pub fn next_seq(&self) -> u64 {
-        self.seq + 1
+    /// The current session's epoch (for tests and diagnostics).
+    pub fn session_epoch(&self) -> Option<u64> {
+        guard(&self.shared).session.epoch()
+    }
+}
+
+fn count(stats: &mut LinkStats, refusal: &Refusal) {
+    match refusal {
+        Refusal::Replayed { .. } => stats.replayed += 1,
+        Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => stats.foreign_session += 1,
+        Refusal::Stale { .. } => stats.stale += 1,
+        Refusal::Unauthenticated => stats.unauthenticated += 1,
+        Refusal::Stray { .. } => stats.stray += 1,
+        Refusal::Malformed(_) | Refusal::WrongDirection(_) => stats.malformed += 1,
     }
 }
 
@@ -164,73 +189,53 @@ fn receive(
     stop: Arc<AtomicBool>,
 ) {
     let mut buf = [0u8; 4096];
+    let late_ns = (2.0 * options.period_s * 1e9) as u64;
     while !stop.load(Ordering::Relaxed) {
         let Ok((n, from)) = socket.recv_from(&mut buf) else {
             continue;
         };
         let arrival = Instant::now();
+        let arrival_ns = (arrival - epoch).as_nanos() as u64;
         let mut s = guard(&shared);
         if from != peer {
             s.stats.stray += 1;
             continue;
         }
-        let decoded = decode_with(&buf[..n], options.key.as_ref());
-        match decoded {
-            Ok(Datagram {
-                seq,
-                send_time_ns,
-                payload:
-                    Payload::State {
-                        ack_seq,
-                        status,
-                        positions,
-                    },
-            }) if positions.len() == options.joints => {
-                s.stats.states_received += 1;
-                let silent = s
-                    .latest
-                    .as_ref()
-                    .is_none_or(|l| arrival.duration_since(l.arrival) > options.silence);
-                match s.last_state_seq {
-                    // Going back after silence, or by far more than any
-                    // reordering: the controller restarted (or one wild
-                    // datagram went before). Start the stream over.
-                    Some(last) if seq <= last && (silent || last - seq > RESTART_SEQ_GAP) => {
-                        s.stats.reconnects += 1;
-                        s.min_delay_ns = None;
+        match s.session.open(&buf[..n], arrival_ns) {
+            Ok(Opened::Established { .. }) => {
+                s.stats.sessions += 1;
+                // States of the old session are void; the first datagram
+                // under the new one confirms it to the robot at once.
+                s.latest = None;
+                if let Some((_, confirm)) = s.session.seal(Payload::Heartbeat, arrival_ns) {
+                    drop(s);
+                    if let Err(e) = socket.send_to(&confirm, peer) {
+                        tracing::warn!("the robot link could not confirm its session: {e}");
                     }
-                    Some(last) if seq <= last => {
-                        s.stats.out_of_order += 1;
-                        continue;
-                    }
-                    // A jump this far ahead is a wild datagram, not losses.
-                    Some(last) if seq - last > RESTART_SEQ_GAP => {}
-                    Some(last) => s.stats.lost += seq - last - 1,
-                    None => {}
                 }
-                s.last_state_seq = Some(seq);
-                let delay = (arrival - epoch).as_nanos() as i128 - send_time_ns as i128;
-                let min = *s.min_delay_ns.get_or_insert(delay);
-                if delay < min {
-                    s.min_delay_ns = Some(delay);
-                } else if (delay - min) as f64 > 2.0 * options.period_s * 1e9 {
-                    s.stats.late += 1;
-                }
-                s.latest = Some(Latest {
-                    arrival,
+            }
+            Ok(Opened::Datagram { datagram, admitted }) => match datagram.payload {
+                Payload::State {
                     ack_seq,
                     status,
                     positions,
-                });
-            }
-            Ok(Datagram {
-                payload: Payload::Heartbeat,
-                ..
-            }) => s.stats.heartbeats_received += 1,
-            Err(ilc_formats::link::DecodeError::Unauthenticated | ilc_formats::link::DecodeError::BadTag) => {
-                s.stats.unauthenticated += 1
-            }
-            _ => s.stats.malformed += 1,
+                } if positions.len() == options.joints => {
+                    s.stats.states_received += 1;
+                    s.stats.lost += admitted.lost;
+                    if admitted.delay_above_min_ns > late_ns {
+                        s.stats.late += 1;
+                    }
+                    s.latest = Some(Latest {
+                        arrival,
+                        ack_seq,
+                        status,
+                        positions,
+                    });
+                }
+                Payload::Heartbeat => s.stats.heartbeats_received += 1,
+                _ => s.stats.malformed += 1,
+            },
+            Err(refusal) => count(&mut s.stats, &refusal),
         }
     }
 }
@@ -249,8 +254,8 @@ impl RobotLink for UdpLink {
                 got: positions.len(),
             });
         }
-        // Wire sequence numbers belong to the link and never repeat, even
-        // though each trial numbers its own commands from 1.
+        // Wire sequence numbers belong to the session and never repeat in
+        // it, though each trial numbers its own commands from 1.
         let seq = self.send_payload(Payload::Command {
             positions: positions.to_vec(),
         })?;
@@ -296,11 +301,31 @@ impl RobotLink for UdpLink {
         self.in_flight.clear();
         self.send_payload(Payload::Hold).map(|_| ())
     }
+    /// Keeps the session alive, and opens a new one while the robot is
+    /// silent (it restarted, or never answered).
     fn heartbeat(&mut self) -> Result<(), LinkError> {
-        self.send_payload(Payload::Heartbeat).map(|_| ())
+        let silent = {
+            let s = guard(&self.shared);
+            s.latest
+                .as_ref()
+                .is_none_or(|l| l.arrival.elapsed() > self.options.silence)
+        };
+        if silent {
+            self.hello()?;
+        }
+        match self.send_payload(Payload::Heartbeat) {
+            Err(LinkError::NoSession) if silent => Ok(()),
+            other => other.map(|_| ()),
+        }
     }
     fn stats(&self) -> LinkStats {
         guard(&self.shared).stats
+    }
+    fn security(&self) -> LinkSecurity {
+        match self.options.key {
+            Some(_) => LinkSecurity::Authenticated,
+            None => LinkSecurity::InsecureNoKey,
+        }
     }
     fn describe(&self) -> String {
         format!("udp {}", self.peer)

@@ -12,13 +12,47 @@ use super::world::{SimLink, SimMocap};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
 use crate::trial::{Pacer, RealTime};
-use ilc_formats::link::{Datagram, LinkKey, Payload, RobotStatus, decode_with, encode_with};
+use ilc_formats::link::{LinkKey, Payload, Received, Refusal, Responder, RobotStatus};
 use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 
 /// The robot holds if the console is silent for this long.
 const CONSOLE_TIMEOUT: Duration = Duration::from_millis(100);
 /// Unicast NatNet clients are dropped without a keep-alive for this long.
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
+/// The link counters are printed at most this often, when they changed.
+const COUNTS_INTERVAL: Duration = Duration::from_millis(200);
+
+/// What robot-sim's end of the link accepted and refused, printed to
+/// stdout as one JSON line (`{"robot_link": {...}}`) whenever it changes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RobotLinkCounts {
+    /// Sessions confirmed by the console.
+    pub sessions: u64,
+    pub hellos: u64,
+    pub commands_applied: u64,
+    /// Seq not above the newest of the session.
+    pub replayed: u64,
+    /// Epoch of no active or pending session.
+    pub foreign_session: u64,
+    pub stale: u64,
+    pub unauthenticated: u64,
+    /// A datagram of the active session from another address than its console's.
+    pub stray: u64,
+    pub malformed: u64,
+}
+
+impl RobotLinkCounts {
+    fn refused(&mut self, r: &Refusal) {
+        match r {
+            Refusal::Replayed { .. } => self.replayed += 1,
+            Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => self.foreign_session += 1,
+            Refusal::Stale { .. } => self.stale += 1,
+            Refusal::Unauthenticated => self.unauthenticated += 1,
+            Refusal::Stray { .. } => self.stray += 1,
+            Refusal::Malformed(_) | Refusal::WrongDirection(_) => self.malformed += 1,
+        }
+    }
+}
 
 pub struct NatNetStream {
     pub bind: String,
@@ -272,34 +306,54 @@ pub fn serve_robot(
     };
     let period = link.period_s();
     let mut pacer = RealTime::new();
-    let mut peer: Option<SocketAddr> = None;
+    let clock = Instant::now();
+    let mut session = Responder::new(key);
+    let mut counts = RobotLinkCounts::default();
+    let mut printed = (RobotLinkCounts::default(), Instant::now());
     let mut last_heard = Instant::now() - CONSOLE_TIMEOUT * 2;
     let mut last_command: Option<(u64, Vec<f64>)> = None;
     let mut holding = true;
-    let mut state_seq = 0u64;
-    let mut sim_time_s = 0.0;
     let mut buf = [0u8; 4096];
     while !stop() {
         pacer.wait_period(period);
         while let Ok((n, from)) = socket.recv_from(&mut buf) {
-            let Ok(d) = decode_with(&buf[..n], key.as_ref()) else {
-                continue;
+            let arrival_ns = clock.elapsed().as_nanos() as u64;
+            let received = session.open(&buf[..n], from, arrival_ns, crate::robot::fresh_nonce);
+            let (datagram, new_session) = match received {
+                Ok(Received::Hello { reply }) => {
+                    counts.hellos += 1;
+                    let _ = socket.send_to(&reply, from);
+                    continue;
+                }
+                Ok(Received::Datagram {
+                    datagram, new_session, ..
+                }) => (datagram, new_session),
+                Err(refusal) => {
+                    counts.refused(&refusal);
+                    continue;
+                }
             };
-            peer = Some(from);
             last_heard = Instant::now();
-            match d.payload {
-                Payload::Command { positions }
-                    if positions.len() == link.joint_count()
-                        && last_command.as_ref().is_none_or(|(s, _)| d.seq > *s) =>
-                {
-                    last_command = Some((d.seq, positions));
+            if new_session {
+                // Nothing of an earlier session is applied: hold until this
+                // session's first command.
+                counts.sessions += 1;
+                last_command = None;
+                holding = true;
+                let _ = link.hold();
+            }
+            match datagram.payload {
+                Payload::Command { positions } if positions.len() == link.joint_count() => {
+                    counts.commands_applied += 1;
+                    last_command = Some((datagram.seq, positions));
                     holding = false;
                 }
                 Payload::Hold => {
                     holding = true;
                     let _ = link.hold();
                 }
-                _ => {}
+                Payload::Heartbeat => {}
+                _ => counts.malformed += 1,
             }
         }
         if last_heard.elapsed() > CONSOLE_TIMEOUT && !holding {
@@ -312,24 +366,22 @@ pub fn serve_robot(
             }
             _ => mocap.wait(period),
         }
-        sim_time_s += period;
         let state = link.state().expect("the simulator always has a state");
-        if let Some(p) = peer {
-            state_seq += 1;
-            let d = Datagram {
-                seq: state_seq,
-                send_time_ns: (sim_time_s * 1e9) as u64,
-                payload: Payload::State {
-                    ack_seq: last_command.as_ref().map_or(0, |c| c.0),
-                    status: if holding {
-                        RobotStatus::Holding
-                    } else {
-                        RobotStatus::Tracking
-                    },
-                    positions: state.positions,
-                },
-            };
-            let _ = socket.send_to(&encode_with(&d, key.as_ref()), p);
+        let payload = Payload::State {
+            ack_seq: last_command.as_ref().map_or(0, |c| c.0),
+            status: if holding {
+                RobotStatus::Holding
+            } else {
+                RobotStatus::Tracking
+            },
+            positions: state.positions,
+        };
+        if let Some((peer, bytes)) = session.seal(payload, clock.elapsed().as_nanos() as u64) {
+            let _ = socket.send_to(&bytes, peer);
+        }
+        if counts != printed.0 && printed.1.elapsed() >= COUNTS_INTERVAL {
+            println!("{}", serde_json::json!({ "robot_link": counts }));
+            printed = (counts, Instant::now());
         }
         if let Some(n) = &mut natnet {
             n.poll_requests();

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use crate::mocap::MocapSource;
-use crate::robot::{LinkStats, RobotLink, RobotStatus};
+use crate::robot::{LinkSecurity, LinkStats, RobotLink, RobotStatus};
 use crate::trial::{Pacing, RealtimeStatus};
 
 pub struct Hardware {
@@ -16,6 +16,9 @@ pub struct Hardware {
 #[derive(Debug, Clone, Default, Serialize, utoipa::ToSchema)]
 pub struct HardwareStatus {
     pub link: String,
+    /// How the robot link's datagrams are protected (`insecure_no_key`
+    /// says that anyone on the robot network can command the robot).
+    pub link_security: LinkSecurity,
     pub mocap: String,
     pub control_rate_hz: f64,
     pub mocap_rate_hz: f64,
@@ -54,6 +57,7 @@ impl HardwareStatus {
     pub fn of(hardware: &Hardware, control_rate_hz: f64) -> HardwareStatus {
         HardwareStatus {
             link: hardware.link.describe(),
+            link_security: hardware.link.security(),
             mocap: hardware.mocap.describe(),
             control_rate_hz,
             mocap_rate_hz: hardware.mocap.rate_hz(),

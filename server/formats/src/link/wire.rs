@@ -1,13 +1,22 @@
-//! The UDP robot-link wire format (documented in docs/robot-link-protocol.md).
+//! The datagram layout (docs/robot-link-protocol.md, "Datagram layout").
 //!
-//! Every datagram: `magic "ILC1" | type u8 | flags u8 | reserved u16 | seq u64 | send_time_ns u64 | payload`,
-//! little-endian. Decoding never panics: short, oversized or inconsistent
-//! datagrams are errors that the receiver counts and drops.
+//! Every datagram: `magic "ILC2" | type u8 | flags u8 | reserved u16 |
+//! epoch u64 | seq u64 | send_time_ns u64 | payload [| tag]`, little-endian.
+//! Decoding never panics: short, oversized or inconsistent datagrams are
+//! errors that the receiver counts and drops.
 
-pub const MAGIC: &[u8; 4] = b"ILC1";
-pub const HEADER_BYTES: usize = 24;
+use super::key::{LinkKey, TAG_BYTES, same};
+
+pub const MAGIC: &[u8; 4] = b"ILC2";
+pub const HEADER_BYTES: usize = 32;
 /// More joints than any robot the console drives: refuses absurd counts.
 pub const MAX_JOINTS: usize = 256;
+/// Flag bit: the datagram ends with a 32-byte HMAC-SHA256 tag.
+pub const FLAG_AUTHENTICATED: u8 = 1;
+pub const NONCE_BYTES: usize = 16;
+
+/// A number used once per handshake, from a cryptographic source.
+pub type Nonce = [u8; NONCE_BYTES];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -16,6 +25,22 @@ pub enum Kind {
     State = 2,
     Heartbeat = 3,
     Hold = 4,
+    Hello = 5,
+    Welcome = 6,
+}
+
+impl Kind {
+    fn from_byte(b: u8) -> Option<Kind> {
+        Some(match b {
+            1 => Kind::Command,
+            2 => Kind::State,
+            3 => Kind::Heartbeat,
+            4 => Kind::Hold,
+            5 => Kind::Hello,
+            6 => Kind::Welcome,
+            _ => return None,
+        })
+    }
 }
 
 /// What the robot says it is doing, in every state datagram.
@@ -33,10 +58,6 @@ pub enum RobotStatus {
     Fault = 2,
 }
 
-/// Flag bit: the datagram ends with a 32-byte HMAC-SHA256 tag.
-pub const FLAG_AUTHENTICATED: u8 = 1;
-pub const TAG_BYTES: usize = 32;
-
 #[derive(Debug, Clone, PartialEq)]
 pub enum Payload {
     /// Console → robot: joint-position command for one control period.
@@ -51,10 +72,29 @@ pub enum Payload {
     Heartbeat,
     /// Console → robot: hold the current position.
     Hold,
+    /// Console → robot: open a session (the console's fresh nonce).
+    Hello { nonce: Nonce },
+    /// Robot → console: the answer to one hello, with the robot's fresh nonce.
+    Welcome { console_nonce: Nonce, robot_nonce: Nonce },
+}
+
+impl Payload {
+    pub fn kind(&self) -> Kind {
+        match self {
+            Payload::Command { .. } => Kind::Command,
+            Payload::State { .. } => Kind::State,
+            Payload::Heartbeat => Kind::Heartbeat,
+            Payload::Hold => Kind::Hold,
+            Payload::Hello { .. } => Kind::Hello,
+            Payload::Welcome { .. } => Kind::Welcome,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Datagram {
+    /// The session this datagram belongs to (0 in a hello).
+    pub epoch: u64,
     pub seq: u64,
     pub send_time_ns: u64,
     pub payload: Payload,
@@ -82,52 +122,26 @@ pub enum DecodeError {
     BadTag,
 }
 
-/// A shared key for HMAC-SHA256 on every datagram.
-#[derive(Clone, PartialEq, Eq)]
-pub struct LinkKey(Vec<u8>);
-
-impl std::fmt::Debug for LinkKey {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("LinkKey(..)")
-    }
+/// The header fields a receiver needs before it can pick the key to check
+/// the tag with; nothing in them is trusted yet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Header {
+    pub kind: Kind,
+    pub epoch: u64,
 }
 
-impl LinkKey {
-    /// At least 16 bytes: shorter keys are guessable.
-    pub fn new(bytes: &[u8]) -> Option<LinkKey> {
-        (bytes.len() >= 16).then(|| LinkKey(bytes.to_vec()))
+/// Reads the type and epoch of `b` without checking anything else.
+pub fn peek(b: &[u8]) -> Result<Header, DecodeError> {
+    if b.len() < HEADER_BYTES {
+        return Err(DecodeError::Short(b.len()));
     }
-    /// A key given as hex (`openssl rand -hex 32`).
-    pub fn from_hex(hex: &str) -> Option<LinkKey> {
-        let hex = hex.trim();
-        if !hex.len().is_multiple_of(2) {
-            return None;
-        }
-        let bytes: Option<Vec<u8>> = (0..hex.len())
-            .step_by(2)
-            .map(|i| u8::from_str_radix(hex.get(i..i + 2)?, 16).ok())
-            .collect();
-        LinkKey::new(&bytes?)
+    if &b[..4] != MAGIC {
+        return Err(DecodeError::BadMagic);
     }
-
-    /// HMAC-SHA256 (RFC 2104) of `message`.
-    pub fn tag(&self, message: &[u8]) -> [u8; TAG_BYTES] {
-        use sha2::{Digest, Sha256};
-        const BLOCK: usize = 64;
-        let mut key = [0u8; BLOCK];
-        if self.0.len() > BLOCK {
-            key[..32].copy_from_slice(&Sha256::digest(&self.0));
-        } else {
-            key[..self.0.len()].copy_from_slice(&self.0);
-        }
-        let pad = |byte: u8| key.map(|k| k ^ byte);
-        let inner = Sha256::new().chain_update(pad(0x36)).chain_update(message).finalize();
-        Sha256::new()
-            .chain_update(pad(0x5c))
-            .chain_update(inner)
-            .finalize()
-            .into()
-    }
+    Ok(Header {
+        kind: Kind::from_byte(b[4]).ok_or(DecodeError::UnknownKind(b[4]))?,
+        epoch: u64_at(b, 8),
+    })
 }
 
 /// Encodes `d`, with an authentication tag when `key` is given.
@@ -153,9 +167,7 @@ pub fn decode_with(b: &[u8], key: Option<&LinkKey>) -> Result<Datagram, DecodeEr
         return Err(DecodeError::Unauthenticated);
     }
     let (body, tag) = b.split_at(b.len() - TAG_BYTES);
-    let expected = key.tag(body);
-    // Constant-time comparison: no early exit on the first differing byte.
-    if expected.iter().zip(tag).fold(0u8, |acc, (a, b)| acc | (a ^ b)) != 0 {
+    if !same(&key.tag(body), tag) {
         return Err(DecodeError::BadTag);
     }
     let mut plain = body.to_vec();
@@ -163,40 +175,46 @@ pub fn decode_with(b: &[u8], key: Option<&LinkKey>) -> Result<Datagram, DecodeEr
     decode(&plain)
 }
 
-fn put_header(out: &mut Vec<u8>, kind: Kind, seq: u64, send_time_ns: u64) {
+fn put_header(out: &mut Vec<u8>, d: &Datagram) {
     out.extend_from_slice(MAGIC);
-    out.push(kind as u8);
+    out.push(d.payload.kind() as u8);
     out.push(0);
     out.extend_from_slice(&0u16.to_le_bytes());
-    out.extend_from_slice(&seq.to_le_bytes());
-    out.extend_from_slice(&send_time_ns.to_le_bytes());
+    out.extend_from_slice(&d.epoch.to_le_bytes());
+    out.extend_from_slice(&d.seq.to_le_bytes());
+    out.extend_from_slice(&d.send_time_ns.to_le_bytes());
+}
+
+fn put_positions(out: &mut Vec<u8>, positions: &[f64]) {
+    out.extend_from_slice(&(positions.len() as u16).to_le_bytes());
+    for p in positions {
+        out.extend_from_slice(&p.to_le_bytes());
+    }
 }
 
 pub fn encode(d: &Datagram) -> Vec<u8> {
-    let mut out = Vec::with_capacity(HEADER_BYTES + 16 + 8 * MAX_JOINTS.min(32));
+    let mut out = Vec::with_capacity(HEADER_BYTES + 16 + 8 * MAX_JOINTS.min(32) + TAG_BYTES);
+    put_header(&mut out, d);
     match &d.payload {
-        Payload::Command { positions } => {
-            put_header(&mut out, Kind::Command, d.seq, d.send_time_ns);
-            out.extend_from_slice(&(positions.len() as u16).to_le_bytes());
-            for p in positions {
-                out.extend_from_slice(&p.to_le_bytes());
-            }
-        }
+        Payload::Command { positions } => put_positions(&mut out, positions),
         Payload::State {
             ack_seq,
             status,
             positions,
         } => {
-            put_header(&mut out, Kind::State, d.seq, d.send_time_ns);
             out.extend_from_slice(&ack_seq.to_le_bytes());
             out.push(*status as u8);
-            out.extend_from_slice(&(positions.len() as u16).to_le_bytes());
-            for p in positions {
-                out.extend_from_slice(&p.to_le_bytes());
-            }
+            put_positions(&mut out, positions);
         }
-        Payload::Heartbeat => put_header(&mut out, Kind::Heartbeat, d.seq, d.send_time_ns),
-        Payload::Hold => put_header(&mut out, Kind::Hold, d.seq, d.send_time_ns),
+        Payload::Heartbeat | Payload::Hold => {}
+        Payload::Hello { nonce } => out.extend_from_slice(nonce),
+        Payload::Welcome {
+            console_nonce,
+            robot_nonce,
+        } => {
+            out.extend_from_slice(console_nonce);
+            out.extend_from_slice(robot_nonce);
+        }
     }
     out
 }
@@ -206,6 +224,9 @@ fn u16_at(b: &[u8], i: usize) -> u16 {
 }
 fn u64_at(b: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"))
+}
+fn nonce_at(b: &[u8], i: usize) -> Nonce {
+    b[i..i + NONCE_BYTES].try_into().expect("16 bytes")
 }
 
 fn positions(b: &[u8], at: usize, n: usize) -> Result<Vec<f64>, DecodeError> {
@@ -229,18 +250,22 @@ fn positions(b: &[u8], at: usize, n: usize) -> Result<Vec<f64>, DecodeError> {
     Ok(v)
 }
 
+fn exact(b: &[u8], expected: usize) -> Result<(), DecodeError> {
+    if b.len() != expected {
+        return Err(DecodeError::Length {
+            got: b.len(),
+            expected,
+            joints: 0,
+        });
+    }
+    Ok(())
+}
+
 pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
-    if b.len() < HEADER_BYTES {
-        return Err(DecodeError::Short(b.len()));
-    }
-    if &b[..4] != MAGIC {
-        return Err(DecodeError::BadMagic);
-    }
-    let seq = u64_at(b, 8);
-    let send_time_ns = u64_at(b, 16);
+    let header = peek(b)?;
     let h = HEADER_BYTES;
-    let payload = match b[4] {
-        1 => {
+    let payload = match header.kind {
+        Kind::Command => {
             if b.len() < h + 2 {
                 return Err(DecodeError::Short(b.len()));
             }
@@ -248,7 +273,7 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
                 positions: positions(b, h + 2, u16_at(b, h) as usize)?,
             }
         }
-        2 => {
+        Kind::State => {
             if b.len() < h + 11 {
                 return Err(DecodeError::Short(b.len()));
             }
@@ -265,21 +290,24 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
                 positions: positions(b, h + 11, u16_at(b, h + 9) as usize)?,
             }
         }
-        3 | 4 => {
-            if b.len() != h {
-                return Err(DecodeError::Length {
-                    got: b.len(),
-                    expected: h,
-                    joints: 0,
-                });
-            }
-            if b[4] == 3 { Payload::Heartbeat } else { Payload::Hold }
+        Kind::Heartbeat => exact(b, h).map(|_| Payload::Heartbeat)?,
+        Kind::Hold => exact(b, h).map(|_| Payload::Hold)?,
+        Kind::Hello => {
+            exact(b, h + NONCE_BYTES)?;
+            Payload::Hello { nonce: nonce_at(b, h) }
         }
-        k => return Err(DecodeError::UnknownKind(k)),
+        Kind::Welcome => {
+            exact(b, h + 2 * NONCE_BYTES)?;
+            Payload::Welcome {
+                console_nonce: nonce_at(b, h),
+                robot_nonce: nonce_at(b, h + NONCE_BYTES),
+            }
+        }
     };
     Ok(Datagram {
-        seq,
-        send_time_ns,
+        epoch: header.epoch,
+        seq: u64_at(b, 16),
+        send_time_ns: u64_at(b, 24),
         payload,
     })
 }
@@ -289,14 +317,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn hmac_matches_rfc_4231_and_guards_datagrams() {
-        // RFC 4231 test case 2 uses a 4-byte key, below our minimum; case 1's
-        // 20-byte key is long enough.
+    fn tags_guard_datagrams() {
         let key = LinkKey::new(&[0x0b; 20]).unwrap();
-        let tag = key.tag(b"Hi There");
-        let hex: String = tag.iter().map(|b| format!("{b:02x}")).collect();
-        assert_eq!(hex, "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7");
         let d = Datagram {
+            epoch: 3,
             seq: 7,
             send_time_ns: 9,
             payload: Payload::Hold,
@@ -307,13 +331,17 @@ mod tests {
         assert_eq!(decode_with(&bytes, Some(&other)), Err(DecodeError::BadTag));
         assert_eq!(
             decode_with(&encode(&d), Some(&key)).unwrap_err(),
-            DecodeError::Short(24)
+            DecodeError::Short(32)
         );
-        let mut tampered = bytes.clone();
-        tampered[8] ^= 1;
-        assert_eq!(decode_with(&tampered, Some(&key)), Err(DecodeError::BadTag));
-        assert!(LinkKey::new(b"short").is_none());
-        assert!(LinkKey::from_hex("00112233445566778899aabbccddeeff").is_some());
+        for at in [8, 16, 24] {
+            let mut tampered = bytes.clone();
+            tampered[at] ^= 1;
+            assert_eq!(
+                decode_with(&tampered, Some(&key)),
+                Err(DecodeError::BadTag),
+                "byte {at}"
+            );
+        }
     }
 
     #[test]
@@ -329,19 +357,27 @@ mod tests {
             },
             Payload::Heartbeat,
             Payload::Hold,
+            Payload::Hello { nonce: [7; 16] },
+            Payload::Welcome {
+                console_nonce: [1; 16],
+                robot_nonce: [2; 16],
+            },
         ] {
             let d = Datagram {
+                epoch: 0x1122_3344_5566_7788,
                 seq: 42,
                 send_time_ns: 123_456_789,
                 payload,
             };
             let bytes = encode(&d);
             assert_eq!(decode(&bytes).unwrap(), d);
+            assert_eq!(peek(&bytes).unwrap().epoch, d.epoch);
             for cut in 0..bytes.len() {
                 assert!(decode(&bytes[..cut]).is_err(), "truncated at {cut}");
             }
         }
         let mut bad = encode(&Datagram {
+            epoch: 1,
             seq: 1,
             send_time_ns: 0,
             payload: Payload::Command {
@@ -352,13 +388,22 @@ mod tests {
         bad[0] = b'X';
         assert_eq!(decode(&bad), Err(DecodeError::BadMagic));
         let mut huge = encode(&Datagram {
+            epoch: 1,
             seq: 1,
             send_time_ns: 0,
             payload: Payload::Command { positions: vec![] },
         });
-        huge[24] = 0xff;
-        huge[25] = 0xff;
+        huge[32] = 0xff;
+        huge[33] = 0xff;
         assert_eq!(decode(&huge), Err(DecodeError::TooManyJoints(65535)));
         assert_eq!(decode(&[0u8; 7]), Err(DecodeError::Short(7)));
+        let mut unknown = encode(&Datagram {
+            epoch: 1,
+            seq: 1,
+            send_time_ns: 0,
+            payload: Payload::Hold,
+        });
+        unknown[4] = 9;
+        assert_eq!(decode(&unknown), Err(DecodeError::UnknownKind(9)));
     }
 }
