@@ -124,7 +124,7 @@ fn fan_out(config: &Path) {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
         let c = console.clone();
-        tokio::spawn(async move { axum::serve(listener, app(AppState { console: c })).await.unwrap() });
+        tokio::spawn(async move { axum::serve(listener, app(AppState::new(c))).await.unwrap() });
         let received = Arc::new(AtomicUsize::new(0));
         let mut viewers = Vec::new();
         for _ in 0..50 {

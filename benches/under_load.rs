@@ -274,7 +274,7 @@ fn serve(console: &Arc<Console>) -> String {
         server_rt.block_on(async move {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            axum::serve(listener, app(AppState { console: c })).await.unwrap()
+            axum::serve(listener, app(AppState::new(c))).await.unwrap()
         })
     });
     format!("http://{}", addr_rx.recv().unwrap())

@@ -236,6 +236,31 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn control_changes_and_the_estop_reset_are_on_disk_before_their_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut server = start(dir.path());
+    assert_eq!(call(&server.base, "POST", "/api/control/take", None).await.0, 200);
+    // SIGKILL the instant the answer is in: no handler, no flush runs.
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    let mut server = start(dir.path());
+    assert_eq!(call(&server.base, "POST", "/api/estop", None).await.0, 200);
+    assert_eq!(call(&server.base, "POST", "/api/control/take", None).await.0, 200);
+    assert_eq!(call(&server.base, "POST", "/api/estop/reset", None).await.0, 200);
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    let server = start(dir.path());
+    let (_, journal) = call(&server.base, "GET", "/api/journal?order=oldest", None).await;
+    let kinds = kinds(&journal);
+    let taken = kinds.iter().filter(|k| **k == "control_taken").count();
+    assert_eq!(taken, 2, "{kinds:?}");
+    assert!(kinds.contains(&"emergency_stop_reset"), "{kinds:?}");
+    // The e-stop goes ahead of the queue without waiting for the disk; the
+    // reset after it waited, and the journal is written in queue order.
+    assert!(kinds.contains(&"emergency_stop"), "{kinds:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_mid_trial_holds_the_robot_closes_the_recording_and_exits() {
     let dir = tempfile::tempdir().unwrap();
     let mut server = start(dir.path());

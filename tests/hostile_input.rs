@@ -17,7 +17,7 @@ use serde_json::{Value, json};
 use tower::ServiceExt;
 
 fn router_for(console: std::sync::Arc<Console>) -> axum::Router {
-    app(AppState { console })
+    app(AppState::new(console))
 }
 
 /// `n` timed poses near the glass task's start over `duration_s`.

@@ -63,9 +63,7 @@ const OPERATOR_ONLY: [(&str, &str, Option<&str>); 11] = [
 #[tokio::test]
 async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
     let dir = tempfile::tempdir().unwrap();
-    let router = app(AppState {
-        console: console(dir.path()),
-    });
+    let router = app(AppState::new(console(dir.path())));
     for (m, uri) in PROTECTED {
         let uri = &uri.replace("{file}", "convergence.png");
         for token in [None, Some("wrong-token")] {
@@ -114,9 +112,7 @@ async fn every_protected_endpoint_needs_a_token_and_viewers_cannot_operate() {
 #[tokio::test]
 async fn only_one_operator_holds_control() {
     let dir = tempfile::tempdir().unwrap();
-    let router = app(AppState {
-        console: console(dir.path()),
-    });
+    let router = app(AppState::new(console(dir.path())));
     let (s, _) = call_raw(
         &router,
         "POST",
@@ -166,9 +162,7 @@ async fn only_one_operator_holds_control() {
 #[tokio::test]
 async fn bad_input_gets_clear_4xx_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let router = app(AppState {
-        console: console(dir.path()),
-    });
+    let router = app(AppState::new(console(dir.path())));
     call_raw(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     let cases: Vec<(&str, &str, &str, StatusCode, &str)> = vec![
         ("POST", "/api/sessions", "{not json", StatusCode::BAD_REQUEST, ""),
@@ -289,9 +283,7 @@ async fn bad_input_gets_clear_4xx_and_changes_nothing() {
 #[tokio::test]
 async fn registration_poses_are_captured_between_trials_and_solved_once_they_suffice() {
     let dir = tempfile::tempdir().unwrap();
-    let router = app(AppState {
-        console: console(dir.path()),
-    });
+    let router = app(AppState::new(console(dir.path())));
     // Without control: refused, nothing captured.
     let (s, v) = call_raw(&router, "POST", "/api/registration/poses", Some(OPERATOR), None).await;
     assert_eq!(s, StatusCode::CONFLICT, "{v}");
@@ -329,9 +321,7 @@ async fn registration_poses_are_captured_between_trials_and_solved_once_they_suf
 #[tokio::test]
 async fn every_front_end_module_is_served_and_the_dispatch_table_matches_the_events() {
     let dir = tempfile::tempdir().unwrap();
-    let router = app(AppState {
-        console: console(dir.path()),
-    });
+    let router = app(AppState::new(console(dir.path())));
     for (file, content_type, text) in ilc_console::http::web::FILES {
         let req = Request::builder()
             .uri(format!("/web/{file}"))
@@ -507,4 +497,75 @@ fn the_note_pattern_is_the_servers_rule() {
             "{text:?} against {pattern}"
         );
     }
+}
+
+#[tokio::test]
+async fn the_estop_listener_serves_the_same_routes_to_allowed_origins_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = ilc_console::http::estop::router(AppState::new(console(dir.path())));
+    let request = |method: &str, path: &str, token: Option<&str>, origin: Option<&str>| {
+        let mut r = Request::builder()
+            .method(method)
+            .uri(path)
+            .header("host", "127.0.0.1:9101");
+        if let Some(t) = token {
+            r = r.header("authorization", format!("Bearer {t}"));
+        }
+        if let Some(o) = origin {
+            r = r.header("origin", o);
+        }
+        r.body(Body::empty()).unwrap()
+    };
+    let page = "http://127.0.0.1:8080";
+    // The browser's preflight from the console's page: allowed, cached.
+    let r = router
+        .clone()
+        .oneshot(request("OPTIONS", "/api/estop", None, Some(page)))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::NO_CONTENT);
+    assert_eq!(r.headers()["access-control-allow-origin"], page);
+    assert_eq!(r.headers()["access-control-max-age"], "7200");
+    assert!(
+        r.headers()["access-control-allow-headers"]
+            .to_str()
+            .unwrap()
+            .contains("authorization")
+    );
+    // A stop from any role, from the page or from a script.
+    for origin in [Some(page), None] {
+        let r = router
+            .clone()
+            .oneshot(request("POST", "/api/estop", Some(VIEWER), origin))
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::OK);
+    }
+    // Another site's page: refused before anything happens.
+    let r = router
+        .clone()
+        .oneshot(request("POST", "/api/estop", Some(VIEWER), Some("http://evil.example")))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    // No token: 401; the reset is for operators.
+    let r = router
+        .clone()
+        .oneshot(request("POST", "/api/estop", None, None))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    let r = router
+        .clone()
+        .oneshot(request("POST", "/api/estop/reset", Some(VIEWER), None))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    // Nothing else is served here.
+    let r = router
+        .clone()
+        .oneshot(request("GET", "/api/status", Some(VIEWER), None))
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::NOT_FOUND);
 }

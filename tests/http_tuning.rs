@@ -55,9 +55,7 @@ async fn sweep_until(router: &axum::Router, state: &str) -> Value {
 async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     let dir = tempfile::tempdir().unwrap();
     let console = console(dir.path());
-    let router = app(AppState {
-        console: console.clone(),
-    });
+    let router = app(AppState::new(console.clone()));
     call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     let (s, v) = call(
         &router,
@@ -315,9 +313,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
 async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
     let dir = tempfile::tempdir().unwrap();
     let console = console(dir.path());
-    let router = app(AppState {
-        console: console.clone(),
-    });
+    let router = app(AppState::new(console.clone()));
     call(&router, "POST", "/api/control/take", Some(OPERATOR), None).await;
     let mut e = Vec::new();
     for law in ["paper", "secant"] {

@@ -85,7 +85,7 @@ async fn every_plot_type_renders_as_png_and_matches_its_reference() {
     let console = console(dir.path());
     let c = console.clone();
     let id = tokio::task::spawn_blocking(move || run_session(&c, 3)).await.unwrap();
-    let router = app(AppState { console });
+    let router = app(AppState::new(console));
     for kind in [
         "path",
         "path-xy",
@@ -156,7 +156,7 @@ async fn the_writing_task_is_drawn_in_its_own_plane() {
     let id = tokio::task::spawn_blocking(move || run_task(&c, "lemniscate", 2))
         .await
         .unwrap();
-    let router = app(AppState { console });
+    let router = app(AppState::new(console));
     let (s, png, _) = get(
         &router,
         &format!("/api/sessions/{id}/plots/path.png?width=900&height=600"),
@@ -188,7 +188,7 @@ async fn the_report_is_self_contained_and_the_bundle_holds_everything() {
     let console = console(dir.path());
     let c = console.clone();
     let id = tokio::task::spawn_blocking(move || run_session(&c, 2)).await.unwrap();
-    let router = app(AppState { console });
+    let router = app(AppState::new(console));
     let (s, html, ct) = get(&router, &format!("/api/sessions/{id}/report.html")).await;
     assert_eq!(s, StatusCode::OK);
     assert!(ct.starts_with("text/html"));
@@ -257,7 +257,7 @@ async fn the_comparison_overlay_matches_its_reference() {
     let (a, b) = tokio::task::spawn_blocking(move || (run_session(&c, 3), run_session(&c, 2)))
         .await
         .unwrap();
-    let router = app(AppState { console });
+    let router = app(AppState::new(console));
     let (s, png, ct) = get(
         &router,
         &format!("/api/compare/convergence.png?sessions={a},{b}&target=0.001"),

@@ -170,7 +170,16 @@ try {
     // Two seconds into the trial, for a picture with some path in it.
     await op.waitForFunction(() => Number((document.querySelector("#live-status").textContent.match(/sample (\d+)/) || [0, 0])[1]) >= 240, null, { timeout: 15000 });
     await op.screenshot({ path: join(artifacts, "live.png"), fullPage: true });
+    // The stop goes to both listeners; the dedicated one answers it too
+    // (cross-origin: its preflight and the page's CSP allow it).
+    const port = (await (await op.evaluate(async () => {
+      const r = await fetch("/api/status", { headers: { Authorization: "Bearer " + sessionStorage.getItem("ilc-token") } });
+      return r.json();
+    }))).estop_port;
+    assert.ok(port, "the status names the e-stop listener's port");
+    const dedicated = op.waitForResponse((r) => r.url().includes(`:${port}/api/estop`) && r.request().method() === "POST");
     await op.click("#estop");
+    assert.equal((await dedicated).status(), 200, "the e-stop listener answered the browser's stop");
     await op.waitForSelector("#estop-latched:not([hidden])");
     await op.waitForFunction(() => document.querySelector("#trials tbody tr")?.textContent.includes("aborted"), null, { timeout: 30000 });
     await op.screenshot({ path: join(artifacts, "estop.png"), fullPage: true });

@@ -204,7 +204,7 @@ pub mod server {
     pub async fn spawn(console: Arc<Console>) -> String {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        tokio::spawn(async move { axum::serve(listener, app(AppState { console })).await.unwrap() });
+        tokio::spawn(async move { axum::serve(listener, app(AppState::new(console))).await.unwrap() });
         format!("http://{addr}")
     }
 }

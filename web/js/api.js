@@ -19,6 +19,23 @@ export async function api(method, path, body) {
   return data;
 }
 
+// The e-stop goes to the console's own listener and, when the status names
+// one, to the e-stop's dedicated listener (its own thread on the server):
+// whichever answers first confirms it, so no busy main listener delays it.
+export const estopRoute = { port: null };
+
+export async function sendEstop() {
+  const tries = [api("POST", "/api/estop")];
+  if (estopRoute.port) {
+    const url = `${location.protocol}//${location.hostname}:${estopRoute.port}/api/estop`;
+    tries.push(fetch(url, { method: "POST", headers: headers() }).then((r) => {
+      if (!r.ok) throw Object.assign(new Error("HTTP " + r.status), { status: r.status });
+      return r.json();
+    }));
+  }
+  return Promise.any(tries).catch((e) => { throw e.errors ? e.errors[0] : e; });
+}
+
 // A PNG the server renders, into an <img> (the token cannot go in a URL).
 export async function imageInto(img, path) {
   const r = await fetch(path, { headers: headers() });

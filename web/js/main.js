@@ -2,7 +2,7 @@
 // wires the page's controls and keeps the session views current; the API
 // client, the event dispatch table and the larger views are modules of their own.
 
-import { api, auth, download, imageInto } from "./api.js";
+import { api, auth, download, estopRoute, imageInto, sendEstop } from "./api.js";
 import { listen } from "./events.js";
 import { $, act, fmt, isoLocal, show } from "./ui.js";
 import * as comparison from "./views/compare.js";
@@ -46,6 +46,7 @@ async function refreshStatus() {
     $("mocap").className = "pill " + (stale ? "bad" : hw.last_mocap_gap_fraction > 0.05 || problems ? "warn" : "ok");
     $("holder").textContent = "control: " + (s.control_holder || "nobody");
     $("estop-latched").hidden = !s.estop_latched;
+    estopRoute.port = s.estop_port;
     state.holder = s.control_holder;
     updateButtons();
   } catch (e) { if (e.status === 401) logout(); }
@@ -256,7 +257,7 @@ function logout() { sessionStorage.removeItem("ilc-token"); location.reload(); }
 window.addEventListener("DOMContentLoaded", () => {
   $("login-btn").onclick = login;
   $("token").addEventListener("keydown", (e) => e.key === "Enter" && login());
-  const estop = () => act(async () => { await api("POST", "/api/estop"); show("Emergency stop sent: the robot holds.", "danger"); refreshStatus(); });
+  const estop = () => act(async () => { await sendEstop(); show("Emergency stop sent: the robot holds.", "danger"); refreshStatus(); });
   $("estop").onclick = estop;
   // Escape stops from anywhere, focus in a field included (capture phase, before any handler).
   document.addEventListener("keydown", (e) => { if (e.key === "Escape" && state.me) { e.preventDefault(); estop(); } }, true);

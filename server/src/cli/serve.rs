@@ -358,7 +358,17 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             .await
             .map_err(|e| format!("cannot listen on {}: {e}", server.bind))?;
         let addr = listener.local_addr()?;
+        let estop_bind = server.estop_bind.clone().unwrap_or_else(|| format!("{}:0", addr.ip()));
+        let estop_listener = std::net::TcpListener::bind(&estop_bind)
+            .map_err(|e| format!("cannot listen for the e-stop on {estop_bind}: {e}"))?;
+        let estop_addr = estop_listener.local_addr()?;
+        let state = AppState {
+            estop_port: Some(estop_addr.port()),
+            ..AppState::new(console.clone())
+        };
+        crate::http::estop::spawn(estop_listener, state.clone())?;
         println!("ILC console listening on http://{addr}/");
+        println!("e-stop listener (its own thread) on http://{estop_addr}/api/estop");
         println!("authenticate with `Authorization: Bearer <token>` (or ?token=<token> on the WebSocket)");
         for n in &notes {
             println!("  {n}");
@@ -375,9 +385,6 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
                 );
             }
         }
-        let state = AppState {
-            console: console.clone(),
-        };
         let (close_http, http_closed) = tokio::sync::oneshot::channel::<()>();
         let http = tokio::spawn(
             axum::serve(listener, app(state))

@@ -74,6 +74,11 @@ pub enum MocapConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct ServerConfig {
     pub bind: String,
+    /// The e-stop's own listener (its own thread and runtime; same routes):
+    /// by default the main listener's address with port 0 (an ephemeral
+    /// port, printed at start and shown in `/api/status` as `estop_port`).
+    /// Set a fixed port where a firewall must know it.
+    pub estop_bind: Option<String>,
     /// Where sessions are stored, relative to the config file; without it,
     /// the platform's data directory (`config::default_data_dir`).
     pub data_dir: Option<PathBuf>,
@@ -111,6 +116,7 @@ impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
+            estop_bind: None,
             data_dir: None,
             pacing: Pacing::Realtime,
             scenario: "identified".into(),

@@ -89,9 +89,11 @@ impl Access {
         if previous.is_some() {
             tracing::warn!(by = %p.name, ?previous, ?reason, "control taken over");
         }
-        self.writer.later(
+        // On disk before the answer: who holds control is evidence.
+        self.writer.durable(
             Entry::new(EntryKind::ControlTaken, p.name.clone())
                 .detail(serde_json::json!({"taken_from": previous, "reason": reason})),
+            crate::journal::DURABLE_DEADLINE,
         );
         self.events.publish(&Event::Control {
             holder: Some(p.name.clone()),
@@ -103,8 +105,10 @@ impl Access {
 
     pub fn release_control(&self, p: &Principal) -> Result<()> {
         self.lease.release(p)?;
-        self.writer
-            .later(Entry::new(EntryKind::ControlReleased, p.name.clone()));
+        self.writer.durable(
+            Entry::new(EntryKind::ControlReleased, p.name.clone()),
+            crate::journal::DURABLE_DEADLINE,
+        );
         self.events.publish(&Event::Control {
             holder: None,
             taken_from: None,
@@ -125,6 +129,11 @@ impl Access {
     /// Whether a page from `origin` may open the WebSocket of the console
     /// reached as `host`: one of the configured origins, or, with none
     /// configured, the console's own host.
+    /// The config names the allowed origins (instead of "the console's own host").
+    pub fn has_allowed_origins(&self) -> bool {
+        !self.allowed_origins.is_empty()
+    }
+
     pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
         let origin = origin.trim_end_matches('/').to_ascii_lowercase();
         if !self.allowed_origins.is_empty() {

@@ -201,6 +201,10 @@ impl Console {
 
     /// Whether a browser page from `origin` may open the WebSocket of a
     /// console reached as `host`.
+    pub fn has_allowed_origins(&self) -> bool {
+        self.access.has_allowed_origins()
+    }
+
     pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
         self.access.origin_allowed(origin, host)
     }
@@ -220,6 +224,7 @@ impl Console {
     /// Stops any trial at once and latches until an operator resets it.
     /// Honoured from any authenticated caller. Touches only atomics and
     /// channels: the control thread sends the hold within one period.
+    /// Latches the e-stop and wakes the control thread; never blocks.
     pub fn emergency_stop(&self, p: &Principal) {
         let was_latched = self.trials.latched();
         self.trials.trip(StopRequest::EmergencyStop);
@@ -230,15 +235,19 @@ impl Console {
                 by: p.name.clone(),
                 latched: true,
             });
-            self.writer.later(Entry::new(EntryKind::EmergencyStop, p.name.clone()));
+            // Ahead of any queued audit rows; the answer does not wait for the fsync.
+            self.writer.urgent(Entry::new(EntryKind::EmergencyStop, p.name.clone()));
         }
     }
 
+    /// Blocks until the reset is on disk: call it off the async workers.
     pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
         self.access.require(p)?;
         self.trials.reset()?;
-        self.writer
-            .later(Entry::new(EntryKind::EmergencyStopReset, p.name.clone()));
+        self.writer.durable(
+            Entry::new(EntryKind::EmergencyStopReset, p.name.clone()),
+            crate::journal::DURABLE_DEADLINE,
+        );
         self.events.publish(&Event::EmergencyStop {
             by: p.name.clone(),
             latched: false,

@@ -36,6 +36,9 @@ pub struct StatusBody {
     pub estop_latched: bool,
     /// From the last e-stop request to the control thread's hold (ms).
     pub estop_to_hold_ms: Option<f64>,
+    /// The port of the e-stop's own listener (same host, same routes
+    /// `/api/estop` and `/api/estop/reset`, its own thread and runtime).
+    pub estop_port: Option<u16>,
     pub trial_running: bool,
     pub sessions: usize,
     pub restore_failures: Vec<RestoreFailure>,

@@ -7,6 +7,7 @@ mod bodies;
 mod compare;
 mod downloads;
 mod error;
+pub mod estop;
 mod extract;
 pub mod openapi;
 mod responses;
@@ -72,12 +73,25 @@ async fn audit(
     resp
 }
 
-async fn security_headers(req: axum::extract::Request, next: axum::middleware::Next) -> axum::response::Response {
+async fn security_headers(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
     use axum::http::{HeaderValue, header};
     let mut resp = next.run(req).await;
     let h = resp.headers_mut();
     if !h.contains_key(header::CONTENT_SECURITY_POLICY) {
-        h.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CSP));
+        // The page may also reach the e-stop's own listener (another port).
+        let csp = match state.estop_port {
+            Some(port) => HeaderValue::from_str(&CSP.replace(
+                "connect-src 'self'",
+                &format!("connect-src 'self' http://*:{port} https://*:{port}"),
+            ))
+            .unwrap_or(HeaderValue::from_static(CSP)),
+            None => HeaderValue::from_static(CSP),
+        };
+        h.insert(header::CONTENT_SECURITY_POLICY, csp);
     }
     h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
     h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
@@ -93,6 +107,18 @@ pub const MAX_BODY_BYTES: usize = 16 * 1024 * 1024;
 #[derive(Clone)]
 pub struct AppState {
     pub console: Arc<Console>,
+    /// The e-stop's own listener (`estop.rs`), when one serves: the UI
+    /// sends its stops there as well as to the main listener.
+    pub estop_port: Option<u16>,
+}
+
+impl AppState {
+    pub fn new(console: Arc<Console>) -> AppState {
+        AppState {
+            console,
+            estop_port: None,
+        }
+    }
 }
 
 /// Every documented route, each declared once: its method and path come
@@ -158,7 +184,7 @@ pub fn app(state: AppState) -> Router {
         // The largest body any route takes: a custom task at its row limit.
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(axum::middleware::from_fn_with_state(state.clone(), audit))
-        .layer(axum::middleware::from_fn(security_headers))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), security_headers))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

@@ -94,6 +94,7 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
         control_holder: c.control_holder(),
         estop_latched: c.estop_latched(),
         estop_to_hold_ms: c.last_estop_to_hold_ms(),
+        estop_port: s.estop_port,
         trial_running: c.trial_running(),
         sessions: c.session_count(),
         restore_failures: c.restore_failures().to_vec(),
@@ -257,8 +258,10 @@ pub async fn take_control(
 ) -> ApiResult<Json<ControlBody>> {
     check_reason(body.reason.as_deref())?;
     let force = body.force.then(|| body.reason.as_deref().unwrap_or(""));
-    // Only the lease's small lock; the journal entry is written on a thread of its own.
-    let how = s.console.take_control(&p, force)?;
+    let force = force.map(str::to_owned);
+    let caller = p.clone();
+    // The journal entry is on disk before the answer: off the async workers.
+    let how = blocking(move || s.console.take_control(&caller, force.as_deref())).await??;
     let taken_from = match how {
         crate::access::Takeover::Free => None,
         crate::access::Takeover::FromIdle { previous } | crate::access::Takeover::Forced { previous, .. } => {
@@ -302,7 +305,8 @@ pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<Tic
     security(("bearer" = []))
 )]
 pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<ControlBody>> {
-    s.console.release_control(&p)?;
+    // The journal entry is on disk before the answer: off the async workers.
+    blocking(move || s.console.release_control(&p)).await??;
     Ok(Json(ControlBody {
         control_holder: None,
         taken_from: None,
@@ -340,7 +344,8 @@ pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBo
     security(("bearer" = []))
 )]
 pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<EstopBody>> {
-    s.console.reset_emergency_stop(&p)?;
+    // The journal entry is on disk before the answer: off the async workers.
+    blocking(move || s.console.reset_emergency_stop(&p)).await??;
     Ok(Json(EstopBody {
         estop_latched: false,
         by: None,

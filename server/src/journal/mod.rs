@@ -20,7 +20,7 @@ use crate::error::ConsoleError;
 use crate::session::Manifest;
 
 mod writer;
-pub use writer::JournalWriter;
+pub use writer::{DURABLE_DEADLINE, JournalWriter};
 
 /// Ids one session creation skips at most before it gives up.
 const MAX_SKIPPED_IDS: u32 = 10_000;

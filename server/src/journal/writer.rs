@@ -1,55 +1,94 @@
 //! The journal's writer thread: entries whose callers must not wait for an
-//! fsync (the e-stop, control changes, the audit log) are queued here and
-//! written in order on a thread of their own. The queue is bounded, and the
-//! audit log may fill only part of it, so a flood of audited requests never
-//! crowds out an e-stop's entry; what is refused is counted.
+//! fsync are queued here and written on a thread of their own. Two lanes:
+//! the urgent one (the e-stop and its reset, control changes) is always
+//! written first, so a queue full of audit rows never delays them by more
+//! than the entry being written; the normal one is bounded, and the audit
+//! log may fill only part of it. What is refused is counted.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::mpsc::{Sender, channel};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 
 use super::{Entry, Journal};
 
-/// Entries waiting at most.
+/// Entries waiting at most (both lanes).
 pub const MAX_QUEUED: usize = 10_000;
 /// Audit entries are queued only while fewer than this many wait.
 pub const MAX_QUEUED_FOR_AUDIT: usize = 2_000;
 
+/// How long a caller waits for a durable entry (control changes, the
+/// e-stop's reset) before answering anyway, with the loss logged.
+pub const DURABLE_DEADLINE: Duration = Duration::from_secs(5);
+
+/// Set once an entry is on disk (or lost: then `Some(false)`).
+type Done = Arc<(Mutex<Option<bool>>, Condvar)>;
+
 #[derive(Default)]
-struct Counts {
-    queued: AtomicUsize,
+struct Lanes {
+    urgent: VecDeque<(Entry, Option<Done>)>,
+    normal: VecDeque<Entry>,
+    /// Popped but not yet written.
+    writing: usize,
+    closed: bool,
+}
+
+impl Lanes {
+    fn waiting(&self) -> usize {
+        self.urgent.len() + self.normal.len() + self.writing
+    }
+}
+
+struct Shared {
+    lanes: Mutex<Lanes>,
+    wake: Condvar,
     dropped: AtomicU64,
+}
+
+fn guard<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// A handle on the writer thread; clones share it. The thread ends when the
 /// last handle is dropped, after writing what is queued.
 #[derive(Clone)]
 pub struct JournalWriter {
-    tx: Sender<Entry>,
-    counts: Arc<Counts>,
+    shared: Arc<Shared>,
+    _owner: Arc<Owner>,
+}
+
+/// Closes the lanes when the last handle goes.
+struct Owner(Arc<Shared>);
+
+impl Drop for Owner {
+    fn drop(&mut self) {
+        guard(&self.0.lanes).closed = true;
+        self.0.wake.notify_all();
+    }
 }
 
 impl JournalWriter {
     pub fn start(journal: Arc<Journal>) -> std::io::Result<JournalWriter> {
-        let (tx, rx) = channel::<Entry>();
-        let counts = Arc::new(Counts::default());
-        let written = counts.clone();
-        std::thread::Builder::new().name("journal".into()).spawn(move || {
-            for entry in rx {
-                if let Err(e) = journal.append(&entry) {
-                    tracing::error!(error = %e, kind = ?entry.kind, "journal entry lost");
-                }
-                written.queued.fetch_sub(1, Ordering::SeqCst);
-            }
-        })?;
-        Ok(JournalWriter { tx, counts })
+        let shared = Arc::new(Shared {
+            lanes: Mutex::new(Lanes::default()),
+            wake: Condvar::new(),
+            dropped: AtomicU64::new(0),
+        });
+        let s = shared.clone();
+        std::thread::Builder::new()
+            .name("journal".into())
+            .spawn(move || write_loop(&journal, &s))?;
+        Ok(JournalWriter {
+            _owner: Arc::new(Owner(shared.clone())),
+            shared,
+        })
     }
 
-    /// Queues `entry`; never blocks. Refused (counted, logged) only when
-    /// [`MAX_QUEUED`] entries wait.
+    /// Queues `entry` in the normal lane; never blocks. Refused (counted,
+    /// logged) only when [`MAX_QUEUED`] entries wait.
     pub fn later(&self, entry: Entry) {
-        if !self.queue(entry, MAX_QUEUED) {
-            self.counts.dropped.fetch_add(1, Ordering::Relaxed);
+        if !self.push_normal(entry, MAX_QUEUED) {
+            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
             tracing::error!("the journal's queue is full; entry lost");
         }
     }
@@ -57,37 +96,115 @@ impl JournalWriter {
     /// Queues an audit entry while fewer than [`MAX_QUEUED_FOR_AUDIT`] wait;
     /// false when refused (the caller counts it).
     pub fn later_audit(&self, entry: Entry) -> bool {
-        self.queue(entry, MAX_QUEUED_FOR_AUDIT)
+        self.push_normal(entry, MAX_QUEUED_FOR_AUDIT)
     }
 
-    fn queue(&self, entry: Entry, limit: usize) -> bool {
-        if self.counts.queued.fetch_add(1, Ordering::SeqCst) >= limit {
-            self.counts.queued.fetch_sub(1, Ordering::SeqCst);
+    /// Queues `entry` ahead of everything in the normal lane; never blocks
+    /// beyond the queue's short lock (the e-stop's path).
+    pub fn urgent(&self, entry: Entry) {
+        self.push_urgent(entry, None);
+    }
+
+    /// Queues `entry` ahead of the normal lane and waits until it is on
+    /// disk; false if it was lost or `deadline` passed. Blocks: call it off
+    /// the async workers.
+    pub fn durable(&self, entry: Entry, deadline: Duration) -> bool {
+        let done: Done = Arc::default();
+        self.push_urgent(entry, Some(done.clone()));
+        let (lock, cv) = &*done;
+        let end = Instant::now() + deadline;
+        let mut state = guard(lock);
+        while state.is_none() {
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                tracing::error!("a journal entry was not on disk before its deadline");
+                return false;
+            }
+            state = cv.wait_timeout(state, left).unwrap_or_else(|e| e.into_inner()).0;
+        }
+        state.unwrap_or(false)
+    }
+
+    fn push_urgent(&self, entry: Entry, done: Option<Done>) {
+        let mut lanes = guard(&self.shared.lanes);
+        if lanes.waiting() >= MAX_QUEUED + MAX_QUEUED_FOR_AUDIT {
+            drop(lanes);
+            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(kind = ?entry.kind, "the journal's queue is full; urgent entry lost");
+            if let Some(d) = done {
+                finish(&d, false);
+            }
+            return;
+        }
+        lanes.urgent.push_back((entry, done));
+        drop(lanes);
+        self.shared.wake.notify_one();
+    }
+
+    fn push_normal(&self, entry: Entry, limit: usize) -> bool {
+        let mut lanes = guard(&self.shared.lanes);
+        if lanes.waiting() >= limit {
             return false;
         }
-        if let Err(e) = self.tx.send(entry) {
-            self.counts.queued.fetch_sub(1, Ordering::SeqCst);
-            tracing::error!(kind = ?e.0.kind, "the journal writer has stopped; entry lost");
-            return false;
-        }
+        lanes.normal.push_back(entry);
+        drop(lanes);
+        self.shared.wake.notify_one();
         true
     }
 
     /// Waits until every queued entry is written; false at `deadline`.
-    pub fn flush(&self, deadline: std::time::Duration) -> bool {
-        let end = std::time::Instant::now() + deadline;
-        while self.counts.queued.load(Ordering::SeqCst) > 0 {
-            if std::time::Instant::now() >= end {
+    pub fn flush(&self, deadline: Duration) -> bool {
+        let end = Instant::now() + deadline;
+        while guard(&self.shared.lanes).waiting() > 0 {
+            if Instant::now() >= end {
                 return false;
             }
             // The writer fsyncs per entry: a millisecond is its own pace.
-            std::thread::sleep(std::time::Duration::from_millis(1));
+            std::thread::sleep(Duration::from_millis(1));
         }
         true
     }
 
     /// Entries other than audit ones refused since start.
     pub fn dropped(&self) -> u64 {
-        self.counts.dropped.load(Ordering::Relaxed)
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+}
+
+fn finish(done: &Done, written: bool) {
+    *guard(&done.0) = Some(written);
+    done.1.notify_all();
+}
+
+fn write_loop(journal: &Journal, shared: &Shared) {
+    loop {
+        let (entry, done) = {
+            let mut lanes = guard(&shared.lanes);
+            loop {
+                let next = match lanes.urgent.pop_front() {
+                    Some(urgent) => Some(urgent),
+                    None => lanes.normal.pop_front().map(|e| (e, None)),
+                };
+                if let Some(next) = next {
+                    lanes.writing += 1;
+                    break next;
+                }
+                if lanes.closed {
+                    return;
+                }
+                lanes = shared.wake.wait(lanes).unwrap_or_else(|e| e.into_inner());
+            }
+        };
+        let written = match journal.append(&entry) {
+            Ok(_) => true,
+            Err(e) => {
+                tracing::error!(error = %e, kind = ?entry.kind, "journal entry lost");
+                false
+            }
+        };
+        if let Some(d) = &done {
+            finish(d, written);
+        }
+        guard(&shared.lanes).writing -= 1;
     }
 }

@@ -1,0 +1,116 @@
+//! The e-stop's own listener: `POST /api/estop` and `POST /api/estop/reset`
+//! served by a thread with a current-thread runtime of its own, so that no
+//! handler, download, plot, WebSocket or journal work on the main runtime
+//! can delay a stop. Same routes, same handlers and tokens as the main
+//! listener (which serves them too); the browser sends every stop to both.
+//!
+//! The console's page comes from the main listener, so a stop sent here is
+//! cross-origin: this listener answers the CORS preflight for the allowed
+//! origins only (`[server] allowed_origins`, by default the console's own
+//! host), and the preflight is cached for two hours so that a stop costs
+//! one request.
+
+use axum::Router;
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, Method, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use axum::routing::post;
+
+use super::{AppState, routes};
+
+/// How long a browser may cache the preflight (s).
+const PREFLIGHT_MAX_AGE_S: &str = "7200";
+
+/// The router this listener serves.
+pub fn router(state: AppState) -> Router {
+    Router::new()
+        .route("/api/estop", post(routes::estop).options(preflight))
+        .route("/api/estop/reset", post(routes::reset_estop).options(preflight))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), cors))
+        .with_state(state)
+}
+
+async fn preflight() -> StatusCode {
+    StatusCode::NO_CONTENT
+}
+
+/// Cross-origin requests only from the allowed origins; the answer names
+/// the origin it allows. A request without `Origin` (curl, a script) passes.
+async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let origin = req
+        .headers()
+        .get(header::ORIGIN)
+        .and_then(|o| o.to_str().ok())
+        .map(str::to_owned);
+    let Some(origin) = origin else {
+        return next.run(req).await;
+    };
+    // The main listener's host: this one's host with the main port unknown
+    // here, so the origin's host (without port) must be this request's host.
+    let host = req
+        .headers()
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .unwrap_or("");
+    if !origin_allowed(&s, &origin, host) {
+        return (StatusCode::FORBIDDEN, "origin not allowed").into_response();
+    }
+    let is_preflight = req.method() == Method::OPTIONS;
+    let mut resp = if is_preflight {
+        preflight().await.into_response()
+    } else {
+        next.run(req).await
+    };
+    let h = resp.headers_mut();
+    if let Ok(v) = HeaderValue::from_str(&origin) {
+        h.insert(header::ACCESS_CONTROL_ALLOW_ORIGIN, v);
+    }
+    h.insert(header::VARY, HeaderValue::from_static("origin"));
+    h.insert(header::ACCESS_CONTROL_ALLOW_METHODS, HeaderValue::from_static("POST"));
+    h.insert(
+        header::ACCESS_CONTROL_ALLOW_HEADERS,
+        HeaderValue::from_static("authorization, content-type"),
+    );
+    h.insert(
+        header::ACCESS_CONTROL_MAX_AGE,
+        HeaderValue::from_static(PREFLIGHT_MAX_AGE_S),
+    );
+    resp
+}
+
+/// The configured origins, or by default any origin on this request's host
+/// (the console's page comes from the same host, another port).
+fn origin_allowed(s: &AppState, origin: &str, host: &str) -> bool {
+    let host_only = |h: &str| h.rsplit_once(':').map_or(h, |(name, _)| name).to_ascii_lowercase();
+    let origin_host = origin
+        .trim_end_matches('/')
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .unwrap_or("");
+    if s.console.has_allowed_origins() {
+        return s.console.origin_allowed(origin, host);
+    }
+    !host.is_empty() && host_only(origin_host) == host_only(host)
+}
+
+/// Serves `listener` on a thread of its own ("estop-http") with a
+/// current-thread runtime; the thread ends when the process does.
+pub fn spawn(listener: std::net::TcpListener, state: AppState) -> std::io::Result<std::thread::JoinHandle<()>> {
+    listener.set_nonblocking(true)?;
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    std::thread::Builder::new().name("estop-http".into()).spawn(move || {
+        runtime.block_on(async move {
+            let listener = match tokio::net::TcpListener::from_std(listener) {
+                Ok(l) => l,
+                Err(e) => {
+                    tracing::error!("the e-stop listener could not start: {e}");
+                    return;
+                }
+            };
+            if let Err(e) = axum::serve(listener, router(state)).await {
+                tracing::error!("the e-stop listener stopped: {e}");
+            }
+        })
+    })
+}
