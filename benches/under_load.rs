@@ -14,7 +14,14 @@
 //!    during one 120 Hz writing trial, without and with the four CPU hogs:
 //!    jitter p99 and missed periods from `/api/status`, messages per viewer.
 //!
-//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers` runs one part).
+//! 4. **E-stop under the load mix.** A 600 s trial recorded beforehand (72,001
+//!    samples); then, while a writing trial runs: 8 clients downloading its
+//!    `data.csv` and its trial JSON back to back, 8 rendering its plots, 16
+//!    bundle downloads that never read, 2000 WebSocket connections attempted
+//!    from one viewer token, and an audit flood of viewer POSTs. The e-stop
+//!    is timed on its own listener and on the main one.
+//!
+//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers|mix` runs one part).
 
 use std::path::Path;
 use std::process::{Child, Command};
@@ -48,6 +55,17 @@ fn console(config: &Path, dir: &Path, realtime: bool, task_payload: f64) -> Arc<
 }
 
 fn console_with(config: &Path, dir: &Path, realtime: bool, lock_memory: bool, task_payload: f64) -> Arc<Console> {
+    console_paced(config, dir, realtime, lock_memory, task_payload, Pacing::Realtime)
+}
+
+fn console_paced(
+    config: &Path,
+    dir: &Path,
+    realtime: bool,
+    lock_memory: bool,
+    task_payload: f64,
+    pacing: Pacing,
+) -> Arc<Console> {
     let robot = load_robot(config).unwrap();
     let mut sim = load_simulation(config).unwrap();
     sim.payload_kg = task_payload;
@@ -55,7 +73,7 @@ fn console_with(config: &Path, dir: &Path, realtime: bool, lock_memory: bool, ta
     let hardware = Hardware {
         link: Box::new(SafeLink::new(link, safety_limits(&robot))),
         mocap: Box::new(mocap),
-        pacing: Pacing::Realtime,
+        pacing,
     };
     let mut tokens = TokenStore::default();
     tokens.add_token(
@@ -103,15 +121,19 @@ async fn call(http: &reqwest::Client, base: &str, method: &str, path: &str, body
 /// that the time measured is the server's and not the load generator's
 /// scheduling: connect, send, and read the status line.
 fn estop_raw(addr: &str) -> (u16, f64) {
+    request_raw(addr, "POST /api/estop")
+}
+
+fn request_raw(addr: &str, line: &str) -> (u16, f64) {
     use std::io::{Read, Write};
-    let addr = addr.to_string();
+    let (addr, line) = (addr.to_string(), line.to_string());
     std::thread::spawn(move || {
         let t = Instant::now();
         let mut s = std::net::TcpStream::connect(&addr).unwrap();
         s.set_nodelay(true).unwrap();
         write!(
             s,
-            "POST /api/estop HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {OP}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+            "{line} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {OP}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
         )
         .unwrap();
         let mut buf = [0u8; 12];
@@ -364,6 +386,9 @@ fn main() {
     if part.is_empty() || part == "estop" {
         estop_under_load(config);
     }
+    if part.is_empty() || part == "mix" {
+        estop_under_the_load_mix(config);
+    }
     if part.is_empty() || part == "viewers" {
         for hogs in [false, true] {
             for n in [50, 300] {
@@ -446,4 +471,191 @@ fn steal_ms() -> f64 {
         .unwrap_or(0.0);
     // USER_HZ is 100 on Linux.
     ticks * 10.0
+}
+
+/// Serves `console` as `serve` does: the main listener on a multi-thread
+/// runtime, the e-stop's own listener on its thread; both addresses.
+fn serve_with_estop(console: &Arc<Console>) -> (String, String) {
+    let estop = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let estop_addr = estop.local_addr().unwrap();
+    let state = AppState {
+        estop_port: Some(estop_addr.port()),
+        ..AppState::new(console.clone())
+    };
+    ilc_console::http::estop::spawn(estop, state.clone()).unwrap();
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let server_rt = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        server_rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            axum::serve(listener, app(state)).await.unwrap()
+        })
+    });
+    (format!("http://{}", addr_rx.recv().unwrap()), estop_addr.to_string())
+}
+
+/// A 600 s custom task near the glass task's start: 61 poses 10 s apart.
+fn long_task(config: &Path) -> Value {
+    let robot = load_robot(config).unwrap();
+    let glass = robot.glass.as_ref().unwrap();
+    let q = glass.orientation.coords;
+    let points: Vec<[f64; 8]> = (0..=60)
+        .map(|i| {
+            let phase = i as f64 / 60.0 * std::f64::consts::TAU;
+            let p = glass.start_m + (glass.end_m - glass.start_m) * 0.2 * (0.5 - 0.5 * phase.cos());
+            [i as f64 * 10.0, p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+        })
+        .collect();
+    json!({"task": "custom", "points": points, "law": "secant"})
+}
+
+fn estop_under_the_load_mix(config: &Path) {
+    let dir = tempfile::tempdir().unwrap();
+    // The 600 s trial, recorded at full speed by a console without pacing.
+    {
+        let fast = console_paced(config, dir.path(), false, false, 0.0, Pacing::Fast);
+        let op = Principal {
+            name: "op".into(),
+            role: Role::Operator,
+        };
+        fast.take_control(&op, None).unwrap();
+        let session = fast
+            .create_session(&op, serde_json::from_value(long_task(config)).unwrap())
+            .unwrap();
+        let preview = fast.plan(&op, session.id).unwrap();
+        fast.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
+        assert!(fast.wait_idle());
+        let t = fast.trials(session.id).unwrap()[0].clone();
+        assert_eq!(t.samples, 72_001, "{t:?}");
+        fast.shutdown(Duration::from_secs(30));
+    }
+    let console = console(config, dir.path(), true, 0.0);
+    let (base, estop_addr) = serve_with_estop(&console);
+    let rt = client_runtime();
+    rt.block_on(async {
+        let http = reqwest::Client::new();
+        call(&http, &base, "POST", "/api/control/take", None).await;
+        let (_, s) = call(&http, &base, "POST", "/api/sessions", Some(json!({"task": "lemniscate"}))).await;
+        let id = s["id"].as_u64().unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (bytes, refused) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+        let mut load = Vec::new();
+        // 2000 WebSocket connections from one viewer token: what is accepted stays open.
+        let ws_url = format!("{}/api/ws?token={VIEW}", base.replace("http://", "ws://"));
+        let mut sockets = Vec::new();
+        for _ in 0..2000 {
+            match tokio_tungstenite::connect_async(ws_url.clone()).await {
+                Ok((ws, _)) => sockets.push(ws),
+                Err(_) => {
+                    refused.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        let ws_accepted = sockets.len();
+        for mut ws in sockets {
+            let stop = stop.clone();
+            load.push(tokio::spawn(async move {
+                while !stop.load(Ordering::Relaxed) {
+                    if tokio::time::timeout(Duration::from_millis(200), ws.next()).await.is_ok_and(|m| m.is_none()) {
+                        return;
+                    }
+                }
+            }));
+        }
+        // 16 bundle downloads that never read their body.
+        let addr = base.trim_start_matches("http://").to_string();
+        let mut stalled = Vec::new();
+        for _ in 0..16 {
+            use std::io::Write;
+            let mut s = std::net::TcpStream::connect(&addr).unwrap();
+            write!(
+                s,
+                "GET /api/sessions/1/bundle.zip HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {VIEW}\r\n\r\n"
+            )
+            .unwrap();
+            stalled.push(s);
+        }
+        // 8 clients downloading the long trial's CSV and JSON back to back;
+        // 8 rendering its plots; 4 flooding the audit log with viewer POSTs.
+        for k in 0..20 {
+            let (http, base, stop, bytes) = (http.clone(), base.clone(), stop.clone(), bytes.clone());
+            load.push(tokio::spawn(async move {
+                let mut i = 0usize;
+                while !stop.load(Ordering::Relaxed) {
+                    i += 1;
+                    let r = if k < 8 {
+                        let path = if i % 2 == 0 { "trials/1/data.csv" } else { "trials/1" };
+                        http.get(format!("{base}/api/sessions/1/{path}")).bearer_auth(VIEW).send().await
+                    } else if k < 16 {
+                        let kind = ["joints", "errors", "path", "convergence"][k % 4];
+                        http.get(format!("{base}/api/sessions/1/plots/{kind}.png?width=2048&height=1536"))
+                            .bearer_auth(VIEW)
+                            .send()
+                            .await
+                    } else {
+                        http.post(format!("{base}/api/sessions/1/approve")).bearer_auth(VIEW).send().await
+                    };
+                    if let Ok(mut r) = r {
+                        while let Ok(Some(chunk)) = r.chunk().await {
+                            bytes.fetch_add(chunk.len(), Ordering::Relaxed);
+                        }
+                    }
+                }
+            }));
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+        let (mut own, mut main, mut hold_ms) = (Vec::new(), Vec::new(), Vec::new());
+        for _round in 0..6 {
+            let (s, plan) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+            assert_eq!(s, 200, "{plan}");
+            let approval = Some(json!({"plan_id": plan["plan_id"]}));
+            let (s, v) = call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), approval).await;
+            assert_eq!(s, 202, "{v}");
+            tokio::time::sleep(Duration::from_millis(2500)).await;
+            let a = estop_addr.clone();
+            let (s, ms) = tokio::task::spawn_blocking(move || estop_raw(&a)).await.unwrap();
+            assert_eq!(s, 200);
+            own.push(ms);
+            wait_state(&http, &base, id, "ready").await;
+            let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+            if let Some(h) = st["estop_to_hold_ms"].as_f64() {
+                hold_ms.push(h);
+            }
+            for k in 0..40 {
+                let a = if k % 2 == 0 { estop_addr.clone() } else { addr.clone() };
+                let (_, ms) = tokio::task::spawn_blocking(move || estop_raw(&a)).await.unwrap();
+                if k % 2 == 0 { own.push(ms) } else { main.push(ms) }
+            }
+            let a = estop_addr.clone();
+            let (s, _) = tokio::task::spawn_blocking(move || request_raw(&a, "POST /api/estop/reset")).await.unwrap();
+            assert_eq!(s, 200);
+        }
+        stop.store(true, Ordering::Relaxed);
+        drop(stalled);
+        for l in load {
+            let _ = l.await;
+        }
+        let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+        println!(
+            "e-stop under the load mix (a writing trial running; 8 clients downloading a 600 s trial's data.csv and JSON back to back, 8 rendering its plots, 16 bundle downloads never read, 2000 WebSocket connections attempted ({ws_accepted} accepted, {} refused), 4 clients flooding the audit log; {:.0} MB served, {} audit rows dropped): own listener p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}; main listener p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}; request to hold during a trial: mean {:.2} ms, worst {:.2} ms over {} trials (period 8.33 ms)",
+            refused.load(Ordering::Relaxed),
+            bytes.load(Ordering::Relaxed) as f64 / 1e6,
+            st["audit_dropped"],
+            percentile(&mut own.clone(), 0.5),
+            percentile(&mut own.clone(), 0.99),
+            percentile(&mut own.clone(), 1.0),
+            own.len(),
+            percentile(&mut main.clone(), 0.5),
+            percentile(&mut main.clone(), 0.99),
+            percentile(&mut main.clone(), 1.0),
+            main.len(),
+            hold_ms.iter().sum::<f64>() / hold_ms.len().max(1) as f64,
+            hold_ms.iter().cloned().fold(0.0, f64::max),
+            hold_ms.len(),
+        );
+    });
 }
