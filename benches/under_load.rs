@@ -588,7 +588,7 @@ fn estop_under_the_load_mix(config: &Path) {
                 while !stop.load(Ordering::Relaxed) {
                     i += 1;
                     let r = if k < 8 {
-                        let path = if i % 2 == 0 { "trials/1/data.csv" } else { "trials/1" };
+                        let path = if i.is_multiple_of(2) { "trials/1/data.csv" } else { "trials/1" };
                         http.get(format!("{base}/api/sessions/1/{path}")).bearer_auth(VIEW).send().await
                     } else if k < 16 {
                         let kind = ["joints", "errors", "path", "convergence"][k % 4];
@@ -626,9 +626,9 @@ fn estop_under_the_load_mix(config: &Path) {
                 hold_ms.push(h);
             }
             for k in 0..40 {
-                let a = if k % 2 == 0 { estop_addr.clone() } else { addr.clone() };
+                let a = if k.is_multiple_of(2) { estop_addr.clone() } else { addr.clone() };
                 let (_, ms) = tokio::task::spawn_blocking(move || estop_raw(&a)).await.unwrap();
-                if k % 2 == 0 { own.push(ms) } else { main.push(ms) }
+                if k.is_multiple_of(2) { own.push(ms) } else { main.push(ms) }
             }
             let a = estop_addr.clone();
             let (s, _) = tokio::task::spawn_blocking(move || request_raw(&a, "POST /api/estop/reset")).await.unwrap();

@@ -214,6 +214,32 @@ async fn kill_9_mid_trial_leaves_an_interrupted_trial_with_its_approver_and_a_re
     for k in ["session_created", "approved", "trial_started", "trial_interrupted"] {
         assert!(kinds.contains(&k), "{k} missing: {kinds:?}");
     }
+    // The tool's poses were streamed into the recording as they arrived:
+    // the interrupted trial is aligned from them, sample for sample.
+    let interrupted = journal
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["kind"] == "trial_interrupted")
+        .unwrap();
+    let detail = &interrupted["detail"];
+    assert_eq!(detail["poses_recovered"].as_u64(), Some(samples), "{interrupted}");
+    let tracked = detail["tracked_mocap_frames_recovered"].as_u64().unwrap();
+    // The simulated cameras run at 100 Hz against 120 Hz samples.
+    assert!(
+        tracked as f64 > 0.7 * samples as f64,
+        "{tracked} frames for {samples} samples: {interrupted}"
+    );
+    let raw_frames = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/mocap/raw")
+        .count() as u64;
+    assert_eq!(raw_frames, detail["mocap_frames_recovered"].as_u64().unwrap());
+    let (_, data) = call(&server.base, "GET", "/api/sessions/1/trials/1", None).await;
+    let gaps = data["data"]["mocap_gap"].as_array().expect("a gap flag per sample");
+    assert_eq!(gaps.len() as u64, samples);
+    let gap_fraction = gaps.iter().filter(|g| g.as_bool() == Some(true)).count() as f64 / samples as f64;
+    assert!(gap_fraction < 0.05, "recovered poses cover the trial: {gap_fraction}");
     let approved = journal
         .as_array()
         .unwrap()

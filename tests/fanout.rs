@@ -63,6 +63,7 @@ fn median_push_ns(viewers: usize, dir: &std::path::Path) -> f64 {
             commanded: &q,
             measured: &q,
             latest_pose: Some(pose),
+            frames: &[],
         };
         let t = Instant::now();
         let queued = queue.push(&s);

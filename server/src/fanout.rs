@@ -59,7 +59,7 @@ pub fn spawn(mut queue: SampleConsumer, sinks: Sinks) -> std::io::Result<std::th
 }
 
 fn deliver(sinks: &Sinks, s: &crate::trial::QueuedSample<'_>) {
-    sinks.recording.sample(s.index, s.unix_ns, s.commanded, s.measured);
+    sinks.recording.sample(s);
     if s.index.is_multiple_of(sinks.decimate) && sinks.events.subscribers() > 0 {
         let reference = &sinks.reference;
         let r = &reference.poses[s.index.min(reference.len() - 1)];

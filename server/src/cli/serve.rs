@@ -341,6 +341,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         limits: server.limits,
         control_idle_takeover: Duration::from_secs_f64(server.control_idle_takeover_s.max(0.0)),
         allowed_origins: server.allowed_origins.clone(),
+        audit_retention: (server.audit_retention_days > 0.0)
+            .then(|| Duration::from_secs_f64(server.audit_retention_days * 86_400.0)),
         mocap_up_axis: match &server.mocap {
             MocapConfig::Natnet(n) => n.up_axis,
             MocapConfig::Sim => Default::default(),

@@ -110,6 +110,9 @@ pub struct ServerConfig {
     /// (the console's URL as browsers see it, behind a proxy too). Empty
     /// (the default): the console's own host, as the request names it.
     pub allowed_origins: Vec<String>,
+    /// Audit rows older than this many days are deleted (at start and then
+    /// hourly); 0 keeps them forever. Other journal entries are never deleted.
+    pub audit_retention_days: f64,
 }
 
 impl Default for ServerConfig {
@@ -117,6 +120,7 @@ impl Default for ServerConfig {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
             estop_bind: None,
+            audit_retention_days: 90.0,
             data_dir: None,
             pacing: Pacing::Realtime,
             scenario: "identified".into(),

@@ -81,6 +81,9 @@ pub struct ConsoleOptions {
     /// Pages that may open the WebSocket (`scheme://host[:port]`); empty:
     /// the console's own host.
     pub allowed_origins: Vec<String>,
+    /// Audit rows older than this are deleted by the journal writer; `None`
+    /// keeps them.
+    pub audit_retention: Option<Duration>,
 }
 
 impl ConsoleOptions {
@@ -97,6 +100,7 @@ impl ConsoleOptions {
             open_recording: open_file(),
             mocap_up_axis: Default::default(),
             allowed_origins: Vec::new(),
+            audit_retention: Some(Duration::from_secs(90 * 86_400)),
         }
     }
 }
@@ -123,8 +127,8 @@ impl Console {
             .map_err(|e| storage(&format!("cannot create {}", options.data_dir.display()), e))?;
         let store = SessionStore::open(&options.data_dir)?;
         let journal = Arc::new(Journal::open(&options.data_dir)?);
-        let writer =
-            JournalWriter::start(journal.clone()).map_err(|e| storage("cannot start the journal writer", e))?;
+        let writer = JournalWriter::start(journal.clone(), options.audit_retention)
+            .map_err(|e| storage("cannot start the journal writer", e))?;
         let events = EventBus::new(4096);
         let status = HardwareStatus::of(&hardware, options.control_rate_hz);
         let trials = Trials::start(hardware, options.exec, options.realtime, status)

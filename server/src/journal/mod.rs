@@ -411,6 +411,16 @@ impl Journal {
         tx.commit().map_err(|e| self.err(e))
     }
 
+    /// Deletes audit rows written before `before_unix_s`; how many.
+    pub fn prune_audit(&self, before_unix_s: f64) -> Result<usize, JournalError> {
+        self.conn()
+            .execute(
+                "DELETE FROM journal WHERE kind = 'audit' AND at_unix_s < ?1",
+                [before_unix_s],
+            )
+            .map_err(|e| self.err(e))
+    }
+
     /// Every stored session in id order.
     pub fn sessions(&self) -> Result<Vec<StoredSession>, JournalError> {
         let conn = self.conn();
@@ -507,6 +517,7 @@ impl Journal {
 mod tests {
     use super::*;
     use crate::session::{SettingsSpec, TaskSpec};
+    use std::sync::Arc;
 
     fn manifest(id: u64) -> Manifest {
         Manifest {
@@ -561,6 +572,33 @@ mod tests {
         assert_eq!(j.entries(Some(1), None, 100).unwrap().len(), 1);
         assert_eq!(j.entries(None, Some(EntryKind::EmergencyStop), 100).unwrap().len(), 1);
         assert_eq!(j.last_session_id().unwrap(), Some(3));
+    }
+
+    #[test]
+    fn audit_rows_past_their_retention_go_and_nothing_else_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let j = Arc::new(Journal::open(dir.path()).unwrap());
+        j.append(&Entry::new(EntryKind::Audit, "viewer")).unwrap();
+        j.append(&Entry::new(EntryKind::EmergencyStop, "viewer")).unwrap();
+        // Make the first two rows a year old.
+        j.conn()
+            .execute("UPDATE journal SET at_unix_s = at_unix_s - 365 * 86400", [])
+            .unwrap();
+        j.append(&Entry::new(EntryKind::Audit, "viewer")).unwrap();
+        // The writer prunes at start: the old audit row goes, the old e-stop
+        // and the new audit row stay.
+        let writer = JournalWriter::start(j.clone(), Some(std::time::Duration::from_secs(90 * 86_400))).unwrap();
+        writer.durable(
+            Entry::new(EntryKind::ControlTaken, "op"),
+            std::time::Duration::from_secs(5),
+        );
+        let kinds: Vec<String> = j
+            .entries(None, None, 100)
+            .unwrap()
+            .into_iter()
+            .map(|r| r.kind)
+            .collect();
+        assert_eq!(kinds, ["emergency_stop", "audit", "control_taken"]);
     }
 
     #[test]

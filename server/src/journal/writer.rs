@@ -21,6 +21,9 @@ pub const MAX_QUEUED_FOR_AUDIT: usize = 2_000;
 /// e-stop's reset) before answering anyway, with the loss logged.
 pub const DURABLE_DEADLINE: Duration = Duration::from_secs(5);
 
+/// How often the writer deletes audit rows past their retention.
+pub const PRUNE_INTERVAL: Duration = Duration::from_secs(3600);
+
 /// Set once an entry is on disk (or lost: then `Some(false)`).
 type Done = Arc<(Mutex<Option<bool>>, Condvar)>;
 
@@ -68,7 +71,9 @@ impl Drop for Owner {
 }
 
 impl JournalWriter {
-    pub fn start(journal: Arc<Journal>) -> std::io::Result<JournalWriter> {
+    /// `audit_retention`: audit rows older than this are deleted at start
+    /// and every [`PRUNE_INTERVAL`] (`None` keeps them).
+    pub fn start(journal: Arc<Journal>, audit_retention: Option<Duration>) -> std::io::Result<JournalWriter> {
         let shared = Arc::new(Shared {
             lanes: Mutex::new(Lanes::default()),
             wake: Condvar::new(),
@@ -77,7 +82,7 @@ impl JournalWriter {
         let s = shared.clone();
         std::thread::Builder::new()
             .name("journal".into())
-            .spawn(move || write_loop(&journal, &s))?;
+            .spawn(move || write_loop(&journal, &s, audit_retention))?;
         Ok(JournalWriter {
             _owner: Arc::new(Owner(shared.clone())),
             shared,
@@ -176,8 +181,24 @@ fn finish(done: &Done, written: bool) {
     done.1.notify_all();
 }
 
-fn write_loop(journal: &Journal, shared: &Shared) {
+fn prune(journal: &Journal, retention: Duration) {
+    let before = crate::clock::unix_s_now() - retention.as_secs_f64();
+    match journal.prune_audit(before) {
+        Ok(0) => {}
+        Ok(n) => tracing::info!(rows = n, "audit rows past their retention deleted"),
+        Err(e) => tracing::error!(error = %e, "audit rows past their retention could not be deleted"),
+    }
+}
+
+fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
+    let mut pruned: Option<Instant> = None;
     loop {
+        if let Some(r) = retention
+            && pruned.is_none_or(|t| t.elapsed() >= PRUNE_INTERVAL)
+        {
+            prune(journal, r);
+            pruned = Some(Instant::now());
+        }
         let (entry, done) = {
             let mut lanes = guard(&shared.lanes);
             loop {
@@ -192,7 +213,20 @@ fn write_loop(journal: &Journal, shared: &Shared) {
                 if lanes.closed {
                     return;
                 }
-                lanes = shared.wake.wait(lanes).unwrap_or_else(|e| e.into_inner());
+                // Wakes for the hourly prune too.
+                lanes = shared
+                    .wake
+                    .wait_timeout(lanes, PRUNE_INTERVAL)
+                    .unwrap_or_else(|e| e.into_inner())
+                    .0;
+                if retention.is_some() && pruned.is_some_and(|t| t.elapsed() >= PRUNE_INTERVAL) {
+                    drop(lanes);
+                    if let Some(r) = retention {
+                        prune(journal, r);
+                    }
+                    pruned = Some(Instant::now());
+                    lanes = guard(&shared.lanes);
+                }
             }
         };
         let written = match journal.append(&entry) {

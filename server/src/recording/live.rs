@@ -8,7 +8,10 @@
 //! Past [`QUEUE`] samples in waiting, samples are dropped from the recording
 //! and counted. The recorder writes zstd chunks and closes one
 //! at least every [`FLUSH_INTERVAL`], flushing and fsyncing the file, so a
-//! kill -9 loses at most the last second. When the trial ends the learner's
+//! kill -9 loses at most the last second. Each sample brings the raw mocap
+//! frames of its period (`/mocap/raw`, capture and receive times), so the
+//! tool's poses survive a crash too: [`recover`] reads them back and the
+//! interrupted trial is aligned from them. When the trial ends the learner's
 //! results (aligned poses, errors, metrics) are appended and the file gets
 //! its summary. A file left without a summary is repaired by [`recover`].
 
@@ -27,7 +30,7 @@ use mcap::records::MessageHeader;
 use serde_json::{Value, json};
 
 use super::schemas::{self, pose_json, stamp};
-use crate::trial::TrialRecord;
+use crate::trial::{QueuedFrame, TrialRecord};
 
 /// The longest a written sample waits in memory before it is on disk.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
@@ -208,12 +211,17 @@ pub fn write_finished_trial(
 ) -> Result<(), String> {
     let recording = LiveRecording::start(path, header, open_file()).map_err(|e| format!("{}: {e}", path.display()))?;
     for (j, (commanded, measured)) in record.commanded.iter().zip(&record.measured_joints).enumerate() {
-        recording.sample(
-            j,
-            sample_unix_ns(record.started_unix_ns, j, period_s),
+        recording.sample(&crate::trial::QueuedSample {
+            index: j,
+            time_s: record.times_s.get(j).copied().unwrap_or(j as f64 * period_s),
+            unix_ns: sample_unix_ns(record.started_unix_ns, j, period_s),
             commanded,
             measured,
-        );
+            latest_pose: None,
+            // A headless trial keeps no raw frames; its aligned poses are in the tail.
+            frames: &[],
+            frames_cut: 0,
+        });
     }
     recording.finish(tail).map_err(|e| format!("{}: {e}", path.display()))
 }
@@ -221,8 +229,11 @@ pub fn write_finished_trial(
 struct Sample {
     index: usize,
     unix_ns: u64,
+    /// The sample's instant on the console's clock (s): the frames' receipt.
+    time_s: f64,
     commanded: Vec<f64>,
     measured: Vec<f64>,
+    frames: Vec<QueuedFrame>,
 }
 
 /// The hand-off between the control thread and the recorder.
@@ -284,13 +295,15 @@ impl LiveRecording {
         })
     }
 
-    /// Never waits (called on the control thread).
-    pub fn sample(&self, index: usize, unix_ns: u64, commanded: &[f64], measured: &[f64]) {
+    /// Never waits on the recorder (called by the fan-out thread).
+    pub fn sample(&self, s: &crate::trial::QueuedSample<'_>) {
         let sample = Sample {
-            index,
-            unix_ns,
-            commanded: commanded.to_vec(),
-            measured: measured.to_vec(),
+            index: s.index,
+            unix_ns: s.unix_ns,
+            time_s: s.time_s,
+            commanded: s.commanded.to_vec(),
+            measured: s.measured.to_vec(),
+            frames: s.frames.to_vec(),
         };
         // Only this thread locks `spill`: uncontended, it never waits.
         let mut spill = self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner());
@@ -362,6 +375,7 @@ struct Channels {
     /// `foxglove.FrameTransforms`: every link, from the measured joints.
     links: u16,
     robot_description: u16,
+    mocap: u16,
 }
 
 fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Channels> {
@@ -386,6 +400,7 @@ fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Ch
         schemas::frame_transforms().as_bytes(),
     )?;
     let text = w.add_schema("std_msgs/String", "jsonschema", schemas::string().as_bytes())?;
+    let mocap = w.add_schema("ilc.MocapFrame", "jsonschema", schemas::mocap_frame().as_bytes())?;
     Ok(Channels {
         reference: w.add_channel(pose, "/tool/reference", "json", &meta)?,
         desired: w.add_channel(pose, "/tool/desired", "json", &meta)?,
@@ -399,6 +414,7 @@ fn add_channels<W: Write + Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Ch
         log: w.add_channel(log, "/log", "json", &meta)?,
         links: w.add_channel(tfs, "/tf", "json", &meta)?,
         robot_description: w.add_channel(text, "/robot_description", "json", &meta)?,
+        mocap: w.add_channel(mocap, MOCAP_TOPIC, "json", &meta)?,
     })
 }
 
@@ -462,8 +478,20 @@ fn write_sample<W: Write + Seek>(
     if let Some(robot) = &h.robot {
         out.put(ch.links, ns, &link_transforms(&robot.tree, ns, &s.measured))?;
     }
+    for f in &s.frames {
+        // The capture instant on the trial's Unix timeline.
+        let capture_ns = (ns as f64 - (s.time_s - f.capture_time_s) * 1e9).max(0.0) as u64;
+        out.put(
+            ch.mocap,
+            capture_ns,
+            &json!({"timestamp": stamp(capture_ns), "sample": s.index, "capture_time_s": f.capture_time_s, "received_time_s": s.time_s, "tracked": f.pose.is_some(), "pose": f.pose.as_ref().map(pose_json)}),
+        )?;
+    }
     Ok(())
 }
+
+/// The raw mocap frames of a trial, as they arrived.
+pub const MOCAP_TOPIC: &str = "/mocap/raw";
 
 /// One `foxglove.FrameTransforms`: parent → child for every URDF joint, and
 /// `base` → the URDF root so the links sit in the frame the tool poses use.
@@ -617,8 +645,23 @@ pub struct Recovered {
     pub messages: usize,
     /// Per trial sample, in order: (log time ns, commanded, measured joints).
     pub samples: Vec<(u64, Vec<f64>, Vec<f64>)>,
+    /// The raw mocap frames kept, in capture order: (capture time ns on the
+    /// samples' timeline, the tool pose or `None` when untracked).
+    pub mocap_frames: Vec<(u64, Option<Pose>)>,
     /// The file already had its summary; nothing was rewritten.
     pub was_complete: bool,
+}
+
+/// A pose as [`pose_json`] writes it; `None` for null or anything non-finite.
+fn read_pose(v: &Value) -> Option<Pose> {
+    let n = |x: &Value| x.as_f64().filter(|x| x.is_finite());
+    let (p, q) = (&v["position"], &v["orientation"]);
+    let t = ilc_core::nalgebra::Translation3::new(n(&p["x"])?, n(&p["y"])?, n(&p["z"])?);
+    let r = ilc_core::nalgebra::Quaternion::new(n(&q["w"])?, n(&q["x"])?, n(&q["y"])?, n(&q["z"])?);
+    Some(Pose::from_parts(
+        t,
+        ilc_core::nalgebra::UnitQuaternion::from_quaternion(r),
+    ))
 }
 
 /// Reads back every message of a recording that a crash left without a
@@ -640,8 +683,15 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
     let metadata = read_metadata(&bytes);
     let mut commanded = BTreeMap::new();
     let mut measured = BTreeMap::new();
+    let mut mocap_frames = Vec::new();
     for m in &messages {
         let topic = m.channel.topic.as_str();
+        if topic == MOCAP_TOPIC {
+            if let Ok(v) = serde_json::from_slice::<Value>(&m.data) {
+                mocap_frames.push((m.log_time, read_pose(&v["pose"])));
+            }
+            continue;
+        }
         if topic != "/joints/commanded" && topic != "/joints/measured" {
             continue;
         }
@@ -668,9 +718,11 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
         let Some((_, m)) = measured.get(i) else { break };
         samples.push((*ns, c.clone(), m.clone()));
     }
+    mocap_frames.sort_by_key(|f| f.0);
     let found = Recovered {
         messages: messages.len(),
         samples,
+        mocap_frames,
         was_complete: complete,
     };
     if complete {

@@ -55,6 +55,12 @@ pub fn metrics() -> &'static str {
     r#"{"title":"ilc.TrialMetrics","description":"Per-trial metrics (eq. 5 of Bhounsule and Yamane)","type":"object","properties":{"session_id":{"type":"integer"},"trial":{"type":"integer"},"outcome":{"type":"string"},"e_norm":{"type":["number","null"]},"max_position_error_m":{"type":["number","null"]},"max_orientation_error_rad":{"type":["number","null"]},"samples":{"type":"integer"}}}"#
 }
 
+pub fn mocap_frame() -> String {
+    format!(
+        r#"{{"title":"ilc.MocapFrame","description":"One raw motion-capture frame as it arrived during the trial: its capture instant (timestamp, and on the console's clock), when the control thread received it, and the tool pose in the base frame, or null when the tool was not tracked (or the frame jumped farther than the joints allow)","type":"object","properties":{{"timestamp":{TIME},"sample":{{"type":"integer"}},"capture_time_s":{{"type":"number"}},"received_time_s":{{"type":"number"}},"tracked":{{"type":"boolean"}},"pose":{{"type":["object","null"],"properties":{{"position":{VEC3},"orientation":{QUAT}}}}}}}}}"#
+    )
+}
+
 pub fn stamp(ns: u64) -> Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }

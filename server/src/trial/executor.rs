@@ -253,6 +253,9 @@ pub struct LiveSample<'a> {
     pub measured: &'a [f64],
     /// The newest valid mocap pose, if one arrived this period.
     pub latest_pose: Option<ilc_core::kinematics::Pose>,
+    /// Every mocap frame that arrived this period (jumps already marked
+    /// untracked), for the live recording.
+    pub frames: &'a [MocapFrame],
 }
 
 /// What one trial needs besides the hardware.
@@ -551,6 +554,7 @@ fn stream_trial(
             record.rejected_mocap_jumps += reject_jumps(&mut f, &mut last_pose, speed);
         }
         let latest_pose = f.iter().rev().find_map(|f| f.pose);
+        let this_period = frames.len();
         frames.extend(f);
         observer(LiveSample {
             index: j,
@@ -559,6 +563,7 @@ fn stream_trial(
             commanded: &record.commanded[j],
             measured: &record.measured_joints[j],
             latest_pose,
+            frames: &frames[this_period..],
         });
     }
     let last = commands.last().expect("non-empty");

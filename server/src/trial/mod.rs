@@ -12,5 +12,5 @@ pub use executor::{
 };
 pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
 pub use realtime::{RealtimeRequest, RealtimeStatus, bulk_priority, enter_realtime};
-pub use samples::{QueuedSample, SampleConsumer, SampleProducer, sample_queue};
+pub use samples::{MAX_FRAMES_PER_SAMPLE, QueuedFrame, QueuedSample, SampleConsumer, SampleProducer, sample_queue};
 pub use stop::StopRequest;

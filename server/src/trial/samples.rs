@@ -12,6 +12,20 @@ use ilc_core::kinematics::Pose;
 
 use super::executor::LiveSample;
 
+/// Mocap frames carried per sample (the rest still reach the trial's
+/// alignment, and are counted as missing from the live recording): four
+/// at 120 Hz is a 480 Hz camera system.
+pub const MAX_FRAMES_PER_SAMPLE: usize = 4;
+
+/// One mocap frame as the ring carries it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QueuedFrame {
+    /// Capture time on the console's clock (s).
+    pub capture_time_s: f64,
+    /// `None`: the tool was not tracked (or the frame was a rejected jump).
+    pub pose: Option<Pose>,
+}
+
 /// A sample as the consumer reads it.
 pub struct QueuedSample<'a> {
     pub index: usize,
@@ -20,6 +34,10 @@ pub struct QueuedSample<'a> {
     pub commanded: &'a [f64],
     pub measured: &'a [f64],
     pub latest_pose: Option<Pose>,
+    /// The mocap frames that arrived this period, oldest first.
+    pub frames: &'a [QueuedFrame],
+    /// Frames of this period beyond [`MAX_FRAMES_PER_SAMPLE`].
+    pub frames_cut: usize,
 }
 
 #[derive(Clone, Copy)]
@@ -28,6 +46,9 @@ struct Meta {
     time_s: f64,
     unix_ns: u64,
     latest_pose: Option<Pose>,
+    frames: [QueuedFrame; MAX_FRAMES_PER_SAMPLE],
+    frame_count: usize,
+    frames_cut: usize,
 }
 
 struct Ring {
@@ -58,11 +79,18 @@ pub struct SampleConsumer(Arc<Ring>);
 /// A ring of at least `capacity` samples of `dof` joints each.
 pub fn sample_queue(dof: usize, capacity: usize) -> (SampleProducer, SampleConsumer) {
     let capacity = capacity.max(2).next_power_of_two();
+    let no_frame = QueuedFrame {
+        capture_time_s: 0.0,
+        pose: None,
+    };
     let empty = Meta {
         index: 0,
         time_s: 0.0,
         unix_ns: 0,
         latest_pose: None,
+        frames: [no_frame; MAX_FRAMES_PER_SAMPLE],
+        frame_count: 0,
+        frames_cut: 0,
     };
     let ring = Arc::new(Ring {
         dof,
@@ -94,12 +122,19 @@ impl SampleProducer {
         // SAFETY: the slot is between tail and head + capacity: the consumer
         // does not read it until `head` below publishes it.
         unsafe {
-            *r.meta[slot].get() = Meta {
-                index: s.index,
-                time_s: s.time_s,
-                unix_ns: s.unix_ns,
-                latest_pose: s.latest_pose,
-            };
+            let meta = &mut *r.meta[slot].get();
+            meta.index = s.index;
+            meta.time_s = s.time_s;
+            meta.unix_ns = s.unix_ns;
+            meta.latest_pose = s.latest_pose;
+            meta.frame_count = s.frames.len().min(MAX_FRAMES_PER_SAMPLE);
+            meta.frames_cut = s.frames.len() - meta.frame_count;
+            for (slot, f) in meta.frames.iter_mut().zip(s.frames) {
+                *slot = QueuedFrame {
+                    capture_time_s: f.capture_time_s,
+                    pose: f.pose,
+                };
+            }
             let base = slot * 2 * r.dof;
             for (k, v) in s.commanded.iter().chain(s.measured).enumerate() {
                 *r.joints[base + k].get() = *v;
@@ -144,6 +179,8 @@ impl SampleConsumer {
             commanded: &joints[..r.dof],
             measured: &joints[r.dof..],
             latest_pose: meta.latest_pose,
+            frames: &meta.frames[..meta.frame_count],
+            frames_cut: meta.frames_cut,
         });
         r.tail.store(tail.wrapping_add(1), Ordering::Release);
         true
@@ -173,6 +210,7 @@ mod tests {
             commanded: q,
             measured: q,
             latest_pose: None,
+            frames: &[],
         }
     }
 
@@ -215,5 +253,33 @@ mod tests {
         assert!(rx.pop(|s| assert_eq!(s.index, 0)));
         assert!(tx.push(&sample(5, &q)), "a read frees a slot");
         assert!(!tx.push(&sample(6, &[1.0])), "another joint count is refused");
+    }
+
+    #[test]
+    fn a_samples_mocap_frames_ride_along_up_to_the_bound() {
+        use crate::mocap::MocapFrame;
+        let (mut tx, mut rx) = sample_queue(1, 4);
+        let frames: Vec<MocapFrame> = (0..6)
+            .map(|k| MocapFrame {
+                capture_time_s: k as f64,
+                pose: (k % 2 == 0).then(Pose::identity),
+            })
+            .collect();
+        let q = [0.0];
+        let mut s = sample(0, &q);
+        s.frames = &frames[..3];
+        assert!(tx.push(&s));
+        s.frames = &frames;
+        assert!(tx.push(&s));
+        assert!(rx.pop(|s| {
+            assert_eq!(s.frames.len(), 3);
+            assert_eq!(s.frames[1].capture_time_s, 1.0);
+            assert!(s.frames[1].pose.is_none() && s.frames[2].pose.is_some());
+            assert_eq!(s.frames_cut, 0);
+        }));
+        assert!(rx.pop(|s| {
+            assert_eq!(s.frames.len(), MAX_FRAMES_PER_SAMPLE);
+            assert_eq!(s.frames_cut, 2);
+        }));
     }
 }

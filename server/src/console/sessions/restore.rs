@@ -7,16 +7,17 @@ use std::sync::{Arc, Mutex};
 use ilc_core::tasks::Trajectory;
 
 use super::entry::{LearnerView, SessionCore, SessionEntry};
-use super::replay::record_from;
+use super::replay::{pose_row, record_from};
 use super::{ModelFor, Result, Sessions, lock};
 use crate::error::ConsoleError;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::{Session, custom_task, load_task};
+use crate::mocap::{MocapFrame, align_to_timeline};
 use crate::recording::{Recovered, TrialData, recover};
 use crate::session::{
     InFlight, Manifest, Outcome, Phase, TaskSpec, TrialMeta, check_points, settings_from, validate_spec,
 };
-use crate::trial::{Fault, TrialRecord};
+use crate::trial::{ExecOptions, Fault, TrialRecord};
 
 impl Sessions {
     /// The reference trajectory a task names, at the control rate.
@@ -131,28 +132,41 @@ impl Sessions {
             Recovered {
                 messages: 0,
                 samples: Vec::new(),
+                mocap_frames: Vec::new(),
                 was_complete: false,
             }
         };
         let first_ns = recovered.samples.first().map_or(0, |s| s.0);
+        let seconds = |ns: u64| (ns as f64 - first_ns as f64) / 1e9;
         let reason = "interrupted: the console stopped during the trial".to_string();
+        let times_s: Vec<f64> = recovered.samples.iter().map(|s| seconds(s.0)).collect();
+        // The raw frames the recording kept, aligned as the trial would have.
+        let frames: Vec<MocapFrame> = recovered
+            .mocap_frames
+            .iter()
+            .map(|(ns, pose)| MocapFrame {
+                capture_time_s: seconds(*ns),
+                pose: *pose,
+            })
+            .collect();
+        let aligned = align_to_timeline(&frames, &times_s, ExecOptions::default().max_mocap_bracket_s);
         let data = TrialData {
             trial: f.trial,
-            times_s: recovered
-                .samples
-                .iter()
-                .map(|s| (s.0 - first_ns) as f64 / 1e9)
-                .collect(),
+            times_s,
             commanded: recovered.samples.iter().map(|s| s.1.clone()).collect(),
             measured_joints: recovered.samples.iter().map(|s| s.2.clone()).collect(),
-            measured_poses: None,
-            mocap_gap: None,
-            mocap_frames: 0,
-            invalid_mocap_frames: 0,
+            measured_poses: aligned.as_ref().map(|a| a.poses.iter().map(pose_row).collect()),
+            mocap_gap: aligned.as_ref().map(|a| a.gap.clone()),
+            mocap_frames: frames.len(),
+            invalid_mocap_frames: frames.iter().filter(|f| f.pose.is_none()).count(),
             aborted: Some(reason.clone()),
         };
         self.store.save_trial(manifest.id, &data)?;
-        let detail = serde_json::json!({"messages_recovered": recovered.messages});
+        let detail = serde_json::json!({
+            "messages_recovered": recovered.messages,
+            "mocap_frames_recovered": frames.len(),
+            "tracked_mocap_frames_recovered": frames.iter().filter(|f| f.pose.is_some()).count(),
+        });
         self.book_interrupted(manifest, f, &data, reason, detail)
     }
 
