@@ -625,7 +625,7 @@ fn estop_under_the_load_mix(config: &Path) {
             if let Some(h) = st["estop_to_hold_ms"].as_f64() {
                 hold_ms.push(h);
             }
-            for k in 0..40 {
+            for k in 0..40u32 {
                 let a = if k.is_multiple_of(2) { estop_addr.clone() } else { addr.clone() };
                 let (_, ms) = tokio::task::spawn_blocking(move || estop_raw(&a)).await.unwrap();
                 if k.is_multiple_of(2) { own.push(ms) } else { main.push(ms) }
