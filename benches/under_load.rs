@@ -581,23 +581,25 @@ fn estop_under_the_load_mix(config: &Path) {
         }
         // 8 clients downloading the long trial's CSV and JSON back to back;
         // 8 rendering its plots; 4 flooding the audit log with viewer POSTs.
+        // Six viewer tokens: the per-caller bounds admit more than one's share.
         for k in 0..20 {
             let (http, base, stop, bytes) = (http.clone(), base.clone(), stop.clone(), bytes.clone());
+            let token = format!("{VIEW}-{}", k % VIEWER_TOKENS);
             load.push(tokio::spawn(async move {
                 let mut i = 0usize;
                 while !stop.load(Ordering::Relaxed) {
                     i += 1;
                     let r = if k < 8 {
                         let path = if i.is_multiple_of(2) { "trials/1/data.csv" } else { "trials/1" };
-                        http.get(format!("{base}/api/sessions/1/{path}")).bearer_auth(VIEW).send().await
+                        http.get(format!("{base}/api/sessions/1/{path}")).bearer_auth(&token).send().await
                     } else if k < 16 {
                         let kind = ["joints", "errors", "path", "convergence"][k % 4];
                         http.get(format!("{base}/api/sessions/1/plots/{kind}.png?width=2048&height=1536"))
-                            .bearer_auth(VIEW)
+                            .bearer_auth(&token)
                             .send()
                             .await
                     } else {
-                        http.post(format!("{base}/api/sessions/1/approve")).bearer_auth(VIEW).send().await
+                        http.post(format!("{base}/api/sessions/1/approve")).bearer_auth(&token).send().await
                     };
                     if let Ok(mut r) = r {
                         while let Ok(Some(chunk)) = r.chunk().await {

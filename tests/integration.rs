@@ -20,6 +20,7 @@ mod http_router;
 mod http_session;
 mod http_tuning;
 mod learning;
+mod link_check;
 mod link_replay;
 mod mocap;
 mod natnet;

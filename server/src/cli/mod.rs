@@ -6,6 +6,7 @@ pub mod floor;
 mod ik;
 mod init;
 pub mod learn;
+pub mod link_check;
 pub mod serve;
 pub mod sweep;
 mod twin;
@@ -53,6 +54,8 @@ pub enum Command {
     RobotSim(serve::RobotSimArgs),
     /// Write an editable copy of the default robot (config, URDF, an example task).
     Init(init::InitArgs),
+    /// Check the robot side of the configured link against the safety manual's requirements (no motion).
+    LinkCheck(link_check::LinkCheckArgs),
     /// Check this machine: graphics for plots, real-time scheduling, the data folder, the config.
     Doctor(doctor::DoctorArgs),
 }
@@ -75,6 +78,7 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
         Command::Sweep(args) => sweep::run(&args),
         Command::Init(args) => init::run(&args),
         Command::Doctor(args) => doctor::run(&args),
+        Command::LinkCheck(args) => link_check::run(&args),
     }
 }
 

@@ -125,38 +125,8 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
                 pacing: server.pacing,
             })
         }
-        (
-            LinkConfig::Udp {
-                address,
-                local,
-                silence_timeout_ms,
-                ack_periods,
-                key_hex,
-                ..
-            },
-            MocapConfig::Natnet(natnet),
-        ) => {
-            let key = match key_hex {
-                Some(hex) => {
-                    Some(LinkKey::from_hex(hex).ok_or("[server.robot_link] key_hex must be hex of at least 16 bytes")?)
-                }
-                None => {
-                    tracing::warn!(
-                        "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
-                    );
-                    None
-                }
-            };
-            let options = UdpLinkOptions {
-                joints: robot.model.dof(),
-                period_s: period,
-                silence: Duration::from_secs_f64(silence_timeout_ms / 1e3),
-                ack_periods: *ack_periods,
-                key,
-            };
-            let mut link = UdpLink::connect(address, local, options)?;
-            link.wait_connected(Duration::from_secs(5))
-                .map_err(|e| format!("robot at {address}: {e}"))?;
+        (LinkConfig::Udp { .. }, MocapConfig::Natnet(natnet)) => {
+            let link = udp_link(robot, server)?;
             let mocap = NatNetClient::connect(natnet)?;
             Ok(Hardware {
                 link: Box::new(SafeLink::new(link, safety_limits(robot))),
@@ -171,6 +141,43 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
 /// Said once at start-up on a real robot link (docs/safety.md).
 pub const STOP_NOTICE: &str = "The console's stop is a software stop: the robot is told to hold, with power on (a category 2 stop). \
 It never replaces the robot's hardware emergency stop, which must be wired and within reach (docs/safety.md).";
+
+/// The configured UDP link, connected (the robot answered within 5 s).
+pub fn udp_link(robot: &LoadedRobot, server: &ServerConfig) -> Result<UdpLink> {
+    let LinkConfig::Udp {
+        address,
+        local,
+        silence_timeout_ms,
+        ack_periods,
+        key_hex,
+        ..
+    } = &server.robot_link
+    else {
+        return Err("[server.robot_link] is not kind = \"udp\"".into());
+    };
+    let key = match key_hex {
+        Some(hex) => {
+            Some(LinkKey::from_hex(hex).ok_or("[server.robot_link] key_hex must be hex of at least 16 bytes")?)
+        }
+        None => {
+            tracing::warn!(
+                "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
+            );
+            None
+        }
+    };
+    let options = UdpLinkOptions {
+        joints: robot.model.dof(),
+        period_s: 1.0 / server.control_rate_hz,
+        silence: Duration::from_secs_f64(silence_timeout_ms / 1e3),
+        ack_periods: *ack_periods,
+        key,
+    };
+    let mut link = UdpLink::connect(address, local, options)?;
+    link.wait_connected(Duration::from_secs(5))
+        .map_err(|e| format!("robot at {address}: {e}"))?;
+    Ok(link)
+}
 
 /// Configured or environment tokens shorter than this are refused: 16
 /// random characters are the least that resists guessing over a network.

@@ -4,6 +4,7 @@
 //! them with limits.
 
 mod link;
+pub mod link_check;
 mod safety;
 mod udp;
 

@@ -1,0 +1,55 @@
+//! `ilc-console link-check --config <file>`: the robot side's safety
+//! requirements (docs/safety.md §4) checked against the configured link,
+//! without commanding motion. Prints one line per requirement and fails
+//! when any does.
+
+use std::path::PathBuf;
+
+use super::anyhow_lite::Result;
+use super::serve::udp_link;
+use crate::config::{ConfigSource, load_robot_from, load_server_from};
+use crate::robot::link_check::{CheckOptions, check};
+
+#[derive(Debug, clap::Args)]
+pub struct LinkCheckArgs {
+    /// The console's config: its `[server.robot_link]` names the robot.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Print the findings as JSON instead of lines.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: &LinkCheckArgs) -> Result<()> {
+    let source = ConfigSource::from_arg(Some(&args.config));
+    let robot = load_robot_from(&source)?;
+    let server = load_server_from(&source)?;
+    println!("{}", super::serve::STOP_NOTICE);
+    println!("link-check sends heartbeats and one hold only; keep the hardware emergency stop within reach.");
+    let mut link = udp_link(&robot, &server).map_err(|e| format!("R1 fails: {e}"))?;
+    let findings = check(&mut link, &CheckOptions::for_rate(server.control_rate_hz));
+    if args.json {
+        println!("{}", serde_json::json!({ "findings": findings }));
+    } else {
+        for f in &findings {
+            let verdict = if f.passed { "pass" } else { "FAIL" };
+            println!(
+                "{} {}: {verdict} ({})",
+                f.requirement.code(),
+                f.requirement.title(),
+                f.detail
+            );
+        }
+    }
+    let failed: Vec<&str> = findings
+        .iter()
+        .filter(|f| !f.passed)
+        .map(|f| f.requirement.code())
+        .collect();
+    if failed.is_empty() {
+        println!("the robot meets every requirement link-check can observe (R4–R7 need a review: docs/safety.md)");
+        Ok(())
+    } else {
+        Err(format!("the robot fails {}", failed.join(", ")).into())
+    }
+}

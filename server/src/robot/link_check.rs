@@ -1,0 +1,197 @@
+//! The link conformance check (docs/safety.md §4): what the robot side must
+//! do on its own, checked without commanding any motion. The check sends
+//! heartbeats and one hold, then stops sending and watches the states the
+//! robot keeps sending. Generic over [`RobotLink`]; `ilc-console
+//! link-check` runs it on the configured link.
+
+use std::time::{Duration, Instant};
+
+use super::link::{JointState, RobotLink, RobotStatus};
+
+/// A requirement of docs/safety.md §4 that the check can observe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Requirement {
+    /// R1: the controller answers and streams states at its control period.
+    StateStream,
+    /// R2: told to hold, it reports holding and its joints stay still.
+    HoldOnCommand,
+    /// R3: with nothing from the console for 100 ms, it holds on its own
+    /// and keeps saying so.
+    HoldOnSilence,
+}
+
+impl Requirement {
+    pub fn code(self) -> &'static str {
+        match self {
+            Requirement::StateStream => "R1",
+            Requirement::HoldOnCommand => "R2",
+            Requirement::HoldOnSilence => "R3",
+        }
+    }
+    pub fn title(self) -> &'static str {
+        match self {
+            Requirement::StateStream => "answers and streams states at its control period",
+            Requirement::HoldOnCommand => "holds when told to hold",
+            Requirement::HoldOnSilence => "holds on its own within 100 ms of console silence",
+        }
+    }
+}
+
+/// One requirement's verdict, with what was seen.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Finding {
+    pub requirement: Requirement,
+    pub passed: bool,
+    pub detail: String,
+}
+
+/// How the check runs.
+#[derive(Debug, Clone)]
+pub struct CheckOptions {
+    /// States per second the robot must at least send (80 % of the control rate).
+    pub min_state_rate_hz: f64,
+    /// How far a holding joint may move (rad or m): sensor noise, not motion.
+    pub still_tolerance: f64,
+    /// How long the console stays silent (longer than the 100 ms the protocol allows).
+    pub silence: Duration,
+    /// The protocol's limit: the robot holds this soon after silence begins.
+    pub hold_within: Duration,
+}
+
+impl CheckOptions {
+    pub fn for_rate(control_rate_hz: f64) -> CheckOptions {
+        CheckOptions {
+            min_state_rate_hz: 0.8 * control_rate_hz,
+            still_tolerance: 0.002,
+            silence: Duration::from_millis(500),
+            hold_within: Duration::from_millis(100),
+        }
+    }
+}
+
+/// Every new state over `duration`, calling `between` about every 100 ms
+/// (heartbeats, or nothing during the silence).
+fn watch(
+    link: &mut dyn RobotLink,
+    duration: Duration,
+    between: &mut dyn FnMut(&mut dyn RobotLink),
+) -> Vec<(Duration, JointState)> {
+    let start = Instant::now();
+    let mut seen: Vec<(Duration, JointState)> = Vec::new();
+    let mut last_beat = Instant::now();
+    while start.elapsed() < duration {
+        if last_beat.elapsed() >= Duration::from_millis(100) {
+            between(link);
+            last_beat = Instant::now();
+        }
+        if let Ok(s) = link.state()
+            && seen.last().is_none_or(|(_, last)| last.time_s != s.time_s)
+        {
+            seen.push((start.elapsed(), s));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    seen
+}
+
+fn max_motion(states: &[(Duration, JointState)], from: &[f64]) -> f64 {
+    states
+        .iter()
+        .flat_map(|(_, s)| s.positions.iter().zip(from).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max)
+}
+
+fn heartbeat(link: &mut dyn RobotLink) {
+    if let Err(e) = link.heartbeat() {
+        tracing::warn!("link check: heartbeat failed: {e}");
+    }
+}
+
+/// Runs R1–R3 on a connected link; the robot ends holding. Never commands motion.
+pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
+    let mut findings = Vec::new();
+    // R1: one second of heartbeats.
+    let states = watch(link, Duration::from_secs(1), &mut heartbeat);
+    let rate = states.len() as f64;
+    findings.push(Finding {
+        requirement: Requirement::StateStream,
+        passed: rate >= options.min_state_rate_hz,
+        detail: format!(
+            "{rate:.0} states in 1 s (at least {:.0} required)",
+            options.min_state_rate_hz
+        ),
+    });
+    let Some((_, before)) = states.last().cloned() else {
+        for requirement in [Requirement::HoldOnCommand, Requirement::HoldOnSilence] {
+            findings.push(Finding {
+                requirement,
+                passed: false,
+                detail: "not checked: the robot sent no state".into(),
+            });
+        }
+        return findings;
+    };
+    // R2: hold, then half a second of heartbeats.
+    let hold = link.hold();
+    let states = watch(link, Duration::from_millis(500), &mut heartbeat);
+    let late: Vec<_> = states
+        .iter()
+        .filter(|(t, _)| *t >= options.hold_within)
+        .cloned()
+        .collect();
+    let not_holding = late.iter().filter(|(_, s)| s.status != RobotStatus::Holding).count();
+    let moved = max_motion(&late, &before.positions);
+    findings.push(Finding {
+        requirement: Requirement::HoldOnCommand,
+        passed: hold.is_ok() && !late.is_empty() && not_holding == 0 && moved <= options.still_tolerance,
+        detail: match hold {
+            Err(e) => format!("the hold could not be sent: {e}"),
+            Ok(()) => format!(
+                "{} states from {} ms after the hold: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed)",
+                late.len(),
+                options.hold_within.as_millis(),
+                options.still_tolerance
+            ),
+        },
+    });
+    // R3: silence. The robot keeps sending states (the protocol says so
+    // whether or not a command arrives); from 100 ms on they must say holding.
+    let held = states
+        .last()
+        .map_or(before.positions.clone(), |(_, s)| s.positions.clone());
+    let states = watch(link, options.silence, &mut |_| {});
+    let late: Vec<_> = states
+        .iter()
+        .filter(|(t, _)| *t >= options.hold_within)
+        .cloned()
+        .collect();
+    let not_holding = late.iter().filter(|(_, s)| s.status != RobotStatus::Holding).count();
+    let moved = max_motion(&late, &held);
+    let longest_gap = states
+        .windows(2)
+        .map(|w| w[1].0 - w[0].0)
+        .max()
+        .unwrap_or(options.silence);
+    findings.push(Finding {
+        requirement: Requirement::HoldOnSilence,
+        passed: !late.is_empty()
+            && not_holding == 0
+            && moved <= options.still_tolerance
+            && longest_gap <= Duration::from_millis(50),
+        detail: format!(
+            "{} states from {} ms to {} ms of silence: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed), longest gap between states {} ms (at most 50)",
+            late.len(),
+            options.hold_within.as_millis(),
+            options.silence.as_millis(),
+            options.still_tolerance,
+            longest_gap.as_millis()
+        ),
+    });
+    // Leave the link alive and the robot holding.
+    heartbeat(link);
+    if let Err(e) = link.hold() {
+        tracing::error!("link check: the final hold failed: {e}");
+    }
+    findings
+}

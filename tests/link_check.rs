@@ -1,0 +1,129 @@
+//! `ilc-console link-check` (docs/safety.md §4): robot-sim meets R1–R3; a
+//! controller that starts moving once the console falls silent fails R3,
+//! named, and the command exits non-zero.
+
+use std::net::UdpSocket;
+use std::path::Path;
+use std::process::Output;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use crate::common::*;
+use crate::robot_sim::{LINK_KEY, free_udp_port, start_robot_sim};
+use ilc_console::robot::fresh_nonce;
+use ilc_formats::link::{LinkKey, Payload, Received, Responder, RobotStatus};
+use serde_json::Value;
+
+/// The humanoid's config with a UDP link to `port`.
+fn config(dir: &Path, port: u16) -> std::path::PathBuf {
+    let urdf = repo().join("assets/humanoid/humanoid.urdf");
+    let text = std::fs::read_to_string(repo().join("config/humanoid.toml"))
+        .unwrap()
+        .replace("../assets/humanoid/humanoid.urdf", urdf.to_str().unwrap());
+    let text = format!(
+        "{text}\n[server.robot_link]\nkind = \"udp\"\naddress = \"127.0.0.1:{port}\"\nlocal = \"127.0.0.1:0\"\nkey_hex = \"{LINK_KEY}\"\n"
+    );
+    write_temp(dir, "udp.toml", &text)
+}
+
+fn link_check(config: &Path) -> (Output, Vec<Value>) {
+    let out = console_cli()
+        .args(["link-check", "--json", "--config"])
+        .arg(config)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let findings = stdout
+        .lines()
+        .find_map(|l| serde_json::from_str::<Value>(l).ok())
+        .and_then(|v| v["findings"].as_array().cloned())
+        .unwrap_or_default();
+    (out, findings)
+}
+
+fn verdict<'a>(findings: &'a [Value], requirement: &str) -> &'a Value {
+    findings
+        .iter()
+        .find(|f| f["requirement"] == requirement)
+        .unwrap_or_else(|| panic!("{requirement} missing: {findings:?}"))
+}
+
+#[test]
+fn robot_sim_meets_every_requirement_link_check_observes() {
+    let (port, natnet) = (free_udp_port(), free_udp_port());
+    let _sim = start_robot_sim(port, natnet, "4.1");
+    let dir = tempfile::tempdir().unwrap();
+    let (out, findings) = link_check(&config(dir.path(), port));
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(findings.len(), 3, "{findings:?}");
+    for r in ["state_stream", "hold_on_command", "hold_on_silence"] {
+        assert_eq!(verdict(&findings, r)["passed"], true, "{:?}", verdict(&findings, r));
+    }
+}
+
+/// A controller that answers the protocol, holds when told, and starts
+/// drifting (and says it tracks) once the console has been silent 100 ms.
+fn runaway_controller(stop: Arc<AtomicBool>) -> u16 {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_nonblocking(true).unwrap();
+    let port = socket.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        let clock = Instant::now();
+        let mut session = Responder::new(LinkKey::from_hex(LINK_KEY));
+        let mut q = vec![0.0; 15];
+        let mut heard = Instant::now();
+        let mut buf = [0u8; 4096];
+        while !stop.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_micros(8333));
+            while let Ok((n, from)) = socket.recv_from(&mut buf) {
+                match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64, fresh_nonce) {
+                    Ok(Received::Hello { reply }) => {
+                        let _ = socket.send_to(&reply, from);
+                    }
+                    Ok(Received::Datagram { .. }) => heard = Instant::now(),
+                    Err(_) => {}
+                }
+            }
+            let runaway = heard.elapsed() > Duration::from_millis(100);
+            if runaway {
+                q[0] += 0.001;
+            }
+            let payload = Payload::State {
+                ack_seq: 0,
+                status: if runaway {
+                    RobotStatus::Tracking
+                } else {
+                    RobotStatus::Holding
+                },
+                positions: q.clone(),
+            };
+            if let Some((to, bytes)) = session.seal(payload, clock.elapsed().as_nanos() as u64) {
+                let _ = socket.send_to(&bytes, to);
+            }
+        }
+    });
+    port
+}
+
+#[test]
+fn a_controller_that_moves_after_silence_fails_r3_by_name() {
+    let stop = Arc::new(AtomicBool::new(false));
+    let port = runaway_controller(stop.clone());
+    let dir = tempfile::tempdir().unwrap();
+    let (out, findings) = link_check(&config(dir.path(), port));
+    stop.store(true, Ordering::Relaxed);
+    assert!(!out.status.success());
+    assert_eq!(verdict(&findings, "state_stream")["passed"], true, "{findings:?}");
+    assert_eq!(verdict(&findings, "hold_on_command")["passed"], true, "{findings:?}");
+    let r3 = verdict(&findings, "hold_on_silence");
+    assert_eq!(r3["passed"], false, "{r3}");
+    assert!(r3["detail"].as_str().unwrap().contains("not holding"), "{r3}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("R3"), "the failure names the requirement: {stderr}");
+}
