@@ -569,3 +569,44 @@ async fn the_estop_listener_serves_the_same_routes_to_allowed_origins_only() {
         .unwrap();
     assert_eq!(r.status(), StatusCode::NOT_FOUND);
 }
+
+#[test]
+fn the_document_is_what_client_generators_accept() {
+    let doc: Value = serde_json::from_str(ilc_console::http::openapi::json()).unwrap();
+    let text = doc.to_string();
+    assert!(!text.contains("prefixItems"), "no tuples");
+    let mut ids = std::collections::BTreeSet::new();
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            let id = op["operationId"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{method} {path} has no id"));
+            assert!(ids.insert(id.to_string()), "operation id {id} is used twice");
+            let tags = op["tags"]
+                .as_array()
+                .unwrap_or_else(|| panic!("{method} {path} has no tag"));
+            assert_eq!(tags.len(), 1, "{method} {path}");
+            for (status, resp) in op["responses"].as_object().unwrap() {
+                for (media, content) in resp["content"].as_object().into_iter().flatten() {
+                    if media.starts_with("image/") || media == "application/zip" || media == "application/octet-stream"
+                    {
+                        let mut schema = &content["schema"];
+                        if let Some(r) = schema["$ref"].as_str() {
+                            schema = doc.pointer(r.trim_start_matches('#')).expect("a $ref that resolves");
+                        }
+                        assert_eq!(schema["type"], "string", "{method} {path} {status} {media}");
+                        assert_eq!(schema["format"], "binary", "{method} {path} {status} {media}");
+                    }
+                }
+            }
+        }
+    }
+    assert!(ids.contains("get_session_report") && ids.contains("get_comparison_report"));
+    // Optional bodies are optional, with their schema (no `oneOf [T, null]`).
+    let take = &doc["paths"]["/api/control/take"]["post"]["requestBody"];
+    assert_eq!(take["required"], false, "{take}");
+    assert!(
+        take["content"]["application/json"]["schema"]["$ref"].is_string(),
+        "{take}"
+    );
+}

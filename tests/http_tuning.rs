@@ -353,7 +353,8 @@ async fn two_sessions_compare_as_json_a_plot_and_a_report_section() {
         assert_eq!(s["settings"]["law"], ["paper", "secant"][k]);
         let conv = s["convergence"].as_array().unwrap();
         assert_eq!(conv.len(), 2);
-        assert_eq!(conv[0][1].as_f64().unwrap(), first);
+        assert_eq!(conv[0]["e_norm"].as_f64().unwrap(), first);
+        assert_eq!(conv[0]["trial"], 1);
         assert_eq!(s["final_e_norm"].as_f64().unwrap(), second);
         let expected = [first, second].iter().position(|v| *v <= target).map(|i| i + 1);
         assert_eq!(s["trials_to_target"].as_u64().map(|t| t as usize), expected);

@@ -8,7 +8,10 @@
 #    Chromium and playwright-core when they are missing);
 # 4. schemathesis against a live server: every check, the stateful phase,
 #    a fixed seed (tests/schemathesis/run.sh installs it in a venv);
-# 5. the fuzz smoke run: every cargo-fuzz target for 20 s and every kept
+# 5. the OpenAPI document as client generators see it: validated, a Python
+#    client generated from it, and that client running a whole session
+#    (tests/openapi/run.sh installs the tools in a venv);
+# 6. the fuzz smoke run: every cargo-fuzz target for 20 s and every kept
 #    crash input (tests/fuzz/run.sh installs cargo-fuzz when missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,4 +26,5 @@ cargo test --workspace --locked "$@"
 export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
 tests/browser/run.sh
 tests/schemathesis/run.sh
+tests/openapi/run.sh
 tests/fuzz/run.sh

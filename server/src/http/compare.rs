@@ -11,7 +11,7 @@ use super::AppState;
 use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::extract::Caller;
-use super::responses::{RenderUnavailable, Unauthorized};
+use super::responses::{Binary, RenderUnavailable, Unauthorized};
 use super::routes::{MAX_SESSION_ID, blocking, render_slot, report_page};
 use crate::error::ConsoleError;
 use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
@@ -85,7 +85,7 @@ fn parsed(query: QueryResult) -> ApiResult<(Vec<u64>, f64)> {
 
 #[utoipa::path(
     get,
-    path = "/api/compare",
+    path = "/api/compare", operation_id = "compare_sessions", tag = "compare",
     summary = "Sessions side by side: convergence, trials to target, final errors",
     params(CompareQuery),
     responses(
@@ -108,11 +108,11 @@ fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8
 
 #[utoipa::path(
     get,
-    path = "/api/compare/convergence.png",
+    path = "/api/compare/convergence.png", operation_id = "render_comparison_plot", tag = "compare",
     summary = "The compared sessions' convergence on one log axis",
     params(CompareQuery),
     responses(
-        (status = 200, description = "1100×620 px, rendered on the GPU (or llvmpipe)", body = Vec<u8>, content_type = "image/png"),
+        (status = 200, description = "1100×620 px, rendered on the GPU (or llvmpipe)", content((Binary = "image/png"), (Binary = "application/octet-stream"))),
         (status = 400, description = "malformed query; the message names the field", body = ErrorBody),
         Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
@@ -134,7 +134,7 @@ pub async fn convergence_png(State(s): State<AppState>, Caller(_): Caller, query
 
 #[utoipa::path(
     get,
-    path = "/api/compare/report.html",
+    path = "/api/compare/report.html", operation_id = "get_comparison_report", tag = "compare",
     summary = "The comparison as a report section (a self-contained page)",
     params(CompareQuery),
     responses(

@@ -99,6 +99,34 @@ async fn security_headers(
     resp
 }
 
+/// A client that asks for `application/octet-stream` alone (what generated
+/// clients read files as) gets a PNG or ZIP under that type; the bytes are
+/// the same. The document lists both types for those routes.
+async fn octet_stream_when_asked(
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::http::{HeaderValue, header};
+    let wants_octets = req
+        .headers()
+        .get(header::ACCEPT)
+        .and_then(|a| a.to_str().ok())
+        .is_some_and(|a| a.trim() == "application/octet-stream");
+    let mut resp = next.run(req).await;
+    if wants_octets
+        && resp
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .is_some_and(|t| t == "image/png" || t == "application/zip")
+    {
+        resp.headers_mut().insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/octet-stream"),
+        );
+    }
+    resp
+}
+
 /// Request bodies above this are refused (413): 100 000 task rows of eight
 /// numbers as JSON fit in about 16 MB.
 pub const MAX_BODY_BYTES: usize = 16 * 1024 * 1024;
@@ -184,6 +212,7 @@ pub fn app(state: AppState) -> Router {
         // The largest body any route takes: a custom task at its row limit.
         .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(axum::middleware::from_fn_with_state(state.clone(), audit))
+        .layer(axum::middleware::from_fn(octet_stream_when_asked))
         .layer(axum::middleware::from_fn_with_state(state.clone(), security_headers))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)

@@ -40,10 +40,48 @@ impl utoipa::Modify for Bearer {
 /// The document as served (built once).
 pub fn json() -> &'static str {
     static DOC: OnceLock<String> = OnceLock::new();
-    DOC.get_or_init(|| super::document().to_pretty_json().expect("the document serialises"))
+    DOC.get_or_init(|| {
+        let mut doc = serde_json::to_value(super::document()).expect("the document serialises");
+        optional_bodies(&mut doc);
+        serde_json::to_string_pretty(&doc).expect("the document serialises")
+    })
 }
 
-#[utoipa::path(get, path = "/api/openapi.json", summary = "This document",
+/// An optional request body is written `required: false` with its schema,
+/// not as a required `oneOf [schema, null]` (utoipa's form for `Option<T>`):
+/// generated clients then send no body when none is given. The server
+/// takes an empty body and `null` alike.
+fn optional_bodies(doc: &mut serde_json::Value) {
+    let Some(paths) = doc.get_mut("paths").and_then(|p| p.as_object_mut()) else {
+        return;
+    };
+    for body in paths
+        .values_mut()
+        .filter_map(|item| item.as_object_mut())
+        .flat_map(|item| item.values_mut())
+        .filter_map(|op| op.get_mut("requestBody"))
+    {
+        let mut optional = false;
+        if let Some(content) = body.get_mut("content").and_then(|c| c.as_object_mut()) {
+            for media in content.values_mut() {
+                let Some(one_of) = media.pointer("/schema/oneOf").and_then(|o| o.as_array()) else {
+                    continue;
+                };
+                let null = serde_json::json!({"type": "null"});
+                if one_of.len() == 2 && one_of.contains(&null) {
+                    let schema = one_of.iter().find(|s| **s != null).cloned().expect("two entries");
+                    media["schema"] = schema;
+                    optional = true;
+                }
+            }
+        }
+        if optional {
+            body["required"] = serde_json::Value::Bool(false);
+        }
+    }
+}
+
+#[utoipa::path(get, path = "/api/openapi.json", operation_id = "get_openapi_document", tag = "console", summary = "This document",
     responses((status = 200, description = "the OpenAPI 3.1 document", body = Object)))]
 pub async fn document() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], json())

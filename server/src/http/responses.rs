@@ -8,6 +8,22 @@ use utoipa::IntoResponses;
 
 use super::bodies::ErrorBody;
 
+/// The bytes of a file (PNG, ZIP, MCAP): `type: string, format: binary`,
+/// which client generators read as a file, not as an array of integers.
+pub struct Binary;
+
+impl utoipa::PartialSchema for Binary {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{KnownFormat, ObjectBuilder, SchemaFormat, Type};
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Binary)))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Binary {}
+
 /// Every authenticated route.
 #[derive(IntoResponses)]
 pub enum Unauthorized {

@@ -14,7 +14,7 @@ use super::downloads::{DOWNLOADS, stream};
 use super::error::ApiError;
 use super::extract::{Body, Caller, OptionalBody, Params};
 use super::responses::{
-    Conflict, DownloadsBusy, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable,
+    Binary, Conflict, DownloadsBusy, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable,
     TooLarge, TooManyDownloads, Unauthorized,
 };
 use crate::journal::JournalRow;
@@ -77,7 +77,7 @@ pub async fn not_found() -> ApiError {
 
 #[utoipa::path(
     get,
-    path = "/api/status",
+    path = "/api/status", operation_id = "get_status", tag = "status",
     summary = "Console status",
     responses(
         (status = 200, description = "the caller, hardware, control, e-stop and restore failures", body = StatusBody),
@@ -107,7 +107,7 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
 
 #[utoipa::path(
     get,
-    path = "/api/robot",
+    path = "/api/robot", operation_id = "get_robot", tag = "robot",
     summary = "The robot",
     responses(
         (status = 200, description = "the robot model: joints, limits, reference pose, weights", body = RobotBody),
@@ -171,7 +171,7 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
 
 #[utoipa::path(
     get,
-    path = "/api/tasks",
+    path = "/api/tasks", operation_id = "list_tasks", tag = "robot",
     summary = "Tasks",
     responses(
         (status = 200, description = "the tasks a session can learn", body = Vec<TaskBody>),
@@ -237,7 +237,7 @@ pub struct TakeControlBody {
 
 #[utoipa::path(
     post,
-    path = "/api/control/take",
+    path = "/api/control/take", operation_id = "take_control", tag = "control",
     summary = "Take the control lease",
     request_body = Option<TakeControlBody>,
     responses(
@@ -277,7 +277,7 @@ pub async fn take_control(
 /// A single-use ticket for `GET /api/ws?ticket=…`, valid for 30 s.
 #[utoipa::path(
     post,
-    path = "/api/ws-ticket",
+    path = "/api/ws-ticket", operation_id = "create_ws_ticket", tag = "events",
     summary = "WebSocket ticket",
     responses(
         (status = 200, description = "a single-use WebSocket ticket valid for 30 s", body = TicketBody),
@@ -294,7 +294,7 @@ pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<Tic
 
 #[utoipa::path(
     post,
-    path = "/api/control/release",
+    path = "/api/control/release", operation_id = "release_control", tag = "control",
     summary = "Release control",
     responses(
         (status = 200, description = "control released", body = ControlBody),
@@ -315,7 +315,7 @@ pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> Ap
 
 #[utoipa::path(
     post,
-    path = "/api/estop",
+    path = "/api/estop", operation_id = "emergency_stop", tag = "control",
     summary = "Emergency stop (any role)",
     responses(
         (status = 200, description = "the e-stop is latched and the robot holds", body = EstopBody),
@@ -333,7 +333,7 @@ pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBo
 
 #[utoipa::path(
     post,
-    path = "/api/estop/reset",
+    path = "/api/estop/reset", operation_id = "reset_emergency_stop", tag = "control",
     summary = "Reset the e-stop",
     responses(
         (status = 200, description = "the e-stop is released", body = EstopBody),
@@ -354,7 +354,7 @@ pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiRes
 
 #[utoipa::path(
     get,
-    path = "/api/sessions",
+    path = "/api/sessions", operation_id = "list_sessions", tag = "sessions",
     summary = "Sessions",
     responses(
         (status = 200, description = "every session, runnable and read-only", body = Vec<SessionView>),
@@ -372,7 +372,7 @@ pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> ApiR
 
 #[utoipa::path(
     post,
-    path = "/api/sessions",
+    path = "/api/sessions", operation_id = "create_session", tag = "sessions",
     summary = "Start a session",
     request_body = CreateSession,
     responses(
@@ -399,7 +399,7 @@ pub async fn create_session(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}",
+    path = "/api/sessions/{id}", operation_id = "get_session", tag = "sessions",
     summary = "A session",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -420,7 +420,7 @@ pub async fn get_session(
 
 #[utoipa::path(
     patch,
-    path = "/api/sessions/{id}/settings",
+    path = "/api/sessions/{id}/settings", operation_id = "update_session_settings", tag = "sessions",
     summary = "Change settings between trials",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     request_body = SettingsPatch,
@@ -449,7 +449,7 @@ pub async fn update_settings(
 
 #[utoipa::path(
     post,
-    path = "/api/sessions/{id}/plan",
+    path = "/api/sessions/{id}/plan", operation_id = "plan_trial", tag = "trials",
     summary = "Plan the next trial",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -471,7 +471,7 @@ pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Para
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/pending",
+    path = "/api/sessions/{id}/pending", operation_id = "get_pending_plan", tag = "trials",
     summary = "The pending command",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -504,7 +504,7 @@ pub struct ApproveBody {
 
 #[utoipa::path(
     post,
-    path = "/api/sessions/{id}/approve",
+    path = "/api/sessions/{id}/approve", operation_id = "approve_plan", tag = "trials",
     summary = "Approve the pending command",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     request_body = Option<ApproveBody>,
@@ -577,7 +577,7 @@ pub struct JournalQuery {
 /// The durable journal: approvals, trials, e-stops, control changes.
 #[utoipa::path(
     get,
-    path = "/api/journal",
+    path = "/api/journal", operation_id = "list_journal", tag = "journal",
     summary = "The journal (audit log included)",
     params(JournalQuery),
     responses(
@@ -628,7 +628,7 @@ pub async fn journal(
 
 #[utoipa::path(
     get,
-    path = "/api/restore-failures",
+    path = "/api/restore-failures", operation_id = "list_restore_failures", tag = "status",
     summary = "Restore failures",
     responses(
         (status = 200, description = "stored sessions that could not be restored", body = Vec<RestoreFailure>),
@@ -642,7 +642,7 @@ pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> J
 
 #[utoipa::path(
     post,
-    path = "/api/sessions/{id}/reject",
+    path = "/api/sessions/{id}/reject", operation_id = "reject_plan", tag = "trials",
     summary = "Reject the pending command",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     request_body = Option<RejectBody>,
@@ -671,7 +671,7 @@ pub async fn reject(
 
 #[utoipa::path(
     post,
-    path = "/api/sessions/{id}/abort",
+    path = "/api/sessions/{id}/abort", operation_id = "abort_trial", tag = "trials",
     summary = "Abort the running trial",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -695,7 +695,7 @@ pub async fn abort(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/trials",
+    path = "/api/sessions/{id}/trials", operation_id = "list_trials", tag = "trials",
     summary = "Trials",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -717,7 +717,7 @@ pub async fn trials(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/trials/{trial}",
+    path = "/api/sessions/{id}/trials/{trial}", operation_id = "get_trial", tag = "trials",
     summary = "A trial's data",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
@@ -761,7 +761,7 @@ pub async fn trial_json(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/trials/{trial}/data.csv",
+    path = "/api/sessions/{id}/trials/{trial}/data.csv", operation_id = "download_trial_csv", tag = "trials",
     summary = "A trial as CSV",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
@@ -846,11 +846,11 @@ fn write_csv(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/trials/{trial}/recording.mcap",
+    path = "/api/sessions/{id}/trials/{trial}/recording.mcap", operation_id = "download_trial_recording", tag = "trials",
     summary = "A trial's recording",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
     responses(
-        (status = 200, description = "the trial's MCAP recording, streamed", body = Vec<u8>, content_type = "application/octet-stream"),
+        (status = 200, description = "the trial's MCAP recording, streamed", body = inline(Binary), content_type = "application/octet-stream"),
         Malformed,
         Unauthorized,
         NoSuchSession,
@@ -922,11 +922,11 @@ impl utoipa::ToSchema for PlotFile {}
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/plots/{file}",
+    path = "/api/sessions/{id}/plots/{file}", operation_id = "render_session_plot", tag = "plots",
     summary = "A plot",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("file" = PlotFile, Path, description = "the plot"), PlotQuery),
     responses(
-        (status = 200, description = "the plot, rendered on the GPU (or llvmpipe)", body = Vec<u8>, content_type = "image/png"),
+        (status = 200, description = "the plot, rendered on the GPU (or llvmpipe)", content((Binary = "image/png"), (Binary = "application/octet-stream"))),
         Malformed,
         Unauthorized,
         NoSuchSession,
@@ -982,7 +982,7 @@ pub async fn plot_png(
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/report.html",
+    path = "/api/sessions/{id}/report.html", operation_id = "get_session_report", tag = "reports",
     summary = "The session report",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -1022,11 +1022,11 @@ pub(super) fn report_page(html: String) -> Response {
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/bundle.zip",
+    path = "/api/sessions/{id}/bundle.zip", operation_id = "download_session_bundle", tag = "reports",
     summary = "The session bundle",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
-        (status = 200, description = "report, summary, learned command and recordings as a streamed ZIP (ZIP64 past 4 GiB)", body = Vec<u8>, content_type = "application/zip"),
+        (status = 200, description = "report, summary, learned command and recordings as a streamed ZIP (ZIP64 past 4 GiB)", content((Binary = "application/zip"), (Binary = "application/octet-stream"))),
         Malformed,
         Unauthorized,
         NoSuchSession,
@@ -1071,7 +1071,7 @@ pub async fn bundle_zip(State(s): State<AppState>, Caller(p): Caller, Params(id)
 
 #[utoipa::path(
     get,
-    path = "/api/registration",
+    path = "/api/registration", operation_id = "get_registration", tag = "registration",
     summary = "Mocap registration in progress",
     responses(
         (status = 200, description = "held poses captured, and the registration once they determine it", body = crate::registration::RegistrationView),
@@ -1090,7 +1090,7 @@ pub async fn registration(
 
 #[utoipa::path(
     post,
-    path = "/api/registration/poses",
+    path = "/api/registration/poses", operation_id = "capture_registration_pose", tag = "registration",
     summary = "Capture a held pose for registration",
     description = "Between trials, with the robot holding still: averages the measured joints and the mocap rigid body over half a second. Nothing is commanded.",
     responses(
@@ -1110,7 +1110,7 @@ pub async fn capture_registration_pose(State(s): State<AppState>, Caller(p): Cal
 
 #[utoipa::path(
     delete,
-    path = "/api/registration/poses",
+    path = "/api/registration/poses", operation_id = "clear_registration_poses", tag = "registration",
     summary = "Forget the held poses",
     responses(
         (status = 200, description = "cleared", body = crate::registration::RegistrationView),

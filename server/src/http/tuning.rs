@@ -40,7 +40,7 @@ pub struct ActiveModelBody {
 
 #[utoipa::path(
     get,
-    path = "/api/models",
+    path = "/api/models", operation_id = "list_models", tag = "models",
     summary = "Calibrated models and the one new sessions use",
     responses(
         (status = 200, description = "the models kept, and the active one (null: the robot config's)", body = ModelsView),
@@ -55,7 +55,7 @@ pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<J
 
 #[utoipa::path(
     post,
-    path = "/api/models",
+    path = "/api/models", operation_id = "calibrate_model", tag = "models",
     summary = "Calibrate the robot from sessions' recorded trials",
     request_body = CalibrateBody,
     responses(
@@ -82,7 +82,7 @@ pub async fn calibrate(
 
 #[utoipa::path(
     put,
-    path = "/api/models/active",
+    path = "/api/models/active", operation_id = "set_active_model", tag = "models",
     summary = "Switch the model new sessions use",
     request_body = ActiveModelBody,
     responses(
@@ -108,7 +108,7 @@ pub async fn set_active_model(
 
 #[utoipa::path(
     get,
-    path = "/api/models/{id}/report.html",
+    path = "/api/models/{id}/report.html", operation_id = "get_model_report", tag = "models",
     summary = "A model's calibration report",
     params(("id" = u32, Path, description = "model id", minimum = 0, maximum = 4294967295u32)),
     responses(
@@ -136,7 +136,7 @@ pub async fn model_report(
 
 #[utoipa::path(
     get,
-    path = "/api/sweeps/current",
+    path = "/api/sweeps/current", operation_id = "get_sweep", tag = "sweeps",
     summary = "The tuning sweep running or last run",
     responses(
         (status = 200, description = "its progress, and its results once done", body = SweepView),
@@ -151,7 +151,7 @@ pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Js
 
 #[utoipa::path(
     post,
-    path = "/api/sweeps",
+    path = "/api/sweeps", operation_id = "start_sweep", tag = "sweeps",
     summary = "Start a tuning sweep on the simulated twin",
     request_body = SweepRequest,
     responses(
@@ -179,7 +179,7 @@ pub async fn start_sweep(
 
 #[utoipa::path(
     delete,
-    path = "/api/sweeps/current",
+    path = "/api/sweeps/current", operation_id = "cancel_sweep", tag = "sweeps",
     summary = "Cancel the running sweep",
     responses(
         (status = 200, description = "asked to stop: sessions running finish, none starts", body = SweepView),
@@ -196,7 +196,7 @@ pub async fn cancel_sweep(State(s): State<AppState>, Caller(p): Caller) -> ApiRe
 
 #[utoipa::path(
     get,
-    path = "/api/sessions/{id}/floor",
+    path = "/api/sessions/{id}/floor", operation_id = "get_session_floor", tag = "sessions",
     summary = "The repeatability floor from the session's repeat trials",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     responses(
@@ -219,7 +219,7 @@ pub async fn session_floor(
 
 #[utoipa::path(
     post,
-    path = "/api/sessions/{id}/notes",
+    path = "/api/sessions/{id}/notes", operation_id = "add_session_note", tag = "sessions",
     summary = "Add an operator note to a session or one of its trials",
     params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
     request_body = NoteRequest,

@@ -39,7 +39,7 @@ pub const FILES: &[(&str, &str, &str)] = &[
 const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
-#[utoipa::path(get, path = "/", summary = "The browser console",
+#[utoipa::path(get, path = "/", operation_id = "get_console_page", tag = "console", summary = "The browser console",
     responses((status = 200, description = "the page", body = String, content_type = "text/html")))]
 pub async fn index() -> impl IntoResponse {
     (
@@ -66,7 +66,7 @@ impl utoipa::PartialSchema for WebFile {
 
 impl utoipa::ToSchema for WebFile {}
 
-#[utoipa::path(get, path = "/web/{file}", summary = "The console's scripts, style sheet and vendored three.js",
+#[utoipa::path(get, path = "/web/{file}", operation_id = "get_console_file", tag = "console", summary = "The console's scripts, style sheet and vendored three.js",
     params(("file" = WebFile, Path, description = "a file of the front end")),
     responses(
         (status = 200, description = "the file: a script or the style sheet", content((String = "text/javascript"), (String = "text/css"))),

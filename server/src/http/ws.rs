@@ -17,7 +17,7 @@ use axum::response::IntoResponse;
 
 #[utoipa::path(
     get,
-    path = "/api/ws",
+    path = "/api/ws", operation_id = "open_event_stream", tag = "events",
     summary = "Live events over a WebSocket",
     description = "State changes, trial results, control takeovers and decimated live samples as JSON text messages. Clients may send at most 20 messages a second of at most 4096 bytes (pings); beyond that the socket is closed.",
     params(

@@ -264,7 +264,7 @@ pub fn comparison_figure(c: &crate::session::Comparison, width_px: u32, height_p
     let mut series = Vec::new();
     let mut last = 1.0_f64;
     for (k, s) in c.sessions.iter().enumerate() {
-        let pts: Vec<[f64; 2]> = s.convergence.iter().map(|&(t, e)| [t as f64, e]).collect();
+        let pts: Vec<[f64; 2]> = s.convergence.iter().map(|c| [c.trial as f64, c.e_norm]).collect();
         last = pts.iter().map(|p| p[0]).fold(last, f64::max);
         let style = if k < palette::CYCLE.len() {
             LineStyle::Solid

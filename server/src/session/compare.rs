@@ -31,8 +31,8 @@ pub struct ComparedSession {
     pub settings: SettingsSpec,
     /// Changes made between trials.
     pub changes: usize,
-    /// (trial, e_norm) of every evaluated trial, in order.
-    pub convergence: Vec<(usize, f64)>,
+    /// Every evaluated trial's e_norm, in order.
+    pub convergence: Vec<ConvergencePoint>,
     /// First trial at or below the target; `None` if never.
     pub trials_to_target: Option<usize>,
     pub trials: usize,
@@ -45,6 +45,13 @@ pub struct ComparedSession {
     pub stopped_because: Option<String>,
 }
 
+/// One evaluated trial of a compared session.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, utoipa::ToSchema)]
+pub struct ConvergencePoint {
+    pub trial: usize,
+    pub e_norm: f64,
+}
+
 impl Comparison {
     /// `views` (2 to [`MAX_COMPARED`] distinct sessions; checked by the caller) side by side.
     pub fn of(views: Vec<SessionView>, target_e_norm: f64) -> Comparison {
@@ -52,9 +59,9 @@ impl Comparison {
         for v in views {
             let id = v.id;
             let evaluated: Vec<_> = v.trials.iter().filter(|t| t.e_norm.is_some()).collect();
-            let convergence: Vec<(usize, f64)> = evaluated
+            let convergence: Vec<ConvergencePoint> = evaluated
                 .iter()
-                .filter_map(|t| t.e_norm.map(|e| (t.trial, e)))
+                .filter_map(|t| t.e_norm.map(|e_norm| ConvergencePoint { trial: t.trial, e_norm }))
                 .collect();
             let last = evaluated.last();
             sessions.push(ComparedSession {
@@ -63,7 +70,7 @@ impl Comparison {
                 created_unix_s: v.created_unix_s,
                 settings: v.settings,
                 changes: v.changes.len(),
-                trials_to_target: convergence.iter().find(|c| c.1 <= target_e_norm).map(|c| c.0),
+                trials_to_target: convergence.iter().find(|c| c.e_norm <= target_e_norm).map(|c| c.trial),
                 convergence,
                 trials: v.trials.len(),
                 best_trial: v.best_trial,

@@ -26,14 +26,60 @@ impl TaskSpec {
     }
 }
 
+/// One settings change between trials: `{before_trial, by, at_unix_s,
+/// change: {field, value}}`. Manifests stored before the change was nested
+/// (its `field` and `value` beside the others) still read.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+#[serde(from = "StoredChange")]
 pub struct Change {
     /// The change applies from this trial on.
     pub before_trial: usize,
     pub by: String,
     pub at_unix_s: f64,
-    #[serde(flatten)]
     pub change: SettingChange,
+}
+
+/// Both stored forms of a [`Change`].
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum StoredChange {
+    Nested {
+        before_trial: usize,
+        by: String,
+        at_unix_s: f64,
+        change: SettingChange,
+    },
+    Flat {
+        before_trial: usize,
+        by: String,
+        at_unix_s: f64,
+        #[serde(flatten)]
+        change: SettingChange,
+    },
+}
+
+impl From<StoredChange> for Change {
+    fn from(s: StoredChange) -> Change {
+        match s {
+            StoredChange::Nested {
+                before_trial,
+                by,
+                at_unix_s,
+                change,
+            }
+            | StoredChange::Flat {
+                before_trial,
+                by,
+                at_unix_s,
+                change,
+            } => Change {
+                before_trial,
+                by,
+                at_unix_s,
+                change,
+            },
+        }
+    }
 }
 
 /// How a trial ended.
@@ -129,4 +175,20 @@ pub struct Rejection {
     pub by: String,
     pub at_unix_s: f64,
     pub reason: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_change_stored_flat_before_it_was_nested_still_reads() {
+        let flat = r#"{"before_trial": 3, "by": "alice", "at_unix_s": 1.5, "field": "patience", "value": 4}"#;
+        let c: Change = serde_json::from_str(flat).unwrap();
+        assert_eq!(c.change, SettingChange::Patience(4));
+        let written = serde_json::to_value(&c).unwrap();
+        assert_eq!(written["change"]["field"], "patience");
+        assert!(written.get("field").is_none());
+        assert_eq!(serde_json::from_value::<Change>(written).unwrap(), c);
+    }
 }

@@ -15,11 +15,11 @@ mod requests;
 mod settings;
 mod view;
 
-pub use compare::{ComparedSession, Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
+pub use compare::{ComparedSession, Comparison, ConvergencePoint, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
 pub use manifest::{Change, InFlight, Manifest, Outcome, Rejection, TaskSpec, TrialMeta};
 pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest, note_text};
 pub use phase::{Phase, SessionState};
 pub use preview::{IkFailure, IkJump, PlaneView, Preview};
 pub use requests::{BuiltinTask, CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
 pub use settings::{AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec, settings_from, validate_spec};
-pub use view::{RestoreFailure, SessionView, TrialView};
+pub use view::{ExecutingTrial, RestoreFailure, SessionView, TrialView};

@@ -39,7 +39,7 @@ pub struct SessionView {
     /// The plan awaiting approval, if any.
     pub pending_plan_id: Option<PlanId>,
     /// The trial on the robot and its plan id, if one runs.
-    pub executing: Option<(usize, PlanId)>,
+    pub executing: Option<ExecutingTrial>,
     /// Why this stored session is only shown, never run: it breaks a bound
     /// of this console's configuration (a task longer than
     /// `max_task_duration_s`, say). `None` for a session that can run.
@@ -47,6 +47,13 @@ pub struct SessionView {
 }
 
 pub type TrialView = TrialMeta;
+
+/// The trial on the robot and the plan it runs.
+#[derive(Debug, Clone, Serialize, PartialEq, utoipa::ToSchema)]
+pub struct ExecutingTrial {
+    pub trial: usize,
+    pub plan_id: PlanId,
+}
 
 impl SessionView {
     /// The view of a manifest alone: nothing learned, nothing pending.

@@ -24,7 +24,7 @@ export function renderChanges(session) {
   tb.replaceChildren();
   const changes = session.changes || [];
   $("changes-count").textContent = changes.length;
-  for (const c of changes) tb.appendChild(row([c.before_trial, c.field, JSON.stringify(c.value), c.by, isoLocal(c.at_unix_s)]));
+  for (const c of changes) tb.appendChild(row([c.before_trial, c.change.field, JSON.stringify(c.change.value), c.by, isoLocal(c.at_unix_s)]));
 }
 
 

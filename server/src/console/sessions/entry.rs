@@ -7,7 +7,7 @@ use ilc_core::tasks::Trajectory;
 
 use crate::config::LoadedRobot;
 use crate::learning::{PlannedCommand, Session};
-use crate::session::{Manifest, Phase, Preview, SessionState, SessionView};
+use crate::session::{ExecutingTrial, Manifest, Phase, Preview, SessionState, SessionView};
 
 /// A plan awaiting approval.
 pub struct Pending {
@@ -52,7 +52,10 @@ impl SessionCore {
             samples: reference.len(),
             sample_period_s: reference.sample_period_s,
             pending_plan_id: self.phase.pending().map(|(_, id)| id.clone()),
-            executing: self.phase.executing().map(|(trial, id)| (trial, id.clone())),
+            executing: self.phase.executing().map(|(trial, id)| ExecutingTrial {
+                trial,
+                plan_id: id.clone(),
+            }),
             ..SessionView::stored(&self.manifest, self.phase.state())
         }
     }
