@@ -28,9 +28,14 @@ fn config(dir: &Path, port: u16) -> std::path::PathBuf {
 }
 
 fn link_check(config: &Path) -> (Output, Vec<Value>) {
+    link_check_with(config, &[])
+}
+
+fn link_check_with(config: &Path, extra: &[&str]) -> (Output, Vec<Value>) {
     let out = console_cli()
         .args(["link-check", "--json", "--config"])
         .arg(config)
+        .args(extra)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -65,38 +70,79 @@ fn robot_sim_meets_every_requirement_link_check_observes() {
     for r in ["state_stream", "hold_on_command", "hold_on_silence"] {
         assert_eq!(verdict(&findings, r)["passed"], true, "{:?}", verdict(&findings, r));
     }
+    // Tracking in place: the hold and the watchdog stop a tracking robot.
+    let (out, findings) = link_check_with(&config(dir.path(), port), &["--track-in-place"]);
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for r in ["state_stream", "hold_on_command", "hold_on_silence"] {
+        let f = verdict(&findings, r);
+        assert_eq!(f["passed"], true, "{f}");
+    }
+    assert!(
+        verdict(&findings, "hold_on_silence")["detail"]
+            .as_str()
+            .unwrap()
+            .starts_with("tracked in place")
+    );
 }
 
-/// A controller that answers the protocol, holds when told, and starts
-/// drifting (and says it tracks) once the console has been silent 100 ms.
-fn runaway_controller(stop: Arc<AtomicBool>) -> u16 {
+/// How a fake controller misbehaves.
+#[derive(Clone, Copy, PartialEq)]
+enum Fault {
+    /// Starts drifting (and says it tracks) once the console is silent 100 ms.
+    RunsAway,
+    /// Applies commands and holds when told, but has no silence watchdog.
+    NoWatchdog,
+}
+
+/// A controller that answers the protocol, holds when told, and fails as `fault` says.
+fn faulty_controller(stop: Arc<AtomicBool>, fault: Fault) -> u16 {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     socket.set_nonblocking(true).unwrap();
     let port = socket.local_addr().unwrap().port();
     std::thread::spawn(move || {
         let clock = Instant::now();
-        let mut session = Responder::new(LinkKey::from_hex(LINK_KEY));
+        let mut session = Responder::new(LinkKey::from_hex(LINK_KEY), &fresh_nonce());
         let mut q = vec![0.0; 15];
         let mut heard = Instant::now();
+        let (mut tracking, mut ack) = (false, 0);
         let mut buf = [0u8; 4096];
         while !stop.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_micros(8333));
             while let Ok((n, from)) = socket.recv_from(&mut buf) {
-                match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64, fresh_nonce) {
+                match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64) {
                     Ok(Received::Hello { reply }) => {
                         let _ = socket.send_to(&reply, from);
                     }
-                    Ok(Received::Datagram { .. }) => heard = Instant::now(),
+                    Ok(Received::Datagram { datagram, .. }) => {
+                        heard = Instant::now();
+                        match datagram.payload {
+                            Payload::Command { positions } => {
+                                (tracking, ack, q) = (true, datagram.seq, positions);
+                            }
+                            Payload::Hold => tracking = false,
+                            _ => {}
+                        }
+                    }
                     Err(_) => {}
                 }
             }
-            let runaway = heard.elapsed() > Duration::from_millis(100);
-            if runaway {
-                q[0] += 0.001;
+            let silent = heard.elapsed() > Duration::from_millis(100);
+            match fault {
+                Fault::RunsAway if silent => {
+                    q[0] += 0.001;
+                    tracking = true;
+                }
+                // Without a watchdog it keeps tracking its last command.
+                Fault::NoWatchdog | Fault::RunsAway => {}
             }
             let payload = Payload::State {
-                ack_seq: 0,
-                status: if runaway {
+                ack_seq: ack,
+                status: if tracking {
                     RobotStatus::Tracking
                 } else {
                     RobotStatus::Holding
@@ -114,7 +160,7 @@ fn runaway_controller(stop: Arc<AtomicBool>) -> u16 {
 #[test]
 fn a_controller_that_moves_after_silence_fails_r3_by_name() {
     let stop = Arc::new(AtomicBool::new(false));
-    let port = runaway_controller(stop.clone());
+    let port = faulty_controller(stop.clone(), Fault::RunsAway);
     let dir = tempfile::tempdir().unwrap();
     let (out, findings) = link_check(&config(dir.path(), port));
     stop.store(true, Ordering::Relaxed);
@@ -126,4 +172,24 @@ fn a_controller_that_moves_after_silence_fails_r3_by_name() {
     assert!(r3["detail"].as_str().unwrap().contains("not holding"), "{r3}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("R3"), "the failure names the requirement: {stderr}");
+}
+
+#[test]
+fn a_controller_without_a_silence_watchdog_fails_r3_when_it_tracks_in_place() {
+    let stop = Arc::new(AtomicBool::new(false));
+    let port = faulty_controller(stop.clone(), Fault::NoWatchdog);
+    let dir = tempfile::tempdir().unwrap();
+    // Heartbeats and a hold only: a holding robot holds; nothing is proven.
+    let (out, findings) = link_check(&config(dir.path(), port));
+    assert!(out.status.success(), "{findings:?}");
+    let r3 = verdict(&findings, "hold_on_silence");
+    assert!(r3["detail"].as_str().unwrap().contains("not exercised"), "{r3}");
+    // Tracking in place, then silent: it keeps saying it tracks.
+    let (out, findings) = link_check_with(&config(dir.path(), port), &["--track-in-place"]);
+    stop.store(true, Ordering::Relaxed);
+    assert!(!out.status.success());
+    assert_eq!(verdict(&findings, "hold_on_command")["passed"], true, "{findings:?}");
+    let r3 = verdict(&findings, "hold_on_silence");
+    assert_eq!(r3["passed"], false, "{r3}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("R3"));
 }

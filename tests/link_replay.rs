@@ -26,6 +26,7 @@ use serde_json::Value;
 /// Datagram types (byte 4 of the header).
 const HELLO: u8 = 5;
 const WELCOME: u8 = 6;
+const CONFIRM: u8 = 7;
 
 #[derive(Default)]
 struct Captured {
@@ -328,11 +329,18 @@ async fn replays_in_both_directions_are_refused_across_restarts_of_either_end() 
     let fourth = trial_with(&http, &base, id, 1, || relay.replay(&to_robot, &to_console)).await;
     assert_eq!(fourth["samples"].as_u64().unwrap(), samples, "{fourth}");
     let hellos = kind_count(&to_robot, HELLO);
-    let robot_after = robot_counts_until(&counts, "the old consoles' datagrams are foreign", |c| {
-        n(c, "foreign_session") >= n(&before_robot, "foreign_session") + to_robot.len() as u64 - hellos
+    // Foreign, except the old console's confirm of its session with this
+    // robot run: a replayed confirm, refused as such.
+    let refused = |c: &Value| n(c, "foreign_session") + n(c, "replayed");
+    let robot_after = robot_counts_until(&counts, "the old consoles' datagrams are refused", |c| {
+        refused(c) >= refused(&before_robot) + to_robot.len() as u64 - hellos
     })
     .await;
-    assert_eq!(n(&robot_after, "replayed"), 0, "{robot_after}");
+    let replayed_confirms = n(&robot_after, "replayed") - n(&before_robot, "replayed");
+    assert!(
+        (1..=kind_count(&to_robot, CONFIRM)).contains(&replayed_confirms),
+        "{replayed_confirms} replayed confirms: {robot_after}"
+    );
     assert_eq!(n(&robot_after, "sessions"), 2, "{robot_after}");
     let console_after = link_stats(&http, &base).await;
     assert_eq!(n(&console_after, "sessions"), 1, "{console_after}");

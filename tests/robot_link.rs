@@ -32,7 +32,7 @@ impl FakeRobot {
         socket.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
         FakeRobot {
             socket,
-            session: Responder::new(key),
+            session: Responder::new(key, &fresh_nonce()),
             clock: Instant::now(),
             captured: Vec::new(),
             refused: Vec::new(),
@@ -50,7 +50,7 @@ impl FakeRobot {
         loop {
             let (n, from) = self.socket.recv_from(&mut buf).expect("a datagram from the console");
             self.captured.push(buf[..n].to_vec());
-            match self.session.open(&buf[..n], from, self.now_ns(), fresh_nonce) {
+            match self.session.open(&buf[..n], from, self.now_ns()) {
                 Ok(Received::Hello { reply }) => {
                     self.socket.send_to(&reply, from).unwrap();
                 }
@@ -159,7 +159,7 @@ fn a_restarted_controller_is_authenticated_afresh_and_its_old_states_refused() {
     let mut buf = [0u8; 2048];
     let (n, from) = robot.socket.recv_from(&mut buf).unwrap();
     assert!(matches!(
-        robot.session.open(&buf[..n], from, 0, fresh_nonce),
+        robot.session.open(&buf[..n], from, 0),
         Err(Refusal::UnknownSession { .. })
     ));
     // Silence: the console says hello again and a new session opens.
@@ -259,7 +259,7 @@ fn a_restarted_console_opens_a_new_session_and_its_old_commands_are_refused() {
     let mut refused = Vec::new();
     while let Ok((n, from)) = robot.socket.recv_from(&mut buf) {
         if from == replayer.local_addr().unwrap() {
-            refused.push(robot.session.open(&buf[..n], from, robot.now_ns(), fresh_nonce));
+            refused.push(robot.session.open(&buf[..n], from, robot.now_ns()));
         }
     }
     assert_eq!(refused.len(), 20);

@@ -286,13 +286,13 @@ fn the_udp_link_counts_garbage_and_reports_silence() {
     let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = robot.local_addr().unwrap().port();
     let options = udp_options(3, 50);
-    let mut session = Responder::new(options.key.clone());
+    let mut session = Responder::new(options.key.clone(), &fresh_nonce());
     let mut link = UdpLink::connect(&format!("127.0.0.1:{port}"), "127.0.0.1:0", options).unwrap();
     let mut buf = [0u8; 1024];
     let clock = Instant::now();
     let console_addr = loop {
         let (n, from) = robot.recv_from(&mut buf).unwrap();
-        match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64, fresh_nonce) {
+        match session.open(&buf[..n], from, clock.elapsed().as_nanos() as u64) {
             Ok(Received::Hello { reply }) => {
                 robot.send_to(&reply, from).unwrap();
             }

@@ -21,9 +21,10 @@ fuzz_target!(|data: &[u8]| {
     let mut console = Initiator::new(Some(key.clone()));
     console.hello([1; 16], 0);
     assert!(console.open(data, 1).is_err());
-    let mut robot = Responder::new(Some(key));
+    let secret = b"the fuzzing run's secret";
+    let mut robot = Responder::new(Some(key), secret);
     let from = "127.0.0.1:9".parse().expect("an address");
-    assert!(robot.open(data, from, 1, || [2; 16]).is_err());
+    assert!(robot.open(data, from, 1).is_err(), "a random datagram verified");
     let _ = Initiator::new(None).open(data, 1);
-    let _ = Responder::new(None).open(data, from, 1, || [3; 16]);
+    let _ = Responder::new(None, secret).open(data, from, 1);
 });

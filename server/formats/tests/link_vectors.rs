@@ -14,21 +14,26 @@ fn hex(b: &[u8]) -> String {
 fn vectors() -> Vec<(&'static str, String)> {
     let key_bytes: Vec<u8> = (0u8..32).collect();
     let key = LinkKey::new(&key_bytes).unwrap();
-    let (cn, rn) = ([0x11u8; 16], [0x22u8; 16]);
+    let cn = [0x11u8; 16];
     let from: SocketAddr = "192.0.2.1:40000".parse().unwrap();
     let mut console = Initiator::new(Some(key.clone()));
-    let mut robot = Responder::new(Some(key.clone()));
+    let secret = [0x33u8; 32];
+    let mut robot = Responder::new(Some(key.clone()), &secret);
     let hello = console.hello(cn, 1_000_000);
-    let Ok(Received::Hello { reply: welcome }) = robot.open(&hello, from, 5_000_000, || rn) else {
+    let Ok(Received::Hello { reply: welcome }) = robot.open(&hello, from, 5_000_000) else {
         panic!("the hello verifies")
     };
-    let Ok(Opened::Established { epoch }) = console.open(&welcome, 3_000_000) else {
+    let rn: [u8; 16] = LinkKey::new(&secret).unwrap().tag_parts(&[b"ILC2 robot nonce", &cn])[..16]
+        .try_into()
+        .unwrap();
+    assert_eq!(&welcome[48..64], &rn, "the robot's nonce comes from its run secret");
+    let Ok(Opened::Established { epoch, confirm }) = console.open(&welcome, 3_000_000) else {
         panic!("the welcome verifies")
     };
-    let session_key = key.tag_parts(&[b"ILC2 session key", &cn, &rn]);
-    let (_, heartbeat) = console.seal(Payload::Heartbeat, 4_000_000).unwrap();
-    let Ok(Received::Datagram { new_session: true, .. }) = robot.open(&heartbeat, from, 8_000_000, || rn) else {
-        panic!("the heartbeat confirms the session")
+    let to_robot = key.tag_parts(&[b"ILC2 console to robot", &cn, &rn]);
+    let to_console = key.tag_parts(&[b"ILC2 robot to console", &cn, &rn]);
+    let Ok(Received::Datagram { new_session: true, .. }) = robot.open(&confirm, from, 8_000_000) else {
+        panic!("the confirm switches the robot to the session")
     };
     let (_, command) = console
         .seal(
@@ -38,7 +43,7 @@ fn vectors() -> Vec<(&'static str, String)> {
             12_000_000,
         )
         .unwrap();
-    assert!(robot.open(&command, from, 16_000_000, || rn).is_ok());
+    assert!(robot.open(&command, from, 16_000_000).is_ok());
     let (_, state) = robot
         .seal(
             Payload::State {
@@ -55,8 +60,10 @@ fn vectors() -> Vec<(&'static str, String)> {
         ("hello", hex(&hello)),
         ("welcome", hex(&welcome)),
         ("epoch", format!("{epoch:016x}")),
-        ("session key", hex(&session_key)),
-        ("heartbeat", hex(&heartbeat)),
+        ("robot nonce", hex(&rn)),
+        ("console to robot key", hex(&to_robot)),
+        ("robot to console key", hex(&to_console)),
+        ("confirm", hex(&confirm)),
         ("command", hex(&command)),
         ("state", hex(&state)),
     ]

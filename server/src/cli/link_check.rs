@@ -18,6 +18,12 @@ pub struct LinkCheckArgs {
     /// Print the findings as JSON instead of lines.
     #[arg(long)]
     pub json: bool,
+    /// Also stream the measured position back as the command (the robot
+    /// tracks without moving) before the hold and before the silence, so
+    /// that the hold and the silence watchdog are seen to stop a tracking
+    /// robot. Without it nothing but heartbeats and one hold is sent.
+    #[arg(long)]
+    pub track_in_place: bool,
 }
 
 pub fn run(args: &LinkCheckArgs) -> Result<()> {
@@ -25,9 +31,19 @@ pub fn run(args: &LinkCheckArgs) -> Result<()> {
     let robot = load_robot_from(&source)?;
     let server = load_server_from(&source)?;
     println!("{}", super::serve::STOP_NOTICE);
-    println!("link-check sends heartbeats and one hold only; keep the hardware emergency stop within reach.");
+    if args.track_in_place {
+        println!(
+            "link-check streams the measured position back as the command (no displacement), holds, and falls silent; keep the hardware emergency stop within reach."
+        );
+    } else {
+        println!("link-check sends heartbeats and one hold only; keep the hardware emergency stop within reach.");
+    }
     let mut link = udp_link(&robot, &server).map_err(|e| format!("R1 fails: {e}"))?;
-    let findings = check(&mut link, &CheckOptions::for_rate(server.control_rate_hz));
+    let options = CheckOptions {
+        track_in_place: args.track_in_place,
+        ..CheckOptions::for_rate(server.control_rate_hz)
+    };
+    let findings = check(&mut link, &options);
     if args.json {
         println!("{}", serde_json::json!({ "findings": findings }));
     } else {

@@ -183,6 +183,15 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
             });
         }
     }
+    if !(s.audit_retention_days.is_finite() && (0.0..=36_500.0).contains(&s.audit_retention_days)) {
+        return Err(ConfigError::Parse {
+            path: source.path(),
+            message: format!(
+                "[server] audit_retention_days must be between 0 (keep forever) and 36500, got {}",
+                s.audit_retention_days
+            ),
+        });
+    }
     for (key, v) in [("tool_check_m", s.tool_check_m), ("tool_check_deg", s.tool_check_deg)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(ConfigError::Parse {

@@ -89,12 +89,20 @@ impl Access {
         if previous.is_some() {
             tracing::warn!(by = %p.name, ?previous, ?reason, "control taken over");
         }
-        // On disk before the answer: who holds control is evidence.
-        self.writer.durable(
+        // On disk before the answer: who holds control is evidence. If the
+        // journal cannot take it, nobody holds control (nobody can approve).
+        if !self.writer.durable(
             Entry::new(EntryKind::ControlTaken, p.name.clone())
                 .detail(serde_json::json!({"taken_from": previous, "reason": reason})),
             crate::journal::DURABLE_DEADLINE,
-        );
+        ) {
+            if let Err(e) = self.lease.release(p) {
+                tracing::error!("control could not be given up after a journal failure: {e}");
+            }
+            return Err(ConsoleError::Unavailable(
+                "the control change could not be journalled".into(),
+            ));
+        }
         self.events.publish(&Event::Control {
             holder: Some(p.name.clone()),
             taken_from: previous,
@@ -105,7 +113,9 @@ impl Access {
 
     pub fn release_control(&self, p: &Principal) -> Result<()> {
         self.lease.release(p)?;
-        self.writer.durable(
+        // Releasing cannot make anything move: it stands even if the
+        // journal fails (logged by the writer).
+        let _ = self.writer.durable(
             Entry::new(EntryKind::ControlReleased, p.name.clone()),
             crate::journal::DURABLE_DEADLINE,
         );

@@ -230,11 +230,10 @@ impl Console {
     /// channels: the control thread sends the hold within one period.
     /// Latches the e-stop and wakes the control thread; never blocks.
     pub fn emergency_stop(&self, p: &Principal) {
-        let was_latched = self.trials.latched();
-        self.trials.trip(StopRequest::EmergencyStop);
-        // Told and journalled once per latch: pressing it again holds the
-        // robot again, but a flood of presses floods no one.
-        if !was_latched {
+        // Told and journalled once per latch (one atomic swap decides, so
+        // two stops at once, as the browser sends them, count once):
+        // pressing it again holds the robot again, but floods no one.
+        if self.trials.trip(StopRequest::EmergencyStop) {
             self.events.publish(&Event::EmergencyStop {
                 by: p.name.clone(),
                 latched: true,
@@ -244,14 +243,20 @@ impl Console {
         }
     }
 
-    /// Blocks until the reset is on disk: call it off the async workers.
+    /// The reset is on disk before the latch opens, or it is refused (503):
+    /// motion may follow it. Blocks: call it off the async workers.
     pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
         self.access.require(p)?;
-        self.trials.reset()?;
-        self.writer.durable(
+        self.trials.can_reset()?;
+        if !self.writer.durable(
             Entry::new(EntryKind::EmergencyStopReset, p.name.clone()),
             crate::journal::DURABLE_DEADLINE,
-        );
+        ) {
+            return Err(ConsoleError::Unavailable(
+                "the reset could not be journalled; the e-stop stays latched".into(),
+            ));
+        }
+        self.trials.reset()?;
         self.events.publish(&Event::EmergencyStop {
             by: p.name.clone(),
             latched: false,
@@ -387,7 +392,7 @@ impl Console {
         match self.sessions.abort_target(id)? {
             AbortTarget::Nothing(view) => Ok(*view),
             AbortTarget::Executing => {
-                self.trials.trip(StopRequest::OperatorAbort);
+                let _ = self.trials.trip(StopRequest::OperatorAbort);
                 self.sessions.view(id)
             }
             AbortTarget::Pending => match self
@@ -397,7 +402,7 @@ impl Console {
                 // Approved meanwhile: stop that trial, if it is still this session's.
                 Err(ConsoleError::NothingPending(_)) => {
                     if matches!(self.sessions.abort_target(id)?, AbortTarget::Executing) {
-                        self.trials.trip(StopRequest::OperatorAbort);
+                        let _ = self.trials.trip(StopRequest::OperatorAbort);
                     }
                     self.sessions.view(id)
                 }
@@ -571,7 +576,7 @@ impl Console {
     /// and the shutdown is journalled. New approvals are refused from the
     /// first instant.
     pub fn shutdown(&self, deadline: Duration) {
-        self.trials.trip(StopRequest::Shutdown);
+        let _ = self.trials.trip(StopRequest::Shutdown);
         if !self.trials.wait_idle(deadline) {
             tracing::error!("trial bookkeeping did not finish before the shutdown deadline");
         }

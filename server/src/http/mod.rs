@@ -43,7 +43,7 @@ const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-
 
 /// Every authenticated write (anything but GET/HEAD/OPTIONS) goes to the
 /// journal's audit log: who, what, when, and the status it got.
-async fn audit(
+pub(super) async fn audit(
     axum::extract::State(state): axum::extract::State<AppState>,
     req: axum::extract::Request,
     next: axum::middleware::Next,
@@ -79,16 +79,27 @@ async fn security_headers(
     next: axum::middleware::Next,
 ) -> axum::response::Response {
     use axum::http::{HeaderValue, header};
+    // The page may also reach the e-stop's own listener: this host, its port.
+    let estop_source = match (
+        state.estop_port,
+        req.headers().get(header::HOST).and_then(|h| h.to_str().ok()),
+    ) {
+        (Some(port), Some(host)) => {
+            let name = host.rsplit_once(':').map_or(host, |(name, _)| name);
+            name.chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '[' | ']' | ':'))
+                .then(|| format!("http://{name}:{port}"))
+        }
+        _ => None,
+    };
     let mut resp = next.run(req).await;
     let h = resp.headers_mut();
     if !h.contains_key(header::CONTENT_SECURITY_POLICY) {
-        // The page may also reach the e-stop's own listener (another port).
-        let csp = match state.estop_port {
-            Some(port) => HeaderValue::from_str(&CSP.replace(
-                "connect-src 'self'",
-                &format!("connect-src 'self' http://*:{port} https://*:{port}"),
-            ))
-            .unwrap_or(HeaderValue::from_static(CSP)),
+        let csp = match estop_source {
+            Some(source) => {
+                HeaderValue::from_str(&CSP.replace("connect-src 'self'", &format!("connect-src 'self' {source}")))
+                    .unwrap_or(HeaderValue::from_static(CSP))
+            }
             None => HeaderValue::from_static(CSP),
         };
         h.insert(header::CONTENT_SECURITY_POLICY, csp);

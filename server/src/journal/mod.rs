@@ -411,12 +411,14 @@ impl Journal {
         tx.commit().map_err(|e| self.err(e))
     }
 
-    /// Deletes audit rows written before `before_unix_s`; how many.
-    pub fn prune_audit(&self, before_unix_s: f64) -> Result<usize, JournalError> {
+    /// Deletes up to `limit` audit rows written before `before_unix_s`
+    /// (oldest first); how many.
+    pub fn prune_audit(&self, before_unix_s: f64, limit: usize) -> Result<usize, JournalError> {
         self.conn()
             .execute(
-                "DELETE FROM journal WHERE kind = 'audit' AND at_unix_s < ?1",
-                [before_unix_s],
+                "DELETE FROM journal WHERE seq IN \
+                 (SELECT seq FROM journal WHERE kind = 'audit' AND at_unix_s < ?1 ORDER BY seq LIMIT ?2)",
+                rusqlite::params![before_unix_s, limit as i64],
             )
             .map_err(|e| self.err(e))
     }

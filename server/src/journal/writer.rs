@@ -181,25 +181,39 @@ fn finish(done: &Done, written: bool) {
     done.1.notify_all();
 }
 
-fn prune(journal: &Journal, retention: Duration) {
+/// Audit rows deleted per statement: the urgent lane waits at most one batch.
+pub const PRUNE_BATCH: usize = 1000;
+
+/// Deletes one batch of audit rows past `retention`; true when more may be left.
+fn prune(journal: &Journal, retention: Duration) -> bool {
     let before = crate::clock::unix_s_now() - retention.as_secs_f64();
-    match journal.prune_audit(before) {
-        Ok(0) => {}
-        Ok(n) => tracing::info!(rows = n, "audit rows past their retention deleted"),
-        Err(e) => tracing::error!(error = %e, "audit rows past their retention could not be deleted"),
+    match journal.prune_audit(before, PRUNE_BATCH) {
+        Ok(n) => {
+            if n > 0 {
+                tracing::info!(rows = n, "audit rows past their retention deleted");
+            }
+            n == PRUNE_BATCH
+        }
+        Err(e) => {
+            tracing::error!(error = %e, "audit rows past their retention could not be deleted");
+            false
+        }
     }
 }
 
 fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
     let mut pruned: Option<Instant> = None;
     loop {
+        let mut more = false;
         if let Some(r) = retention
             && pruned.is_none_or(|t| t.elapsed() >= PRUNE_INTERVAL)
         {
-            prune(journal, r);
-            pruned = Some(Instant::now());
+            more = prune(journal, r);
+            if !more {
+                pruned = Some(Instant::now());
+            }
         }
-        let (entry, done) = {
+        let next = {
             let mut lanes = guard(&shared.lanes);
             loop {
                 let next = match lanes.urgent.pop_front() {
@@ -208,26 +222,27 @@ fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
                 };
                 if let Some(next) = next {
                     lanes.writing += 1;
-                    break next;
+                    break Some(next);
                 }
                 if lanes.closed {
                     return;
                 }
+                if more {
+                    break None;
+                }
                 // Wakes for the hourly prune too.
-                lanes = shared
+                let (woken, timeout) = shared
                     .wake
                     .wait_timeout(lanes, PRUNE_INTERVAL)
-                    .unwrap_or_else(|e| e.into_inner())
-                    .0;
-                if retention.is_some() && pruned.is_some_and(|t| t.elapsed() >= PRUNE_INTERVAL) {
-                    drop(lanes);
-                    if let Some(r) = retention {
-                        prune(journal, r);
-                    }
-                    pruned = Some(Instant::now());
-                    lanes = guard(&shared.lanes);
+                    .unwrap_or_else(|e| e.into_inner());
+                lanes = woken;
+                if timeout.timed_out() {
+                    break None;
                 }
             }
+        };
+        let Some((entry, done)) = next else {
+            continue;
         };
         let written = match journal.append(&entry) {
             Ok(_) => true,

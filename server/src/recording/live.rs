@@ -260,6 +260,8 @@ pub struct LiveRecording {
     tx: Option<Sender<Box<RecordingTail>>>,
     handle: Option<std::thread::JoinHandle<Result<(), String>>>,
     dropped: Arc<AtomicU64>,
+    /// Mocap frames beyond the ring's per-sample bound, missing from `/mocap/raw`.
+    frames_cut: AtomicU64,
     error: Arc<Mutex<Option<String>>>,
     path: PathBuf,
 }
@@ -290,6 +292,7 @@ impl LiveRecording {
             tx: Some(tx),
             handle: Some(handle),
             dropped,
+            frames_cut: AtomicU64::new(0),
             error,
             path: path.to_path_buf(),
         })
@@ -305,6 +308,9 @@ impl LiveRecording {
             measured: s.measured.to_vec(),
             frames: s.frames.to_vec(),
         };
+        if s.frames_cut > 0 {
+            self.frames_cut.fetch_add(s.frames_cut as u64, Ordering::Relaxed);
+        }
         // Only this thread locks `spill`: uncontended, it never waits.
         let mut spill = self.handoff.spill.lock().unwrap_or_else(|e| e.into_inner());
         if spill.len() >= QUEUE {
@@ -335,6 +341,10 @@ impl LiveRecording {
         let dropped = self.dropped();
         if dropped > 0 {
             tracing::warn!(dropped, path = %self.path.display(), "the recorder fell behind; samples missing from the recording");
+        }
+        let cut = self.frames_cut.load(Ordering::Relaxed);
+        if cut > 0 {
+            tracing::warn!(cut, path = %self.path.display(), "mocap frames beyond the per-sample bound are missing from /mocap/raw (the trial's own alignment had them)");
         }
         if let Some(tx) = self.tx.take() {
             // A send failure means the recorder already stopped; join tells why.
@@ -473,7 +483,9 @@ fn write_sample<W: Write + Seek>(
     out.put(
         ch.measured_joints,
         ns,
-        &json!({"timestamp": stamp(ns), "sample": s.index, "names": names, "positions": s.measured}),
+        // The state's arrival on the console's clock: the timeline the mocap
+        // frames' capture times are on.
+        &json!({"timestamp": stamp(ns), "sample": s.index, "time_s": s.time_s, "names": names, "positions": s.measured}),
     )?;
     if let Some(robot) = &h.robot {
         out.put(ch.links, ns, &link_transforms(&robot.tree, ns, &s.measured))?;
@@ -645,9 +657,13 @@ pub struct Recovered {
     pub messages: usize,
     /// Per trial sample, in order: (log time ns, commanded, measured joints).
     pub samples: Vec<(u64, Vec<f64>, Vec<f64>)>,
-    /// The raw mocap frames kept, in capture order: (capture time ns on the
-    /// samples' timeline, the tool pose or `None` when untracked).
-    pub mocap_frames: Vec<(u64, Option<Pose>)>,
+    /// Each recovered sample's time (s) from the first one: the state's
+    /// arrival on the console's clock where the recording has it, else the
+    /// sample's nominal instant.
+    pub times_s: Vec<f64>,
+    /// The raw mocap frames kept, in capture order: (capture time on the
+    /// same timeline as `times_s`, the tool pose or `None` when untracked).
+    pub mocap_frames: Vec<(f64, Option<Pose>)>,
     /// The file already had its summary; nothing was rewritten.
     pub was_complete: bool,
 }
@@ -688,7 +704,7 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
         let topic = m.channel.topic.as_str();
         if topic == MOCAP_TOPIC {
             if let Ok(v) = serde_json::from_slice::<Value>(&m.data) {
-                mocap_frames.push((m.log_time, read_pose(&v["pose"])));
+                mocap_frames.push((m.log_time, v["capture_time_s"].as_f64(), read_pose(&v["pose"])));
             }
             continue;
         }
@@ -702,26 +718,48 @@ pub fn recover(path: &Path) -> Result<Recovered, String> {
             continue;
         };
         let q: Vec<f64> = positions.iter().filter_map(Value::as_f64).collect();
-        let target = if topic == "/joints/commanded" {
-            &mut commanded
+        if topic == "/joints/commanded" {
+            commanded.insert(index as usize, (m.log_time, q));
         } else {
-            &mut measured
-        };
-        target.insert(index as usize, (m.log_time, q));
+            measured.insert(index as usize, (v["time_s"].as_f64(), q));
+        }
     }
     // Only samples with both halves, contiguous from 0: what the learner could replay.
     let mut samples = Vec::new();
+    let mut clock_s = Vec::new();
     for (i, (ns, c)) in &commanded {
         if *i != samples.len() {
             break;
         }
-        let Some((_, m)) = measured.get(i) else { break };
+        let Some((t, m)) = measured.get(i) else { break };
         samples.push((*ns, c.clone(), m.clone()));
+        clock_s.push(*t);
     }
-    mocap_frames.sort_by_key(|f| f.0);
+    // The console's clock where every sample and frame has it (recordings
+    // since it was written), else the nominal instants.
+    let on_clock = clock_s.iter().all(Option::is_some) && mocap_frames.iter().all(|f| f.1.is_some());
+    let (times_s, frames) = match (on_clock, clock_s.first().copied().flatten(), samples.first()) {
+        (true, Some(t0), _) => (
+            clock_s.iter().map(|t| t.unwrap_or(t0) - t0).collect(),
+            mocap_frames
+                .iter()
+                .map(|f| (f.1.unwrap_or(t0) - t0, f.2))
+                .collect::<Vec<_>>(),
+        ),
+        (_, _, first) => {
+            let ns0 = first.map_or(0, |s| s.0) as f64;
+            (
+                samples.iter().map(|s| (s.0 as f64 - ns0) / 1e9).collect(),
+                mocap_frames.iter().map(|f| ((f.0 as f64 - ns0) / 1e9, f.2)).collect(),
+            )
+        }
+    };
+    let mut mocap_frames: Vec<(f64, Option<Pose>)> = frames;
+    mocap_frames.sort_by(|a, b| a.0.total_cmp(&b.0));
     let found = Recovered {
         messages: messages.len(),
         samples,
+        times_s,
         mocap_frames,
         was_complete: complete,
     };

@@ -1,8 +1,12 @@
 //! The link conformance check (docs/safety.md §4): what the robot side must
-//! do on its own, checked without commanding any motion. The check sends
-//! heartbeats and one hold, then stops sending and watches the states the
-//! robot keeps sending. Generic over [`RobotLink`]; `ilc-console
-//! link-check` runs it on the configured link.
+//! do on its own. By default it commands no motion: it sends heartbeats and
+//! one hold, then stops sending and watches the states the robot keeps
+//! sending; that shows a holding robot keeps holding, not that the robot's
+//! silence watchdog works. With `track_in_place` it also streams the
+//! measured position back as the command (zero displacement: the robot
+//! tracks without moving) and then holds, and then falls silent, so both
+//! the hold and the watchdog are seen to take a tracking robot to holding.
+//! Generic over [`RobotLink`]; `ilc-console link-check` runs it.
 
 use std::time::{Duration, Instant};
 
@@ -57,6 +61,9 @@ pub struct CheckOptions {
     pub silence: Duration,
     /// The protocol's limit: the robot holds this soon after silence begins.
     pub hold_within: Duration,
+    /// Stream the measured position as the command before the hold and
+    /// before the silence (see the module's doc).
+    pub track_in_place: bool,
 }
 
 impl CheckOptions {
@@ -66,6 +73,7 @@ impl CheckOptions {
             still_tolerance: 0.002,
             silence: Duration::from_millis(500),
             hold_within: Duration::from_millis(100),
+            track_in_place: false,
         }
     }
 }
@@ -102,6 +110,27 @@ fn max_motion(states: &[(Duration, JointState)], from: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Streams `q` (the measured position) as the command for `duration`, one
+/// per period; the states seen, and whether the robot said it tracks and
+/// acknowledged the commands by the end.
+fn track(link: &mut dyn RobotLink, q: &[f64], duration: Duration) -> Result<(bool, u64), String> {
+    let period = Duration::from_secs_f64(link.period_s());
+    let start = Instant::now();
+    let mut seq = 0;
+    let mut last = None;
+    while start.elapsed() < duration {
+        seq += 1;
+        link.send(seq, q)
+            .map_err(|e| format!("a command could not be sent: {e}"))?;
+        if let Ok(s) = link.state() {
+            last = Some(s);
+        }
+        std::thread::sleep(period);
+    }
+    let last = last.ok_or("no state while commanded")?;
+    Ok((last.status == RobotStatus::Tracking, last.command_seq))
+}
+
 fn heartbeat(link: &mut dyn RobotLink) {
     if let Err(e) = link.heartbeat() {
         tracing::warn!("link check: heartbeat failed: {e}");
@@ -132,7 +161,18 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
         }
         return findings;
     };
-    // R2: hold, then half a second of heartbeats.
+    // R2: (tracking in place first, if asked) hold, then half a second of heartbeats.
+    let mut tracked = String::new();
+    if options.track_in_place {
+        match track(link, &before.positions, Duration::from_millis(500)) {
+            Ok((true, acked)) if acked > 0 => tracked = format!("tracked in place (acknowledged up to {acked}), then "),
+            Ok((tracking, acked)) => {
+                tracked =
+                    format!("told to track in place it reported tracking = {tracking}, acknowledged {acked}; then ")
+            }
+            Err(e) => tracked = format!("{e}; then "),
+        }
+    }
     let hold = link.hold();
     let states = watch(link, Duration::from_millis(500), &mut heartbeat);
     let late: Vec<_> = states
@@ -144,11 +184,15 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     let moved = max_motion(&late, &before.positions);
     findings.push(Finding {
         requirement: Requirement::HoldOnCommand,
-        passed: hold.is_ok() && !late.is_empty() && not_holding == 0 && moved <= options.still_tolerance,
+        passed: hold.is_ok()
+            && (!options.track_in_place || tracked.starts_with("tracked"))
+            && !late.is_empty()
+            && not_holding == 0
+            && moved <= options.still_tolerance,
         detail: match hold {
             Err(e) => format!("the hold could not be sent: {e}"),
             Ok(()) => format!(
-                "{} states from {} ms after the hold: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed)",
+                "{tracked}{} states from {} ms after the hold: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed)",
                 late.len(),
                 options.hold_within.as_millis(),
                 options.still_tolerance
@@ -160,6 +204,17 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     let held = states
         .last()
         .map_or(before.positions.clone(), |(_, s)| s.positions.clone());
+    let mut tracked =
+        "the robot was holding already: its watchdog was not exercised (--track-in-place does); ".to_string();
+    if options.track_in_place {
+        tracked = match track(link, &held, Duration::from_millis(500)) {
+            Ok((true, acked)) if acked > 0 => format!("tracked in place (acknowledged up to {acked}), then silent: "),
+            Ok((tracking, acked)) => {
+                format!("told to track in place it reported tracking = {tracking}, acknowledged {acked}: ")
+            }
+            Err(e) => format!("{e}: "),
+        };
+    }
     let states = watch(link, options.silence, &mut |_| {});
     let late: Vec<_> = states
         .iter()
@@ -175,12 +230,13 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
         .unwrap_or(options.silence);
     findings.push(Finding {
         requirement: Requirement::HoldOnSilence,
-        passed: !late.is_empty()
+        passed: (!options.track_in_place || tracked.starts_with("tracked"))
+            && !late.is_empty()
             && not_holding == 0
             && moved <= options.still_tolerance
             && longest_gap <= Duration::from_millis(50),
         detail: format!(
-            "{} states from {} ms to {} ms of silence: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed), longest gap between states {} ms (at most 50)",
+            "{tracked}{} states from {} ms to {} ms of silence: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed), longest gap between states {} ms (at most 50)",
             late.len(),
             options.hold_within.as_millis(),
             options.silence.as_millis(),

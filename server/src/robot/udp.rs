@@ -171,7 +171,7 @@ impl UdpLink {
 
 fn count(stats: &mut LinkStats, refusal: &Refusal) {
     match refusal {
-        Refusal::Replayed { .. } => stats.replayed += 1,
+        Refusal::Replayed { .. } | Refusal::ReplayedConfirm => stats.replayed += 1,
         Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => stats.foreign_session += 1,
         Refusal::Stale { .. } => stats.stale += 1,
         Refusal::Unauthenticated => stats.unauthenticated += 1,
@@ -202,16 +202,15 @@ fn receive(
             continue;
         }
         match s.session.open(&buf[..n], arrival_ns) {
-            Ok(Opened::Established { .. }) => {
+            Ok(Opened::Established { confirm, .. }) => {
                 s.stats.sessions += 1;
-                // States of the old session are void; the first datagram
-                // under the new one confirms it to the robot at once.
+                // States of the old session are void; the confirm switches
+                // the robot to the new one (heartbeats repeat it until the
+                // robot is heard).
                 s.latest = None;
-                if let Some((_, confirm)) = s.session.seal(Payload::Heartbeat, arrival_ns) {
-                    drop(s);
-                    if let Err(e) = socket.send_to(&confirm, peer) {
-                        tracing::warn!("the robot link could not confirm its session: {e}");
-                    }
+                drop(s);
+                if let Err(e) = socket.send_to(&confirm, peer) {
+                    tracing::warn!("the robot link could not confirm its session: {e}");
                 }
             }
             Ok(Opened::Datagram { datagram, admitted }) => match datagram.payload {

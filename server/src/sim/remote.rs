@@ -19,6 +19,9 @@ use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Ver
 const CONSOLE_TIMEOUT: Duration = Duration::from_millis(100);
 /// Unicast NatNet clients are dropped without a keep-alive for this long.
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
+/// Datagrams read per control period at most: a flood cannot keep the loop
+/// from its silence check and its state (the rest wait in the socket).
+const MAX_DATAGRAMS_PER_PERIOD: usize = 64;
 /// The link counters are printed at most this often, when they changed.
 const COUNTS_INTERVAL: Duration = Duration::from_millis(200);
 
@@ -44,7 +47,7 @@ pub struct RobotLinkCounts {
 impl RobotLinkCounts {
     fn refused(&mut self, r: &Refusal) {
         match r {
-            Refusal::Replayed { .. } => self.replayed += 1,
+            Refusal::Replayed { .. } | Refusal::ReplayedConfirm => self.replayed += 1,
             Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => self.foreign_session += 1,
             Refusal::Stale { .. } => self.stale += 1,
             Refusal::Unauthenticated => self.unauthenticated += 1,
@@ -307,7 +310,10 @@ pub fn serve_robot(
     let period = link.period_s();
     let mut pacer = RealTime::new();
     let clock = Instant::now();
-    let mut session = Responder::new(key);
+    // A new secret per run: a restarted robot knows no earlier session.
+    let mut secret = [0u8; 32];
+    getrandom::fill(&mut secret).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let mut session = Responder::new(key, &secret);
     let mut counts = RobotLinkCounts::default();
     let mut printed = (RobotLinkCounts::default(), Instant::now());
     let mut last_heard = Instant::now() - CONSOLE_TIMEOUT * 2;
@@ -316,9 +322,12 @@ pub fn serve_robot(
     let mut buf = [0u8; 4096];
     while !stop() {
         pacer.wait_period(period);
-        while let Ok((n, from)) = socket.recv_from(&mut buf) {
+        for _ in 0..MAX_DATAGRAMS_PER_PERIOD {
+            let Ok((n, from)) = socket.recv_from(&mut buf) else {
+                break;
+            };
             let arrival_ns = clock.elapsed().as_nanos() as u64;
-            let received = session.open(&buf[..n], from, arrival_ns, crate::robot::fresh_nonce);
+            let received = session.open(&buf[..n], from, arrival_ns);
             let (datagram, new_session) = match received {
                 Ok(Received::Hello { reply }) => {
                     counts.hellos += 1;
@@ -352,7 +361,7 @@ pub fn serve_robot(
                     holding = true;
                     let _ = link.hold();
                 }
-                Payload::Heartbeat => {}
+                Payload::Heartbeat | Payload::Confirm { .. } => {}
                 _ => counts.malformed += 1,
             }
         }

@@ -27,6 +27,7 @@ pub enum Kind {
     Hold = 4,
     Hello = 5,
     Welcome = 6,
+    Confirm = 7,
 }
 
 impl Kind {
@@ -38,6 +39,7 @@ impl Kind {
             4 => Kind::Hold,
             5 => Kind::Hello,
             6 => Kind::Welcome,
+            7 => Kind::Confirm,
             _ => return None,
         })
     }
@@ -74,8 +76,11 @@ pub enum Payload {
     Hold,
     /// Console → robot: open a session (the console's fresh nonce).
     Hello { nonce: Nonce },
-    /// Robot → console: the answer to one hello, with the robot's fresh nonce.
+    /// Robot → console: the answer to one hello, with the robot's nonce.
     Welcome { console_nonce: Nonce, robot_nonce: Nonce },
+    /// Console → robot, under the new session: its hello's nonce, which
+    /// lets the robot derive the session and switch to it.
+    Confirm { console_nonce: Nonce },
 }
 
 impl Payload {
@@ -87,6 +92,7 @@ impl Payload {
             Payload::Hold => Kind::Hold,
             Payload::Hello { .. } => Kind::Hello,
             Payload::Welcome { .. } => Kind::Welcome,
+            Payload::Confirm { .. } => Kind::Confirm,
         }
     }
 }
@@ -207,7 +213,7 @@ pub fn encode(d: &Datagram) -> Vec<u8> {
             put_positions(&mut out, positions);
         }
         Payload::Heartbeat | Payload::Hold => {}
-        Payload::Hello { nonce } => out.extend_from_slice(nonce),
+        Payload::Hello { nonce } | Payload::Confirm { console_nonce: nonce } => out.extend_from_slice(nonce),
         Payload::Welcome {
             console_nonce,
             robot_nonce,
@@ -296,6 +302,12 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
             exact(b, h + NONCE_BYTES)?;
             Payload::Hello { nonce: nonce_at(b, h) }
         }
+        Kind::Confirm => {
+            exact(b, h + NONCE_BYTES)?;
+            Payload::Confirm {
+                console_nonce: nonce_at(b, h),
+            }
+        }
         Kind::Welcome => {
             exact(b, h + 2 * NONCE_BYTES)?;
             Payload::Welcome {
@@ -358,6 +370,7 @@ mod tests {
             Payload::Heartbeat,
             Payload::Hold,
             Payload::Hello { nonce: [7; 16] },
+            Payload::Confirm { console_nonce: [8; 16] },
             Payload::Welcome {
                 console_nonce: [1; 16],
                 robot_nonce: [2; 16],
@@ -404,6 +417,7 @@ mod tests {
             payload: Payload::Hold,
         });
         unknown[4] = 9;
+        assert_eq!(peek(&unknown), Err(DecodeError::UnknownKind(9)));
         assert_eq!(decode(&unknown), Err(DecodeError::UnknownKind(9)));
     }
 }

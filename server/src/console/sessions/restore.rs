@@ -132,22 +132,19 @@ impl Sessions {
             Recovered {
                 messages: 0,
                 samples: Vec::new(),
+                times_s: Vec::new(),
                 mocap_frames: Vec::new(),
                 was_complete: false,
             }
         };
-        let first_ns = recovered.samples.first().map_or(0, |s| s.0);
-        let seconds = |ns: u64| (ns as f64 - first_ns as f64) / 1e9;
         let reason = "interrupted: the console stopped during the trial".to_string();
-        let times_s: Vec<f64> = recovered.samples.iter().map(|s| seconds(s.0)).collect();
-        // The raw frames the recording kept, aligned as the trial would have.
+        let times_s = recovered.times_s.clone();
+        // The raw frames the recording kept, aligned as the trial would have
+        // (both on the console's clock).
         let frames: Vec<MocapFrame> = recovered
             .mocap_frames
             .iter()
-            .map(|(ns, pose)| MocapFrame {
-                capture_time_s: seconds(*ns),
-                pose: *pose,
-            })
+            .map(|&(capture_time_s, pose)| MocapFrame { capture_time_s, pose })
             .collect();
         let aligned = align_to_timeline(&frames, &times_s, ExecOptions::default().max_mocap_bracket_s);
         let data = TrialData {

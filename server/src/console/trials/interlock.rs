@@ -42,10 +42,12 @@ impl Interlock {
     }
 
     /// Requests a stop. The e-stop and shutdown also latch and make the
-    /// control thread hold even with no trial running.
-    pub fn trip(&self, request: StopRequest) {
+    /// control thread hold even with no trial running. True when this call latched it (it was not latched before): one
+    /// swap, so two stops at once latch it once.
+    pub fn trip(&self, request: StopRequest) -> bool {
+        let mut newly_latched = false;
         if request != StopRequest::OperatorAbort {
-            self.latched.store(true, Ordering::SeqCst);
+            newly_latched = !self.latched.swap(true, Ordering::SeqCst);
             if request == StopRequest::Shutdown {
                 self.shutting_down.store(true, Ordering::SeqCst);
             }
@@ -57,6 +59,7 @@ impl Interlock {
         self.tripped_ns.store(clock_ns(), Ordering::SeqCst);
         self.trips.fetch_add(1, Ordering::SeqCst);
         (self.wake)();
+        newly_latched
     }
 
     /// What the running trial should stop for, if anything (checked every period).

@@ -87,18 +87,26 @@ impl Trials {
     }
 
     /// Stops any trial at once (the control thread holds within a period).
-    pub fn trip(&self, request: StopRequest) {
-        self.interlock.trip(request);
+    /// True when this stop latched the e-stop (it was not latched).
+    pub fn trip(&self, request: StopRequest) -> bool {
+        self.interlock.trip(request)
     }
 
-    /// Clears the e-stop latch; refused while a trial is still stopping.
-    pub fn reset(&self) -> Result<()> {
+    /// Whether the latch may be cleared now: not while shutting down or
+    /// while a trial is still stopping.
+    pub fn can_reset(&self) -> Result<()> {
         if self.interlock.shutting_down() {
             return Err(ConsoleError::ShuttingDown);
         }
         if self.activity.busy() {
             return Err(ConsoleError::TrialStopping);
         }
+        Ok(())
+    }
+
+    /// Clears the e-stop latch; refused while a trial is still stopping.
+    pub fn reset(&self) -> Result<()> {
+        self.can_reset()?;
         self.interlock.reset();
         Ok(())
     }
