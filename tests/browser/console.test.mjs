@@ -330,7 +330,13 @@ try {
       await op.click("#plan");
       await op.waitForSelector("#approve:not([disabled])");
       await op.click("#approve");
-      await op.waitForFunction((n) => document.querySelectorAll("#trials tbody tr").length >= n, trial, { timeout: 60000 });
+      try {
+        await op.waitForFunction((n) => document.querySelectorAll("#trials tbody tr").length >= n, trial, { timeout: 60000 });
+      } catch (e) {
+        // Say what the page showed, for a failure far from this machine.
+        const shown = await op.evaluate(() => ["#session-state", "#live-status", "#message", "#trials tbody"].map((q) => `${q}: ${document.querySelector(q)?.textContent}`).join(" | "));
+        throw new Error(`trial ${trial} never listed: ${shown}; ${e.message}`);
+      }
     }
     await op.waitForFunction((n) => document.querySelectorAll("#cmp-sessions input").length >= n, paper);
     await op.click("#compare summary");

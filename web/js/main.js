@@ -198,8 +198,12 @@ const app = {
   reloadSession: () => state.session && selectSession(state.session.id),
   refreshStatus: () => refreshStatus(),
   sessionState(s) {
+    const finished = state.session.state === "executing" && s !== "executing";
     state.session.state = s;
     updateButtons();
+    // A trial ended: its row and figures come with the session, even if
+    // the trial_completed event was among messages this viewer missed.
+    if (finished) selectSession(state.session.id).catch(() => {});
     if (s === "pending_approval") loadPending().catch(() => {});
   },
   trialStarted(e) {
@@ -226,6 +230,10 @@ const app = {
   lagged(missed) {
     // Only the live view lost messages: the trial's record is kept by the server.
     $("live-status").textContent = `live view skipped ${missed} messages (slow connection); the recorded trial is complete`;
+    // What was missed may include a state change: fetch the session again, at most once a second.
+    if (state.session && !state.lagReload) {
+      state.lagReload = setTimeout(() => { state.lagReload = null; selectSession(state.session.id).catch(() => {}); }, 1000);
+    }
   },
   sweep(e) {
     if (e.state === "running") { $("sweep-progress").max = e.total; $("sweep-progress").value = e.done; $("sweep-status").textContent = `sweep ${e.id}: ${e.done}/${e.total} sessions`; }
