@@ -125,7 +125,9 @@ fn rejected(status: axum::http::StatusCode, text: String) -> ApiError {
     }
 }
 
-/// An optional JSON body: an empty body means `T::default()`.
+/// An optional JSON body: no body means `T::default()`. A body, when sent,
+/// must be the documented object (`null` is refused like any other
+/// non-object: the document says the body is optional, not nullable).
 pub struct OptionalBody<T>(pub T);
 
 impl<T: DeserializeOwned + Default> FromRequest<AppState> for OptionalBody<T> {
@@ -134,9 +136,8 @@ impl<T: DeserializeOwned + Default> FromRequest<AppState> for OptionalBody<T> {
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
             .map_err(|e| rejected(e.status(), e.body_text()))?;
-        // No body, or `null`: the defaults.
-        let text = bytes.trim_ascii();
-        if text.is_empty() || text == b"null" {
+        // No body: the defaults.
+        if bytes.trim_ascii().is_empty() {
             return Ok(OptionalBody(T::default()));
         }
         serde_json::from_slice(&bytes).map(OptionalBody).map_err(|e| {
