@@ -610,3 +610,27 @@ fn the_document_is_what_client_generators_accept() {
         "{take}"
     );
 }
+
+#[tokio::test]
+async fn an_optional_body_is_absent_or_an_object() {
+    let dir = tempfile::tempdir().unwrap();
+    let router = app(AppState::new(console(dir.path())));
+    let take = |body: Option<&'static str>| {
+        let mut r = Request::builder()
+            .method("POST")
+            .uri("/api/control/take")
+            .header("authorization", format!("Bearer {OPERATOR}"));
+        if body.is_some() {
+            r = r.header("content-type", "application/json");
+        }
+        r.body(body.map_or(Body::empty(), Body::from)).unwrap()
+    };
+    for refused in ["null", "[true, \"why\"]", "[null]", "7"] {
+        let r = router.clone().oneshot(take(Some(refused))).await.unwrap();
+        assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY, "{refused}");
+    }
+    for accepted in [None, Some("{}")] {
+        let r = router.clone().oneshot(take(accepted)).await.unwrap();
+        assert_eq!(r.status(), StatusCode::OK, "{accepted:?}");
+    }
+}

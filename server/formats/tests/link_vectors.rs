@@ -23,9 +23,13 @@ fn vectors() -> Vec<(&'static str, String)> {
     let Ok(Received::Hello { reply: welcome }) = robot.open(&hello, from, 5_000_000) else {
         panic!("the hello verifies")
     };
-    let rn: [u8; 16] = LinkKey::new(&secret).unwrap().tag_parts(&[b"ILC2 robot nonce", &cn])[..16]
-        .try_into()
-        .unwrap();
+    let welcome_time: u64 = 5_000_000;
+    let rn: [u8; 16] =
+        LinkKey::new(&secret)
+            .unwrap()
+            .tag_parts(&[b"ILC2 robot nonce", &cn, &welcome_time.to_le_bytes()])[..16]
+            .try_into()
+            .unwrap();
     assert_eq!(&welcome[48..64], &rn, "the robot's nonce comes from its run secret");
     let Ok(Opened::Established { epoch, confirm }) = console.open(&welcome, 3_000_000) else {
         panic!("the welcome verifies")

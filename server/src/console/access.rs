@@ -80,6 +80,7 @@ impl Access {
     /// Takes control: free, from a holder idle beyond the limit, or with
     /// `force` (a reason) from anyone. Takeovers are journalled and broadcast.
     pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {
+        let held_already = self.lease.holder().as_deref() == Some(p.name.as_str());
         let how = self.lease.take(p, force)?;
         let (previous, reason) = match &how {
             Takeover::Free => (None, None),
@@ -96,8 +97,16 @@ impl Access {
                 .detail(serde_json::json!({"taken_from": previous, "reason": reason})),
             crate::journal::DURABLE_DEADLINE,
         ) {
-            if let Err(e) = self.lease.release(p) {
-                tracing::error!("control could not be given up after a journal failure: {e}");
+            // A holder taking again keeps what it had (and was journalled).
+            if !held_already {
+                match self.lease.release(p) {
+                    Ok(()) => self.events.publish(&Event::Control {
+                        holder: None,
+                        taken_from: None,
+                        reason: Some("the journal could not record the takeover".into()),
+                    }),
+                    Err(e) => tracing::error!("control could not be given up after a journal failure: {e}"),
+                }
             }
             return Err(ConsoleError::Unavailable(
                 "the control change could not be journalled".into(),

@@ -248,6 +248,7 @@ impl Console {
     pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
         self.access.require(p)?;
         self.trials.can_reset()?;
+        let trips = self.trials.trips();
         if !self.writer.durable(
             Entry::new(EntryKind::EmergencyStopReset, p.name.clone()),
             crate::journal::DURABLE_DEADLINE,
@@ -256,7 +257,8 @@ impl Console {
                 "the reset could not be journalled; the e-stop stays latched".into(),
             ));
         }
-        self.trials.reset()?;
+        // A stop pressed while the reset was being written wins: the latch stays.
+        self.trials.reset_unless_tripped_since(trips)?;
         self.events.publish(&Event::EmergencyStop {
             by: p.name.clone(),
             latched: false,

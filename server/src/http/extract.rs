@@ -140,6 +140,15 @@ impl<T: DeserializeOwned + Default> FromRequest<AppState> for OptionalBody<T> {
         if bytes.trim_ascii().is_empty() {
             return Ok(OptionalBody(T::default()));
         }
+        // An object and nothing else (serde would take an array as a
+        // struct's fields in order).
+        if !bytes.trim_ascii().starts_with(b"{") {
+            return Err(ApiError::new(
+                axum::http::StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid",
+                "request body: a JSON object, or no body at all for the defaults",
+            ));
+        }
         serde_json::from_slice(&bytes).map(OptionalBody).map_err(|e| {
             ApiError::new(
                 axum::http::StatusCode::UNPROCESSABLE_ENTITY,

@@ -50,7 +50,7 @@ pub fn json() -> &'static str {
 /// An optional request body is written `required: false` with its schema,
 /// not as a required `oneOf [schema, null]` (utoipa's form for `Option<T>`):
 /// generated clients then send no body when none is given. The server
-/// takes an empty body and `null` alike.
+/// takes no body as the defaults and refuses `null` and other non-objects.
 fn optional_bodies(doc: &mut serde_json::Value) {
     let Some(paths) = doc.get_mut("paths").and_then(|p| p.as_object_mut()) else {
         return;

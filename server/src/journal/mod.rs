@@ -232,6 +232,9 @@ impl Journal {
             SCHEMA_VERSION => {}
             found => return Err(JournalError::UnknownSchema { path, found }),
         }
+        // The audit prune's lookup (kind, then time); harmless when present.
+        conn.execute_batch("CREATE INDEX IF NOT EXISTS journal_by_kind_time ON journal(kind, at_unix_s);")
+            .map_err(err)?;
         let journal = Journal {
             path: path.clone(),
             conn: Mutex::new(conn),

@@ -201,16 +201,27 @@ fn prune(journal: &Journal, retention: Duration) -> bool {
     }
 }
 
+/// Entries written between two prune batches while a backlog is pruned, so
+/// the queue keeps draining.
+const ENTRIES_PER_BATCH: usize = 64;
+
 fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
     let mut pruned: Option<Instant> = None;
+    let mut written_since_batch = ENTRIES_PER_BATCH;
     loop {
+        let due = retention.is_some() && pruned.is_none_or(|t| t.elapsed() >= PRUNE_INTERVAL);
         let mut more = false;
         if let Some(r) = retention
-            && pruned.is_none_or(|t| t.elapsed() >= PRUNE_INTERVAL)
+            && due
         {
-            more = prune(journal, r);
-            if !more {
-                pruned = Some(Instant::now());
+            if written_since_batch >= ENTRIES_PER_BATCH || guard(&shared.lanes).waiting() == 0 {
+                more = prune(journal, r);
+                written_since_batch = 0;
+                if !more {
+                    pruned = Some(Instant::now());
+                }
+            } else {
+                more = true;
             }
         }
         let next = {
@@ -230,10 +241,11 @@ fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
                 if more {
                     break None;
                 }
-                // Wakes for the hourly prune too.
+                // Wakes for the hourly prune too, when it is due.
+                let until_prune = pruned.map_or(PRUNE_INTERVAL, |t| PRUNE_INTERVAL.saturating_sub(t.elapsed()));
                 let (woken, timeout) = shared
                     .wake
-                    .wait_timeout(lanes, PRUNE_INTERVAL)
+                    .wait_timeout(lanes, until_prune.max(Duration::from_millis(1)))
                     .unwrap_or_else(|e| e.into_inner());
                 lanes = woken;
                 if timeout.timed_out() {
@@ -255,5 +267,6 @@ fn write_loop(journal: &Journal, shared: &Shared, retention: Option<Duration>) {
             finish(d, written);
         }
         guard(&shared.lanes).writing -= 1;
+        written_since_batch += 1;
     }
 }

@@ -111,24 +111,50 @@ fn max_motion(states: &[(Duration, JointState)], from: &[f64]) -> f64 {
 }
 
 /// Streams `q` (the measured position) as the command for `duration`, one
-/// per period; the states seen, and whether the robot said it tracks and
-/// acknowledged the commands by the end.
-fn track(link: &mut dyn RobotLink, q: &[f64], duration: Duration) -> Result<(bool, u64), String> {
+/// per period. Stops at once, holding, if the robot moves away from `q` by
+/// more than `tolerance` or its state cannot be read (a controller with
+/// other units, joint order or offsets would move). `Ok` when the robot
+/// said it tracks and acknowledged the commands up to the last few.
+fn track(link: &mut dyn RobotLink, q: &[f64], tolerance: f64, duration: Duration) -> Result<(bool, u64), String> {
     let period = Duration::from_secs_f64(link.period_s());
     let start = Instant::now();
     let mut seq = 0;
     let mut last = None;
+    let stop = |link: &mut dyn RobotLink, why: String| {
+        if let Err(e) = link.hold() {
+            tracing::error!("link check: the hold failed: {e}");
+        }
+        Err(why)
+    };
     while start.elapsed() < duration {
         seq += 1;
-        link.send(seq, q)
-            .map_err(|e| format!("a command could not be sent: {e}"))?;
-        if let Ok(s) = link.state() {
-            last = Some(s);
+        if let Err(e) = link.send(seq, q) {
+            return stop(link, format!("a command could not be sent: {e}"));
+        }
+        match link.state() {
+            Ok(s) => {
+                let moved = s
+                    .positions
+                    .iter()
+                    .zip(q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                if moved > tolerance {
+                    return stop(
+                        link,
+                        format!("commanded to stay where it was, the robot moved {moved:.4} (stopped, holding)"),
+                    );
+                }
+                last = Some(s);
+            }
+            Err(e) => return stop(link, format!("commanded in place, its state failed: {e}")),
         }
         std::thread::sleep(period);
     }
     let last = last.ok_or("no state while commanded")?;
-    Ok((last.status == RobotStatus::Tracking, last.command_seq))
+    // Its acknowledgements must follow the commands, not stop at the first.
+    let acked_recently = last.command_seq + 12 >= seq;
+    Ok((last.status == RobotStatus::Tracking && acked_recently, last.command_seq))
 }
 
 fn heartbeat(link: &mut dyn RobotLink) {
@@ -164,7 +190,12 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     // R2: (tracking in place first, if asked) hold, then half a second of heartbeats.
     let mut tracked = String::new();
     if options.track_in_place {
-        match track(link, &before.positions, Duration::from_millis(500)) {
+        match track(
+            link,
+            &before.positions,
+            options.still_tolerance,
+            Duration::from_millis(500),
+        ) {
             Ok((true, acked)) if acked > 0 => tracked = format!("tracked in place (acknowledged up to {acked}), then "),
             Ok((tracking, acked)) => {
                 tracked =
@@ -207,7 +238,7 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     let mut tracked =
         "the robot was holding already: its watchdog was not exercised (--track-in-place does); ".to_string();
     if options.track_in_place {
-        tracked = match track(link, &held, Duration::from_millis(500)) {
+        tracked = match track(link, &held, options.still_tolerance, Duration::from_millis(500)) {
             Ok((true, acked)) if acked > 0 => format!("tracked in place (acknowledged up to {acked}), then silent: "),
             Ok((tracking, acked)) => {
                 format!("told to track in place it reported tracking = {tracking}, acknowledged {acked}: ")

@@ -33,6 +33,9 @@ struct Latest {
 struct Shared {
     session: Initiator,
     last_hello: Option<Instant>,
+    /// When the current session opened: it gets its confirm's time to be
+    /// heard before a new hello would replace it.
+    established: Option<Instant>,
     latest: Option<Latest>,
     stats: LinkStats,
 }
@@ -90,6 +93,7 @@ impl UdpLink {
         let shared = Arc::new(Mutex::new(Shared {
             session: Initiator::new(options.key.clone()),
             last_hello: None,
+            established: None,
             latest: None,
             stats: LinkStats::default(),
         }));
@@ -204,6 +208,7 @@ fn receive(
         match s.session.open(&buf[..n], arrival_ns) {
             Ok(Opened::Established { confirm, .. }) => {
                 s.stats.sessions += 1;
+                s.established = Some(arrival);
                 // States of the old session are void; the confirm switches
                 // the robot to the new one (heartbeats repeat it until the
                 // robot is heard).

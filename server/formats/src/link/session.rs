@@ -17,7 +17,7 @@
 //! should is stale. The robot streams to the address that confirmed the
 //! session and to no other.
 
-use std::collections::{HashSet, VecDeque};
+use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
 
 use super::key::{LinkKey, same};
@@ -32,6 +32,9 @@ pub const MAX_AGE_NS: u64 = 200_000_000;
 /// of this length, so it follows two clocks drifting apart (100 ppm is
 /// 1 ms per window) instead of refusing everything after an hour.
 pub const OFFSET_WINDOW_NS: u64 = 10_000_000_000;
+/// A confirm is accepted only this soon after the welcome it answers (on
+/// the robot's own clock): a captured confirm cannot be used later.
+pub const MAX_CONFIRM_AGE_NS: u64 = 2 * MAX_AGE_NS;
 /// Hellos the console waits an answer for at once (it says hello again
 /// every 100 ms; a slow robot's welcome to an earlier one still counts).
 pub const MAX_PENDING: usize = 4;
@@ -45,7 +48,7 @@ pub enum Refusal {
     Unauthenticated,
     #[error("seq {seq} is not above {newest}, the newest of this session")]
     Replayed { seq: u64, newest: u64 },
-    #[error("a confirm of a session this robot run already had")]
+    #[error("a confirm of a session this robot run already had, or of a welcome sent too long ago")]
     ReplayedConfirm,
     #[error("epoch {epoch:#018x} is no session of this end")]
     UnknownSession { epoch: u64 },
@@ -98,11 +101,6 @@ impl Window {
         {
             return Err(Refusal::Replayed { seq, newest });
         }
-        let start = *self.window_start_ns.get_or_insert(arrival_ns);
-        if arrival_ns.saturating_sub(start) >= OFFSET_WINDOW_NS {
-            self.previous_min = self.current_min.take();
-            self.window_start_ns = Some(arrival_ns);
-        }
         let delay = arrival_ns as i128 - send_time_ns as i128;
         let min = match (self.current_min, self.previous_min) {
             (Some(a), Some(b)) => a.min(b),
@@ -114,6 +112,16 @@ impl Window {
             return Err(Refusal::Stale {
                 age_ms: (above / 1_000_000) as u64,
             });
+        }
+        // Accepted. Only accepted datagrams move the window, and a minimum
+        // once learned is never forgotten: refused or missing datagrams
+        // cannot wipe the offset a replay is judged against.
+        let start = *self.window_start_ns.get_or_insert(arrival_ns);
+        if arrival_ns.saturating_sub(start) >= OFFSET_WINDOW_NS
+            && let Some(current) = self.current_min.take()
+        {
+            self.previous_min = Some(current);
+            self.window_start_ns = Some(arrival_ns);
         }
         // A forged early send time cannot pass the tag.
         self.current_min = Some(self.current_min.map_or(delay, |m| m.min(delay)));
@@ -139,6 +147,8 @@ enum End {
 pub struct Session {
     epoch: u64,
     console_nonce: Nonce,
+    /// The welcome's send time (robot clock), echoed in the confirm.
+    welcome_time_ns: u64,
     send_key: Option<LinkKey>,
     receive_key: Option<LinkKey>,
     sent: u64,
@@ -173,6 +183,7 @@ impl Session {
         Session {
             epoch,
             console_nonce: *console,
+            welcome_time_ns: 0,
             send_key,
             receive_key,
             sent: 0,
@@ -276,6 +287,7 @@ impl Initiator {
             let payload = match payload {
                 Payload::Heartbeat if !heard => Payload::Confirm {
                     console_nonce: s.console_nonce,
+                    welcome_time_ns: s.welcome_time_ns,
                 },
                 other => other,
             };
@@ -321,11 +333,19 @@ impl Initiator {
         if session.epoch != d.epoch {
             return Err(Refusal::Unauthenticated);
         }
+        session.welcome_time_ns = d.send_time_ns;
         // The welcome is the robot's seq 0 and teaches its clock.
         session.received.admit(d.seq, d.send_time_ns, arrival_ns)?;
         self.hellos.clear();
         let epoch = session.epoch;
-        let (_, confirm) = session.seal(Payload::Confirm { console_nonce }, arrival_ns);
+        let welcome_time_ns = d.send_time_ns;
+        let (_, confirm) = session.seal(
+            Payload::Confirm {
+                console_nonce,
+                welcome_time_ns,
+            },
+            arrival_ns,
+        );
         self.session = Some(session);
         self.heard_in_session = false;
         Ok(Opened::Established { epoch, confirm })
@@ -355,8 +375,9 @@ pub struct Responder {
     key: Option<LinkKey>,
     /// This run's secret, from which the robot's nonce for each hello comes.
     secret: LinkKey,
-    /// The console nonce of every session confirmed in this run.
-    confirmed: HashSet<Nonce>,
+    /// The console nonce of each session confirmed in this run, with its
+    /// welcome's time; kept while a confirm of that age could still pass.
+    confirmed: HashMap<Nonce, u64>,
     active: Option<(Session, SocketAddr)>,
 }
 
@@ -367,7 +388,7 @@ impl Responder {
         Responder {
             key,
             secret: LinkKey::new(secret).expect("a run secret of at least 16 bytes"),
-            confirmed: HashSet::new(),
+            confirmed: HashMap::new(),
             active: None,
         }
     }
@@ -386,8 +407,10 @@ impl Responder {
         self.active.as_mut().map(|(s, peer)| (*peer, s.seal(payload, now_ns).1))
     }
 
-    fn robot_nonce(&self, console: &Nonce) -> Nonce {
-        let tag = self.secret.tag_parts(&[b"ILC2 robot nonce", console]);
+    fn robot_nonce(&self, console: &Nonce, welcome_time_ns: u64) -> Nonce {
+        let tag = self
+            .secret
+            .tag_parts(&[b"ILC2 robot nonce", console, &welcome_time_ns.to_le_bytes()]);
         tag[..NONCE_BYTES].try_into().expect("16 bytes")
     }
 
@@ -399,7 +422,7 @@ impl Responder {
                 let Payload::Hello { nonce } = d.payload else {
                     return Err(Refusal::WrongDirection(d.payload.kind()));
                 };
-                let robot_nonce = self.robot_nonce(&nonce);
+                let robot_nonce = self.robot_nonce(&nonce, arrival_ns);
                 let session = Session::derive(self.key.as_ref(), &nonce, &robot_nonce, End::Robot);
                 let welcome = Datagram {
                     epoch: session.epoch,
@@ -441,16 +464,28 @@ impl Responder {
         // The nonce is read before the tag is checked only to derive the
         // key the tag is checked with.
         let unverified = super::wire::decode(&strip_tag(b)).map_err(Refusal::from_decode)?;
-        let Payload::Confirm { console_nonce } = unverified.payload else {
+        let Payload::Confirm {
+            console_nonce,
+            welcome_time_ns,
+        } = unverified.payload
+        else {
             return Err(Refusal::WrongDirection(unverified.payload.kind()));
         };
-        let robot_nonce = self.robot_nonce(&console_nonce);
+        // The welcome time is authentic once the tag verifies: it is part
+        // of the robot nonce the session key comes from.
+        let robot_nonce = self.robot_nonce(&console_nonce, welcome_time_ns);
         let mut session = Session::derive(self.key.as_ref(), &console_nonce, &robot_nonce, End::Robot);
         if session.epoch != epoch {
             return Err(Refusal::UnknownSession { epoch });
         }
         let (datagram, admitted) = session.open(b, arrival_ns)?;
-        if !self.confirmed.insert(console_nonce) {
+        if arrival_ns.saturating_sub(welcome_time_ns) > MAX_CONFIRM_AGE_NS {
+            return Err(Refusal::ReplayedConfirm);
+        }
+        // Older entries can go: their confirms fail the age check anyway.
+        self.confirmed
+            .retain(|_, t| arrival_ns.saturating_sub(*t) <= MAX_CONFIRM_AGE_NS);
+        if self.confirmed.insert(console_nonce, welcome_time_ns).is_some() {
             return Err(Refusal::ReplayedConfirm);
         }
         self.active = Some((session, from));
@@ -641,5 +676,48 @@ mod tests {
         let arrival = 72_000u64 * 100_000_000;
         let send = arrival - arrival / 10_000 - 1_000_000_000;
         assert!(matches!(w.admit(seq + 1, send, arrival), Err(Refusal::Stale { .. })));
+    }
+
+    #[test]
+    fn refused_datagrams_cannot_wipe_the_learned_offset() {
+        let mut w = Window::default();
+        for k in 1..=100u64 {
+            assert!(w.admit(k, k * 8_000_000, k * 8_000_000 + 500_000).is_ok());
+        }
+        // The sender falls silent; an attacker holds a captured datagram
+        // with a higher seq and sends it again and again, windows apart.
+        let captured_send = 101 * 8_000_000;
+        for tries in 1..=5u64 {
+            let arrival = captured_send + tries * 11 * OFFSET_WINDOW_NS / 10;
+            assert!(
+                matches!(w.admit(101, captured_send, arrival), Err(Refusal::Stale { .. })),
+                "try {tries}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_confirm_is_accepted_only_soon_after_its_welcome() {
+        let mut console = Initiator::new(key());
+        let mut robot = Responder::new(key(), SECRET);
+        let hello = console.hello([5; 16], 0);
+        let Ok(Received::Hello { reply }) = robot.open(&hello, from(), ROBOT_CLOCK) else {
+            panic!()
+        };
+        let Ok(Opened::Established { confirm, .. }) = console.open(&reply, 1_000) else {
+            panic!()
+        };
+        // Held back (captured, or lost and replayed) past the bound: refused.
+        assert_eq!(
+            robot.open(&confirm, from(), ROBOT_CLOCK + MAX_CONFIRM_AGE_NS + 1),
+            Err(Refusal::ReplayedConfirm)
+        );
+        assert_eq!(robot.peer(), None);
+        // In time: accepted once.
+        let mut fresh = Responder::new(key(), SECRET);
+        assert!(matches!(
+            fresh.open(&confirm, from(), ROBOT_CLOCK + 10_000),
+            Ok(Received::Datagram { new_session: true, .. })
+        ));
     }
 }

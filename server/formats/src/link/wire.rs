@@ -78,9 +78,10 @@ pub enum Payload {
     Hello { nonce: Nonce },
     /// Robot → console: the answer to one hello, with the robot's nonce.
     Welcome { console_nonce: Nonce, robot_nonce: Nonce },
-    /// Console → robot, under the new session: its hello's nonce, which
-    /// lets the robot derive the session and switch to it.
-    Confirm { console_nonce: Nonce },
+    /// Console → robot, under the new session: its hello's nonce and the
+    /// welcome's send time (the robot's clock), which let the robot derive
+    /// the session, judge its age, and switch to it.
+    Confirm { console_nonce: Nonce, welcome_time_ns: u64 },
 }
 
 impl Payload {
@@ -213,7 +214,14 @@ pub fn encode(d: &Datagram) -> Vec<u8> {
             put_positions(&mut out, positions);
         }
         Payload::Heartbeat | Payload::Hold => {}
-        Payload::Hello { nonce } | Payload::Confirm { console_nonce: nonce } => out.extend_from_slice(nonce),
+        Payload::Hello { nonce } => out.extend_from_slice(nonce),
+        Payload::Confirm {
+            console_nonce,
+            welcome_time_ns,
+        } => {
+            out.extend_from_slice(console_nonce);
+            out.extend_from_slice(&welcome_time_ns.to_le_bytes());
+        }
         Payload::Welcome {
             console_nonce,
             robot_nonce,
@@ -303,9 +311,10 @@ pub fn decode(b: &[u8]) -> Result<Datagram, DecodeError> {
             Payload::Hello { nonce: nonce_at(b, h) }
         }
         Kind::Confirm => {
-            exact(b, h + NONCE_BYTES)?;
+            exact(b, h + NONCE_BYTES + 8)?;
             Payload::Confirm {
                 console_nonce: nonce_at(b, h),
+                welcome_time_ns: u64_at(b, h + NONCE_BYTES),
             }
         }
         Kind::Welcome => {
@@ -370,7 +379,10 @@ mod tests {
             Payload::Heartbeat,
             Payload::Hold,
             Payload::Hello { nonce: [7; 16] },
-            Payload::Confirm { console_nonce: [8; 16] },
+            Payload::Confirm {
+                console_nonce: [8; 16],
+                welcome_time_ns: 77,
+            },
             Payload::Welcome {
                 console_nonce: [1; 16],
                 robot_nonce: [2; 16],

@@ -89,6 +89,21 @@ impl Interlock {
         self.request.store(0, Ordering::SeqCst);
     }
 
+    /// Resets only if no stop was requested since `trips` was read; a stop
+    /// racing the reset re-latches after it, so it is never lost.
+    pub fn reset_if_trips(&self, trips: u64) -> bool {
+        if self.trips() != trips {
+            return false;
+        }
+        self.reset();
+        // A trip between the check and the reset: latch again.
+        if self.trips() != trips {
+            self.latched.store(true, Ordering::SeqCst);
+            return false;
+        }
+        true
+    }
+
     pub fn trips(&self) -> u64 {
         self.trips.load(Ordering::SeqCst)
     }

@@ -104,10 +104,18 @@ impl Trials {
         Ok(())
     }
 
-    /// Clears the e-stop latch; refused while a trial is still stopping.
-    pub fn reset(&self) -> Result<()> {
+    /// Stops requested since start (a snapshot for [`Trials::reset_unless_tripped_since`]).
+    pub fn trips(&self) -> u64 {
+        self.interlock.trips()
+    }
+
+    /// Clears the e-stop latch unless another stop came after `trips` was
+    /// read (then it stays latched: 409); refused while a trial is still stopping.
+    pub fn reset_unless_tripped_since(&self, trips: u64) -> Result<()> {
         self.can_reset()?;
-        self.interlock.reset();
+        if !self.interlock.reset_if_trips(trips) {
+            return Err(ConsoleError::EstopLatched);
+        }
         Ok(())
     }
 
