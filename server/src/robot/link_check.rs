@@ -110,51 +110,93 @@ fn max_motion(states: &[(Duration, JointState)], from: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Streams `q` (the measured position) as the command for `duration`, one
-/// per period. Stops at once, holding, if the robot moves away from `q` by
-/// more than `tolerance` or its state cannot be read (a controller with
-/// other units, joint order or offsets would move). `Ok` when the robot
-/// said it tracks and acknowledged the commands up to the last few.
-fn track(link: &mut dyn RobotLink, q: &[f64], tolerance: f64, duration: Duration) -> Result<(bool, u64), String> {
+/// The states from `hold_within` on, and how they held against `from`.
+struct Settled {
+    states: usize,
+    not_holding: usize,
+    moved: f64,
+}
+
+impl Settled {
+    fn of(states: &[(Duration, JointState)], from: &[f64], hold_within: Duration) -> Settled {
+        let late: Vec<_> = states.iter().filter(|(t, _)| *t >= hold_within).cloned().collect();
+        Settled {
+            states: late.len(),
+            not_holding: late.iter().filter(|(_, s)| s.status != RobotStatus::Holding).count(),
+            moved: max_motion(&late, from),
+        }
+    }
+
+    fn held(&self, tolerance: f64) -> bool {
+        self.states > 0 && self.not_holding == 0 && self.moved <= tolerance
+    }
+}
+
+/// Streams `q` (the measured position) as the command for 500 ms, one per
+/// period. Stops at once, holding, if the robot moves away from `q` by more
+/// than `tolerance` or its state cannot be read (a controller with other
+/// units, joint order or offsets would move). `Ok` with what was seen when
+/// the robot said it tracks and its acknowledgements followed the commands;
+/// `Err` with what went wrong otherwise.
+fn track_in_place(link: &mut dyn RobotLink, q: &[f64], tolerance: f64) -> Result<String, String> {
     let period = Duration::from_secs_f64(link.period_s());
     let start = Instant::now();
-    let mut seq = 0;
-    let mut last = None;
+    let mut sent = 0;
+    let (mut first_ack, mut last) = (None, None);
     let stop = |link: &mut dyn RobotLink, why: String| {
         if let Err(e) = link.hold() {
             tracing::error!("link check: the hold failed: {e}");
         }
         Err(why)
     };
-    while start.elapsed() < duration {
-        seq += 1;
-        if let Err(e) = link.send(seq, q) {
+    while start.elapsed() < Duration::from_millis(500) {
+        sent += 1;
+        if let Err(e) = link.send(sent, q) {
             return stop(link, format!("a command could not be sent: {e}"));
         }
         match link.state() {
             Ok(s) => {
-                let moved = s
-                    .positions
-                    .iter()
-                    .zip(q)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max);
+                let moved = max_motion(&[(Duration::ZERO, s.clone())], q);
                 if moved > tolerance {
                     return stop(
                         link,
                         format!("commanded to stay where it was, the robot moved {moved:.4} (stopped, holding)"),
                     );
                 }
+                first_ack.get_or_insert(s.command_seq);
                 last = Some(s);
             }
             Err(e) => return stop(link, format!("commanded in place, its state failed: {e}")),
         }
         std::thread::sleep(period);
     }
-    let last = last.ok_or("no state while commanded")?;
-    // Its acknowledgements must follow the commands, not stop at the first.
-    let acked_recently = last.command_seq + 12 >= seq;
-    Ok((last.status == RobotStatus::Tracking && acked_recently, last.command_seq))
+    let (Some(first_ack), Some(last)) = (first_ack, last) else {
+        return Err("no state while commanded".into());
+    };
+    // The acknowledgements (the link's own seqs, one per command here) must
+    // follow the commands, not stop at the first.
+    let advanced = last.command_seq.saturating_sub(first_ack);
+    if last.status == RobotStatus::Tracking && advanced + 12 >= sent {
+        Ok(format!(
+            "tracked in place ({sent} commands, acknowledgements advanced by {advanced})"
+        ))
+    } else {
+        Err(format!(
+            "told to track in place it reported {:?}, its acknowledgements advanced by {advanced} over {sent} commands",
+            last.status
+        ))
+    }
+}
+
+/// What `track_in_place` found, as the finding's prefix, and whether it passed.
+fn tracked(link: &mut dyn RobotLink, q: &[f64], options: &CheckOptions, then: &str) -> (bool, String) {
+    if !options.track_in_place {
+        return (true, String::new());
+    }
+    match track_in_place(link, q, options.still_tolerance) {
+        Ok(seen) => (true, format!("{seen}, then {then}: ")),
+        Err(why) => (false, format!("{why}; then {then}: ")),
+    }
 }
 
 fn heartbeat(link: &mut dyn RobotLink) {
@@ -163,7 +205,8 @@ fn heartbeat(link: &mut dyn RobotLink) {
     }
 }
 
-/// Runs R1–R3 on a connected link; the robot ends holding. Never commands motion.
+/// Runs R1–R3 on a connected link; the robot ends holding. Commands
+/// nothing but the measured position, and that only with `track_in_place`.
 pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     let mut findings = Vec::new();
     // R1: one second of heartbeats.
@@ -188,44 +231,21 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
         return findings;
     };
     // R2: (tracking in place first, if asked) hold, then half a second of heartbeats.
-    let mut tracked = String::new();
-    if options.track_in_place {
-        match track(
-            link,
-            &before.positions,
-            options.still_tolerance,
-            Duration::from_millis(500),
-        ) {
-            Ok((true, acked)) if acked > 0 => tracked = format!("tracked in place (acknowledged up to {acked}), then "),
-            Ok((tracking, acked)) => {
-                tracked =
-                    format!("told to track in place it reported tracking = {tracking}, acknowledged {acked}; then ")
-            }
-            Err(e) => tracked = format!("{e}; then "),
-        }
-    }
+    let (tracked_ok, tracked_seen) = tracked(link, &before.positions, options, "held");
     let hold = link.hold();
     let states = watch(link, Duration::from_millis(500), &mut heartbeat);
-    let late: Vec<_> = states
-        .iter()
-        .filter(|(t, _)| *t >= options.hold_within)
-        .cloned()
-        .collect();
-    let not_holding = late.iter().filter(|(_, s)| s.status != RobotStatus::Holding).count();
-    let moved = max_motion(&late, &before.positions);
+    let settled = Settled::of(&states, &before.positions, options.hold_within);
     findings.push(Finding {
         requirement: Requirement::HoldOnCommand,
-        passed: hold.is_ok()
-            && (!options.track_in_place || tracked.starts_with("tracked"))
-            && !late.is_empty()
-            && not_holding == 0
-            && moved <= options.still_tolerance,
+        passed: hold.is_ok() && tracked_ok && settled.held(options.still_tolerance),
         detail: match hold {
             Err(e) => format!("the hold could not be sent: {e}"),
             Ok(()) => format!(
-                "{tracked}{} states from {} ms after the hold: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed)",
-                late.len(),
+                "{tracked_seen}{} states from {} ms after the hold: {} not holding, joints moved up to {:.4} (at most {} allowed)",
+                settled.states,
                 options.hold_within.as_millis(),
+                settled.not_holding,
+                settled.moved,
                 options.still_tolerance
             ),
         },
@@ -235,25 +255,12 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
     let held = states
         .last()
         .map_or(before.positions.clone(), |(_, s)| s.positions.clone());
-    let mut tracked =
-        "the robot was holding already: its watchdog was not exercised (--track-in-place does); ".to_string();
-    if options.track_in_place {
-        tracked = match track(link, &held, options.still_tolerance, Duration::from_millis(500)) {
-            Ok((true, acked)) if acked > 0 => format!("tracked in place (acknowledged up to {acked}), then silent: "),
-            Ok((tracking, acked)) => {
-                format!("told to track in place it reported tracking = {tracking}, acknowledged {acked}: ")
-            }
-            Err(e) => format!("{e}: "),
-        };
+    let (tracked_ok, mut tracked_seen) = tracked(link, &held, options, "silent");
+    if !options.track_in_place {
+        tracked_seen = "the robot was holding already: its watchdog was not exercised (--track-in-place does); ".into();
     }
     let states = watch(link, options.silence, &mut |_| {});
-    let late: Vec<_> = states
-        .iter()
-        .filter(|(t, _)| *t >= options.hold_within)
-        .cloned()
-        .collect();
-    let not_holding = late.iter().filter(|(_, s)| s.status != RobotStatus::Holding).count();
-    let moved = max_motion(&late, &held);
+    let settled = Settled::of(&states, &held, options.hold_within);
     let longest_gap = states
         .windows(2)
         .map(|w| w[1].0 - w[0].0)
@@ -261,16 +268,14 @@ pub fn check(link: &mut dyn RobotLink, options: &CheckOptions) -> Vec<Finding> {
         .unwrap_or(options.silence);
     findings.push(Finding {
         requirement: Requirement::HoldOnSilence,
-        passed: (!options.track_in_place || tracked.starts_with("tracked"))
-            && !late.is_empty()
-            && not_holding == 0
-            && moved <= options.still_tolerance
-            && longest_gap <= Duration::from_millis(50),
+        passed: tracked_ok && settled.held(options.still_tolerance) && longest_gap <= Duration::from_millis(50),
         detail: format!(
-            "{tracked}{} states from {} ms to {} ms of silence: {not_holding} not holding, joints moved up to {moved:.4} (at most {} allowed), longest gap between states {} ms (at most 50)",
-            late.len(),
+            "{tracked_seen}{} states from {} ms to {} ms of silence: {} not holding, joints moved up to {:.4} (at most {} allowed), longest gap between states {} ms (at most 50)",
+            settled.states,
             options.hold_within.as_millis(),
             options.silence.as_millis(),
+            settled.not_holding,
+            settled.moved,
             options.still_tolerance,
             longest_gap.as_millis()
         ),
