@@ -283,23 +283,9 @@ fn estop_under_load(config: &Path) {
     });
 }
 
-/// Serves `console` on a runtime of its own (as `serve` runs it: one worker
-/// per core), so the load and the timing clients run on another; its base URL.
+/// Serves `console` as `serve` does (see [`serve_with_estop`]); its base URL.
 fn serve(console: &Arc<Console>) -> String {
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let c = console.clone();
-    std::thread::spawn(move || {
-        let server_rt = tokio::runtime::Builder::new_multi_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        server_rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            axum::serve(listener, app(AppState::new(c))).await.unwrap()
-        })
-    });
-    format!("http://{}", addr_rx.recv().unwrap())
+    serve_with_estop(console).0
 }
 
 /// The clients' runtime: two workers, beside the server's.
@@ -474,7 +460,9 @@ fn steal_ms() -> f64 {
 }
 
 /// Serves `console` as `serve` does: the main listener on a multi-thread
-/// runtime, the e-stop's own listener on its thread; both addresses.
+/// runtime of its own (one worker per core), so the load and the timing
+/// clients run on another, and the e-stop's own listener on its thread;
+/// both addresses.
 fn serve_with_estop(console: &Arc<Console>) -> (String, String) {
     let estop = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let estop_addr = estop.local_addr().unwrap();
