@@ -142,6 +142,9 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
 pub const STOP_NOTICE: &str = "The console's stop is a software stop: the robot is told to hold, with power on (a category 2 stop). \
 It never replaces the robot's hardware emergency stop, which must be wired and within reach (docs/safety.md).";
 
+/// Said wherever a link without a key is opened.
+pub const INSECURE_NOTICE: &str = "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot";
+
 /// The configured UDP link, connected (the robot answered within 5 s).
 pub fn udp_link(robot: &LoadedRobot, server: &ServerConfig) -> Result<UdpLink> {
     let LinkConfig::Udp {
@@ -160,9 +163,7 @@ pub fn udp_link(robot: &LoadedRobot, server: &ServerConfig) -> Result<UdpLink> {
             Some(LinkKey::from_hex(hex).ok_or("[server.robot_link] key_hex must be hex of at least 16 bytes")?)
         }
         None => {
-            tracing::warn!(
-                "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
-            );
+            tracing::warn!("{INSECURE_NOTICE}");
             None
         }
     };
@@ -389,9 +390,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             LinkSecurity::Authenticated => println!("{STOP_NOTICE}"),
             LinkSecurity::InsecureNoKey => {
                 println!("{STOP_NOTICE}");
-                println!(
-                    "WARNING: the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot"
-                );
+                println!("WARNING: {INSECURE_NOTICE}");
             }
         }
         let (close_http, http_closed) = tokio::sync::oneshot::channel::<()>();

@@ -227,8 +227,7 @@ impl Console {
 
     /// Stops any trial at once and latches until an operator resets it.
     /// Honoured from any authenticated caller. Touches only atomics and
-    /// channels: the control thread sends the hold within one period.
-    /// Latches the e-stop and wakes the control thread; never blocks.
+    /// channels: the control thread sends the hold within one period; never blocks.
     pub fn emergency_stop(&self, p: &Principal) {
         // Told and journalled once per latch (one atomic swap decides, so
         // two stops at once, as the browser sends them, count once):
@@ -257,8 +256,18 @@ impl Console {
                 "the reset could not be journalled; the e-stop stays latched".into(),
             ));
         }
-        // A stop pressed while the reset was being written wins: the latch stays.
-        self.trials.reset_unless_tripped_since(trips)?;
+        // A stop pressed while the reset was being written wins: the latch
+        // stays, and the journal says so after the reset it already has.
+        if let Err(e) = self.trials.reset_unless_tripped_since(trips) {
+            if matches!(e, ConsoleError::EstopLatched) {
+                self.writer.urgent(
+                    Entry::new(EntryKind::EmergencyStop, "console").detail(serde_json::json!({
+                        "reason": "a stop arrived while the reset was being written; the reset did not take effect"
+                    })),
+                );
+            }
+            return Err(e);
+        }
         self.events.publish(&Event::EmergencyStop {
             by: p.name.clone(),
             latched: false,
