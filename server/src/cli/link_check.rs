@@ -6,8 +6,9 @@
 use std::path::PathBuf;
 
 use super::anyhow_lite::Result;
-use super::serve::udp_link;
+use super::serve::{safety_limits, udp_link};
 use crate::config::{ConfigSource, load_robot_from, load_server_from};
+use crate::robot::SafeLink;
 use crate::robot::link_check::{CheckOptions, check};
 
 #[derive(Debug, clap::Args)]
@@ -38,7 +39,10 @@ pub fn run(args: &LinkCheckArgs) -> Result<()> {
     } else {
         println!("link-check sends heartbeats and one hold only; keep the hardware emergency stop within reach.");
     }
-    let mut link = udp_link(&robot, &server).map_err(|e| format!("R1 fails: {e}"))?;
+    // The safety wrapper as for any trial: even the in-place commands of
+    // `--track-in-place` pass the joint limits and the step bound.
+    let udp = udp_link(&robot, &server).map_err(|e| format!("R1 fails: {e}"))?;
+    let mut link = SafeLink::new(udp, safety_limits(&robot));
     let options = CheckOptions {
         track_in_place: args.track_in_place,
         ..CheckOptions::for_rate(server.control_rate_hz)
