@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use super::link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
-use ilc_formats::link::{Initiator, LinkKey, Nonce, Opened, Payload, Refusal};
+use ilc_formats::link::{Initiator, LinkKey, Nonce, Opened, Payload, Refusal, RefusalCounter};
 
 /// Between hellos while the robot does not answer.
 const HELLO_INTERVAL: Duration = Duration::from_millis(100);
@@ -174,14 +174,15 @@ impl UdpLink {
 }
 
 fn count(stats: &mut LinkStats, refusal: &Refusal) {
-    match refusal {
-        Refusal::Replayed { .. } | Refusal::ReplayedConfirm => stats.replayed += 1,
-        Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => stats.foreign_session += 1,
-        Refusal::Stale { .. } => stats.stale += 1,
-        Refusal::Unauthenticated => stats.unauthenticated += 1,
-        Refusal::Stray { .. } => stats.stray += 1,
-        Refusal::Malformed(_) | Refusal::WrongDirection(_) => stats.malformed += 1,
-    }
+    let counter = match refusal.counter() {
+        RefusalCounter::Replayed => &mut stats.replayed,
+        RefusalCounter::ForeignSession => &mut stats.foreign_session,
+        RefusalCounter::Stale => &mut stats.stale,
+        RefusalCounter::Unauthenticated => &mut stats.unauthenticated,
+        RefusalCounter::Stray => &mut stats.stray,
+        RefusalCounter::Malformed => &mut stats.malformed,
+    };
+    *counter += 1;
 }
 
 fn receive(

@@ -12,7 +12,7 @@ use super::world::{SimLink, SimMocap};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
 use crate::trial::{Pacer, RealTime};
-use ilc_formats::link::{LinkKey, Payload, Received, Refusal, Responder, RobotStatus};
+use ilc_formats::link::{LinkKey, Payload, Received, Refusal, RefusalCounter, Responder, RobotStatus};
 use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 
 /// The robot holds if the console is silent for this long.
@@ -46,14 +46,15 @@ pub struct RobotLinkCounts {
 
 impl RobotLinkCounts {
     fn refused(&mut self, r: &Refusal) {
-        match r {
-            Refusal::Replayed { .. } | Refusal::ReplayedConfirm => self.replayed += 1,
-            Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => self.foreign_session += 1,
-            Refusal::Stale { .. } => self.stale += 1,
-            Refusal::Unauthenticated => self.unauthenticated += 1,
-            Refusal::Stray { .. } => self.stray += 1,
-            Refusal::Malformed(_) | Refusal::WrongDirection(_) => self.malformed += 1,
-        }
+        let counter = match r.counter() {
+            RefusalCounter::Replayed => &mut self.replayed,
+            RefusalCounter::ForeignSession => &mut self.foreign_session,
+            RefusalCounter::Stale => &mut self.stale,
+            RefusalCounter::Unauthenticated => &mut self.unauthenticated,
+            RefusalCounter::Stray => &mut self.stray,
+            RefusalCounter::Malformed => &mut self.malformed,
+        };
+        *counter += 1;
     }
 }
 

@@ -8,8 +8,8 @@ mod wire;
 
 pub use key::{LinkKey, TAG_BYTES};
 pub use session::{
-    Admitted, Initiator, MAX_AGE_NS, MAX_CONFIRM_AGE_NS, MAX_PENDING, Opened, Received, Refusal, Responder, Session,
-    Window,
+    Admitted, Initiator, MAX_AGE_NS, MAX_CONFIRM_AGE_NS, MAX_PENDING, OFFSET_WINDOW_NS, Opened, Received, Refusal,
+    RefusalCounter, Responder, Session, Window,
 };
 pub use wire::{
     Datagram, DecodeError, FLAG_AUTHENTICATED, HEADER_BYTES, Header, Kind, MAGIC, MAX_JOINTS, NONCE_BYTES, Nonce,

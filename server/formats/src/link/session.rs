@@ -62,7 +62,30 @@ pub enum Refusal {
     WrongDirection(Kind),
 }
 
+/// The counter a refusal goes to, at either end (docs/robot-link-protocol.md
+/// names them): decided here once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RefusalCounter {
+    Replayed,
+    ForeignSession,
+    Stale,
+    Unauthenticated,
+    Stray,
+    Malformed,
+}
+
 impl Refusal {
+    pub fn counter(&self) -> RefusalCounter {
+        match self {
+            Refusal::Replayed { .. } | Refusal::ReplayedConfirm => RefusalCounter::Replayed,
+            Refusal::UnknownSession { .. } | Refusal::UnexpectedWelcome => RefusalCounter::ForeignSession,
+            Refusal::Stale { .. } => RefusalCounter::Stale,
+            Refusal::Unauthenticated => RefusalCounter::Unauthenticated,
+            Refusal::Stray { .. } => RefusalCounter::Stray,
+            Refusal::Malformed(_) | Refusal::WrongDirection(_) => RefusalCounter::Malformed,
+        }
+    }
+
     fn from_decode(e: DecodeError) -> Refusal {
         match e {
             DecodeError::Unauthenticated | DecodeError::BadTag => Refusal::Unauthenticated,
@@ -369,7 +392,8 @@ pub enum Received {
 }
 
 /// The robot's end: answers hellos without keeping anything, switches to a
-/// session when the console's confirm of it verifies (once per robot run),
+/// session when the console's confirm of it verifies (once, and only soon
+/// after its welcome),
 /// and streams to the address that confirm came from.
 pub struct Responder {
     key: Option<LinkKey>,
@@ -459,7 +483,8 @@ impl Responder {
     }
 
     /// A confirm of a session other than the active one: derived from its
-    /// console nonce, verified, and accepted once per run.
+    /// console nonce and welcome time, verified, and accepted once, within
+    /// [`MAX_CONFIRM_AGE_NS`] of its welcome.
     fn confirm(&mut self, b: &[u8], epoch: u64, from: SocketAddr, arrival_ns: u64) -> Result<Received, Refusal> {
         // The nonce is read before the tag is checked only to derive the
         // key the tag is checked with.
