@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Instant;
 
-use crate::access::{ControlLease, Principal, Takeover, Tickets, TokenStore};
+use crate::access::{ControlLease, Principal, Takeover, Tickets, TokenStore, host_name, origin_host};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, JournalWriter};
@@ -148,21 +148,31 @@ impl Access {
     /// Whether a page from `origin` may open the WebSocket of the console
     /// reached as `host`: one of the configured origins, or, with none
     /// configured, the console's own host.
-    /// The config names the allowed origins (instead of "the console's own host").
-    pub fn has_allowed_origins(&self) -> bool {
-        !self.allowed_origins.is_empty()
+    pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
+        self.origin_matches(origin, host, false)
     }
 
-    pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
-        let origin = origin.trim_end_matches('/').to_ascii_lowercase();
+    /// The same for the e-stop's own listener, on another port of the
+    /// console's host: with no origins configured, any port of `host`.
+    pub fn origin_allowed_any_port(&self, origin: &str, host: &str) -> bool {
+        self.origin_matches(origin, host, true)
+    }
+
+    fn origin_matches(&self, origin: &str, host: &str, any_port: bool) -> bool {
         if !self.allowed_origins.is_empty() {
-            return self.allowed_origins.contains(&origin);
+            return self
+                .allowed_origins
+                .contains(&origin.trim_end_matches('/').to_ascii_lowercase());
         }
-        let origin_host = origin
-            .strip_prefix("http://")
-            .or_else(|| origin.strip_prefix("https://"))
-            .unwrap_or("");
-        !host.is_empty() && origin_host == host.to_ascii_lowercase()
+        let (origin_host, host) = (origin_host(origin), host.to_ascii_lowercase());
+        let name = |h: &str| {
+            if any_port {
+                host_name(h).to_string()
+            } else {
+                h.to_string()
+            }
+        };
+        !host.is_empty() && name(&origin_host) == name(&host)
     }
 
     /// The caller behind a WebSocket ticket (spent by this call).

@@ -205,8 +205,8 @@ impl Console {
 
     /// Whether a browser page from `origin` may open the WebSocket of a
     /// console reached as `host`.
-    pub fn has_allowed_origins(&self) -> bool {
-        self.access.has_allowed_origins()
+    pub fn origin_allowed_any_port(&self, origin: &str, host: &str) -> bool {
+        self.access.origin_allowed_any_port(origin, host)
     }
 
     pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {

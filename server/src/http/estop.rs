@@ -56,7 +56,8 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
         .get(header::HOST)
         .and_then(|h| h.to_str().ok())
         .unwrap_or("");
-    if !origin_allowed(&s, &origin, host) {
+    // The console's page comes from the same host, another port.
+    if !s.console.origin_allowed_any_port(&origin, host) {
         return (StatusCode::FORBIDDEN, "origin not allowed").into_response();
     }
     let is_preflight = req.method() == Method::OPTIONS;
@@ -80,21 +81,6 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
         HeaderValue::from_static(PREFLIGHT_MAX_AGE_S),
     );
     resp
-}
-
-/// The configured origins, or by default any origin on this request's host
-/// (the console's page comes from the same host, another port).
-fn origin_allowed(s: &AppState, origin: &str, host: &str) -> bool {
-    let host_only = |h: &str| h.rsplit_once(':').map_or(h, |(name, _)| name).to_ascii_lowercase();
-    let origin_host = origin
-        .trim_end_matches('/')
-        .strip_prefix("http://")
-        .or_else(|| origin.strip_prefix("https://"))
-        .unwrap_or("");
-    if s.console.has_allowed_origins() {
-        return s.console.origin_allowed(origin, host);
-    }
-    !host.is_empty() && host_only(origin_host) == host_only(host)
 }
 
 /// Serves `listener` on a thread of its own ("estop-http") with a

@@ -85,7 +85,7 @@ async fn security_headers(
         req.headers().get(header::HOST).and_then(|h| h.to_str().ok()),
     ) {
         (Some(port), Some(host)) => {
-            let name = host.rsplit_once(':').map_or(host, |(name, _)| name);
+            let name = crate::access::host_name(host);
             name.chars()
                 .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '[' | ']' | ':'))
                 .then(|| format!("http://{name}:{port}"))
