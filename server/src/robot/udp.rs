@@ -139,14 +139,19 @@ impl UdpLink {
     /// Sends a hello unless one went out less than [`HELLO_INTERVAL`] ago.
     fn hello(&mut self) -> Result<(), LinkError> {
         let now = self.now_ns();
+        if guard(&self.shared)
+            .last_hello
+            .is_some_and(|t| t.elapsed() < HELLO_INTERVAL)
+        {
+            return Ok(());
+        }
+        // The system call outside the lock the receiver thread takes.
+        let nonce = fresh_nonce();
         let bytes = {
             let mut s = guard(&self.shared);
-            if s.last_hello.is_some_and(|t| t.elapsed() < HELLO_INTERVAL) {
-                return Ok(());
-            }
             s.last_hello = Some(Instant::now());
             s.stats.hellos_sent += 1;
-            s.session.hello(fresh_nonce(), now)
+            s.session.hello(nonce, now)
         };
         self.socket.send_to(&bytes, self.peer).map_err(io)?;
         Ok(())
