@@ -28,4 +28,5 @@ mod natnet_negotiation;
 mod plots;
 mod robot_link;
 mod robot_sim;
+mod ros2_link;
 mod sweep;

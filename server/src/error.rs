@@ -35,6 +35,9 @@ pub enum ConsoleError {
     MissingPlanId { expected: PlanId },
     #[error("the emergency stop is latched; reset it first")]
     EstopLatched,
+    /// The link cannot take motion now (no controller listens, say).
+    #[error("the robot link is not ready: {0}")]
+    LinkNotReady(String),
     #[error("another trial is executing on the robot")]
     RobotBusy,
     /// Auto-approval was turned off (or narrowed) while the plan was made.

@@ -4,6 +4,8 @@
 //!
 //! - `clock`, `error`: the shared clocks; why a console action was refused.
 //! - `config`: robot, simulation and server configuration files.
+//! - `ros2`: ROS 2 over DDS (names, messages, QoS, discovery) for the
+//!   ROS 2 robot link and mocap.
 //! - `robot`, `mocap`, `sim`: the robot link (and its safety wrapper), motion
 //!   capture, and the simulated robot behind the same traits.
 //! - `trial`: executing one trial on a link while recording mocap.
@@ -38,6 +40,7 @@ pub mod learning;
 pub mod mocap;
 pub mod plots;
 pub mod recording;
+pub mod ros2;
 pub mod registration;
 pub mod report;
 pub mod robot;

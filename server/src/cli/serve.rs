@@ -14,7 +14,9 @@ use crate::config::{
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
-use crate::robot::{LinkSecurity, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
+use crate::mocap::{MocapSource, Ros2Mocap};
+use crate::ros2::Participant;
+use crate::robot::{LinkSecurity, RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, Pacing};
@@ -125,22 +127,58 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
                 pacing: server.pacing,
             })
         }
-        (LinkConfig::Udp { .. }, MocapConfig::Natnet(natnet)) => {
-            let link = udp_link(robot, server)?;
-            let mocap = NatNetClient::connect(natnet)?;
+        (LinkConfig::Sim, _) | (_, MocapConfig::Sim) => Err(
+            "the simulated robot and simulated mocap go together; a UDP or ROS 2 robot needs NatNet or ROS 2 mocap".into(),
+        ),
+        (link, mocap) => {
+            // One DDS participant for everything ROS 2, joined only if needed.
+            let mut participant = None;
+            let mut dds = || -> Result<Participant> {
+                if participant.is_none() {
+                    participant = Some(Participant::join(&server.ros2)?);
+                }
+                Ok(participant.clone().expect("joined above"))
+            };
+            let link: Box<dyn RobotLink> = match link {
+                LinkConfig::Ros2(config) => Box::new(SafeLink::new(ros2_link(robot, server, config, &dds()?)?, safety_limits(robot))),
+                _ => Box::new(SafeLink::new(udp_link(robot, server)?, safety_limits(robot))),
+            };
+            let mocap: Box<dyn MocapSource> = match mocap {
+                MocapConfig::Ros2(config) => Box::new(Ros2Mocap::open(&dds()?, config)?),
+                MocapConfig::Natnet(natnet) => Box::new(NatNetClient::connect(natnet)?),
+                MocapConfig::Sim => unreachable!("matched above"),
+            };
             Ok(Hardware {
-                link: Box::new(SafeLink::new(link, safety_limits(robot))),
-                mocap: Box::new(mocap),
+                link,
+                mocap,
                 pacing: Pacing::Realtime,
             })
         }
-        _ => Err("the simulated robot and simulated mocap go together; a UDP robot needs NatNet mocap".into()),
     }
+}
+
+/// The configured ROS 2 link, with the robot's first joint state in.
+pub fn ros2_link(
+    robot: &LoadedRobot,
+    server: &ServerConfig,
+    config: &Ros2LinkConfig,
+    participant: &Participant,
+) -> Result<Ros2Link> {
+    let joints = robot.model.joints().iter().map(|j| j.name.clone()).collect();
+    let mut link = Ros2Link::open(participant, config, joints, 1.0 / server.control_rate_hz)?;
+    link.wait_connected(Duration::from_secs_f64(config.connect_timeout_s))?;
+    if let Err(e) = link.readiness() {
+        tracing::warn!("{e}: approval is refused until one is");
+    }
+    Ok(link)
 }
 
 /// Said once at start-up on a real robot link (docs/safety.md).
 pub const STOP_NOTICE: &str = "The console's stop is a software stop: the robot is told to hold, with power on (a category 2 stop). \
 It never replaces the robot's hardware emergency stop, which must be wired and within reach (docs/safety.md).";
+
+/// Said when a ROS 2 link is opened.
+pub const DDS_NOTICE: &str = "the ROS 2 link runs on plain DDS, as ROS 2 does without SROS2: anyone on the DDS domain can command or impersonate the robot; keep the robot network isolated (docs/ros2.md)";
 
 /// Said wherever a link without a key is opened.
 pub const INSECURE_NOTICE: &str = "the robot link has no key (insecure_no_key = true): anyone on the robot network can command or impersonate the robot";
@@ -353,6 +391,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             .then(|| Duration::from_secs_f64(server.audit_retention_days * 86_400.0)),
         mocap_up_axis: match &server.mocap {
             MocapConfig::Natnet(n) => n.up_axis,
+            MocapConfig::Ros2(r) => r.up_axis,
             MocapConfig::Sim => Default::default(),
         },
         ..ConsoleOptions::new(robot, data_dir.clone(), tokens)
@@ -391,6 +430,10 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             LinkSecurity::InsecureNoKey => {
                 println!("{STOP_NOTICE}");
                 println!("WARNING: {INSECURE_NOTICE}");
+            }
+            LinkSecurity::UnsecuredDds => {
+                println!("{STOP_NOTICE}");
+                println!("WARNING: {DDS_NOTICE}");
             }
         }
         let (close_http, http_closed) = tokio::sync::oneshot::channel::<()>();

@@ -48,6 +48,8 @@ pub enum LinkConfig {
         #[serde(default)]
         insecure_no_key: bool,
     },
+    /// A ros2_control robot over ROS 2 (DDS settings in `[server.ros2]`).
+    Ros2(Box<crate::robot::Ros2LinkConfig>),
 }
 
 fn default_local() -> String {
@@ -68,6 +70,8 @@ pub enum MocapConfig {
     Sim,
     /// OptiTrack Motive over NatNet (boxed: far larger than `Sim`).
     Natnet(Box<crate::mocap::natnet::NatNetConfig>),
+    /// A ROS 2 `geometry_msgs/PoseStamped` topic (`vrpn_mocap`, `natnet_ros2`).
+    Ros2(Box<crate::mocap::Ros2MocapConfig>),
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -90,6 +94,8 @@ pub struct ServerConfig {
     pub tokens: Vec<TokenConfig>,
     pub robot_link: LinkConfig,
     pub mocap: MocapConfig,
+    /// The DDS domain and discovery of a ROS 2 link or mocap.
+    pub ros2: crate::ros2::Ros2Config,
     /// Real-time scheduling of the control thread.
     pub realtime: RealtimeRequest,
     /// Largest difference between the measured start and the last held
@@ -129,6 +135,7 @@ impl Default for ServerConfig {
             tokens: Vec::new(),
             robot_link: LinkConfig::Sim,
             mocap: MocapConfig::Sim,
+            ros2: crate::ros2::Ros2Config::default(),
             realtime: RealtimeRequest::default(),
             start_tolerance: 0.05,
             tool_check_m: 0.3,
@@ -182,6 +189,18 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
                 message: message.into(),
             });
         }
+    }
+    let ros2_message = match (&s.robot_link, &s.mocap) {
+        (LinkConfig::Ros2(link), _) if link.validate().is_err() => link.validate().err(),
+        (_, MocapConfig::Ros2(mocap)) if mocap.validate().is_err() => mocap.validate().err(),
+        (LinkConfig::Ros2(_), _) | (_, MocapConfig::Ros2(_)) => s.ros2.validate().err().map(|e| e.to_string()),
+        _ => None,
+    };
+    if let Some(message) = ros2_message {
+        return Err(ConfigError::Parse {
+            path: source.path(),
+            message,
+        });
     }
     if !(s.audit_retention_days.is_finite() && (0.0..=36_500.0).contains(&s.audit_retention_days)) {
         return Err(ConfigError::Parse {

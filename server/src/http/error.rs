@@ -59,6 +59,7 @@ impl From<ConsoleError> for ApiError {
             | ConsoleError::NothingPending(_) => (StatusCode::CONFLICT, "conflict"),
             ConsoleError::StalePlan { .. } | ConsoleError::MissingPlanId { .. } => (StatusCode::CONFLICT, "stale_plan"),
             ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
+            ConsoleError::LinkNotReady(_) => (StatusCode::CONFLICT, "link_not_ready"),
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
             ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
             ConsoleError::AutoApprovalWithdrawn => (StatusCode::CONFLICT, "conflict"),

@@ -3,7 +3,9 @@
 
 mod align;
 pub mod natnet;
+mod ros2;
 mod source;
 
 pub use align::{AlignedPoses, align_to_timeline};
+pub use ros2::{Ros2Mocap, Ros2MocapConfig};
 pub use source::{MocapError, MocapFrame, MocapHealth, MocapSource};

@@ -23,6 +23,10 @@ pub enum MocapError {
     Untracked,
     #[error("motion capture I/O failed: {0}")]
     Io(String),
+    /// The stream is published, but in a way the console cannot receive
+    /// (a ROS 2 QoS or type mismatch): nothing would arrive in the trial.
+    #[error("motion capture cannot be received: {0}")]
+    Incompatible(String),
 }
 
 /// How the mocap stream is doing, between and during trials (`/api/status`).
@@ -46,6 +50,8 @@ pub struct MocapHealth {
     pub latency_ms: Option<f64>,
     /// Time since the last frame (ms); `None` before the first.
     pub last_frame_age_ms: Option<f64>,
+    /// The ROS 2 pose topic as discovery sees it (ROS 2 sources only).
+    pub topic: Option<crate::ros2::TopicHealth>,
 }
 
 /// A stream of tool frames.

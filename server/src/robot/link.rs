@@ -31,6 +31,9 @@ pub enum LinkError {
     NotAcknowledged { sent: u64, acked: u64, periods: usize },
     #[error("no session with the robot: it has not answered the console's hello")]
     NoSession,
+    /// Nothing subscribes to the topic the commands go to.
+    #[error("no controller is listening on {topic}")]
+    NoListener { topic: String },
 }
 
 /// Transport counters of a link (zero for in-process backends).
@@ -76,6 +79,9 @@ pub enum LinkSecurity {
     /// `insecure_no_key = true`: replays are refused, but anyone on the
     /// robot network can command or impersonate the robot.
     InsecureNoKey,
+    /// ROS 2 over plain DDS (no DDS Security), as ROS 2 runs without SROS2:
+    /// anyone on the DDS domain can command or impersonate the robot.
+    UnsecuredDds,
 }
 
 /// A joint-position robot at the control rate. `send` is called once per
@@ -94,6 +100,25 @@ pub trait RobotLink: Send {
     /// Tells an idle robot the console is alive (and where to send states).
     fn heartbeat(&mut self) -> Result<(), LinkError> {
         Ok(())
+    }
+    /// Whether the link needs the whole approved motion before its first
+    /// period (a trajectory controller); then `plan` is called with it.
+    fn wants_plan(&self) -> bool {
+        false
+    }
+    /// The motion the next `send`s will stream, one row per period: the
+    /// link may send it ahead, and must refuse any other command.
+    fn plan(&mut self, _rows: &[Vec<f64>]) -> Result<(), LinkError> {
+        Ok(())
+    }
+    /// Whether motion could start now (e.g. a controller listens): approval
+    /// is refused with this error while it is one.
+    fn readiness(&self) -> Result<(), LinkError> {
+        Ok(())
+    }
+    /// The link's ROS 2 topics as discovery sees them (none for others).
+    fn topics(&self) -> Vec<crate::ros2::TopicHealth> {
+        Vec::new()
     }
     /// Transport counters.
     fn stats(&self) -> LinkStats {

@@ -39,6 +39,12 @@ impl<L: RobotLink> SafeLink<L> {
     }
 
     fn check(&self, positions: &[f64]) -> Result<(), LinkError> {
+        self.check_row(positions, self.last_command.as_deref(), self.last_measured.as_deref())
+    }
+
+    /// `positions` against the limits, the step from `prev` (the command
+    /// one period earlier) and from `measured`.
+    fn check_row(&self, positions: &[f64], prev: Option<&[f64]>, measured: Option<&[f64]>) -> Result<(), LinkError> {
         let n = self.inner.joint_count();
         if positions.len() != n {
             return Err(LinkError::JointCount {
@@ -58,7 +64,7 @@ impl<L: RobotLink> SafeLink<L> {
             }
         }
         let dt = self.inner.period_s();
-        if let Some(prev) = &self.last_command {
+        if let Some(prev) = prev {
             for k in 0..n {
                 let v = (positions[k] - prev[k]).abs() / dt;
                 if v > self.limits.max_velocity[k] * (1.0 + 1e-9) {
@@ -69,7 +75,7 @@ impl<L: RobotLink> SafeLink<L> {
                 }
             }
         }
-        if let Some(meas) = &self.last_measured {
+        if let Some(meas) = measured {
             let step = positions
                 .iter()
                 .zip(meas)
@@ -110,6 +116,30 @@ impl<L: RobotLink> RobotLink for SafeLink<L> {
     }
     fn heartbeat(&mut self) -> Result<(), LinkError> {
         self.inner.heartbeat()
+    }
+    fn wants_plan(&self) -> bool {
+        self.inner.wants_plan()
+    }
+    /// Every row is checked before the backend may send any: a trajectory
+    /// that would be refused midway never leaves. (Each row is checked
+    /// again as it is streamed, against the measured position too.)
+    fn plan(&mut self, rows: &[Vec<f64>]) -> Result<(), LinkError> {
+        let mut prev = self.last_command.clone();
+        for (i, row) in rows.iter().enumerate() {
+            let measured = if i == 0 { self.last_measured.as_deref() } else { None };
+            self.check_row(row, prev.as_deref(), measured).map_err(|e| match e {
+                LinkError::Safety(m) => LinkError::Safety(format!("planned period {i}: {m}")),
+                e => e,
+            })?;
+            prev = Some(row.clone());
+        }
+        self.inner.plan(rows)
+    }
+    fn readiness(&self) -> Result<(), LinkError> {
+        self.inner.readiness()
+    }
+    fn topics(&self) -> Vec<crate::ros2::TopicHealth> {
+        self.inner.topics()
     }
     fn stats(&self) -> super::LinkStats {
         self.inner.stats()

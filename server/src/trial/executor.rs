@@ -514,9 +514,23 @@ fn stream_trial(
     let approach_n = (approach_s / period).ceil() as usize;
     let settle_n = (options.settle_s / period).ceil() as usize;
     let grace = options.holding_grace_periods;
-    for i in 1..=approach_n + settle_n {
+    let approach = |i: usize| -> Vec<f64> {
         let s = minimum_jerk(i as f64 / approach_n as f64);
-        let q: Vec<f64> = start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect();
+        start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect()
+    };
+    let tail_n = (options.tail_s / period).ceil() as usize;
+    let last = commands.last().expect("non-empty");
+    if link.wants_plan() {
+        // A trajectory controller gets the whole motion before it starts.
+        let rows: Vec<Vec<f64>> = (1..=approach_n + settle_n)
+            .map(approach)
+            .chain(commands.iter().cloned())
+            .chain(std::iter::repeat_n(last.clone(), tail_n))
+            .collect();
+        link.plan(&rows)?;
+    }
+    for i in 1..=approach_n + settle_n {
+        let q = approach(i);
         if let Some(stop) = requested() {
             return Err(stop);
         }
@@ -566,8 +580,7 @@ fn stream_trial(
             frames: &frames[this_period..],
         });
     }
-    let last = commands.last().expect("non-empty");
-    for _ in 0..(options.tail_s / period).ceil() as usize {
+    for _ in 0..tail_n {
         if stream(link, pacer, &mut seq, last)
             .and_then(|_| link.state().map(|_| ()))
             .is_err()

@@ -41,6 +41,12 @@ pub struct HardwareStatus {
     /// The same for the last trial.
     pub trial_missed_periods: Option<u64>,
     pub link_stats: LinkStats,
+    /// Why motion cannot start now (no controller listens, say): approval
+    /// is refused while this is set. Refreshed every idle heartbeat.
+    pub link_not_ready: Option<String>,
+    /// The link's ROS 2 topics as discovery sees them (ROS 2 links only):
+    /// matched endpoints, QoS mismatches, the last message's age and rate.
+    pub link_topics: Vec<crate::ros2::TopicHealth>,
     /// The mocap stream now (refreshed every idle heartbeat and after each trial).
     pub mocap_health: crate::mocap::MocapHealth,
     pub last_mocap_frames: usize,
@@ -58,6 +64,8 @@ impl HardwareStatus {
         HardwareStatus {
             link: hardware.link.describe(),
             link_security: hardware.link.security(),
+            link_not_ready: hardware.link.readiness().err().map(|e| e.to_string()),
+            link_topics: hardware.link.topics(),
             mocap: hardware.mocap.describe(),
             control_rate_hz,
             mocap_rate_hz: hardware.mocap.rate_hz(),

@@ -63,6 +63,9 @@ impl Trials {
         if self.interlock.latched() {
             return Err(ConsoleError::EstopLatched);
         }
+        if let Some(reason) = self.runner.status().link_not_ready {
+            return Err(ConsoleError::LinkNotReady(reason));
+        }
         Ok(())
     }
 

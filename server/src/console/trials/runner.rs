@@ -275,8 +275,12 @@ fn idle_tick(hw: &mut Hardware, status: &Mutex<HardwareStatus>, held: &mut Held,
     }
     let state = hw.link.state();
     let mocap = hw.mocap.health();
+    let not_ready = hw.link.readiness().err().map(|e| e.to_string());
+    let topics = hw.link.topics();
     let mut st = guard(status);
     st.link_stats = hw.link.stats();
+    st.link_not_ready = not_ready;
+    st.link_topics = topics;
     st.mocap_health = mocap;
     st.idle_ticks += 1;
     match state {

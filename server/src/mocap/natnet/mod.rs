@@ -130,12 +130,7 @@ impl NatNetConfig {
 
     /// `base_from_world`, with the turn from a Y-up world first.
     pub fn registration(&self) -> Pose {
-        match self.up_axis {
-            UpAxis::Z => self.base_from_world.pose(),
-            UpAxis::Y => {
-                self.base_from_world.pose() * pose_from_xyz_rpy([0.0; 3], [std::f64::consts::FRAC_PI_2, 0.0, 0.0])
-            }
-        }
+        self.up_axis.registration(&self.base_from_world)
     }
 }
 
@@ -146,6 +141,16 @@ pub enum UpAxis {
     Y,
     #[default]
     Z,
+}
+
+impl UpAxis {
+    /// `base_from_world` of a Z-up world, with the turn from this axis first.
+    pub fn registration(self, base_from_world: &Offset) -> Pose {
+        match self {
+            UpAxis::Z => base_from_world.pose(),
+            UpAxis::Y => base_from_world.pose() * pose_from_xyz_rpy([0.0; 3], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
+        }
+    }
 }
 
 /// What the client received, counted since it connected.
@@ -717,6 +722,7 @@ impl MocapSource for NatNetClient {
             last_error: s.counters.last_error.clone(),
             latency_ms: s.latency_s.map(|l| l * 1e3),
             last_frame_age_ms: s.last_arrival.map(|t| now.duration_since(t).as_secs_f64() * 1e3),
+            topic: None,
         }
     }
     fn rate_hz(&self) -> f64 {

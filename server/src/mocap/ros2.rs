@@ -1,0 +1,211 @@
+//! Motion capture from a ROS 2 `geometry_msgs/PoseStamped` topic, as
+//! `vrpn_mocap`, `natnet_ros2` and `mocap4r2` publish rigid bodies: the
+//! pose is `base_from_world · world_from_body · body_from_tool`, the capture
+//! time the message's `header.stamp` on the console's clock.
+
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use ilc_core::kinematics::Pose;
+use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use serde::Deserialize;
+
+use super::natnet::{Offset, UpAxis};
+use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
+use crate::ros2::msgs::PoseStamped;
+use crate::ros2::{Participant, Qos, Reliability, Subscription, TopicHealth};
+
+fn default_rate() -> f64 {
+    120.0
+}
+fn default_qos() -> Reliability {
+    Reliability::BestEffort
+}
+
+/// `[server.mocap]` with `kind = "ros2"` (DDS settings in `[server.ros2]`).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2MocapConfig {
+    /// The tool's rigid body (`/vrpn_mocap/tool/pose`, say).
+    pub pose_topic: String,
+    /// `"best_effort"` (default: sensor data) or `"reliable"`.
+    #[serde(default = "default_qos")]
+    pub qos: Reliability,
+    /// The tool frame in the rigid-body frame.
+    #[serde(default)]
+    pub body_from_tool: Offset,
+    /// Registration: the mocap world frame in the robot base frame.
+    #[serde(default)]
+    pub base_from_world: Offset,
+    /// The mocap world's vertical axis, as for NatNet.
+    #[serde(default)]
+    pub up_axis: UpAxis,
+    /// The stream's nominal rate (Hz, 1–2000).
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+}
+
+impl Ros2MocapConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        crate::ros2::dds_topic_name(&self.pose_topic).map_err(|e| format!("[server.mocap] pose_topic: {e}"))?;
+        if !(self.rate_hz.is_finite() && (1.0..=2000.0).contains(&self.rate_hz)) {
+            return Err(format!("[server.mocap] rate_hz must be within 1–2000, got {}", self.rate_hz));
+        }
+        Ok(())
+    }
+}
+
+/// Silence for longer than this, in a trial, aborts it.
+const SILENCE: Duration = Duration::from_millis(500);
+/// Frames without the tool for longer than this abort a trial.
+const UNTRACKED: Duration = Duration::from_secs(1);
+/// How often discovery is asked whether the topic's publishers match.
+const MATCH_CHECK: Duration = Duration::from_millis(500);
+/// Frames kept between polls (the last minute at 120 Hz).
+const MAX_BUFFERED: usize = 8192;
+/// The reader's own history: what arrives between two idle heartbeats.
+const READER_DEPTH: i32 = 64;
+
+struct Inner {
+    poses: Subscription<PoseStamped>,
+    frames: Vec<MocapFrame>,
+    frames_total: u64,
+    untracked: u64,
+    untracked_since: Option<Instant>,
+    topic: TopicHealth,
+    checked: Option<Instant>,
+}
+
+pub struct Ros2Mocap {
+    inner: Mutex<Inner>,
+    rate_hz: f64,
+    base_from_world: Pose,
+    body_from_tool: Pose,
+    description: String,
+}
+
+/// A message's pose, or `None` for a quaternion that is no rotation (how
+/// some drivers say "not tracked").
+fn world_from_body(m: &PoseStamped) -> Option<Pose> {
+    let p = &m.pose;
+    let q = Quaternion::new(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z);
+    let n = q.norm();
+    if !(n.is_finite() && n > 1e-6) {
+        return None;
+    }
+    Some(Pose::from_parts(
+        Translation3::new(p.position.x, p.position.y, p.position.z),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+impl Ros2Mocap {
+    pub fn open(participant: &Participant, config: &Ros2MocapConfig) -> Result<Ros2Mocap, MocapError> {
+        config.validate().map_err(MocapError::Io)?;
+        let qos = Qos {
+            reliability: config.qos,
+            depth: READER_DEPTH,
+        };
+        let poses = Subscription::new(participant, &config.pose_topic, qos).map_err(|e| MocapError::Io(e.to_string()))?;
+        let topic = poses.health();
+        Ok(Ros2Mocap {
+            inner: Mutex::new(Inner {
+                poses,
+                frames: Vec::new(),
+                frames_total: 0,
+                untracked: 0,
+                untracked_since: None,
+                topic,
+                checked: None,
+            }),
+            rate_hz: config.rate_hz,
+            base_from_world: config.up_axis.registration(&config.base_from_world),
+            body_from_tool: config.body_from_tool.pose(),
+            description: format!("ros2 {} ({})", config.pose_topic, participant.describe()),
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Moves what arrived into the frame buffer.
+    fn drain(&self, inner: &mut Inner) {
+        let now_s = crate::clock::now_s();
+        let unix_now = crate::clock::unix_s_now();
+        let now = Instant::now();
+        for m in inner.poses.take(MAX_BUFFERED) {
+            let capture_time_s = if m.header.stamp.is_zero() {
+                now_s
+            } else {
+                m.header.stamp.unix_s() - unix_now + now_s
+            };
+            let pose = world_from_body(&m).map(|w| self.base_from_world * w * self.body_from_tool);
+            if pose.is_some() {
+                inner.untracked_since = None;
+            } else {
+                inner.untracked += 1;
+                inner.untracked_since.get_or_insert(now);
+            }
+            inner.frames_total += 1;
+            inner.frames.push(MocapFrame { capture_time_s, pose });
+        }
+        // Between trials nobody polls: keep the newest frames only.
+        if inner.frames.len() > MAX_BUFFERED {
+            let excess = inner.frames.len() - MAX_BUFFERED / 2;
+            inner.frames.drain(..excess);
+        }
+        if inner.checked.is_none_or(|t| t.elapsed() >= MATCH_CHECK) {
+            inner.topic = inner.poses.health();
+            inner.checked = Some(now);
+        }
+    }
+}
+
+impl MocapSource for Ros2Mocap {
+    fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
+        let mut inner = self.lock();
+        self.drain(&mut inner);
+        if inner.topic.matched == 0 && !inner.topic.unmatched.is_empty() {
+            return Err(MocapError::Incompatible(format!(
+                "{}: {}",
+                inner.topic.topic,
+                inner.topic.unmatched.join("; ")
+            )));
+        }
+        if inner.poses.last_arrival().is_some_and(|t| t.elapsed() > SILENCE) {
+            return Err(MocapError::Silent);
+        }
+        if inner.untracked_since.is_some_and(|t| t.elapsed() > UNTRACKED) {
+            return Err(MocapError::Untracked);
+        }
+        Ok(std::mem::take(&mut inner.frames))
+    }
+    fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+    fn describe(&self) -> String {
+        self.description.clone()
+    }
+    fn health(&self) -> MocapHealth {
+        let mut inner = self.lock();
+        self.drain(&mut inner);
+        // Fresh counts, and discovery's view as of the last check.
+        let mut topic = inner.poses.health();
+        topic.matched = inner.topic.matched;
+        topic.unmatched = inner.topic.unmatched.clone();
+        MocapHealth {
+            rate_hz: topic.rate_hz.unwrap_or(0.0),
+            frames: inner.frames_total,
+            untracked_frames: inner.untracked,
+            malformed: topic.malformed,
+            last_error: inner.poses.last_error().map(str::to_string),
+            last_frame_age_ms: topic.last_message_age_ms,
+            topic: Some(topic),
+            ..MocapHealth::default()
+        }
+    }
+    fn registration(&self) -> (Pose, Pose) {
+        (self.base_from_world, self.body_from_tool)
+    }
+}

@@ -1,0 +1,300 @@
+//! The ROS 2 robot link and mocap against a fake ros2_control robot written
+//! on another DDS implementation (Eclipse Cyclone DDS, from Python:
+//! `tests/ros2/fake_ros2_control.py`): discovery, names, types, CDR and QoS
+//! must all agree for anything to move. All traffic stays on loopback: the
+//! console's participant uses `discovery = "localhost"`, Cyclone DDS is
+//! configured on 127.0.0.1. Each test has its own DDS domain, so tests
+//! running side by side never see each other's topics.
+
+use crate::common;
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::server::*;
+use common::*;
+use ilc_console::cli::serve::safety_limits;
+use ilc_console::console::Hardware;
+use ilc_console::mocap::{Ros2Mocap, Ros2MocapConfig};
+use ilc_console::robot::{LinkError, Ros2Link, Ros2LinkConfig, Ros2Mode, SafeLink};
+use ilc_console::ros2::{Discovery, Participant, Reliability, Ros2Config};
+use ilc_console::trial::Pacing;
+use serde_json::Value;
+
+use crate::robot_sim::{call, plan_and_approve, short_task, wait_trials};
+
+const POSE_TOPIC: &str = "/vrpn_mocap/tool/pose";
+const PERIOD_S: f64 = 1.0 / 120.0;
+
+fn python() -> std::path::PathBuf {
+    let venv = repo().join("target/test-venv/bin/python");
+    std::env::var("ILC_TEST_PYTHON")
+        .map(Into::into)
+        .unwrap_or(if venv.exists() { venv } else { "python3".into() })
+}
+
+/// Whether Cyclone DDS's Python binding is there; when it is required
+/// (`tests/run.sh` installs it) its absence fails the test.
+fn cyclonedds_available() -> bool {
+    let ok = Command::new(python())
+        .args(["-c", "import cyclonedds.domain"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("ILC_REQUIRE_CYCLONEDDS").is_none(),
+            "Cyclone DDS's Python binding is missing from {}",
+            python().display()
+        );
+        eprintln!("note: Cyclone DDS's Python binding is missing; the ROS 2 interop test is skipped");
+    }
+    ok
+}
+
+/// The fake robot process; its JSON events collected as they come.
+struct Fake {
+    child: Child,
+    stdin: ChildStdin,
+    events: Arc<Mutex<Vec<Value>>>,
+    _dir: tempfile::TempDir,
+}
+
+impl Drop for Fake {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Fake {
+    fn start(domain: u16, extra: &[&str]) -> Fake {
+        let dir = tempfile::tempdir().unwrap();
+        // Loopback only: multicast on 127.0.0.1 and the unicast peer there.
+        let xml = write_temp(
+            dir.path(),
+            "cyclonedds.xml",
+            r#"<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1" multicast="true"/></Interfaces></General><Discovery><Peers><Peer address="127.0.0.1"/></Peers><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex></Discovery></Domain></CycloneDDS>"#,
+        );
+        let mut child = Command::new(python())
+            .arg(repo().join("tests/ros2/fake_ros2_control.py"))
+            .args(["--robot", repo().join("config/humanoid.toml").to_str().unwrap()])
+            .args(["--domain", &domain.to_string()])
+            .args(extra)
+            .env("CYCLONEDDS_URI", format!("file://{}", xml.display()))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let stdin = child.stdin.take().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let events = Arc::new(Mutex::new(Vec::new()));
+        let sink = events.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    sink.lock().unwrap().push(v);
+                }
+            }
+        });
+        let fake = Fake {
+            child,
+            stdin,
+            events,
+            _dir: dir,
+        };
+        fake.wait_for("the fake robot up", Duration::from_secs(30), |e| e["event"] == "ready");
+        fake
+    }
+
+    fn say(&mut self, command: &str) {
+        writeln!(self.stdin, "{command}").unwrap();
+        self.stdin.flush().unwrap();
+    }
+
+    fn events(&self, kind: &str) -> Vec<Value> {
+        self.events
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|e| e["event"] == kind)
+            .cloned()
+            .collect()
+    }
+
+    fn wait_for(&self, what: &str, timeout: Duration, f: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(e) = self.events.lock().unwrap().iter().find(|e| f(e)) {
+                return e.clone();
+            }
+            assert!(Instant::now() < deadline, "{what}: not within {timeout:?}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+fn participant(domain: u16) -> Participant {
+    Participant::join(&Ros2Config {
+        domain_id: Some(domain),
+        discovery: Discovery::Localhost,
+        peers: Vec::new(),
+    })
+    .unwrap()
+}
+
+fn link_config(mode: Ros2Mode) -> Ros2LinkConfig {
+    let mut c: Ros2LinkConfig = toml::from_str("").unwrap();
+    c.mode = mode;
+    // The fake robot is Python on a shared two-core machine.
+    c.silence_timeout_ms = 250.0;
+    c.connect_timeout_s = 30.0;
+    c
+}
+
+fn mocap_config(qos: Reliability) -> Ros2MocapConfig {
+    Ros2MocapConfig {
+        qos,
+        rate_hz: 120.0,
+        ..toml::from_str(&format!("pose_topic = \"{POSE_TOPIC}\"")).unwrap()
+    }
+}
+
+fn open_link(p: &Participant, mode: Ros2Mode) -> Result<Ros2Link, LinkError> {
+    let robot = humanoid();
+    let joints = robot.model.joints().iter().map(|j| j.name.clone()).collect();
+    let mut link = Ros2Link::open(p, &link_config(mode), joints, PERIOD_S)?;
+    link.wait_connected(Duration::from_secs(30))?;
+    Ok(link)
+}
+
+fn hardware(domain: u16, mode: Ros2Mode, mocap_qos: Reliability) -> Hardware {
+    let p = participant(domain);
+    let link = open_link(&p, mode).expect("the fake robot's joint states");
+    let mocap = Ros2Mocap::open(&p, &mocap_config(mocap_qos)).unwrap();
+    Hardware {
+        link: Box::new(SafeLink::new(link, safety_limits(&humanoid()))),
+        mocap: Box::new(mocap),
+        pacing: Pacing::Realtime,
+    }
+}
+
+async fn status_until(http: &reqwest::Client, base: &str, what: &str, f: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let (_, st) = call(http, base, "GET", "/api/status", None).await;
+        if f(&st["hardware"]) {
+            return st;
+        }
+        assert!(Instant::now() < deadline, "{what}: {st}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+async fn session(http: &reqwest::Client, base: &str, task: Value) -> u64 {
+    call(http, base, "POST", "/api/control/take", None).await;
+    let (s, session) = call(http, base, "POST", "/api/sessions", Some(task)).await;
+    assert_eq!(s, 201, "{session}");
+    session["id"].as_u64().unwrap()
+}
+
+fn rows(v: &Value) -> Vec<Vec<f64>> {
+    serde_json::from_value(v.clone()).unwrap()
+}
+
+fn row(v: &Value) -> Vec<f64> {
+    serde_json::from_value(v.clone()).unwrap()
+}
+
+/// Waits until the fake robot has seen `n` more commands than `before`.
+async fn commands_seen(fake: &Fake, before: usize, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while fake.events("command").len() < before + n {
+        assert!(Instant::now() < deadline, "the fake robot saw no commands");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_within_a_period() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = 101;
+    let fake = Fake::start(domain, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware(domain, Ros2Mode::Stream, Reliability::BestEffort));
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    let st = status_until(&http, &base, "the controller discovered", |hw| {
+        hw["link_not_ready"].is_null() && hw["mocap_health"]["topic"]["matched"].as_u64() >= Some(1)
+    })
+    .await;
+    let hw = &st["hardware"];
+    assert_eq!(hw["link_security"], "unsecured_dds", "{hw}");
+    let topics = hw["link_topics"].as_array().unwrap();
+    assert_eq!(topics[0]["topic"], "/forward_position_controller/commands", "{hw}");
+    assert_eq!(topics[0]["type_name"], "std_msgs/msg/Float64MultiArray", "{hw}");
+    assert!(topics[0]["matched"].as_u64().unwrap() >= 1, "{hw}");
+    assert_eq!(topics[1]["topic"], "/joint_states", "{hw}");
+    assert!(topics[1]["matched"].as_u64().unwrap() >= 1, "{hw}");
+    assert!(topics[1]["rate_hz"].as_f64().unwrap() > 60.0, "{hw}");
+
+    let id = session(&http, &base, short_task()).await;
+    let mut e = Vec::new();
+    for trial in 1..=3u64 {
+        plan_and_approve(&http, &base, id, trial).await;
+        let trials = wait_trials(&http, &base, id, trial as usize).await;
+        let t = &trials[trial as usize - 1];
+        assert_eq!(t["outcome"], "completed", "{t}");
+        assert_eq!(t["learned_from"], true, "{t}");
+        assert!(t["mocap_gap_fraction"].as_f64().unwrap() < 0.05, "{t}");
+        e.push(t["e_norm"].as_f64().unwrap());
+    }
+    assert!(e[0] > 1e-3 && e[1] < e[0] && e[2] < e[1] && e[2] < e[0] / 3.0, "e_norm over ROS 2: {e:?}");
+
+    // What the fake controller received: trial 3's commands, every one, in
+    // order, at the trial rate.
+    let (_, data) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials/3"), None).await;
+    let commanded = rows(&data["data"]["commanded"]);
+    let seen = fake.events("command");
+    let received: Vec<Vec<f64>> = seen.iter().map(|c| row(&c["data"])).collect();
+    let start = received
+        .windows(commanded.len())
+        .position(|w| w == commanded.as_slice())
+        .expect("trial 3's commands arrive whole and in order");
+    let times: Vec<f64> = seen[start..start + commanded.len()]
+        .iter()
+        .map(|c| c["t"].as_f64().unwrap())
+        .collect();
+    let rate = (commanded.len() - 1) as f64 / (times[times.len() - 1] - times[0]);
+    assert!((rate - 120.0).abs() < 12.0, "commands arrived at {rate:.1} Hz");
+
+    // An e-stop mid-trial: the next command the controller sees holds the
+    // measured position, within a period of the stop; then nothing moves.
+    plan_and_approve(&http, &base, id, 4).await;
+    let before = fake.events("command").len();
+    commands_seen(&fake, before, 240).await;
+    let sent = ilc_console::clock::unix_s_now();
+    let (s, v) = call(&http, &base, "POST", "/api/estop", None).await;
+    assert_eq!(s, 200, "{v}");
+    let trials = wait_trials(&http, &base, id, 4).await;
+    assert_eq!(trials[3]["outcome"], "aborted", "{}", trials[3]);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let after: Vec<Value> = fake
+        .events("command")
+        .into_iter()
+        .filter(|c| c["t"].as_f64().unwrap() >= sent)
+        .collect();
+    let hold = after.last().expect("a hold after the stop");
+    let hold_s = hold["t"].as_f64().unwrap() - sent;
+    // The fake looks for messages once per period itself.
+    assert!(hold_s < 3.0 * PERIOD_S, "the hold arrived {:.1} ms after the stop", hold_s * 1e3);
+    let (q, measured) = (row(&hold["data"]), row(&hold["measured"]));
+    let gap = q.iter().zip(&measured).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(gap < 0.01, "the hold is the measured position (off by {gap:.4} rad)");
+    assert!(after.len() <= 3, "commands went on after the stop: {}", after.len());
+    eprintln!("ros2 stream: e_norm {e:?}, commands at {rate:.1} Hz, hold {:.1} ms after the stop", hold_s * 1e3);
+}
