@@ -229,7 +229,9 @@ async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_withi
     let base = spawn(console.clone()).await;
     let http = reqwest::Client::new();
     let st = status_until(&http, &base, "the controller discovered", |hw| {
-        hw["link_not_ready"].is_null() && hw["mocap_health"]["topic"]["matched"].as_u64() >= Some(1)
+        hw["link_not_ready"].is_null()
+            && hw["mocap_health"]["topic"]["matched"].as_u64() >= Some(1)
+            && hw["link_topics"][1]["rate_hz"].as_f64() > Some(60.0)
     })
     .await;
     let hw = &st["hardware"];
@@ -240,7 +242,6 @@ async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_withi
     assert!(topics[0]["matched"].as_u64().unwrap() >= 1, "{hw}");
     assert_eq!(topics[1]["topic"], "/joint_states", "{hw}");
     assert!(topics[1]["matched"].as_u64().unwrap() >= 1, "{hw}");
-    assert!(topics[1]["rate_hz"].as_f64().unwrap() > 60.0, "{hw}");
 
     let id = session(&http, &base, short_task()).await;
     let mut e = Vec::new();

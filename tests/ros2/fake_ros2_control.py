@@ -229,7 +229,7 @@ def main():
     ap.add_argument("--no-controller", action="store_true", help="subscribe to no command topic")
     ap.add_argument("--pose-topic", default="/vrpn_mocap/tool/pose")
     ap.add_argument("--pose-qos", choices=["best_effort", "reliable"], default="best_effort")
-    ap.add_argument("--offset", type=float, default=0.01, help="hidden joint zero offset (rad)")
+    ap.add_argument("--offset", type=float, default=0.03, help="hidden joint zero offset (rad)")
     args = ap.parse_args()
 
     robot = tomllib.loads(Path(args.robot).read_text())

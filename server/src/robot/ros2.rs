@@ -196,7 +196,16 @@ impl Ros2Link {
         };
         // Best effort matches the broadcaster's reliable publisher too and
         // never delivers a retransmitted, older state.
-        let states = Subscription::new(participant, &config.state_topic, Qos::SENSOR_DATA).map_err(dds)?;
+        // Its history holds what arrives between two idle heartbeats.
+        let states = Subscription::new(
+            participant,
+            &config.state_topic,
+            Qos {
+                depth: 64,
+                ..Qos::SENSOR_DATA
+            },
+        )
+        .map_err(dds)?;
         Ok(Ros2Link {
             joints,
             period_s,
