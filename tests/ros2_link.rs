@@ -217,6 +217,21 @@ async fn commands_seen(fake: &Fake, before: usize, n: usize) {
     }
 }
 
+/// Waits until the fake robot is into the trial itself: past the settle
+/// (a run of equal commands at the trial's first row) by 30 periods.
+async fn into_the_trial(fake: &Fake) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let c: Vec<Vec<f64>> = fake.events("command").iter().map(|c| row(&c["data"])).collect();
+        let settled = c.windows(50).position(|w| w.iter().all(|r| *r == w[0]));
+        if settled.is_some_and(|k| c.len() > k + 50 + 30 && c[c.len() - 1] != c[k]) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the fake robot never got into the trial");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_within_a_period() {
     if !cyclonedds_available() {
@@ -298,4 +313,200 @@ async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_withi
     assert!(gap < 0.01, "the hold is the measured position (off by {gap:.4} rad)");
     assert!(after.len() <= 3, "commands went on after the stop: {}", after.len());
     eprintln!("ros2 stream: e_norm {e:?}, commands at {rate:.1} Hz, hold {:.1} ms after the stop", hold_s * 1e3);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn trajectory_mode_sends_the_approved_motion_whole_and_an_estop_stops_it() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = 102;
+    let fake = Fake::start(domain, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware(domain, Ros2Mode::Trajectory, Reliability::BestEffort));
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    status_until(&http, &base, "the trajectory controller discovered", |hw| {
+        hw["link_not_ready"].is_null() && hw["link_topics"][0]["topic"] == "/joint_trajectory_controller/joint_trajectory"
+    })
+    .await;
+    // The writing task: 10 s at 120 Hz, with its approach, about 200 KB.
+    let id = session(&http, &base, serde_json::json!({"task": "lemniscate"})).await;
+    plan_and_approve(&http, &base, id, 1).await;
+    let trials = wait_trials(&http, &base, id, 1).await;
+    assert_eq!(trials[0]["outcome"], "completed", "{}", trials[0]);
+    let (_, data) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials/1"), None).await;
+    let commanded = rows(&data["data"]["commanded"]);
+    let sent = fake.events("trajectory");
+    assert_eq!(sent.len(), 3, "the trajectory and the hold after it: {sent:?}");
+    let t = &sent[0];
+    let points = t["points"].as_u64().unwrap() as usize;
+    assert!(points > commanded.len() + 120, "approach, settle, trial and tail: {points}");
+    assert!(t["bytes"].as_u64().unwrap() > 150_000, "{}", t["bytes"]);
+    let joints: Vec<String> = humanoid().model.joints().iter().map(|j| j.name.clone()).collect();
+    assert_eq!(t["joint_names"], serde_json::json!(joints));
+    assert_eq!(row(&t["last"]), commanded[commanded.len() - 1]);
+    assert!((t["last_time_s"].as_f64().unwrap() - points as f64 * PERIOD_S).abs() < 1e-6);
+    // The robot followed the trajectory it was sent, period by period.
+    let measured = rows(&data["data"]["measured_joints"]);
+    let worst = commanded
+        .iter()
+        .zip(&measured)
+        .flat_map(|(c, m)| c.iter().zip(m).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "tracking error {worst:.4} rad");
+    // The hold after the trial: no points (stop here), then where it is.
+    assert_eq!(sent[1]["points"], 0);
+    assert_eq!(sent[2]["points"], 1);
+
+    // An e-stop mid-trial: an empty trajectory within a period, then the
+    // measured position.
+    plan_and_approve(&http, &base, id, 2).await;
+    fake.wait_for("the second trajectory", Duration::from_secs(30), |e| {
+        e["event"] == "trajectory" && e["points"].as_u64() > Some(1000)
+    });
+    tokio::time::sleep(Duration::from_millis(3000)).await;
+    let at = ilc_console::clock::unix_s_now();
+    let (s, v) = call(&http, &base, "POST", "/api/estop", None).await;
+    assert_eq!(s, 200, "{v}");
+    let trials = wait_trials(&http, &base, id, 2).await;
+    assert_eq!(trials[1]["outcome"], "aborted", "{}", trials[1]);
+    let stop = fake.wait_for("the stop", Duration::from_secs(5), |e| {
+        e["event"] == "trajectory" && e["t"].as_f64() >= Some(at) && e["points"] == 0
+    });
+    let stop_s = stop["t"].as_f64().unwrap() - at;
+    assert!(stop_s < 3.0 * PERIOD_S, "the stop arrived {:.1} ms after the e-stop", stop_s * 1e3);
+    let held = fake.wait_for("the held position", Duration::from_secs(5), |e| {
+        e["event"] == "trajectory" && e["t"].as_f64() >= Some(at) && e["points"] == 1
+    });
+    let gap = row(&held["last"])
+        .iter()
+        .zip(row(&held["measured"]))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(gap < 0.01, "the held position is where the robot is (off by {gap:.4} rad)");
+    eprintln!(
+        "ros2 trajectory: {points} points, {} bytes, stop {:.1} ms after the e-stop",
+        t["bytes"],
+        stop_s * 1e3
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_missing_joint_or_controller_refuses_before_anything_moves() {
+    if !cyclonedds_available() {
+        return;
+    }
+    // A joint the config controls is not in /joint_states: refused by name.
+    let renamed = Fake::start(103, &["--rename", "j23_r_elbow=r_elbow"]);
+    let e = open_link(&participant(103), Ros2Mode::Stream).err().expect("refused");
+    assert!(e.to_string().contains("joint `j23_r_elbow` is not in /joint_states"), "{e}");
+    assert!(e.to_string().contains("r_elbow"), "it says what the robot names: {e}");
+    drop(renamed);
+
+    // Nothing subscribes to the command topic: approval is refused, saying so.
+    let fake = Fake::start(104, &["--no-controller"]);
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware(104, Ros2Mode::Stream, Reliability::BestEffort));
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    let st = status_until(&http, &base, "the missing controller reported", |hw| {
+        hw["link_alive"] == true && hw["link_not_ready"].is_string()
+    })
+    .await;
+    let reason = st["hardware"]["link_not_ready"].as_str().unwrap().to_string();
+    assert!(
+        reason.contains("no controller is listening on /forward_position_controller/commands"),
+        "{reason}"
+    );
+    assert_eq!(st["hardware"]["link_topics"][0]["matched"], 0);
+    let id = session(&http, &base, short_task()).await;
+    let (s, p) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+    assert_eq!(s, 200, "{p}");
+    let (s, v) = call(
+        &http,
+        &base,
+        "POST",
+        &format!("/api/sessions/{id}/approve"),
+        Some(serde_json::json!({"plan_id": p["plan_id"]})),
+    )
+    .await;
+    assert_eq!(s, 409, "{v}");
+    assert!(v.to_string().contains("no controller is listening"), "{v}");
+    let (_, st) = call(&http, &base, "GET", &format!("/api/sessions/{id}"), None).await;
+    assert_eq!(st["state"], "pending_approval", "the plan is kept: {st}");
+    assert!(fake.events("command").is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_joint_states_abort_the_trial_and_the_link_recovers_when_they_return() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = 105;
+    let mut fake = Fake::start(domain, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware(domain, Ros2Mode::Stream, Reliability::BestEffort));
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    status_until(&http, &base, "the controller discovered", |hw| hw["link_not_ready"].is_null()).await;
+    let id = session(&http, &base, short_task()).await;
+    plan_and_approve(&http, &base, id, 1).await;
+    into_the_trial(&fake).await;
+    fake.say("silence");
+    let trials = wait_trials(&http, &base, id, 1).await;
+    let t = &trials[0];
+    assert_eq!(t["outcome"], "aborted", "{t}");
+    assert!(t["abort_reason"].as_str().unwrap().contains("silent"), "{t}");
+    let (s, data) = call(&http, &base, "GET", &format!("/api/sessions/{id}/trials/1"), None).await;
+    assert_eq!(s, 200);
+    let samples = t["samples"].as_u64().unwrap();
+    assert!(samples > 0, "{t}");
+    assert_eq!(data["data"]["times_s"].as_array().unwrap().len() as u64, samples);
+    status_until(&http, &base, "the link reported silent", |hw| hw["link_alive"] == false).await;
+    fake.say("resume");
+    status_until(&http, &base, "the link alive again", |hw| hw["link_alive"] == true).await;
+    plan_and_approve(&http, &base, id, 2).await;
+    let trials = wait_trials(&http, &base, id, 2).await;
+    assert_eq!(trials[1]["outcome"], "completed", "{}", trials[1]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_mocap_topic_with_the_wrong_qos_shows_in_health_and_is_refused_before_motion() {
+    if !cyclonedds_available() {
+        return;
+    }
+    let domain = 106;
+    // The driver publishes best effort (sensor data); the console asks for reliable.
+    let fake = Fake::start(domain, &["--pose-qos", "best_effort"]);
+    let dir = tempfile::tempdir().unwrap();
+    let console = console_with(dir.path(), hardware(domain, Ros2Mode::Stream, Reliability::Reliable));
+    let base = spawn(console.clone()).await;
+    let http = reqwest::Client::new();
+    let st = status_until(&http, &base, "the QoS mismatch shown", |hw| {
+        hw["link_not_ready"].is_null()
+            && hw["mocap_health"]["topic"]["unmatched"]
+                .as_array()
+                .is_some_and(|u| !u.is_empty())
+    })
+    .await;
+    let topic = &st["hardware"]["mocap_health"]["topic"];
+    assert_eq!(topic["matched"], 0, "{topic}");
+    assert!(topic["unmatched"][0].as_str().unwrap().contains("reliability"), "{topic}");
+    let id = session(&http, &base, short_task()).await;
+    plan_and_approve(&http, &base, id, 1).await;
+    let trials = wait_trials(&http, &base, id, 1).await;
+    let t = &trials[0];
+    assert_eq!(t["outcome"], "aborted", "{t}");
+    assert!(t["abort_reason"].as_str().unwrap().contains("cannot be received"), "{t}");
+    assert_eq!(t["samples"], 0, "{t}");
+    // Nothing moved: what reached the controller only held it where it was.
+    for c in fake.events("command") {
+        let gap = row(&c["data"])
+            .iter()
+            .zip(row(&c["measured"]))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(gap < 1e-3, "a command that moves the robot: {c}");
+    }
 }

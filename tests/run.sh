@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite, from a clean clone. CI runs exactly this.
-# 1. Python's `mcap` reader in a venv (target/test-venv): the crash tests
-#    check that a recovered recording opens in it;
+# 1. Python's `mcap` reader and Eclipse Cyclone DDS in a venv
+#    (target/test-venv): the crash tests check that a recovered recording
+#    opens in it; the ROS 2 tests drive a fake ros2_control robot on Cyclone
+#    DDS (loopback only);
 # 2. every Rust test (unit, integration, sockets, child processes killed
 #    and signalled, robot-sim process, images);
 # 3. the browser tests in headless Chromium (tests/browser/run.sh installs
@@ -15,12 +17,13 @@
 #    crash input (tests/fuzz/run.sh installs cargo-fuzz when missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ ! -x target/test-venv/bin/python ] || ! target/test-venv/bin/python -c "import mcap" 2>/dev/null; then
+if [ ! -x target/test-venv/bin/python ] || ! target/test-venv/bin/python -c "import mcap, cyclonedds.domain" 2>/dev/null; then
   python3 -m venv target/test-venv
-  target/test-venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0
+  target/test-venv/bin/pip install --quiet --disable-pip-version-check mcap==1.6.0 cyclonedds==11.0.1
 fi
 export ILC_TEST_PYTHON="$PWD/target/test-venv/bin/python"
 export ILC_REQUIRE_PYTHON_MCAP=1
+export ILC_REQUIRE_CYCLONEDDS=1
 cargo test --workspace --locked "$@"
 # The binary the integration tests just used: no second build.
 export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
