@@ -510,3 +510,119 @@ async fn a_mocap_topic_with_the_wrong_qos_shows_in_health_and_is_refused_before_
         assert!(gap < 1e-3, "a command that moves the robot: {c}");
     }
 }
+
+/// A child process, killed with the test.
+struct Process(Child);
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The README's walk-through: `robot-sim --ros2` and `serve` with the
+/// example config, two processes talking ROS 2 only, and the console learns.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {
+    const TOKEN: &str = "ros2-walkthrough-operator-token";
+    let domain = 107;
+    let dir = tempfile::tempdir().unwrap();
+    let example = std::fs::read_to_string(repo().join("config/humanoid-ros2.toml")).unwrap();
+    assert!(example.contains("domain_id = 0\n"));
+    let config = example
+        .replace("domain_id = 0\n", &format!("domain_id = {domain}\n"))
+        .replace("\"../assets/", &format!("\"{}/assets/", repo().display()));
+    let config = write_temp(dir.path(), "humanoid-ros2.toml", &config);
+    let _sim = Process(
+        Command::new(env!("CARGO_BIN_EXE_ilc-console"))
+            .args(["robot-sim", "--ros2", "--ros2-domain", &domain.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap(),
+    );
+    let mut serve = Command::new(env!("CARGO_BIN_EXE_ilc-console"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--config"])
+        .arg(&config)
+        .arg("--data-dir")
+        .arg(dir.path().join("data"))
+        .env("ILC_OPERATOR_TOKEN", TOKEN)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let stdout = serve.stdout.take().unwrap();
+    let _serve = Process(serve);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let mut printed = Vec::new();
+    let base = loop {
+        let line = rx.recv_timeout(Duration::from_secs(60)).expect("serve prints its address");
+        if let Some(rest) = line.strip_prefix("ILC console listening on ") {
+            break rest.trim_end_matches('/').to_string();
+        }
+        printed.push(line);
+    };
+    while let Ok(line) = rx.recv_timeout(Duration::from_millis(500)) {
+        printed.push(line);
+    }
+    assert!(printed.iter().any(|l| l.contains("plain DDS")), "serve warns of plain DDS: {printed:?}");
+    let http = reqwest::Client::new();
+    let api = |method: &'static str, path: String, body: Option<Value>| {
+        let (http, base) = (http.clone(), base.clone());
+        async move {
+            let mut req = http.request(method.parse().unwrap(), format!("{base}{path}")).bearer_auth(TOKEN);
+            if let Some(b) = body {
+                req = req.json(&b);
+            }
+            let resp = req.send().await.unwrap();
+            let s = resp.status().as_u16();
+            (s, resp.json::<Value>().await.unwrap_or(Value::Null))
+        }
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let (_, st) = api("GET", "/api/status".into(), None).await;
+        let hw = &st["hardware"];
+        if hw["link_not_ready"].is_null() && hw["mocap_health"]["rate_hz"].as_f64() > Some(50.0) {
+            assert!(hw["link"].as_str().unwrap().starts_with("ros2 stream"), "{hw}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "robot-sim --ros2 not discovered: {st}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    api("POST", "/api/control/take".into(), None).await;
+    let (s, session) = api("POST", "/api/sessions".into(), Some(short_task())).await;
+    assert_eq!(s, 201, "{session}");
+    let id = session["id"].as_u64().unwrap();
+    let mut e = Vec::new();
+    for trial in 1..=2u64 {
+        let (s, p) = api("POST", format!("/api/sessions/{id}/plan"), None).await;
+        assert_eq!(s, 200, "{p}");
+        let (s, v) = api(
+            "POST",
+            format!("/api/sessions/{id}/approve"),
+            Some(serde_json::json!({"plan_id": p["plan_id"]})),
+        )
+        .await;
+        assert_eq!(s, 202, "{v}");
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let t = loop {
+            let (_, st) = api("GET", format!("/api/sessions/{id}"), None).await;
+            let trials = st["trials"].as_array().cloned().unwrap_or_default();
+            if trials.len() as u64 >= trial && st["state"] != "executing" {
+                break trials[trial as usize - 1].clone();
+            }
+            assert!(Instant::now() < deadline, "trial {trial}: {st}");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        assert_eq!(t["outcome"], "completed", "{t}");
+        e.push(t["e_norm"].as_f64().unwrap());
+    }
+    assert!(e[0] > 1e-3 && e[1] < e[0] / 3.0, "learning over ROS 2: {e:?}");
+}

@@ -15,9 +15,10 @@ use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
 use crate::mocap::{MocapSource, Ros2Mocap};
-use crate::ros2::Participant;
+use crate::ros2::{Discovery, Participant, Ros2Config};
 use crate::robot::{LinkSecurity, RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
+use crate::sim::ros2::{Ros2Topics, serve_robot_ros2};
 use crate::sim::{Scenario, simulate};
 use crate::trial::{ExecOptions, Pacing};
 use ilc_formats::link::LinkKey;
@@ -85,6 +86,20 @@ pub struct RobotSimArgs {
     /// refused, but anyone who can reach the socket can command the robot.
     #[arg(long)]
     pub insecure_no_key: bool,
+    /// Be a ros2_control robot on ROS 2 (DDS) instead: both controllers'
+    /// topics, `/joint_states` and a `PoseStamped` mocap topic (no UDP,
+    /// no key: plain DDS, as ROS 2 without SROS2).
+    #[arg(long)]
+    pub ros2: bool,
+    /// The DDS domain (default `ROS_DOMAIN_ID`, else 0).
+    #[arg(long)]
+    pub ros2_domain: Option<u16>,
+    /// `localhost` (default: no packet leaves this machine) or `subnet`.
+    #[arg(long, default_value = "localhost")]
+    pub ros2_discovery: String,
+    /// The mocap topic (`geometry_msgs/msg/PoseStamped`).
+    #[arg(long, default_value = "/vrpn_mocap/tool/pose")]
+    pub pose_topic: String,
 }
 
 /// Safety limits around any link: joint limits, twice the URDF speeds, and
@@ -542,6 +557,34 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
         )
     })?;
     let (link, mocap) = simulate(&robot.model, &sim, scenario, args.seed, 1.0 / 120.0);
+    if args.ros2 {
+        let discovery = match args.ros2_discovery.as_str() {
+            "localhost" => Discovery::Localhost,
+            "subnet" => Discovery::Subnet,
+            other => return Err(format!("--ros2-discovery must be `localhost` or `subnet`, not `{other}`").into()),
+        };
+        let participant = Participant::join(&Ros2Config {
+            domain_id: args.ros2_domain,
+            discovery,
+            peers: Vec::new(),
+        })?;
+        let topics = Ros2Topics {
+            pose: args.pose_topic.clone(),
+            ..Ros2Topics::default()
+        };
+        println!(
+            "robot-sim: ros2_control robot on DDS {}: {} (forward_command_controller), {} (joint_trajectory_controller), {}, mocap on {}",
+            participant.describe(),
+            topics.command,
+            topics.trajectory,
+            topics.state,
+            topics.pose
+        );
+        let joints = robot.model.joints().iter().map(|j| j.name.clone()).collect();
+        let stop = Arc::new(AtomicBool::new(false));
+        serve_robot_ros2(link, mocap, &participant, joints, &topics, &|| stop.load(Ordering::Relaxed))?;
+        return Ok(());
+    }
     let natnet = match &args.natnet {
         Some(bind) => Some(NatNetStream {
             bind: bind.clone(),

@@ -10,6 +10,7 @@
 mod config;
 mod plant;
 pub mod remote;
+pub mod ros2;
 mod world;
 
 pub use config::{MocapSimConfig, PotMiscalibration, Scenario, SimConfig};
