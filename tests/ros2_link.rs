@@ -269,7 +269,10 @@ async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_withi
         assert!(t["mocap_gap_fraction"].as_f64().unwrap() < 0.05, "{t}");
         e.push(t["e_norm"].as_f64().unwrap());
     }
-    assert!(e[0] > 1e-3 && e[1] < e[0] && e[2] < e[1] && e[2] < e[0] / 3.0, "e_norm over ROS 2: {e:?}");
+    assert!(
+        e[0] > 1e-3 && e[1] < e[0] && e[2] < e[1] && e[2] < e[0] / 3.0,
+        "e_norm over ROS 2: {e:?}"
+    );
 
     // What the fake controller received: trial 3's commands, every one, in
     // order, at the trial rate.
@@ -307,12 +310,19 @@ async fn stream_mode_learns_against_a_cyclone_dds_robot_and_an_estop_holds_withi
     let hold = after.last().expect("a hold after the stop");
     let hold_s = hold["t"].as_f64().unwrap() - sent;
     // The fake looks for messages once per period itself.
-    assert!(hold_s < 3.0 * PERIOD_S, "the hold arrived {:.1} ms after the stop", hold_s * 1e3);
+    assert!(
+        hold_s < 3.0 * PERIOD_S,
+        "the hold arrived {:.1} ms after the stop",
+        hold_s * 1e3
+    );
     let (q, measured) = (row(&hold["data"]), row(&hold["measured"]));
     let gap = q.iter().zip(&measured).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(gap < 0.01, "the hold is the measured position (off by {gap:.4} rad)");
     assert!(after.len() <= 3, "commands went on after the stop: {}", after.len());
-    eprintln!("ros2 stream: e_norm {e:?}, commands at {rate:.1} Hz, hold {:.1} ms after the stop", hold_s * 1e3);
+    eprintln!(
+        "ros2 stream: e_norm {e:?}, commands at {rate:.1} Hz, hold {:.1} ms after the stop",
+        hold_s * 1e3
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -323,11 +333,15 @@ async fn trajectory_mode_sends_the_approved_motion_whole_and_an_estop_stops_it()
     let domain = 102;
     let fake = Fake::start(domain, &[]);
     let dir = tempfile::tempdir().unwrap();
-    let console = console_with(dir.path(), hardware(domain, Ros2Mode::Trajectory, Reliability::BestEffort));
+    let console = console_with(
+        dir.path(),
+        hardware(domain, Ros2Mode::Trajectory, Reliability::BestEffort),
+    );
     let base = spawn(console.clone()).await;
     let http = reqwest::Client::new();
     status_until(&http, &base, "the trajectory controller discovered", |hw| {
-        hw["link_not_ready"].is_null() && hw["link_topics"][0]["topic"] == "/joint_trajectory_controller/joint_trajectory"
+        hw["link_not_ready"].is_null()
+            && hw["link_topics"][0]["topic"] == "/joint_trajectory_controller/joint_trajectory"
     })
     .await;
     // The writing task: 10 s at 120 Hz, with its approach, about 200 KB.
@@ -341,7 +355,10 @@ async fn trajectory_mode_sends_the_approved_motion_whole_and_an_estop_stops_it()
     assert_eq!(sent.len(), 3, "the trajectory and the hold after it: {sent:?}");
     let t = &sent[0];
     let points = t["points"].as_u64().unwrap() as usize;
-    assert!(points > commanded.len() + 120, "approach, settle, trial and tail: {points}");
+    assert!(
+        points > commanded.len() + 120,
+        "approach, settle, trial and tail: {points}"
+    );
     assert!(t["bytes"].as_u64().unwrap() > 150_000, "{}", t["bytes"]);
     let joints: Vec<String> = humanoid().model.joints().iter().map(|j| j.name.clone()).collect();
     assert_eq!(t["joint_names"], serde_json::json!(joints));
@@ -375,7 +392,11 @@ async fn trajectory_mode_sends_the_approved_motion_whole_and_an_estop_stops_it()
         e["event"] == "trajectory" && e["t"].as_f64() >= Some(at) && e["points"] == 0
     });
     let stop_s = stop["t"].as_f64().unwrap() - at;
-    assert!(stop_s < 3.0 * PERIOD_S, "the stop arrived {:.1} ms after the e-stop", stop_s * 1e3);
+    assert!(
+        stop_s < 3.0 * PERIOD_S,
+        "the stop arrived {:.1} ms after the e-stop",
+        stop_s * 1e3
+    );
     let held = fake.wait_for("the held position", Duration::from_secs(5), |e| {
         e["event"] == "trajectory" && e["t"].as_f64() >= Some(at) && e["points"] == 1
     });
@@ -384,7 +405,10 @@ async fn trajectory_mode_sends_the_approved_motion_whole_and_an_estop_stops_it()
         .zip(row(&held["measured"]))
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    assert!(gap < 0.01, "the held position is where the robot is (off by {gap:.4} rad)");
+    assert!(
+        gap < 0.01,
+        "the held position is where the robot is (off by {gap:.4} rad)"
+    );
     eprintln!(
         "ros2 trajectory: {points} points, {} bytes, stop {:.1} ms after the e-stop",
         t["bytes"],
@@ -400,7 +424,10 @@ async fn a_missing_joint_or_controller_refuses_before_anything_moves() {
     // A joint the config controls is not in /joint_states: refused by name.
     let renamed = Fake::start(103, &["--rename", "j23_r_elbow=r_elbow"]);
     let e = open_link(&participant(103), Ros2Mode::Stream).err().expect("refused");
-    assert!(e.to_string().contains("joint `j23_r_elbow` is not in /joint_states"), "{e}");
+    assert!(
+        e.to_string().contains("joint `j23_r_elbow` is not in /joint_states"),
+        "{e}"
+    );
     assert!(e.to_string().contains("r_elbow"), "it says what the robot names: {e}");
     drop(renamed);
 
@@ -449,7 +476,10 @@ async fn silent_joint_states_abort_the_trial_and_the_link_recovers_when_they_ret
     let console = console_with(dir.path(), hardware(domain, Ros2Mode::Stream, Reliability::BestEffort));
     let base = spawn(console.clone()).await;
     let http = reqwest::Client::new();
-    status_until(&http, &base, "the controller discovered", |hw| hw["link_not_ready"].is_null()).await;
+    status_until(&http, &base, "the controller discovered", |hw| {
+        hw["link_not_ready"].is_null()
+    })
+    .await;
     let id = session(&http, &base, short_task()).await;
     plan_and_approve(&http, &base, id, 1).await;
     into_the_trial(&fake).await;
@@ -492,13 +522,19 @@ async fn a_mocap_topic_with_the_wrong_qos_shows_in_health_and_is_refused_before_
     .await;
     let topic = &st["hardware"]["mocap_health"]["topic"];
     assert_eq!(topic["matched"], 0, "{topic}");
-    assert!(topic["unmatched"][0].as_str().unwrap().contains("reliability"), "{topic}");
+    assert!(
+        topic["unmatched"][0].as_str().unwrap().contains("reliability"),
+        "{topic}"
+    );
     let id = session(&http, &base, short_task()).await;
     plan_and_approve(&http, &base, id, 1).await;
     let trials = wait_trials(&http, &base, id, 1).await;
     let t = &trials[0];
     assert_eq!(t["outcome"], "aborted", "{t}");
-    assert!(t["abort_reason"].as_str().unwrap().contains("cannot be received"), "{t}");
+    assert!(
+        t["abort_reason"].as_str().unwrap().contains("cannot be received"),
+        "{t}"
+    );
     assert_eq!(t["samples"], 0, "{t}");
     // Nothing moved: what reached the controller only held it where it was.
     for c in fake.events("command") {
@@ -562,7 +598,9 @@ async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {
     });
     let mut printed = Vec::new();
     let base = loop {
-        let line = rx.recv_timeout(Duration::from_secs(60)).expect("serve prints its address");
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("serve prints its address");
         if let Some(rest) = line.strip_prefix("ILC console listening on ") {
             break rest.trim_end_matches('/').to_string();
         }
@@ -571,12 +609,17 @@ async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {
     while let Ok(line) = rx.recv_timeout(Duration::from_millis(500)) {
         printed.push(line);
     }
-    assert!(printed.iter().any(|l| l.contains("plain DDS")), "serve warns of plain DDS: {printed:?}");
+    assert!(
+        printed.iter().any(|l| l.contains("plain DDS")),
+        "serve warns of plain DDS: {printed:?}"
+    );
     let http = reqwest::Client::new();
     let api = |method: &'static str, path: String, body: Option<Value>| {
         let (http, base) = (http.clone(), base.clone());
         async move {
-            let mut req = http.request(method.parse().unwrap(), format!("{base}{path}")).bearer_auth(TOKEN);
+            let mut req = http
+                .request(method.parse().unwrap(), format!("{base}{path}"))
+                .bearer_auth(TOKEN);
             if let Some(b) = body {
                 req = req.json(&b);
             }

@@ -15,8 +15,10 @@ use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
 use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
 use crate::mocap::{MocapSource, Ros2Mocap};
+use crate::robot::{
+    LinkSecurity, RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions,
+};
 use crate::ros2::{Discovery, Participant, Ros2Config};
-use crate::robot::{LinkSecurity, RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::ros2::{Ros2Topics, serve_robot_ros2};
 use crate::sim::{Scenario, simulate};
@@ -143,7 +145,8 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
             })
         }
         (LinkConfig::Sim, _) | (_, MocapConfig::Sim) => Err(
-            "the simulated robot and simulated mocap go together; a UDP or ROS 2 robot needs NatNet or ROS 2 mocap".into(),
+            "the simulated robot and simulated mocap go together; a UDP or ROS 2 robot needs NatNet or ROS 2 mocap"
+                .into(),
         ),
         (link, mocap) => {
             // One DDS participant for everything ROS 2, joined only if needed.
@@ -155,7 +158,10 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
                 Ok(participant.clone().expect("joined above"))
             };
             let link: Box<dyn RobotLink> = match link {
-                LinkConfig::Ros2(config) => Box::new(SafeLink::new(ros2_link(robot, server, config, &dds()?)?, safety_limits(robot))),
+                LinkConfig::Ros2(config) => Box::new(SafeLink::new(
+                    ros2_link(robot, server, config, &dds()?)?,
+                    safety_limits(robot),
+                )),
                 _ => Box::new(SafeLink::new(udp_link(robot, server)?, safety_limits(robot))),
             };
             let mocap: Box<dyn MocapSource> = match mocap {
@@ -582,7 +588,9 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
         );
         let joints = robot.model.joints().iter().map(|j| j.name.clone()).collect();
         let stop = Arc::new(AtomicBool::new(false));
-        serve_robot_ros2(link, mocap, &participant, joints, &topics, &|| stop.load(Ordering::Relaxed))?;
+        serve_robot_ros2(link, mocap, &participant, joints, &topics, &|| {
+            stop.load(Ordering::Relaxed)
+        })?;
         return Ok(());
     }
     let natnet = match &args.natnet {

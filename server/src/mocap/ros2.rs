@@ -49,7 +49,10 @@ impl Ros2MocapConfig {
     pub fn validate(&self) -> Result<(), String> {
         crate::ros2::dds_topic_name(&self.pose_topic).map_err(|e| format!("[server.mocap] pose_topic: {e}"))?;
         if !(self.rate_hz.is_finite() && (1.0..=2000.0).contains(&self.rate_hz)) {
-            return Err(format!("[server.mocap] rate_hz must be within 1–2000, got {}", self.rate_hz));
+            return Err(format!(
+                "[server.mocap] rate_hz must be within 1–2000, got {}",
+                self.rate_hz
+            ));
         }
         Ok(())
     }
@@ -106,7 +109,8 @@ impl Ros2Mocap {
             reliability: config.qos,
             depth: READER_DEPTH,
         };
-        let poses = Subscription::new(participant, &config.pose_topic, qos).map_err(|e| MocapError::Io(e.to_string()))?;
+        let poses =
+            Subscription::new(participant, &config.pose_topic, qos).map_err(|e| MocapError::Io(e.to_string()))?;
         let topic = poses.health();
         Ok(Ros2Mocap {
             inner: Mutex::new(Inner {

@@ -179,7 +179,9 @@ impl Ros2Link {
     ) -> Result<Ros2Link, LinkError> {
         config.validate().map_err(LinkError::Io)?;
         let commands = match config.mode {
-            Ros2Mode::Stream => Commands::Stream(Publisher::new(participant, &config.command_topic, Qos::DEFAULT).map_err(dds)?),
+            Ros2Mode::Stream => {
+                Commands::Stream(Publisher::new(participant, &config.command_topic, Qos::DEFAULT).map_err(dds)?)
+            }
             // Keep last 1: only the newest trajectory matters, and a
             // retransmission must never resend an older one.
             Ros2Mode::Trajectory => Commands::Trajectory(
@@ -522,6 +524,10 @@ impl RobotLink for Ros2Link {
             Commands::Stream(_) => "stream",
             Commands::Trajectory(_) => "trajectory",
         };
-        format!("ros2 {mode} {} ({})", self.commands.topic(), self.participant.describe())
+        format!(
+            "ros2 {mode} {} ({})",
+            self.commands.topic(),
+            self.participant.describe()
+        )
     }
 }

@@ -108,7 +108,9 @@ impl Participant {
         if config.discovery == Discovery::Localhost {
             builder = builder.with_only_networks([IpAddr::from([127, 0, 0, 1])]);
         }
-        let dds = builder.build().map_err(|e| Ros2Error::Dds(format!("cannot join domain {domain_id}: {e:?}")))?;
+        let dds = builder
+            .build()
+            .map_err(|e| Ros2Error::Dds(format!("cannot join domain {domain_id}: {e:?}")))?;
         Ok(Participant {
             dds: Arc::new(dds),
             domain_id,

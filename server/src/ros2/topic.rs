@@ -154,7 +154,12 @@ impl Names {
 
 fn dds_topic<M: Message>(p: &Participant, names: &Names) -> Result<rustdds::Topic, Ros2Error> {
     p.dds
-        .create_topic(names.dds.clone(), M::TYPE_NAME.into(), &names.qos.policies(), TopicKind::NoKey)
+        .create_topic(
+            names.dds.clone(),
+            M::TYPE_NAME.into(),
+            &names.qos.policies(),
+            TopicKind::NoKey,
+        )
         .map_err(|e| Ros2Error::Dds(format!("topic {}: {e:?}", names.ros)))
 }
 
@@ -227,7 +232,8 @@ impl<M: Message> Publisher<M> {
                 continue;
             }
             if sub.type_name() != M::TYPE_NAME {
-                h.unmatched.push(format!("a subscriber of type {}", ros_type_name(sub.type_name())));
+                h.unmatched
+                    .push(format!("a subscriber of type {}", ros_type_name(sub.type_name())));
             } else if let Some(policy) = offered.compliance_failure_wrt(&sub.qos()) {
                 h.unmatched.push(format!(
                     "a subscriber requests a {} the console does not offer ({})",
@@ -389,6 +395,9 @@ mod tests {
         for bad in ["", "/", "/a b", "/a//b", "/a/", "/1abc", "/é"] {
             assert!(dds_topic_name(bad).is_err(), "{bad}");
         }
-        assert_eq!(ros_type_name("sensor_msgs::msg::dds_::JointState_"), "sensor_msgs/msg/JointState");
+        assert_eq!(
+            ros_type_name("sensor_msgs::msg::dds_::JointState_"),
+            "sensor_msgs/msg/JointState"
+        );
     }
 }

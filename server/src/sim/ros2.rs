@@ -40,7 +40,10 @@ enum Target {
     Hold,
     Position(Vec<f64>),
     /// Points as (time from start (s), positions in config order).
-    Trajectory { start: Instant, points: Vec<(f64, Vec<f64>)> },
+    Trajectory {
+        start: Instant,
+        points: Vec<(f64, Vec<f64>)>,
+    },
 }
 
 /// A trajectory's points in config order; `None` when a joint is missing.
