@@ -32,14 +32,25 @@ async function refreshStatus() {
     const s = await api("GET", "/api/status");
     const hw = s.hardware;
     const jitter = hw.jitter_p99_ms != null ? `, p99 ${hw.jitter_p99_ms.toFixed(2)} ms` : "";
-    $("link").textContent = `link ${hw.link} · ${hw.control_rate_hz} Hz${jitter}`;
-    $("link").className = "pill " + (hw.last_link_error ? "bad" : "ok");
+    // ROS 2: what discovery matched on each topic, so a QoS mismatch or a
+    // stopped controller shows before anything moves.
+    const topics = (hw.link_topics || []).map((t) => {
+      const rate = t.rate_hz != null ? ` ${t.rate_hz.toFixed(0)} Hz` : "";
+      const age = t.last_message_age_ms != null ? `, ${t.last_message_age_ms.toFixed(0)} ms ago` : "";
+      const peers = t.direction === "publish" ? "subscriber" : "publisher";
+      return `${t.topic}: ${t.matched} ${peers}${t.matched === 1 ? "" : "s"}${rate}${age}${t.unmatched.length ? " · " + t.unmatched.join("; ") : ""}`;
+    });
+    const notReady = hw.link_not_ready ? ` · ${hw.link_not_ready}` : "";
+    $("link").textContent = `link ${hw.link} · ${hw.control_rate_hz} Hz${jitter}${notReady}`;
+    $("link").title = topics.length ? topics.join("\n") : "robot link";
+    $("link").className = "pill " + (hw.last_link_error || !hw.link_alive && topics.length ? "bad" : hw.link_not_ready ? "warn" : "ok");
     const gaps = hw.last_mocap_gap_fraction != null ? `, gaps ${(100 * hw.last_mocap_gap_fraction).toFixed(1)} %` : "";
     // Live health where the source reports it (a NatNet stream), else the nominal rate.
     const mh = hw.mocap_health || {};
     const live = mh.frames > 0 ? ` · ${mh.rate_hz.toFixed(0)} Hz measured` : "";
     const latency = mh.latency_ms != null ? `, latency ${mh.latency_ms.toFixed(1)} ms` : "";
-    const problems = [mh.untracked_frames ? `${mh.untracked_frames} untracked` : "", mh.malformed ? `${mh.malformed} malformed` : ""].filter(Boolean).join(", ");
+    const unmatched = mh.topic && mh.topic.matched === 0 && mh.topic.unmatched.length ? `${mh.topic.topic}: ${mh.topic.unmatched.join("; ")}` : "";
+    const problems = [mh.untracked_frames ? `${mh.untracked_frames} untracked` : "", mh.malformed ? `${mh.malformed} malformed` : "", unmatched].filter(Boolean).join(", ");
     $("mocap").textContent = `mocap ${hw.mocap} · ${hw.mocap_rate_hz} Hz${live}${latency}${gaps}${problems ? " · " + problems : ""}`;
     $("mocap").title = mh.last_error ? `last decode error: ${mh.last_error}` : "motion capture";
     const stale = mh.last_frame_age_ms != null && mh.last_frame_age_ms > 500;
