@@ -669,3 +669,52 @@ async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {
     }
     assert!(e[0] > 1e-3 && e[1] < e[0] / 3.0, "learning over ROS 2: {e:?}");
 }
+
+/// A ROS 2 config that cannot work is refused at load, naming the key
+/// (or, for a value of a tagged section, the values it takes).
+#[test]
+fn bad_ros2_settings_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "[server.robot_link]\nkind = \"ros2\"\ncommand_topic = \"/a b\"\n",
+            "command_topic",
+        ),
+        (
+            "[server.robot_link]\nkind = \"ros2\"\nsilence_timeout_ms = 0\n",
+            "silence_timeout_ms",
+        ),
+        (
+            "[server.robot_link]\nkind = \"ros2\"\nmode = \"teleport\"\n",
+            "expected `stream` or `trajectory`",
+        ),
+        (
+            "[server.robot_link]\nkind = \"ros2\"\n[server.ros2]\ndomain_id = 300\n",
+            "domain_id",
+        ),
+        (
+            "[server.robot_link]\nkind = \"ros2\"\n[server.ros2]\npeers = [\"10.1.2.3\"]\n",
+            "peers",
+        ),
+        ("[server.mocap]\nkind = \"ros2\"\n", "pose_topic"),
+        (
+            "[server.mocap]\nkind = \"ros2\"\npose_topic = \"/p\"\nqos = \"sometimes\"\n",
+            "expected `reliable` or `best_effort`",
+        ),
+    ];
+    for (i, (server, key)) in cases.iter().enumerate() {
+        let path = write_temp(dir.path(), &format!("c{i}.toml"), &format!("[server]\n{server}"));
+        let e = ilc_console::config::load_server(&path)
+            .err()
+            .unwrap_or_else(|| panic!("accepted: {server}"));
+        assert!(e.to_string().contains(key), "{server} → {e}");
+    }
+    let ok = write_temp(
+        dir.path(),
+        "ok.toml",
+        "[server.robot_link]\nkind = \"ros2\"\nmode = \"trajectory\"\n[server.mocap]\nkind = \"ros2\"\npose_topic = \"/vrpn_mocap/tool/pose\"\n[server.ros2]\ndomain_id = 3\ndiscovery = \"subnet\"\n",
+    );
+    let s = ilc_console::config::load_server(&ok).unwrap();
+    assert_eq!(s.ros2.domain_id, Some(3));
+    assert_eq!(s.ros2.discovery, Discovery::Subnet);
+}

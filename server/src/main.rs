@@ -1,9 +1,11 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    // Structured logs on stderr; `RUST_LOG` overrides the level (default info).
+    // Structured logs on stderr; `RUST_LOG` overrides the level (default
+    // info). The DDS library logs through `log`, forwarded here: its errors
+    // only, its warnings are about socket buffer sizes at every start.
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,tower_http=warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,tower_http=warn,rustdds=error"));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
