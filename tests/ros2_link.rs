@@ -462,7 +462,8 @@ async fn a_missing_joint_or_controller_refuses_before_anything_moves() {
     assert!(v.to_string().contains("no controller is listening"), "{v}");
     let (_, st) = call(&http, &base, "GET", &format!("/api/sessions/{id}"), None).await;
     assert_eq!(st["state"], "pending_approval", "the plan is kept: {st}");
-    assert!(fake.events("command").is_empty());
+    assert_eq!(st["trials"].as_array().map(Vec::len), Some(0), "{st}");
+    drop(fake);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -494,6 +495,20 @@ async fn silent_joint_states_abort_the_trial_and_the_link_recovers_when_they_ret
     assert!(samples > 0, "{t}");
     assert_eq!(data["data"]["times_s"].as_array().unwrap().len() as u64, samples);
     status_until(&http, &base, "the link reported silent", |hw| hw["link_alive"] == false).await;
+    // A hold needs a fresh measurement: nothing was sent back to where the
+    // robot was when it fell silent (the controller keeps its last command).
+    let seen = fake.events("command").len();
+    let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+    let ticks = st["hardware"]["idle_ticks"].as_u64().unwrap();
+    status_until(&http, &base, "a few heartbeats while silent", |hw| {
+        hw["idle_ticks"].as_u64().unwrap_or(0) >= ticks + 5
+    })
+    .await;
+    assert_eq!(
+        fake.events("command").len(),
+        seen,
+        "nothing is commanded while the robot is silent"
+    );
     fake.say("resume");
     status_until(&http, &base, "the link alive again", |hw| hw["link_alive"] == true).await;
     plan_and_approve(&http, &base, id, 2).await;

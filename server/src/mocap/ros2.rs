@@ -62,8 +62,9 @@ impl Ros2MocapConfig {
 const SILENCE: Duration = Duration::from_millis(500);
 /// Frames without the tool for longer than this abort a trial.
 const UNTRACKED: Duration = Duration::from_secs(1);
-/// How often discovery is asked whether the topic's publishers match.
-const MATCH_CHECK: Duration = Duration::from_millis(500);
+/// A stamp further than this from the arrival time is not on this clock
+/// (unsynchronised clocks, simulated time): the arrival time is used.
+const MAX_STAMP_SKEW_S: f64 = 1.0;
 /// Frames kept between polls (the last minute at 120 Hz).
 const MAX_BUFFERED: usize = 8192;
 /// The reader's own history: what arrives between two idle heartbeats.
@@ -75,8 +76,9 @@ struct Inner {
     frames_total: u64,
     untracked: u64,
     untracked_since: Option<Instant>,
+    /// Discovery's view of the topic at the last `health`.
     topic: TopicHealth,
-    checked: Option<Instant>,
+    skew_reported: bool,
 }
 
 pub struct Ros2Mocap {
@@ -120,7 +122,7 @@ impl Ros2Mocap {
                 untracked: 0,
                 untracked_since: None,
                 topic,
-                checked: None,
+                skew_reported: false,
             }),
             rate_hz: config.rate_hz,
             base_from_world: config.up_axis.registration(&config.base_from_world),
@@ -139,10 +141,20 @@ impl Ros2Mocap {
         let unix_now = crate::clock::unix_s_now();
         let now = Instant::now();
         for m in inner.poses.take(MAX_BUFFERED) {
-            let capture_time_s = if m.header.stamp.is_zero() {
+            let stamped = m.header.stamp.unix_s() - unix_now + now_s;
+            let skewed = (stamped - now_s).abs() > MAX_STAMP_SKEW_S;
+            if skewed && !m.header.stamp.is_zero() && !inner.skew_reported {
+                inner.skew_reported = true;
+                tracing::warn!(
+                    offset_s = stamped - now_s,
+                    topic = inner.poses.topic(),
+                    "mocap stamps are off this machine's clock; using arrival times (synchronise the clocks)"
+                );
+            }
+            let capture_time_s = if m.header.stamp.is_zero() || skewed {
                 now_s
             } else {
-                m.header.stamp.unix_s() - unix_now + now_s
+                stamped
             };
             let pose = world_from_body(&m).map(|w| self.base_from_world * w * self.body_from_tool);
             if pose.is_some() {
@@ -158,10 +170,6 @@ impl Ros2Mocap {
         if inner.frames.len() > MAX_BUFFERED {
             let excess = inner.frames.len() - MAX_BUFFERED / 2;
             inner.frames.drain(..excess);
-        }
-        if inner.checked.is_none_or(|t| t.elapsed() >= MATCH_CHECK) {
-            inner.topic = inner.poses.health();
-            inner.checked = Some(now);
         }
     }
 }
@@ -191,13 +199,13 @@ impl MocapSource for Ros2Mocap {
     fn describe(&self) -> String {
         self.description.clone()
     }
+    /// Asks discovery (the idle heartbeat calls this, never a trial's
+    /// period): `poll` refuses on what it said last.
     fn health(&self) -> MocapHealth {
         let mut inner = self.lock();
         self.drain(&mut inner);
-        // Fresh counts, and discovery's view as of the last check.
-        let mut topic = inner.poses.health();
-        topic.matched = inner.topic.matched;
-        topic.unmatched = inner.topic.unmatched.clone();
+        let topic = inner.poses.health();
+        inner.topic = topic.clone();
         MocapHealth {
             rate_hz: topic.rate_hz.unwrap_or(0.0),
             frames: inner.frames_total,

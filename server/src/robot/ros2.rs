@@ -108,6 +108,14 @@ pub const MAX_TRAJECTORY_BYTES: usize = 16 << 20;
 const MAX_STATES_PER_READ: usize = 256;
 /// How often the matched-subscriber count is read while streaming.
 const LISTENER_CHECK: Duration = Duration::from_millis(100);
+/// Trajectory mode: how far the console's periods may lag the controller's
+/// clock before the trial stops (a stalled control thread).
+const MAX_PERIODS_BEHIND: f64 = 3.0;
+/// A stamp further than this from the arrival time is not on this clock
+/// (unsynchronised clocks, simulated time): the arrival time is used.
+const MAX_STAMP_SKEW_S: f64 = 1.0;
+/// Names listed in a refusal at most.
+const MAX_NAMES_SHOWN: usize = 20;
 
 enum Commands {
     Stream(Publisher<Float64MultiArray>),
@@ -161,7 +169,12 @@ pub struct Ros2Link {
     /// Commands went out since the last hold.
     streaming: bool,
     plan: Option<Plan>,
-    listeners: (Instant, usize),
+    /// When the trajectory was sent (trajectory mode, during a trial).
+    trajectory_start: Option<Instant>,
+    /// The last subscriber count and when it was read.
+    listeners: Option<(Instant, usize)>,
+    /// The stamps were found off the console's clock (said once).
+    skew_reported: bool,
     stats: LinkStats,
 }
 
@@ -182,8 +195,7 @@ impl Ros2Link {
             Ros2Mode::Stream => {
                 Commands::Stream(Publisher::new(participant, &config.command_topic, Qos::DEFAULT).map_err(dds)?)
             }
-            // Keep last 1: only the newest trajectory matters, and a
-            // retransmission must never resend an older one.
+            // Keep last 1: only the newest trajectory matters.
             Ros2Mode::Trajectory => Commands::Trajectory(
                 Publisher::new(
                     participant,
@@ -220,7 +232,9 @@ impl Ros2Link {
             last_seq: 0,
             streaming: false,
             plan: None,
-            listeners: (Instant::now() - LISTENER_CHECK, 0),
+            trajectory_start: None,
+            listeners: None,
+            skew_reported: false,
             stats: LinkStats::default(),
         })
     }
@@ -265,10 +279,20 @@ impl Ros2Link {
                     self.stats.states_received += 1;
                     // The stamp on the console's clock; a zero stamp (a
                     // publisher that does not fill it) counts as now.
-                    let time_s = if m.header.stamp.is_zero() {
+                    let stamped = m.header.stamp.unix_s() - unix_now + now_s;
+                    let skewed = (stamped - now_s).abs() > MAX_STAMP_SKEW_S;
+                    if skewed && !m.header.stamp.is_zero() && !self.skew_reported {
+                        self.skew_reported = true;
+                        tracing::warn!(
+                            offset_s = stamped - now_s,
+                            topic = self.states.topic(),
+                            "joint state stamps are off this machine's clock; using arrival times (synchronise the clocks)"
+                        );
+                    }
+                    let time_s = if m.header.stamp.is_zero() || skewed {
                         now_s
                     } else {
-                        m.header.stamp.unix_s() - unix_now + now_s
+                        stamped
                     };
                     self.latest = Some(Latest {
                         arrival: self.states.last_arrival().unwrap_or_else(Instant::now),
@@ -295,16 +319,28 @@ impl Ros2Link {
         }
         let fresh = self.layout.as_ref().is_none_or(|(names, _)| *names != m.name);
         if fresh {
-            let by_name: HashMap<&str, usize> = m.name.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+            let mut by_name: HashMap<&str, usize> = HashMap::with_capacity(m.name.len());
+            for (i, n) in m.name.iter().enumerate() {
+                if by_name.insert(n.as_str(), i).is_some() {
+                    return Err(format!("joint `{n}` appears twice in {}", self.states.topic()));
+                }
+            }
             let mut index = Vec::with_capacity(self.joints.len());
             for j in &self.joints {
                 match by_name.get(j.as_str()) {
                     Some(&i) => index.push(i),
                     None => {
+                        let shown: Vec<&str> = m.name.iter().take(MAX_NAMES_SHOWN).map(String::as_str).collect();
+                        let more = m.name.len().saturating_sub(MAX_NAMES_SHOWN);
                         return Err(format!(
-                            "joint `{j}` is not in {} (it names: {})",
+                            "joint `{j}` is not in {} (it names: {}{})",
                             self.states.topic(),
-                            m.name.join(", ")
+                            shown.join(", "),
+                            if more > 0 {
+                                format!(" and {more} more")
+                            } else {
+                                String::new()
+                            }
                         ));
                     }
                 }
@@ -317,10 +353,15 @@ impl Ros2Link {
 
     /// Refuses while no controller subscribes to the command topic.
     fn listening(&mut self) -> Result<(), LinkError> {
-        if self.listeners.0.elapsed() >= LISTENER_CHECK {
-            self.listeners = (Instant::now(), self.commands.subscribers());
-        }
-        if self.listeners.1 == 0 {
+        let count = match self.listeners {
+            Some((at, n)) if at.elapsed() < LISTENER_CHECK => n,
+            _ => {
+                let n = self.commands.subscribers();
+                self.listeners = Some((Instant::now(), n));
+                n
+            }
+        };
+        if count == 0 {
             return Err(LinkError::NoListener {
                 topic: self.commands.topic().to_string(),
             });
@@ -328,16 +369,12 @@ impl Ros2Link {
         Ok(())
     }
 
-    fn header(&self) -> Header {
-        Header {
-            stamp: msgs::Time::from_unix_s(crate::clock::unix_s_now()),
-            frame_id: String::new(),
-        }
-    }
-
     fn trajectory(&self, rows: &[Vec<f64>]) -> JointTrajectory {
         JointTrajectory {
-            header: self.header(),
+            // A zero stamp: the controller starts it when it arrives, on its
+            // own clock (a wall-clock stamp would start it early or late by
+            // the clocks' offset).
+            header: Header::default(),
             joint_names: self.joints.clone(),
             points: rows
                 .iter()
@@ -404,12 +441,24 @@ impl RobotLink for Ros2Link {
                         )));
                     }
                     let first = plan.next == 0;
+                    let index = plan.next;
                     plan.next += 1;
                     if first {
                         let rows = std::mem::take(&mut plan.rows);
                         let t = self.trajectory(&rows);
                         self.plan.as_mut().expect("checked").rows = rows;
                         self.publish_trajectory(t)?;
+                        self.trajectory_start = Some(Instant::now());
+                    } else if let Some(start) = self.trajectory_start {
+                        // The controller runs the trajectory on its clock: a
+                        // console fallen behind would record commands against
+                        // the wrong measurements.
+                        let behind = start.elapsed().as_secs_f64() / self.period_s - index as f64;
+                        if behind > MAX_PERIODS_BEHIND {
+                            return Err(LinkError::Safety(format!(
+                                "the console fell {behind:.1} periods behind the trajectory the controller runs"
+                            )));
+                        }
                     }
                 }
             }
@@ -446,14 +495,25 @@ impl RobotLink for Ros2Link {
         self.read_states();
         self.streaming = false;
         self.plan = None;
-        let held = self.latest.as_ref().map(|l| l.positions.clone());
+        self.trajectory_start = None;
+        // Only a fresh, finite measurement is where the robot is: a stale
+        // one (the robot went silent) would send it back there.
+        let held = self
+            .latest
+            .as_ref()
+            .filter(|l| l.arrival.elapsed() <= self.silence && l.positions.iter().all(|p| p.is_finite()))
+            .map(|l| l.positions.clone());
+        let silent_ms = self
+            .latest
+            .as_ref()
+            .map_or(f64::INFINITY, |l| l.arrival.elapsed().as_secs_f64() * 1e3);
+        let silent = || LinkError::Silent { silent_ms };
         match &mut self.commands {
             Commands::Stream(p) => {
                 let Some(q) = held else {
-                    // Nothing was ever commanded either: the robot is where it was.
-                    return Err(LinkError::Silent {
-                        silent_ms: f64::INFINITY,
-                    });
+                    // Nothing is sent: the controller keeps the last command,
+                    // at most a period from where the robot was going.
+                    return Err(silent());
                 };
                 p.publish(Float64MultiArray {
                     data: q,
@@ -463,15 +523,19 @@ impl RobotLink for Ros2Link {
                 self.stats.commands_sent += 1;
             }
             Commands::Trajectory(_) => {
+                // No points: the controller stops where it is.
                 let stop = JointTrajectory {
-                    header: self.header(),
+                    header: Header::default(),
                     joint_names: self.joints.clone(),
                     points: Vec::new(),
                 };
                 self.publish_trajectory(stop)?;
-                if let Some(q) = held {
-                    let t = self.trajectory(&[q]);
-                    self.publish_trajectory(t)?;
+                match held {
+                    Some(q) => {
+                        let t = self.trajectory(&[q]);
+                        self.publish_trajectory(t)?;
+                    }
+                    None => return Err(silent()),
                 }
             }
         }
@@ -503,7 +567,9 @@ impl RobotLink for Ros2Link {
         Ok(())
     }
     fn readiness(&self) -> Result<(), LinkError> {
-        if self.commands.subscribers() == 0 {
+        // Discovery's view, not only the writer's match events (which DDS
+        // may drop when they come faster than they are read).
+        if self.commands.health().matched == 0 {
             return Err(LinkError::NoListener {
                 topic: self.commands.topic().to_string(),
             });

@@ -151,3 +151,89 @@ impl<L: RobotLink> RobotLink for SafeLink<L> {
         self.inner.describe()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::RobotStatus;
+
+    /// A link that records what reached it.
+    #[derive(Default)]
+    struct Recorder {
+        planned: Option<Vec<Vec<f64>>>,
+    }
+
+    impl RobotLink for Recorder {
+        fn joint_count(&self) -> usize {
+            2
+        }
+        fn period_s(&self) -> f64 {
+            0.01
+        }
+        fn send(&mut self, _seq: u64, _positions: &[f64]) -> Result<(), LinkError> {
+            Ok(())
+        }
+        fn state(&mut self) -> Result<JointState, LinkError> {
+            Ok(JointState {
+                time_s: 0.0,
+                command_seq: 0,
+                positions: vec![0.0, 0.0],
+                status: RobotStatus::Holding,
+            })
+        }
+        fn hold(&mut self) -> Result<(), LinkError> {
+            Ok(())
+        }
+        fn wants_plan(&self) -> bool {
+            true
+        }
+        fn plan(&mut self, rows: &[Vec<f64>]) -> Result<(), LinkError> {
+            self.planned = Some(rows.to_vec());
+            Ok(())
+        }
+    }
+
+    fn link() -> SafeLink<Recorder> {
+        let mut l = SafeLink::new(
+            Recorder::default(),
+            SafetyLimits {
+                lower: vec![-1.0; 2],
+                upper: vec![1.0; 2],
+                max_velocity: vec![1.0; 2],
+                max_step_from_measured: 0.05,
+            },
+        );
+        l.state().unwrap();
+        l
+    }
+
+    #[test]
+    fn a_plan_with_one_bad_row_never_reaches_the_backend() {
+        let ramp: Vec<Vec<f64>> = (0..50).map(|k| vec![k as f64 * 0.005, 0.0]).collect();
+        let mut l = link();
+        l.plan(&ramp).unwrap();
+        assert_eq!(l.inner().planned.as_ref().map(Vec::len), Some(50));
+
+        // Too fast between two periods (0.02 per 10 ms = 2/s, limit 1/s).
+        let mut fast = ramp.clone();
+        fast[30][1] = 0.02;
+        let mut l = link();
+        let e = l.plan(&fast).unwrap_err().to_string();
+        assert!(e.contains("planned period 30") && e.contains("joint 1"), "{e}");
+        assert!(l.inner().planned.is_none());
+
+        // Outside the joint limits, late in the motion.
+        let mut out: Vec<Vec<f64>> = (0..400).map(|k| vec![k as f64 * 0.005, 0.0]).collect();
+        out.truncate(250);
+        let mut l = link();
+        let e = l.plan(&out).unwrap_err().to_string();
+        assert!(e.contains("planned period 201") && e.contains("outside"), "{e}");
+        assert!(l.inner().planned.is_none());
+
+        // The first row too far from where the robot is.
+        let mut l = link();
+        let e = l.plan(&[vec![0.2, 0.0]]).unwrap_err().to_string();
+        assert!(e.contains("planned period 0") && e.contains("measured"), "{e}");
+        assert!(l.inner().planned.is_none());
+    }
+}
