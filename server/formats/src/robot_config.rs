@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 use ilc_core::ik::{Ik, IkSettings, RestartSettings};
-use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, pose_from_xyz_quat, pose_from_xyz_rpy};
+use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, UrdfDocument, pose_from_xyz_quat, pose_from_xyz_rpy};
 use ilc_core::nalgebra::Vector3;
 use ilc_core::tasks::{GlassTask, LemniscateTask};
 use serde::Deserialize;
@@ -154,6 +154,12 @@ pub fn parse(text: &str) -> Result<RobotConfig, RobotConfigError> {
 /// Builds and validates the model, the IK settings and the tasks from a
 /// parsed config and the text of its URDF.
 pub fn build(config: &RobotConfig, urdf: &str) -> Result<BuiltRobot, RobotConfigError> {
+    let document = UrdfDocument::parse(urdf).map_err(RobotConfigError::Model)?;
+    build_from(config, &document)
+}
+
+/// As [`build`], from a URDF already parsed (the console parses it once).
+pub fn build_from(config: &RobotConfig, urdf: &UrdfDocument) -> Result<BuiltRobot, RobotConfigError> {
     let spec = ModelSpec {
         controlled_joints: config.controlled_joints.clone(),
         end_effector_link: config.end_effector_link.clone(),
@@ -161,7 +167,7 @@ pub fn build(config: &RobotConfig, urdf: &str) -> Result<BuiltRobot, RobotConfig
         weights: config.weights.clone(),
         reference: config.reference.clone(),
     };
-    let model = RobotModel::from_urdf(urdf, &spec).map_err(RobotConfigError::Model)?;
+    let model = RobotModel::from_document(urdf, &spec).map_err(RobotConfigError::Model)?;
     let ik_err = RobotConfigError::Ik;
     let velocity_limits = match &config.ik.velocity_limits {
         VelocityLimits::Named(s) if s == "none" => None,

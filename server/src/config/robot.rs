@@ -59,13 +59,17 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
         message: e.to_string(),
     })?;
     let (urdf, urdf_path) = source.read_relative(&config.urdf)?;
-    let tree = ilc_core::kinematics::LinkTree::from_urdf(&urdf, &config.controlled_joints, &config.reference).map_err(
-        |source| ConfigError::Model {
-            path: urdf_path.clone(),
-            source,
-        },
-    )?;
-    let built = robot_config::build(&config, &urdf).map_err(|e| match e {
+    // Parsed once, for the model, the link tree and the display URDF.
+    let document = ilc_core::kinematics::UrdfDocument::parse(&urdf).map_err(|source| ConfigError::Model {
+        path: urdf_path.clone(),
+        source,
+    })?;
+    let tree = ilc_core::kinematics::LinkTree::from_document(&document, &config.controlled_joints, &config.reference)
+        .map_err(|source| ConfigError::Model {
+        path: urdf_path.clone(),
+        source,
+    })?;
+    let built = robot_config::build_from(&config, &document).map_err(|e| match e {
         RobotConfigError::Parse(message) => ConfigError::Parse {
             path: path.into(),
             message,
@@ -91,13 +95,7 @@ pub fn load_robot_from(source: &ConfigSource) -> Result<LoadedRobot, ConfigError
         ik: built.ik,
         lemniscate: built.lemniscate,
         glass: built.glass,
-        display_urdf: ilc_core::kinematics::display_urdf(&urdf)
-            .unwrap_or_else(|e| {
-                // Recordings then carry the URDF as loaded: frames, no figure.
-                tracing::warn!(error = %e, "no stick figure for recordings");
-                urdf.clone()
-            })
-            .into(),
+        display_urdf: ilc_core::kinematics::display_urdf_of(&document).into(),
         urdf: urdf.into(),
         tree: tree.into(),
     })

@@ -4,8 +4,8 @@
 
 use std::collections::{HashMap, HashSet};
 
+use super::document::{UrdfDocument, UrdfJoint, UrdfJointType as JointType};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
-use urdf_rs::JointType;
 
 use super::model::{JointKind, ModelError};
 use super::pose::{Pose, pose_from_xyz_rpy};
@@ -50,8 +50,16 @@ impl LinkTree {
     /// `controlled` names the commanded joints in config order; `reference`
     /// gives the value of any other joint by name (absent: 0).
     pub fn from_urdf(urdf: &str, controlled: &[String], reference: &HashMap<String, f64>) -> Result<Self, ModelError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
-        let children: HashSet<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
+        LinkTree::from_document(&UrdfDocument::parse(urdf)?, controlled, reference)
+    }
+
+    /// As [`LinkTree::from_urdf`], from a URDF already parsed.
+    pub fn from_document(
+        robot: &UrdfDocument,
+        controlled: &[String],
+        reference: &HashMap<String, f64>,
+    ) -> Result<Self, ModelError> {
+        let children: HashSet<&str> = robot.joints.iter().map(|j| j.child.as_str()).collect();
         let roots: Vec<&str> = robot
             .links
             .iter()
@@ -74,17 +82,17 @@ impl LinkTree {
         let mut joints = Vec::with_capacity(robot.joints.len());
         // Repeated passes place each joint once its parent is placed; a pass
         // that places nothing means a link hangs off nothing (a cycle).
-        let mut left: Vec<&urdf_rs::Joint> = robot.joints.iter().collect();
+        let mut left: Vec<&UrdfJoint> = robot.joints.iter().collect();
         while !left.is_empty() {
             let before = left.len();
             let mut next = Vec::new();
             for j in left {
-                if !placed.contains(j.parent.link.as_str()) {
+                if !placed.contains(j.parent.as_str()) {
                     next.push(j);
                     continue;
                 }
-                if !placed.insert(j.child.link.as_str()) {
-                    return Err(ModelError::MultipleParents(j.child.link.clone()));
+                if !placed.insert(j.child.as_str()) {
+                    return Err(ModelError::MultipleParents(j.child.clone()));
                 }
                 joints.push(tree_joint(j, index.get(j.name.as_str()).copied(), reference)?);
             }
@@ -130,36 +138,25 @@ const ROD_RADIUS_M: f64 = 0.02;
 /// The URDF with a stick figure for links that have no `<visual>`: a rod
 /// from the link's frame to each child joint's origin, and a ball at the
 /// frame. A viewer that draws URDF visuals (Foxglove) then shows the robot,
-/// not only its frames. Links that have visuals keep them; elements urdf-rs
-/// does not model (gazebo tags, transmissions) are not carried over.
+/// not only its frames. Everything else in the text is kept as it was.
 pub fn display_urdf(urdf: &str) -> Result<String, ModelError> {
-    use urdf_rs::{Color, Geometry, Material, Vec3, Vec4, Visual};
-    let mut robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
-    let material = Material {
-        name: "ilc_stick".into(),
-        color: Some(Color {
-            rgba: Vec4([0.54, 0.58, 0.65, 1.0]),
-        }),
-        texture: None,
-    };
-    let offsets: Vec<(String, [f64; 3])> = robot
-        .joints
-        .iter()
-        .map(|j| (j.parent.link.clone(), j.origin.xyz.0))
-        .collect();
-    for link in robot.links.iter_mut().filter(|l| l.visual.is_empty()) {
-        link.visual.push(Visual {
-            name: Some(format!("{}_ball", link.name)),
-            origin: urdf_rs::Pose::default(),
-            geometry: Geometry::Sphere {
-                radius: 1.5 * ROD_RADIUS_M,
-            },
-            material: Some(material.clone()),
-        });
-        for (k, (_, xyz)) in offsets.iter().filter(|(parent, _)| *parent == link.name).enumerate() {
-            let rod = Vector3::from(*xyz);
+    Ok(display_urdf_of(&UrdfDocument::parse(urdf)?))
+}
+
+/// As [`display_urdf`], from a URDF already parsed.
+pub fn display_urdf_of(robot: &UrdfDocument) -> String {
+    const MATERIAL: &str = r#"<material name="ilc_stick"><color rgba="0.54 0.58 0.65 1"/></material>"#;
+    let mut edits = Vec::new();
+    for link in robot.links.iter().filter(|l| !l.has_visual) {
+        let mut visuals = format!(
+            r#"<visual name="{}_ball"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="{}"/></geometry>{MATERIAL}</visual>"#,
+            xml_escape(&link.name),
+            1.5 * ROD_RADIUS_M
+        );
+        for (k, j) in robot.joints.iter().filter(|j| j.parent == link.name).enumerate() {
+            let rod = Vector3::from(j.xyz);
             let length = rod.norm();
-            if length < 1e-4 {
+            if !(length >= 1e-4 && length.is_finite()) {
                 continue;
             }
             // A URDF cylinder lies along its own z axis, centred on its origin.
@@ -167,21 +164,20 @@ pub fn display_urdf(urdf: &str) -> Result<String, ModelError> {
                 .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
             let (r, p, y) = turn.euler_angles();
             let centre = rod / 2.0;
-            link.visual.push(Visual {
-                name: Some(format!("{}_rod{k}", link.name)),
-                origin: urdf_rs::Pose {
-                    xyz: Vec3([centre.x, centre.y, centre.z]),
-                    rpy: Vec3([r, p, y]),
-                },
-                geometry: Geometry::Cylinder {
-                    radius: ROD_RADIUS_M,
-                    length,
-                },
-                material: Some(material.clone()),
-            });
+            visuals.push_str(&format!(
+                r#"<visual name="{}_rod{k}">{}<geometry><cylinder radius="{ROD_RADIUS_M}" length="{length}"/></geometry>{MATERIAL}</visual>"#,
+                xml_escape(&link.name),
+                UrdfDocument::origin_element([centre.x, centre.y, centre.z], [r, p, y]),
+            ));
         }
+        edits.push(robot.link_append(link, &visuals));
     }
-    urdf_rs::write_to_string(&robot).map_err(|e| ModelError::UrdfParse(e.to_string()))
+    robot.spliced(edits)
+}
+
+/// Text for an XML attribute value.
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('"', "&quot;")
 }
 
 fn motion(j: &TreeJoint, value: f64) -> Isometry3<f64> {
@@ -199,23 +195,23 @@ fn motion(j: &TreeJoint, value: f64) -> Isometry3<f64> {
 }
 
 fn tree_joint(
-    j: &urdf_rs::Joint,
+    j: &UrdfJoint,
     controlled: Option<usize>,
     reference: &HashMap<String, f64>,
 ) -> Result<TreeJoint, ModelError> {
-    let origin_values = j.origin.xyz.0.iter().chain(&j.origin.rpy.0);
+    let origin_values = j.xyz.iter().chain(&j.rpy);
     if !origin_values.into_iter().all(|v| v.is_finite()) {
         return Err(ModelError::NotFinite(format!("origin of `{}`", j.name)));
     }
-    let (motion, lower, upper) = match j.joint_type {
+    let (motion, lower, upper) = match j.kind {
         JointType::Fixed => (TreeMotion::Fixed, 0.0, 0.0),
         JointType::Continuous => (
             TreeMotion::Moving(JointKind::Revolute),
             f64::NEG_INFINITY,
             f64::INFINITY,
         ),
-        JointType::Revolute => (TreeMotion::Moving(JointKind::Revolute), j.limit.lower, j.limit.upper),
-        JointType::Prismatic => (TreeMotion::Moving(JointKind::Prismatic), j.limit.lower, j.limit.upper),
+        JointType::Revolute => (TreeMotion::Moving(JointKind::Revolute), j.lower, j.upper),
+        JointType::Prismatic => (TreeMotion::Moving(JointKind::Prismatic), j.lower, j.upper),
         ref other => {
             return Err(ModelError::UnsupportedJointType {
                 joint: j.name.clone(),
@@ -228,7 +224,7 @@ fn tree_joint(
     }
     let axis = match motion {
         TreeMotion::Fixed => Vector3::z_axis(),
-        TreeMotion::Moving(_) => Unit::try_new(Vector3::from(j.axis.xyz.0), 1e-12)
+        TreeMotion::Moving(_) => Unit::try_new(Vector3::from(j.axis), 1e-12)
             .filter(|a| a.iter().all(|v| v.is_finite()))
             .ok_or_else(|| ModelError::ZeroAxis(j.name.clone()))?,
     };
@@ -238,9 +234,9 @@ fn tree_joint(
     }
     Ok(TreeJoint {
         name: j.name.clone(),
-        parent: j.parent.link.clone(),
-        child: j.child.link.clone(),
-        origin: pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0),
+        parent: j.parent.clone(),
+        child: j.child.clone(),
+        origin: pose_from_xyz_rpy(j.xyz, j.rpy),
         motion,
         axis,
         lower,
@@ -292,16 +288,30 @@ mod tests {
     #[test]
     fn links_without_visuals_get_a_rod_to_each_child_joint() {
         let display = display_urdf(URDF).unwrap();
-        let robot = urdf_rs::read_from_string(&display).unwrap();
-        let a = robot.links.iter().find(|l| l.name == "a").unwrap();
+        let xml = roxmltree::Document::parse(&display).unwrap();
+        let a = xml
+            .descendants()
+            .find(|n| n.has_tag_name("link") && n.attribute("name") == Some("a"))
+            .unwrap();
+        let visuals: Vec<_> = a.children().filter(|n| n.has_tag_name("visual")).collect();
         // A ball, a rod to `side` (0.2 m along y) and one to `b` (0.3 m along x).
-        assert_eq!(a.visual.len(), 3);
-        for (v, (length, dir)) in a.visual[1..].iter().zip([(0.2, Vector3::y()), (0.3, Vector3::x())]) {
-            let urdf_rs::Geometry::Cylinder { length: l, .. } = v.geometry else {
-                panic!("not a cylinder: {v:?}");
-            };
+        assert_eq!(visuals.len(), 3);
+        let three = |s: &str| -> [f64; 3] {
+            let v: Vec<f64> = s.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        };
+        for (v, (length, dir)) in visuals[1..].iter().zip([(0.2, Vector3::y()), (0.3, Vector3::x())]) {
+            let cylinder = v
+                .descendants()
+                .find(|n| n.has_tag_name("cylinder"))
+                .expect("a cylinder");
+            let l: f64 = cylinder.attribute("length").unwrap().parse().unwrap();
             assert!((l - length).abs() < 1e-12);
-            let pose = pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0);
+            let origin = v.children().find(|n| n.has_tag_name("origin")).unwrap();
+            let pose = pose_from_xyz_rpy(
+                three(origin.attribute("xyz").unwrap()),
+                three(origin.attribute("rpy").unwrap()),
+            );
             // The cylinder's axis points at the child joint, and it is centred halfway.
             assert!((pose.rotation * Vector3::z() - dir).norm() < 1e-9);
             assert!((pose.translation.vector - dir * length / 2.0).norm() < 1e-9);

@@ -1,23 +1,15 @@
-//! Building a [`RobotModel`] from URDF text (parsed by `urdf-rs`).
+//! Building a [`RobotModel`] from a URDF ([`UrdfDocument`], parsed once).
 
 use std::collections::{HashMap, HashSet};
 
+use super::document::{UrdfDocument, UrdfJoint, UrdfJointType as JointType};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
-use urdf_rs::JointType;
 
 use super::model::{Joint, JointKind, ModelError, ModelSpec, RobotModel, Segment};
 use super::pose::pose_from_xyz_rpy;
 
 fn kind_name(t: &JointType) -> &'static str {
-    match t {
-        JointType::Revolute => "revolute",
-        JointType::Continuous => "continuous",
-        JointType::Prismatic => "prismatic",
-        JointType::Fixed => "fixed",
-        JointType::Floating => "floating",
-        JointType::Planar => "planar",
-        JointType::Spherical => "spherical",
-    }
+    t.name()
 }
 
 fn finite(values: &[f64], what: impl FnOnce() -> String) -> Result<(), ModelError> {
@@ -32,14 +24,16 @@ impl RobotModel {
     /// Builds the chain from the URDF root to `spec.end_effector_link`.
     /// Meshes are never loaded; only joints, links and origins matter.
     pub fn from_urdf(urdf: &str, spec: &ModelSpec) -> Result<RobotModel, ModelError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+        RobotModel::from_document(&UrdfDocument::parse(urdf)?, spec)
+    }
 
+    /// As [`RobotModel::from_urdf`], from a URDF already parsed.
+    pub fn from_document(robot: &UrdfDocument, spec: &ModelSpec) -> Result<RobotModel, ModelError> {
         let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
-        let joints_by_name: HashMap<&str, &urdf_rs::Joint> =
-            robot.joints.iter().map(|j| (j.name.as_str(), j)).collect();
-        let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+        let joints_by_name: HashMap<&str, &UrdfJoint> = robot.joints.iter().map(|j| (j.name.as_str(), j)).collect();
+        let mut parent_joint: HashMap<&str, &UrdfJoint> = HashMap::new();
         for j in &robot.joints {
-            for link in [&j.parent.link, &j.child.link] {
+            for link in [&j.parent, &j.child] {
                 if !link_names.contains(link.as_str()) {
                     return Err(ModelError::UrdfParse(format!(
                         "joint `{}` refers to undefined link `{link}`",
@@ -47,8 +41,8 @@ impl RobotModel {
                     )));
                 }
             }
-            if parent_joint.insert(j.child.link.as_str(), j).is_some() {
-                return Err(ModelError::MultipleParents(j.child.link.clone()));
+            if parent_joint.insert(j.child.as_str(), j).is_some() {
+                return Err(ModelError::MultipleParents(j.child.clone()));
             }
         }
         if !link_names.contains(spec.end_effector_link.as_str()) {
@@ -56,14 +50,14 @@ impl RobotModel {
         }
 
         // Walk from the end effector up to the root, then reverse.
-        let mut chain: Vec<&urdf_rs::Joint> = Vec::new();
+        let mut chain: Vec<&UrdfJoint> = Vec::new();
         let mut link = spec.end_effector_link.as_str();
         while let Some(j) = parent_joint.get(link) {
             if chain.len() > robot.joints.len() {
                 return Err(ModelError::UrdfParse("the joint tree contains a cycle".into()));
             }
             chain.push(j);
-            link = j.parent.link.as_str();
+            link = j.parent.as_str();
         }
         chain.reverse();
         let root_link = link.to_string();
@@ -81,7 +75,7 @@ impl RobotModel {
             if index.insert(name.as_str(), i).is_some() {
                 return Err(ModelError::DuplicateJoint(name.clone()));
             }
-            let kind = match j.joint_type {
+            let kind = match j.kind {
                 JointType::Revolute | JointType::Continuous => JointKind::Revolute,
                 JointType::Prismatic => JointKind::Prismatic,
                 JointType::Fixed => return Err(ModelError::FixedJointControlled(name.clone())),
@@ -98,12 +92,12 @@ impl RobotModel {
                     link: spec.end_effector_link.clone(),
                 });
             }
-            let axis = Vector3::from(j.axis.xyz.0);
+            let axis = Vector3::from(j.axis);
             finite(axis.as_slice(), || format!("axis of `{name}`"))?;
             let axis = Unit::try_new(axis, 1e-12).ok_or_else(|| ModelError::ZeroAxis(name.clone()))?;
-            let (lower, upper) = match j.joint_type {
+            let (lower, upper) = match j.kind {
                 JointType::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-                _ => (j.limit.lower, j.limit.upper),
+                _ => (j.lower, j.upper),
             };
             if lower.is_nan() || upper.is_nan() {
                 return Err(ModelError::NotFinite(format!("limits of `{name}`")));
@@ -115,7 +109,7 @@ impl RobotModel {
                     upper,
                 });
             }
-            let velocity_limit = (j.limit.velocity.is_finite() && j.limit.velocity > 0.0).then_some(j.limit.velocity);
+            let velocity_limit = (j.velocity.is_finite() && j.velocity > 0.0).then_some(j.velocity);
             joints.push(Joint {
                 name: name.clone(),
                 kind,
@@ -158,9 +152,9 @@ impl RobotModel {
         let mut segments = Vec::new();
         let mut acc = Isometry3::identity();
         for j in &chain {
-            finite(&j.origin.xyz.0, || format!("origin of `{}`", j.name))?;
-            finite(&j.origin.rpy.0, || format!("origin of `{}`", j.name))?;
-            acc *= pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
+            finite(&j.xyz, || format!("origin of `{}`", j.name))?;
+            finite(&j.rpy, || format!("origin of `{}`", j.name))?;
+            acc *= pose_from_xyz_rpy(j.xyz, j.rpy);
             if let Some(&i) = index.get(j.name.as_str()) {
                 segments.push(Segment {
                     parent_from_joint: acc,
@@ -170,8 +164,8 @@ impl RobotModel {
                 continue;
             }
             let q = spec.reference.get(&j.name).copied().unwrap_or(0.0);
-            let axis = Unit::try_new(Vector3::from(j.axis.xyz.0), 1e-12);
-            match (&j.joint_type, axis) {
+            let axis = Unit::try_new(Vector3::from(j.axis), 1e-12);
+            match (&j.kind, axis) {
                 (JointType::Fixed, _) => {}
                 (JointType::Revolute | JointType::Continuous, Some(a)) => {
                     acc *= Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&a, q));
@@ -204,22 +198,26 @@ impl RobotModel {
 }
 
 /// The URDF text with each named joint's `<origin>` replaced by
-/// `origin · correction` (what calibration found). Only joints, links and
-/// origins are read and written: elements urdf-rs does not model (gazebo
-/// tags, transmissions) are not carried over.
+/// `origin · correction` (what calibration found). Everything else in the
+/// text is kept as it was.
 pub fn corrected_urdf(urdf: &str, corrections: &[(String, Isometry3<f64>)]) -> Result<String, ModelError> {
-    let mut robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::UrdfParse(e.to_string()))?;
+    let doc = UrdfDocument::parse(urdf)?;
+    let mut edits = Vec::new();
     for (name, correction) in corrections {
-        let joint = robot
-            .joints
-            .iter_mut()
-            .find(|j| &j.name == name)
-            .ok_or_else(|| ModelError::UnknownJoint(name.clone()))?;
-        let origin = pose_from_xyz_rpy(joint.origin.xyz.0, joint.origin.rpy.0) * correction;
+        let joint = doc.joint(name).ok_or_else(|| ModelError::UnknownJoint(name.clone()))?;
+        let origin = pose_from_xyz_rpy(joint.xyz, joint.rpy) * correction;
         let t = origin.translation.vector;
         let (r, p, y) = origin.rotation.euler_angles();
-        joint.origin.xyz = urdf_rs::Vec3([t.x, t.y, t.z]);
-        joint.origin.rpy = urdf_rs::Vec3([r, p, y]);
+        let element = UrdfDocument::origin_element([t.x, t.y, t.z], [r, p, y]);
+        edits.push(match &joint.origin_span {
+            Some(span) => (span.clone(), element),
+            None => {
+                // No origin yet: one goes right after the opening tag.
+                let open = doc.text[joint.span.clone()].find('>').expect("an element's tag ends") + 1;
+                let at = joint.span.start + open;
+                (at..at, element)
+            }
+        });
     }
-    urdf_rs::write_to_string(&robot).map_err(|e| ModelError::UrdfParse(e.to_string()))
+    Ok(doc.spliced(edits))
 }
