@@ -220,3 +220,51 @@ fn restart_settings_are_validated() {
         .contains("cold jump")
     );
 }
+
+/// `cold = "feasible"` stops at the first seed within ε: every target it
+/// solves is within ε and the limits, it never polishes (fewer iterations),
+/// and the optimum is never costlier under eq. (1)'s weights than it.
+#[test]
+fn feasible_cold_solves_stop_at_the_first_seed_within_tolerance() {
+    for robot in [humanoid(), arm7()] {
+        let targets = reachable_targets(&robot, 15, 100);
+        let mut feasible = robot.ik.clone();
+        feasible.restart.cold = ilc_core::ik::ColdSolve::Feasible;
+        let mut fast = Ik::new(robot.model.clone(), feasible).unwrap();
+        let mut optimal = robot.solver();
+        let reference = robot.model.reference();
+        let cost = |q: &[f64]| -> f64 {
+            q.iter()
+                .zip(reference)
+                .zip(robot.model.weights())
+                .map(|((a, b), w)| w * (a - b) * (a - b))
+                .sum()
+        };
+        let (mut solved, mut fast_iterations, mut optimal_iterations, mut cheaper) = (0, 0, 0, 0);
+        for t in &targets {
+            let f = fast.solve(t, reference).unwrap();
+            let o = optimal.solve(t, reference).unwrap();
+            assert_eq!(f.status, o.status, "the same seeds meet ε in both modes");
+            if f.status.is_solved() {
+                solved += 1;
+                let e = pose_error(t, &robot.model.forward(&f.joints));
+                assert!(e.amax() <= robot.ik.tolerance, "{e:?}");
+                for (j, &v) in robot.model.joints().iter().zip(&f.joints) {
+                    assert!(v >= j.lower && v <= j.upper);
+                }
+                fast_iterations += f.iterations;
+                optimal_iterations += o.iterations;
+                cheaper += usize::from(cost(&o.joints) <= cost(&f.joints) + 1e-9);
+            }
+        }
+        assert!(solved >= 95, "{solved}");
+        assert!(
+            fast_iterations < optimal_iterations,
+            "{fast_iterations} vs {optimal_iterations}"
+        );
+        assert!(
+            cheaper >= solved * 9 / 10,
+            "the polish lowers eq. (1)'s cost: {cheaper} of {solved}"
+        );
+    }
+}

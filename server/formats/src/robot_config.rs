@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-use ilc_core::ik::{Ik, IkSettings, RestartSettings};
+use ilc_core::ik::{ColdSolve, Ik, IkSettings, RestartSettings};
 use ilc_core::kinematics::{ModelError, ModelSpec, RobotModel, UrdfDocument, pose_from_xyz_quat, pose_from_xyz_rpy};
 use ilc_core::nalgebra::Vector3;
 use ilc_core::tasks::{GlassTask, LemniscateTask};
@@ -62,6 +62,17 @@ pub struct IkConfig {
     pub restart_seed: u64,
     pub cold_jump_m: f64,
     pub infeasible_residual_m: f64,
+    /// `"optimal"` (default) or `"feasible"`: see `ilc_core::ik::ColdSolve`.
+    pub cold: ColdMode,
+}
+
+/// `[ik] cold`, as written.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ColdMode {
+    Feasible,
+    #[default]
+    Optimal,
 }
 
 impl Default for IkConfig {
@@ -78,6 +89,7 @@ impl Default for IkConfig {
             restart_seed: d.restart.seed,
             cold_jump_m: d.restart.cold_jump_m,
             infeasible_residual_m: d.restart.infeasible_residual_m,
+            cold: ColdMode::default(),
         }
     }
 }
@@ -200,6 +212,10 @@ pub fn build_from(config: &RobotConfig, urdf: &UrdfDocument) -> Result<BuiltRobo
             seed: config.ik.restart_seed,
             cold_jump_m: config.ik.cold_jump_m,
             infeasible_residual_m: config.ik.infeasible_residual_m,
+            cold: match config.ik.cold {
+                ColdMode::Feasible => ColdSolve::Feasible,
+                ColdMode::Optimal => ColdSolve::Optimal,
+            },
             ..RestartSettings::default()
         },
         ..IkSettings::default()

@@ -21,4 +21,4 @@ mod qp;
 mod solver;
 
 pub use outcome::{ActiveConstraint, IkSample, IkStatus, IkTrajectory, VelocityExcess};
-pub use solver::{Ik, IkError, IkSettings, RestartSettings};
+pub use solver::{ColdSolve, Ik, IkError, IkSettings, RestartSettings};

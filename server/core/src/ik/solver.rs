@@ -84,6 +84,20 @@ pub struct RestartSettings {
     /// `infeasible`, smaller ones `not_converged`: restarts from many seeds
     /// that all end this far away mean the limits keep the tool away.
     pub infeasible_residual_m: f64,
+    /// What a cold solve returns once a seed meets ε.
+    pub cold: ColdSolve,
+}
+
+/// What a cold solve returns once a seed's Newton pass meets ε.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ColdSolve {
+    /// That seed's pose, as is: within ε of the target and inside the
+    /// limits, but not the eq. (1) optimum (TRAC-IK's speed mode).
+    Feasible,
+    /// Polished by the SQP towards the eq. (1) optimum (the default: what
+    /// the learner's trajectories start from).
+    #[default]
+    Optimal,
 }
 
 impl Default for RestartSettings {
@@ -96,6 +110,7 @@ impl Default for RestartSettings {
             newton_iterations: 30,
             polish_iterations: 10,
             infeasible_residual_m: 0.01,
+            cold: ColdSolve::Optimal,
         }
     }
 }
@@ -380,12 +395,15 @@ impl Ik {
             );
             newton_iterations += end.iterations;
             if end.error.amax() <= eps {
-                let polished = self.sqp_within(target, &end.joints, lower, upper, restart.polish_iterations);
-                let mut sample = if polished.status.is_solved() {
-                    polished
-                } else {
-                    self.sample_at(end.joints, end.error, IkStatus::Solved, lower, upper)
+                let polished = match restart.cold {
+                    ColdSolve::Optimal => {
+                        Some(self.sqp_within(target, &end.joints, lower, upper, restart.polish_iterations))
+                            .filter(|p| p.status.is_solved())
+                    }
+                    ColdSolve::Feasible => None,
                 };
+                let mut sample =
+                    polished.unwrap_or_else(|| self.sample_at(end.joints, end.error, IkStatus::Solved, lower, upper));
                 sample.iterations += newton_iterations;
                 sample.restarts = attempt;
                 return sample;
