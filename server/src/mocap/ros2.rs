@@ -13,7 +13,7 @@ use serde::Deserialize;
 use super::natnet::{Offset, UpAxis};
 use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
 use crate::ros2::msgs::PoseStamped;
-use crate::ros2::{Participant, Qos, Reliability, Subscription, TopicHealth};
+use crate::ros2::{Participant, Qos, Reliability, StampClock, Subscription, TopicHealth};
 
 fn default_rate() -> f64 {
     120.0
@@ -62,9 +62,6 @@ impl Ros2MocapConfig {
 const SILENCE: Duration = Duration::from_millis(500);
 /// Frames without the tool for longer than this abort a trial.
 const UNTRACKED: Duration = Duration::from_secs(1);
-/// A stamp further than this from the arrival time is not on this clock
-/// (unsynchronised clocks, simulated time): the arrival time is used.
-const MAX_STAMP_SKEW_S: f64 = 1.0;
 /// Frames kept between polls (the last minute at 120 Hz).
 const MAX_BUFFERED: usize = 8192;
 /// The reader's own history: what arrives between two idle heartbeats.
@@ -78,7 +75,7 @@ struct Inner {
     untracked_since: Option<Instant>,
     /// Discovery's view of the topic at the last `health`.
     topic: TopicHealth,
-    skew_reported: bool,
+    stamps: StampClock,
 }
 
 pub struct Ros2Mocap {
@@ -122,7 +119,7 @@ impl Ros2Mocap {
                 untracked: 0,
                 untracked_since: None,
                 topic,
-                skew_reported: false,
+                stamps: StampClock::default(),
             }),
             rate_hz: config.rate_hz,
             base_from_world: config.up_axis.registration(&config.base_from_world),
@@ -141,21 +138,9 @@ impl Ros2Mocap {
         let unix_now = crate::clock::unix_s_now();
         let now = Instant::now();
         for m in inner.poses.take(MAX_BUFFERED) {
-            let stamped = m.header.stamp.unix_s() - unix_now + now_s;
-            let skewed = (stamped - now_s).abs() > MAX_STAMP_SKEW_S;
-            if skewed && !m.header.stamp.is_zero() && !inner.skew_reported {
-                inner.skew_reported = true;
-                tracing::warn!(
-                    offset_s = stamped - now_s,
-                    topic = inner.poses.topic(),
-                    "mocap stamps are off this machine's clock; using arrival times (synchronise the clocks)"
-                );
-            }
-            let capture_time_s = if m.header.stamp.is_zero() || skewed {
-                now_s
-            } else {
-                stamped
-            };
+            let capture_time_s = inner
+                .stamps
+                .console_s(&m.header.stamp, now_s, unix_now, inner.poses.topic());
             let pose = world_from_body(&m).map(|w| self.base_from_world * w * self.body_from_tool);
             if pose.is_some() {
                 inner.untracked_since = None;

@@ -22,7 +22,7 @@ use serde::Deserialize;
 
 use super::link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
 use crate::ros2::msgs::{self, Float64MultiArray, Header, JointTrajectory, JointTrajectoryPoint};
-use crate::ros2::{Participant, Publisher, Qos, Subscription, TopicHealth};
+use crate::ros2::{Participant, Publisher, Qos, StampClock, Subscription, TopicHealth};
 
 /// How commands reach the controller.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
@@ -111,9 +111,6 @@ const LISTENER_CHECK: Duration = Duration::from_millis(100);
 /// Trajectory mode: how far the console's periods may lag the controller's
 /// clock before the trial stops (a stalled control thread).
 const MAX_PERIODS_BEHIND: f64 = 3.0;
-/// A stamp further than this from the arrival time is not on this clock
-/// (unsynchronised clocks, simulated time): the arrival time is used.
-const MAX_STAMP_SKEW_S: f64 = 1.0;
 /// Names listed in a refusal at most.
 const MAX_NAMES_SHOWN: usize = 20;
 
@@ -173,8 +170,8 @@ pub struct Ros2Link {
     trajectory_start: Option<Instant>,
     /// The last subscriber count and when it was read.
     listeners: Option<(Instant, usize)>,
-    /// The stamps were found off the console's clock (said once).
-    skew_reported: bool,
+    /// Joint state stamps onto the console's clock.
+    stamps: StampClock,
     stats: LinkStats,
 }
 
@@ -234,7 +231,7 @@ impl Ros2Link {
             plan: None,
             trajectory_start: None,
             listeners: None,
-            skew_reported: false,
+            stamps: StampClock::default(),
             stats: LinkStats::default(),
         })
     }
@@ -279,21 +276,9 @@ impl Ros2Link {
                     self.stats.states_received += 1;
                     // The stamp on the console's clock; a zero stamp (a
                     // publisher that does not fill it) counts as now.
-                    let stamped = m.header.stamp.unix_s() - unix_now + now_s;
-                    let skewed = (stamped - now_s).abs() > MAX_STAMP_SKEW_S;
-                    if skewed && !m.header.stamp.is_zero() && !self.skew_reported {
-                        self.skew_reported = true;
-                        tracing::warn!(
-                            offset_s = stamped - now_s,
-                            topic = self.states.topic(),
-                            "joint state stamps are off this machine's clock; using arrival times (synchronise the clocks)"
-                        );
-                    }
-                    let time_s = if m.header.stamp.is_zero() || skewed {
-                        now_s
-                    } else {
-                        stamped
-                    };
+                    let time_s = self
+                        .stamps
+                        .console_s(&m.header.stamp, now_s, unix_now, self.states.topic());
                     self.latest = Some(Latest {
                         arrival: self.states.last_arrival().unwrap_or_else(Instant::now),
                         time_s,

@@ -6,7 +6,9 @@
 
 mod discovery;
 pub mod msgs;
+mod stamps;
 mod topic;
 
 pub use discovery::{Discovery, MAX_DOMAIN_ID, Participant, Ros2Config, Ros2Error};
+pub use stamps::{MAX_STAMP_SKEW_S, StampClock};
 pub use topic::{MAX_TOPIC_CHARS, Publisher, Qos, Reliability, Subscription, TopicHealth, dds_topic_name};

@@ -163,6 +163,38 @@ fn dds_topic<M: Message>(p: &Participant, names: &Names) -> Result<rustdds::Topi
         .map_err(|e| Ros2Error::Dds(format!("topic {}: {e:?}", names.ros)))
 }
 
+/// Unmatched endpoints listed in a topic's health at most: discovery data
+/// comes from the network.
+const MAX_UNMATCHED_SHOWN: usize = 8;
+
+/// Counts one discovered endpoint on the topic as matched, or says why it
+/// cannot match (another type, a QoS policy).
+fn tally<M: Message>(
+    h: &mut TopicHealth,
+    peer: &str,
+    type_name: &str,
+    failure: Option<rustdds::qos::QosPolicyId>,
+    qos: &Qos,
+) {
+    let why = if type_name != M::TYPE_NAME {
+        format!("a {peer} of type {}", ros_type_name(type_name))
+    } else if let Some(policy) = failure {
+        format!(
+            "a {peer} whose {} does not match the console's ({})",
+            policy_name(policy),
+            qos.describe()
+        )
+    } else {
+        h.matched += 1;
+        return;
+    };
+    match h.unmatched.len() {
+        n if n < MAX_UNMATCHED_SHOWN => h.unmatched.push(why),
+        n if n == MAX_UNMATCHED_SHOWN => h.unmatched.push("and more".into()),
+        _ => {}
+    }
+}
+
 fn policy_name(id: rustdds::qos::QosPolicyId) -> String {
     format!("{id:?}").to_lowercase()
 }
@@ -220,9 +252,11 @@ impl<M: Message> Publisher<M> {
         self.matched.get().max(0) as usize
     }
 
+    /// What discovery says of the topic's subscribers. It also corrects the
+    /// match events' count, which misses events DDS dropped when they came
+    /// faster than they were read.
     pub fn health(&self) -> TopicHealth {
         let mut h = self.names.health::<M>("publish");
-        h.matched = self.subscribers();
         h.messages = self.written;
         let own = self.participant.dds.guid().prefix;
         let offered = self.names.qos.policies();
@@ -231,16 +265,12 @@ impl<M: Message> Publisher<M> {
             if sub.topic_name() != &self.names.dds || r.reader_proxy.remote_reader_guid.prefix == own {
                 continue;
             }
-            if sub.type_name() != M::TYPE_NAME {
-                h.unmatched
-                    .push(format!("a subscriber of type {}", ros_type_name(sub.type_name())));
-            } else if let Some(policy) = offered.compliance_failure_wrt(&sub.qos()) {
-                h.unmatched.push(format!(
-                    "a subscriber requests a {} the console does not offer ({})",
-                    policy_name(policy),
-                    self.names.qos.describe()
-                ));
-            }
+            let failure = offered.compliance_failure_wrt(&sub.qos());
+            tally::<M>(&mut h, "subscriber", sub.type_name(), failure, &self.names.qos);
+        }
+        self.subscribers();
+        if h.matched == 0 {
+            self.matched.set(0);
         }
         h
     }
@@ -317,7 +347,8 @@ impl<M: Message> Subscription<M> {
     pub fn take(&mut self, limit: usize) -> Vec<M> {
         let now = Instant::now();
         let mut out = Vec::new();
-        while out.len() < limit {
+        // Refused samples count against the limit too.
+        for _ in 0..limit {
             match self.reader.take_next_sample() {
                 Ok(Some(sample)) => {
                     self.taken += 1;
@@ -363,18 +394,8 @@ impl<M: Message> Subscription<M> {
             if publication.topic_name != self.names.dds || w.writer_proxy.remote_writer_guid.prefix == own {
                 continue;
             }
-            if publication.type_name != M::TYPE_NAME {
-                h.unmatched
-                    .push(format!("a publisher of type {}", ros_type_name(&publication.type_name)));
-            } else if let Some(policy) = publication.qos().compliance_failure_wrt(&requested) {
-                h.unmatched.push(format!(
-                    "a publisher does not offer the {} the console requests ({})",
-                    policy_name(policy),
-                    self.names.qos.describe()
-                ));
-            } else {
-                h.matched += 1;
-            }
+            let failure = publication.qos().compliance_failure_wrt(&requested);
+            tally::<M>(&mut h, "publisher", &publication.type_name, failure, &self.names.qos);
         }
         h
     }
