@@ -15,8 +15,10 @@ use crate::trial::{Pacer, RealTime};
 use ilc_formats::link::{LinkKey, Payload, Received, Refusal, RefusalCounter, Responder, RobotStatus};
 use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 
-/// The robot holds if the console is silent for this long.
-const CONSOLE_TIMEOUT: Duration = Duration::from_millis(100);
+/// The robot holds if the console is silent for this long: the protocol
+/// allows 100 ms; holding at 80 leaves the loop's period and a scheduling
+/// delay inside it, so its states say holding from 100 ms on (R3).
+const CONSOLE_TIMEOUT: Duration = Duration::from_millis(80);
 /// Unicast NatNet clients are dropped without a keep-alive for this long.
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
 /// Datagrams read per control period at most: a flood cannot keep the loop
