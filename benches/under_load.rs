@@ -470,7 +470,7 @@ fn serve_with_estop(console: &Arc<Console>) -> (String, String) {
         estop_port: Some(estop_addr.port()),
         ..AppState::new(console.clone())
     };
-    ilc_console::http::estop::spawn(estop, state.clone()).unwrap();
+    ilc_console::http::estop::spawn(estop, state.clone(), None).unwrap();
     let (addr_tx, addr_rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let server_rt = tokio::runtime::Builder::new_multi_thread()

@@ -29,4 +29,5 @@ mod plots;
 mod robot_link;
 mod robot_sim;
 mod ros2_link;
+mod signin;
 mod sweep;

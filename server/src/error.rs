@@ -13,6 +13,16 @@ pub enum ConsoleError {
     Invalid { field: String, message: String },
     #[error(transparent)]
     Access(#[from] LeaseError),
+    /// No credentials, or ones that are not (or no longer) valid.
+    #[error("{0}")]
+    Unauthenticated(String),
+    /// Credentials that do not allow this request (a missing CSRF token, a
+    /// foreign Origin, a proxy user without a role).
+    #[error("{0}")]
+    Forbidden(String),
+    /// Too many failed sign-ins; try again after this long.
+    #[error("too many failed sign-ins; try again in {retry_after_s} s")]
+    Throttled { retry_after_s: u64 },
     #[error("no session {0}")]
     NoSession(u64),
     /// A stored session loaded for reading only.

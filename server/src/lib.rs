@@ -14,7 +14,8 @@
 //! - `recording`: live MCAP recording, crash recovery, per-trial data files.
 //! - `registration`, `calibration`: mocap registration from held poses;
 //!   kinematic calibration from recorded trials.
-//! - `access`: tokens, roles, tickets, the control lease.
+//! - `access`: tokens, people's sign-ins, the sign-on proxy, roles,
+//!   tickets, the control lease; `accounts`: people and tokens on disk.
 //! - `session`: what a console session is (manifest, settings, phase,
 //!   preview, views), as data and rules.
 //! - `journal`: the durable record (SQLite) and its writer thread.
@@ -22,10 +23,12 @@
 //!   samples from the control thread's queue to the recording and viewers.
 //! - `plots`, `report`: figures of sessions; the HTML report and ZIP bundle.
 //! - `console`: the application, a front over its components.
+//! - `tls`: the served certificate (reloaded on SIGHUP), self-signed ones.
 //! - `http`: REST and WebSocket over the console.
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
+pub mod accounts;
 pub mod calibration;
 pub mod cli;
 pub mod clock;
@@ -46,4 +49,5 @@ pub mod robot;
 pub mod ros2;
 pub mod session;
 pub mod sim;
+pub mod tls;
 pub mod trial;

@@ -43,7 +43,7 @@ async function browserPage(browser, url, token) {
   page.on("pageerror", (e) => { throw e; });
   await page.goto(url);
   await page.fill("#token", token);
-  await page.click("#login-btn");
+  await page.click("#token-btn");
   await page.waitForSelector("#app:not([hidden])");
   return page;
 }
@@ -414,7 +414,7 @@ try {
         page.on("pageerror", (e) => { throw e; });
         await page.goto(slow.url);
         await page.fill("#token", token);
-        await page.click("#login-btn");
+        await page.click("#token-btn");
         await page.waitForSelector("#app:not([hidden])");
         const box = await page.locator("#estop").boundingBox();
         assert.ok(box.x >= 0 && box.y >= 0 && box.x + box.width <= width && box.y + box.height <= height, `${role} ${width}×${height}: ${JSON.stringify(box)}`);
@@ -467,7 +467,7 @@ try {
     op.on("websocket", (ws) => urls.push(ws.url()));
     await op.goto(fast.url);
     await op.fill("#token", OPERATOR);
-    await op.click("#login-btn");
+    await op.click("#token-btn");
     await op.waitForFunction(() => document.querySelector("#conn").textContent === "connected");
     assert.ok(urls.length >= 1 && urls.every((u) => u.includes("ticket=") && !u.includes(OPERATOR)), urls.join(" "));
   });

@@ -2,7 +2,7 @@
 // wires the page's controls and keeps the session views current; the API
 // client, the event dispatch table and the larger views are modules of their own.
 
-import { api, auth, download, estopRoute, imageInto, sendEstop } from "./api.js";
+import { api, auth, download, estopRoute, foxgloveUrl, imageInto, resumeSignIn, sendEstop, signIn, signOut } from "./api.js";
 import { listen } from "./events.js";
 import { $, act, fmt, isoLocal, show } from "./ui.js";
 import * as comparison from "./views/compare.js";
@@ -24,7 +24,7 @@ function applyRole() {
   document.querySelectorAll("#new-session input, #new-session select, .controls input, .controls select").forEach((el) => { el.disabled = viewer; });
   const b = $("role-badge");
   b.hidden = false;
-  b.textContent = viewer ? "VIEWER · read-only" : "OPERATOR · " + state.me.name;
+  b.textContent = viewer ? `VIEWER · ${state.me.name} · read-only` : "OPERATOR · " + state.me.name;
 }
 
 async function refreshStatus() {
@@ -204,7 +204,7 @@ async function setUpRobot() {
 // What the event handlers act on (events.js holds the dispatch table).
 const app = {
   state,
-  signedIn: () => !!auth.token,
+  signedIn: () => !!state.me,
   loadSessions: () => loadSessions().catch(() => {}),
   reloadSession: () => state.session && selectSession(state.session.id),
   refreshStatus: () => refreshStatus(),
@@ -253,29 +253,58 @@ const app = {
 };
 
 
-async function login() {
-  auth.token = $("token").value.trim() || auth.token;
-  try {
-    const s = await api("GET", "/api/status");
-    state.me = s.caller;
-    sessionStorage.setItem("ilc-token", auth.token);
-    $("login").hidden = true;
-    $("app").hidden = false;
-    applyRole();
-    tuning.setContext({ isOperator });
-    await refreshStatus();
-    await loadSessions();
-    await setUpRobot();
-    listen(app, (up) => { $("conn").textContent = up ? "connected" : "offline"; $("conn").className = "pill " + (up ? "ok" : "bad"); });
-    setInterval(refreshStatus, 2000);
-  } catch (e) { show(e.status === 401 ? "That token is not valid." : e.message); }
+// Enters the console once the caller is known (any way of signing in).
+async function enter() {
+  const s = await api("GET", "/api/status");
+  state.me = s.caller;
+  $("login").hidden = true;
+  $("app").hidden = false;
+  $("logout").hidden = false;
+  $("foxglove").hidden = false;
+  applyRole();
+  tuning.setContext({ isOperator });
+  await refreshStatus();
+  await loadSessions();
+  await setUpRobot();
+  listen(app, (up) => { $("conn").textContent = up ? "connected" : "offline"; $("conn").className = "pill " + (up ? "ok" : "bad"); });
+  setInterval(refreshStatus, 2000);
 }
 
-function logout() { sessionStorage.removeItem("ilc-token"); location.reload(); }
+async function login() {
+  try {
+    await signIn($("login-name").value.trim(), $("login-password").value);
+    $("login-password").value = "";
+    await enter();
+  } catch (e) {
+    show(e.status === 401 ? "Wrong name or password." : e.status === 429 ? e.message : e.message);
+  }
+}
+
+async function tokenLogin() {
+  auth.token = $("token").value.trim() || auth.token;
+  try {
+    await enter();
+    sessionStorage.setItem("ilc-token", auth.token);
+  } catch (e) { auth.token = ""; show(e.status === 401 ? "That token is not valid." : e.message); }
+}
+
+async function logout() { await signOut(); location.reload(); }
 
 window.addEventListener("DOMContentLoaded", () => {
-  $("login-btn").onclick = login;
-  $("token").addEventListener("keydown", (e) => e.key === "Enter" && login());
+  $("login-form").onsubmit = (e) => { e.preventDefault(); login(); };
+  $("token-btn").onclick = tokenLogin;
+  $("token").addEventListener("keydown", (e) => e.key === "Enter" && tokenLogin());
+  $("logout").onclick = logout;
+  // A fresh single-use ticket per click: the link is worth one connection.
+  $("foxglove").onclick = (e) => {
+    e.preventDefault();
+    act(async () => {
+      const { ws, app: appUrl } = await foxgloveUrl();
+      $("foxglove").dataset.ws = ws;
+      show(`Foxglove: open a WebSocket connection to ${ws} (valid 30 s, once)`, "info");
+      window.open(appUrl, "_blank", "noopener");
+    });
+  };
   const estop = () => act(async () => { await sendEstop(); show("Emergency stop sent: the robot holds.", "danger"); refreshStatus(); });
   $("estop").onclick = estop;
   // Escape stops from anywhere, focus in a field included (capture phase, before any handler).
@@ -338,5 +367,6 @@ window.addEventListener("DOMContentLoaded", () => {
   $("cmp-close").onclick = comparison.close;
   $("report").onclick = () => act(() => download(`/api/sessions/${state.session.id}/report.html`, `session-${state.session.id}-report.html`));
   $("bundle").onclick = () => act(() => download(`/api/sessions/${state.session.id}/bundle.zip`, `session-${state.session.id}.zip`));
-  if (auth.token) { $("token").value = auth.token; login(); }
+  if (auth.token) { $("token").value = auth.token; tokenLogin(); }
+  else resumeSignIn().then((me) => me && enter().catch((e) => show(e.message)));
 });

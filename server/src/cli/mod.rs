@@ -1,6 +1,8 @@
 //! The `ilc-console` command line.
 
+mod accounts;
 pub mod calibrate;
+mod cert;
 mod doctor;
 pub mod floor;
 mod ik;
@@ -58,6 +60,14 @@ pub enum Command {
     LinkCheck(link_check::LinkCheckArgs),
     /// Check this machine: graphics for plots, real-time scheduling, the data folder, the config.
     Doctor(doctor::DoctorArgs),
+    /// Write a self-signed certificate and key for HTTPS on a lab network.
+    Cert(cert::CertArgs),
+    /// People who sign in: add, list, remove, passwd.
+    #[command(subcommand)]
+    User(accounts::UserCommand),
+    /// Tokens for scripts: add, list, remove.
+    #[command(subcommand)]
+    Token(accounts::TokenCommand),
 }
 
 /// Runs a parsed command line; errors are reported by `main`.
@@ -79,6 +89,9 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
         Command::Init(args) => init::run(&args),
         Command::Doctor(args) => doctor::run(&args),
         Command::LinkCheck(args) => link_check::run(&args),
+        Command::Cert(args) => cert::run(&args),
+        Command::User(command) => accounts::user(&command),
+        Command::Token(command) => accounts::token(&command),
     }
 }
 

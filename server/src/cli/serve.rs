@@ -22,6 +22,7 @@ use crate::ros2::{Discovery, Participant, Ros2Config};
 use crate::sim::remote::{NatNetStream, serve_robot};
 use crate::sim::ros2::{Ros2Topics, serve_robot_ros2};
 use crate::sim::{Scenario, simulate};
+use crate::tls::Tls;
 use crate::trial::{ExecOptions, Pacing};
 use ilc_formats::link::LinkKey;
 use ilc_formats::natnet::Version;
@@ -244,7 +245,7 @@ pub fn udp_link(robot: &LoadedRobot, server: &ServerConfig) -> Result<UdpLink> {
 pub const MIN_TOKEN_CHARS: usize = 16;
 
 /// Writes `bytes` to `path` readable by its owner only (0600).
-fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write as _;
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create(true).truncate(true);
@@ -410,6 +411,10 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         allowed_origins: server.allowed_origins.clone(),
         audit_retention: (server.audit_retention_days > 0.0)
             .then(|| Duration::from_secs_f64(server.audit_retention_days * 86_400.0)),
+        access: crate::console::AccessOptions {
+            lifetime: server.auth.lifetime(),
+            proxy: server.auth.proxy(),
+        },
         mocap_up_axis: match &server.mocap {
             MocapConfig::Natnet(n) => n.up_axis,
             MocapConfig::Ros2(r) => r.up_axis,
@@ -424,8 +429,11 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     let grace = Duration::from_secs_f64(server.shutdown_grace_s.max(0.0));
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(&server.bind)
-            .await
+        let tls = match &server.tls {
+            Some(files) => Some(Tls::load(&files.cert, &files.key).await?),
+            None => None,
+        };
+        let listener = std::net::TcpListener::bind(&server.bind)
             .map_err(|e| format!("cannot listen on {}: {e}", server.bind))?;
         let addr = listener.local_addr()?;
         let estop_bind = server.estop_bind.clone().unwrap_or_else(|| format!("{}:0", addr.ip()));
@@ -434,12 +442,25 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         let estop_addr = estop_listener.local_addr()?;
         let state = AppState {
             estop_port: Some(estop_addr.port()),
+            tls: tls.is_some(),
             ..AppState::new(console.clone())
         };
-        crate::http::estop::spawn(estop_listener, state.clone())?;
-        println!("ILC console listening on http://{addr}/");
-        println!("e-stop listener (its own thread) on http://{estop_addr}/api/estop");
-        println!("authenticate with `Authorization: Bearer <token>` (or ?token=<token> on the WebSocket)");
+        crate::http::estop::spawn(estop_listener, state.clone(), tls.as_ref().map(Tls::rustls))?;
+        let scheme = if tls.is_some() { "https" } else { "http" };
+        println!("ILC console listening on {scheme}://{addr}/");
+        println!("e-stop listener (its own thread) on {scheme}://{estop_addr}/api/estop");
+        match &tls {
+            Some(t) => {
+                println!("certificate SHA-256 fingerprint: {}", t.fingerprint()?);
+                println!("  (compare it with the one the browser shows; `kill -HUP {}` reloads the files)", std::process::id());
+            }
+            None if !addr.ip().is_loopback() => {
+                tracing::warn!("{PLAIN_HTTP_NOTICE}");
+                println!("WARNING: {PLAIN_HTTP_NOTICE}");
+            }
+            None => {}
+        }
+        println!("sign in with a name and password (`ilc-console user add`), or send `Authorization: Bearer <token>`");
         for n in &notes {
             println!("  {n}");
         }
@@ -457,14 +478,17 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
                 println!("WARNING: {DDS_NOTICE}");
             }
         }
-        let (close_http, http_closed) = tokio::sync::oneshot::channel::<()>();
-        let http = tokio::spawn(
-            axum::serve(listener, app(state))
-                .with_graceful_shutdown(async {
-                    let _ = http_closed.await;
-                })
-                .into_future(),
-        );
+        let handle = axum_server::Handle::new();
+        let service = app(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
+        let http = match &tls {
+            Some(t) => tokio::spawn(
+                axum_server::from_tcp_rustls(listener, t.rustls())?
+                    .handle(handle.clone())
+                    .serve(service),
+            ),
+            None => tokio::spawn(axum_server::from_tcp(listener)?.handle(handle.clone()).serve(service)),
+        };
+        reload_on_hangup(tls)?;
         let mut signals = Signals::new()?;
         let first = signals.next().await;
         // The robot first: hold, flush the recording and the journal. HTTP
@@ -476,9 +500,9 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             r = stopped => r?,
             s = signals.next() => exit_now(s),
         }
-        let _ = close_http.send(());
+        handle.graceful_shutdown(Some(grace));
         tokio::select! {
-            r = tokio::time::timeout(grace, http) => match r {
+            r = tokio::time::timeout(grace + Duration::from_secs(1), http) => match r {
                 Ok(served) => served??,
                 Err(_) => tracing::warn!(grace_s = grace.as_secs_f64(), "HTTP requests still open at the deadline; closing"),
             },
@@ -486,6 +510,37 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         }
         Ok::<(), Box<dyn std::error::Error + Send + Sync>>(())
     })
+}
+
+/// Said at start when plain HTTP is served beyond loopback.
+pub const PLAIN_HTTP_NOTICE: &str = "serving plain HTTP on a non-loopback address: passwords, tokens and poses cross the network in clear text; set [server.tls] (`ilc-console cert` makes a self-signed certificate)";
+
+/// SIGHUP reads the certificate files again (a renewed certificate) for new
+/// connections; open connections, the control thread and a running trial
+/// are untouched. A failed reload keeps the old certificate.
+fn reload_on_hangup(tls: Option<Tls>) -> Result<()> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut hup = signal(SignalKind::hangup())?;
+        tokio::spawn(async move {
+            while hup.recv().await.is_some() {
+                match &tls {
+                    Some(t) => match t.reload().await {
+                        Ok(fingerprint) => {
+                            tracing::info!(%fingerprint, "SIGHUP: certificate reloaded for new connections");
+                            println!("SIGHUP: certificate reloaded; SHA-256 fingerprint: {fingerprint}");
+                        }
+                        Err(e) => tracing::error!("SIGHUP: the certificate was not reloaded (the old one stays): {e}"),
+                    },
+                    None => tracing::info!("SIGHUP: no [server.tls] to reload"),
+                }
+            }
+        });
+    }
+    #[cfg(not(unix))]
+    let _ = tls;
+    Ok(())
 }
 
 /// A second signal: the robot already had its hold request; exit at once.

@@ -12,7 +12,9 @@ mod source;
 pub use error::ConfigError;
 pub use limits::InputLimits;
 pub use robot::{IkConfig, LoadedRobot, RobotConfig, ToolConfig, VelocityLimits, load_robot, load_robot_from};
-pub use server::{LinkConfig, MocapConfig, ServerConfig, TokenConfig, load_server, load_server_from};
+pub use server::{
+    AuthConfig, LinkConfig, MocapConfig, ServerConfig, TlsConfig, TokenConfig, load_server, load_server_from,
+};
 pub use simulation::{load_simulation, load_simulation_from};
 pub use source::{
     ConfigSource, EMBEDDED_CONFIG, EMBEDDED_CUSTOM_TASK, EMBEDDED_IK_TARGETS, EMBEDDED_URDF, create_private_dir,

@@ -18,6 +18,99 @@ pub struct TokenConfig {
     pub sha256: String,
 }
 
+/// `[server.tls]`: HTTPS for both listeners. Paths are relative to the
+/// config file. `kill -HUP` reads them again (a renewed certificate) for
+/// new connections.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// The certificate chain, PEM (leaf first).
+    pub cert: PathBuf,
+    /// Its private key, PEM (PKCS#8, PKCS#1 or SEC1).
+    pub key: PathBuf,
+}
+
+/// `[server.auth]`: sign-ins and a sign-on proxy.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AuthConfig {
+    /// A sign-in ends after this many minutes without a request (1 to 1440)…
+    pub session_idle_min: f64,
+    /// …and this many hours after sign-in in any case (1 to 720).
+    pub session_max_hours: f64,
+    /// Addresses of sign-on proxies whose `user_header` is believed.
+    pub trusted_proxies: Vec<std::net::IpAddr>,
+    /// The proxy's header naming the user (oauth2-proxy: `X-Forwarded-User`).
+    pub user_header: String,
+    /// The proxy's header listing the user's groups, comma-separated.
+    pub groups_header: String,
+    /// Proxy users' roles by name…
+    pub users: std::collections::HashMap<String, Role>,
+    /// …else by group (operator wins); anyone else is refused.
+    pub groups: std::collections::HashMap<String, Role>,
+}
+
+impl Default for AuthConfig {
+    fn default() -> Self {
+        let proxy = crate::access::ProxyAuth::default();
+        AuthConfig {
+            session_idle_min: 30.0,
+            session_max_hours: 12.0,
+            trusted_proxies: proxy.trusted_proxies,
+            user_header: proxy.user_header,
+            groups_header: proxy.groups_header,
+            users: proxy.users,
+            groups: proxy.groups,
+        }
+    }
+}
+
+impl AuthConfig {
+    pub fn proxy(&self) -> crate::access::ProxyAuth {
+        crate::access::ProxyAuth {
+            trusted_proxies: self.trusted_proxies.clone(),
+            user_header: self.user_header.clone(),
+            groups_header: self.groups_header.clone(),
+            users: self.users.clone(),
+            groups: self.groups.clone(),
+        }
+    }
+
+    pub fn lifetime(&self) -> crate::access::LoginLifetime {
+        crate::access::LoginLifetime {
+            idle: std::time::Duration::from_secs_f64(self.session_idle_min * 60.0),
+            absolute: std::time::Duration::from_secs_f64(self.session_max_hours * 3600.0),
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if !(self.session_idle_min.is_finite() && (1.0..=1440.0).contains(&self.session_idle_min)) {
+            return Err(format!(
+                "[server.auth] session_idle_min must be between 1 and 1440, got {}",
+                self.session_idle_min
+            ));
+        }
+        if !(self.session_max_hours.is_finite() && (1.0..=720.0).contains(&self.session_max_hours)) {
+            return Err(format!(
+                "[server.auth] session_max_hours must be between 1 and 720, got {}",
+                self.session_max_hours
+            ));
+        }
+        for (key, h) in [
+            ("user_header", &self.user_header),
+            ("groups_header", &self.groups_header),
+        ] {
+            if axum::http::HeaderName::from_bytes(h.as_bytes()).is_err() {
+                return Err(format!("[server.auth] {key} `{h}` is not a header name"));
+            }
+        }
+        if let Some(bad) = self.users.keys().find(|u| !crate::access::valid_name(u)) {
+            return Err(format!("[server.auth.users] `{bad}` is not a valid user name"));
+        }
+        Ok(())
+    }
+}
+
 /// Which robot the console drives.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -119,6 +212,10 @@ pub struct ServerConfig {
     /// Audit rows older than this many days are deleted (at start and then
     /// hourly); 0 keeps them forever. Other journal entries are never deleted.
     pub audit_retention_days: f64,
+    /// HTTPS (absent: plain HTTP, for loopback).
+    pub tls: Option<TlsConfig>,
+    /// Sign-ins and a sign-on proxy.
+    pub auth: AuthConfig,
 }
 
 impl Default for ServerConfig {
@@ -144,6 +241,8 @@ impl Default for ServerConfig {
             limits: super::InputLimits::default(),
             control_idle_takeover_s: 300.0,
             allowed_origins: Vec::new(),
+            tls: None,
+            auth: AuthConfig::default(),
         }
     }
 }
@@ -169,6 +268,16 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
     let mut s = parsed.server;
     if let (Some(d), Some(base)) = (&s.data_dir, source.base_dir()) {
         s.data_dir = Some(base.join(d));
+    }
+    if let (Some(tls), Some(base)) = (&mut s.tls, source.base_dir()) {
+        tls.cert = base.join(&tls.cert);
+        tls.key = base.join(&tls.key);
+    }
+    if let Err(message) = s.auth.validate() {
+        return Err(ConfigError::Parse {
+            path: source.path(),
+            message,
+        });
     }
     if let LinkConfig::Udp {
         key_hex,

@@ -1,14 +1,24 @@
 //! The `Access` component: who may do what. It owns the tokens, the
-//! single-use WebSocket tickets, the control lease and the audit log's
-//! writing. Locks: the lease's and the tickets' own mutexes, each held for
-//! a lookup; the journal is written by its writer thread, never here.
+//! people's sign-ins (with their throttle), the sign-on proxy's mapping,
+//! the single-use WebSocket tickets, the control lease and the audit log's
+//! writing. Locks: the lease's, the tickets', the sign-ins' and the
+//! throttle's own mutexes, each held for a lookup, and the accounts'
+//! snapshot, swapped whole by its watcher thread; the journal is written by
+//! its writer thread, never here. Password hashing (tens of ms) runs in
+//! [`Access::sign_in`], which callers run off the async runtime.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Mutex, MutexGuard};
-use std::time::Instant;
+use std::net::IpAddr;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, RwLock};
+use std::time::{Duration, Instant};
 
-use crate::access::{ControlLease, Principal, Takeover, Tickets, TokenStore, host_name, origin_host};
+use crate::access::{
+    ControlLease, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
+    SignInThrottle, Takeover, Tickets, TokenStore, host_name, origin_host, same_secret, verify_nobody, verify_password,
+};
+use crate::accounts::AccountStore;
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, JournalWriter};
@@ -21,9 +31,47 @@ pub const AUDIT_RATE_PER_S: f64 = 20.0;
 pub const AUDIT_BURST: f64 = 200.0;
 /// A logged path keeps at most this many characters.
 pub const MAX_AUDIT_PATH_CHARS: usize = 256;
+/// Password checks running at once at most (each takes 19 MiB and tens of
+/// milliseconds); more sign-ins meanwhile are asked to retry.
+pub const MAX_CONCURRENT_SIGN_INS: usize = 4;
+/// How often the accounts on disk are looked at for changes (a removed
+/// user's sign-ins end within this).
+pub const ACCOUNTS_POLL: Duration = Duration::from_secs(1);
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// How a request says who it is, as the HTTP layer read it.
+#[derive(Debug, Clone, Default)]
+pub struct Credentials<'a> {
+    /// `Authorization: Bearer …`.
+    pub bearer: Option<&'a str>,
+    /// The sign-in cookie's value.
+    pub cookie: Option<&'a str>,
+    /// The `X-CSRF-Token` header.
+    pub csrf: Option<&'a str>,
+    /// Whether the request may change anything (not GET, HEAD or OPTIONS).
+    pub write: bool,
+    /// Whether its `Origin` names this console; `None` without the header.
+    pub same_origin: Option<bool>,
+    /// The TCP peer (a proxy, when one is in front).
+    pub peer: Option<IpAddr>,
+}
+
+/// By what a caller was recognised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Via {
+    Token,
+    SignIn,
+    Proxy,
+}
+
+/// Options of the people side of access.
+#[derive(Debug, Clone, Default)]
+pub struct AccessOptions {
+    pub lifetime: LoginLifetime,
+    pub proxy: ProxyAuth,
 }
 
 pub struct Access {
@@ -38,6 +86,12 @@ pub struct Access {
     audit_budget: Mutex<HashMap<String, (f64, Instant)>>,
     /// Audit entries not logged: over a caller's rate, or the queue full.
     audit_dropped: AtomicU64,
+    /// People and script tokens from the database, as last read.
+    directory: Arc<RwLock<Arc<Directory>>>,
+    logins: Logins,
+    throttle: SignInThrottle,
+    proxy: ProxyAuth,
+    signing_in: AtomicUsize,
 }
 
 impl Access {
@@ -60,11 +114,164 @@ impl Access {
             events,
             audit_budget: Mutex::new(HashMap::new()),
             audit_dropped: AtomicU64::new(0),
+            directory: Arc::default(),
+            logins: Logins::new(LoginLifetime::default()),
+            throttle: SignInThrottle::default(),
+            proxy: ProxyAuth::default(),
+            signing_in: AtomicUsize::new(0),
         }
     }
 
+    /// People and their sign-ins, the proxy's mapping, and the accounts of
+    /// `data_dir`, read now and then again whenever another process
+    /// (`ilc-console user …`) changes them.
+    pub fn with_accounts(mut self, data_dir: &Path, options: AccessOptions) -> Result<Access> {
+        let store = AccountStore::open(data_dir).map_err(|e| ConsoleError::Storage(e.to_string()))?;
+        let first = store.directory().map_err(|e| ConsoleError::Storage(e.to_string()))?;
+        *self.directory.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(first);
+        self.logins = Logins::new(options.lifetime);
+        self.proxy = options.proxy;
+        let shared = Arc::downgrade(&self.directory);
+        std::thread::Builder::new()
+            .name("accounts-watch".into())
+            .spawn(move || watch_accounts(store, shared))
+            .map_err(|e| ConsoleError::Unavailable(format!("cannot watch the accounts: {e}")))?;
+        Ok(self)
+    }
+
+    fn directory(&self) -> Arc<Directory> {
+        self.directory.read().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
     pub fn authenticate(&self, token: &str) -> Option<Principal> {
-        self.tokens.authenticate(token)
+        self.tokens
+            .authenticate(token)
+            .or_else(|| self.directory().tokens.authenticate(token))
+    }
+
+    /// The caller of a request: a bearer token, a sign-on proxy's header
+    /// (from a trusted address only), or a sign-in cookie, whose writes
+    /// also need the CSRF token and a same-origin `Origin`.
+    pub fn identify(&self, c: &Credentials<'_>, header: impl Fn(&str) -> Option<String>) -> Result<(Principal, Via)> {
+        if let Some(token) = c.bearer {
+            return self
+                .authenticate(token)
+                .map(|p| (p, Via::Token))
+                .ok_or_else(|| ConsoleError::Unauthenticated("the bearer token is not valid".into()));
+        }
+        match self.proxy.judge(c.peer, header) {
+            ProxyVerdict::Principal(p) => {
+                // The proxy's cookie rides along on any request to it: a
+                // write must come from this console's own page.
+                if c.write && c.same_origin != Some(true) {
+                    return Err(ConsoleError::Forbidden(
+                        "a write through the sign-on proxy needs this console's Origin".into(),
+                    ));
+                }
+                return Ok((p, Via::Proxy));
+            }
+            ProxyVerdict::Refused(why) => return Err(ConsoleError::Forbidden(why)),
+            ProxyVerdict::NotApplicable => {}
+        }
+        let Some(cookie) = c.cookie else {
+            return Err(ConsoleError::Unauthenticated("sign in, or send a bearer token".into()));
+        };
+        let directory = self.directory();
+        let login = self
+            .logins
+            .check(cookie, |l| still_valid(&directory, l))
+            .ok_or_else(|| ConsoleError::Unauthenticated("the sign-in has ended; sign in again".into()))?;
+        if c.write {
+            if !c.csrf.is_some_and(|t| same_secret(t, &login.csrf)) {
+                return Err(ConsoleError::Forbidden(
+                    "X-CSRF-Token: a write with the sign-in cookie needs the token the sign-in returned".into(),
+                ));
+            }
+            if c.same_origin != Some(true) {
+                return Err(ConsoleError::Forbidden(
+                    "Origin: a write with the sign-in cookie must come from this console's page".into(),
+                ));
+            }
+        }
+        Ok((login.principal, Via::SignIn))
+    }
+
+    /// The CSRF token of a live sign-in (the page reloaded).
+    pub fn sign_in_csrf(&self, cookie: &str) -> Option<(Principal, String)> {
+        let directory = self.directory();
+        self.logins
+            .check(cookie, |l| still_valid(&directory, l))
+            .map(|l| (l.principal, l.csrf))
+    }
+
+    pub fn login_lifetime(&self) -> LoginLifetime {
+        self.logins.lifetime()
+    }
+
+    /// Checks a name and password (slow on purpose: call it off the async
+    /// runtime). Failures are throttled per name and per address and
+    /// journalled; a success opens a sign-in.
+    pub fn sign_in(&self, name: &str, password: &str, peer: Option<IpAddr>) -> Result<(Principal, NewLogin)> {
+        if let Some(wait) = self.throttle.wait(name, peer) {
+            return Err(throttled(wait));
+        }
+        if self.signing_in.fetch_add(1, Ordering::AcqRel) >= MAX_CONCURRENT_SIGN_INS {
+            self.signing_in.fetch_sub(1, Ordering::AcqRel);
+            return Err(ConsoleError::Throttled { retry_after_s: 1 });
+        }
+        let directory = self.directory();
+        let user = directory.users.get(name);
+        let ok = match user {
+            Some(u) => verify_password(password, &u.password_hash),
+            None => {
+                verify_nobody(password);
+                false
+            }
+        };
+        self.signing_in.fetch_sub(1, Ordering::AcqRel);
+        let address = peer.map(|p| p.to_string());
+        match user {
+            Some(u) if ok => {
+                self.throttle.succeeded(name);
+                let principal = Principal {
+                    name: name.to_string(),
+                    role: u.role,
+                };
+                let login = self.logins.open(principal.clone(), u.generation);
+                self.writer.later(
+                    Entry::new(EntryKind::SignedIn, name)
+                        .detail(serde_json::json!({"role": u.role, "address": address})),
+                );
+                Ok((principal, login))
+            }
+            _ => {
+                let wait = self.throttle.failed(name, peer);
+                let kept: String = name.chars().take(crate::access::MAX_NAME_CHARS).collect();
+                tracing::warn!(name = %kept, ?address, "sign-in failed");
+                self.writer
+                    .later(Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
+                        "address": address,
+                        "reason": if user.is_some() { "wrong password" } else { "no such user" },
+                        "wait_s": wait.map(|w| w.as_secs()),
+                    })));
+                Err(match wait {
+                    Some(w) => throttled(w),
+                    None => ConsoleError::Unauthenticated("wrong name or password".into()),
+                })
+            }
+        }
+    }
+
+    /// Ends the sign-in behind `cookie` (journalled).
+    pub fn sign_out(&self, cookie: &str) -> Option<Principal> {
+        let p = self.logins.close(cookie)?;
+        self.writer.later(Entry::new(EntryKind::SignedOut, p.name.clone()));
+        Some(p)
+    }
+
+    /// Sign-ins open now.
+    pub fn signed_in(&self) -> usize {
+        self.logins.count()
     }
 
     /// `p` holds control (operators only).
@@ -226,5 +433,51 @@ impl Access {
     /// journal's queue full).
     pub fn audit_dropped(&self) -> u64 {
         self.audit_dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// A sign-in stands while its person exists with the same role and password.
+fn still_valid(directory: &Directory, l: &Login) -> bool {
+    directory
+        .users
+        .get(&l.principal.name)
+        .is_some_and(|u| u.generation == l.generation && u.role == l.principal.role)
+}
+
+fn throttled(wait: Duration) -> ConsoleError {
+    ConsoleError::Throttled {
+        retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
+    }
+}
+
+/// Re-reads the accounts whenever another connection changed the database;
+/// ends with the console (when the snapshot's owner is gone).
+fn watch_accounts(store: AccountStore, shared: std::sync::Weak<RwLock<Arc<Directory>>>) {
+    let mut version = store.data_version().ok();
+    let mut failing = false;
+    loop {
+        std::thread::sleep(ACCOUNTS_POLL);
+        let Some(shared) = shared.upgrade() else { return };
+        let now = store.data_version().ok();
+        if now == version && !failing {
+            continue;
+        }
+        version = now;
+        match store.directory() {
+            Ok(d) => {
+                *shared.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(d);
+                if failing {
+                    tracing::info!("the accounts can be read again");
+                }
+                failing = false;
+            }
+            Err(e) => {
+                // The last snapshot stays in force; said once, retried each poll.
+                if !failing {
+                    tracing::error!("the accounts could not be re-read (the last ones stay in force): {e}");
+                }
+                failing = true;
+            }
+        }
     }
 }

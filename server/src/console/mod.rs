@@ -27,6 +27,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
+pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Via};
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use sessions::FloorView;
 pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
@@ -84,6 +85,8 @@ pub struct ConsoleOptions {
     /// Audit rows older than this are deleted by the journal writer; `None`
     /// keeps them.
     pub audit_retention: Option<Duration>,
+    /// Sign-ins' lifetime and the sign-on proxy's mapping.
+    pub access: AccessOptions,
 }
 
 impl ConsoleOptions {
@@ -101,6 +104,7 @@ impl ConsoleOptions {
             mocap_up_axis: Default::default(),
             allowed_origins: Vec::new(),
             audit_retention: Some(Duration::from_secs(90 * 86_400)),
+            access: AccessOptions::default(),
         }
     }
 }
@@ -144,15 +148,17 @@ impl Console {
             models.model_for(m)
         })?;
         let lease = ControlLease::new(options.control_idle_takeover);
+        let access = Access::new(
+            options.tokens,
+            lease,
+            options.allowed_origins,
+            writer.clone(),
+            events.clone(),
+        )
+        .with_accounts(&options.data_dir, options.access)?;
         Ok(Arc::new(Console {
             rate_hz: options.control_rate_hz,
-            access: Access::new(
-                options.tokens,
-                lease,
-                options.allowed_origins,
-                writer.clone(),
-                events.clone(),
-            ),
+            access,
             sessions: Arc::new(sessions),
             trials,
             models,
@@ -181,6 +187,39 @@ impl Console {
 
     pub fn authenticate(&self, token: &str) -> Option<Principal> {
         self.access.authenticate(token)
+    }
+
+    /// The caller of a request (token, proxy header or sign-in cookie).
+    pub fn identify(&self, c: &Credentials<'_>, header: impl Fn(&str) -> Option<String>) -> Result<(Principal, Via)> {
+        self.access.identify(c, header)
+    }
+
+    /// Checks a password (slow: call it off the async runtime); a sign-in.
+    pub fn sign_in(
+        &self,
+        name: &str,
+        password: &str,
+        peer: Option<std::net::IpAddr>,
+    ) -> Result<(Principal, crate::access::NewLogin)> {
+        self.access.sign_in(name, password, peer)
+    }
+
+    pub fn sign_out(&self, cookie: &str) -> Option<Principal> {
+        self.access.sign_out(cookie)
+    }
+
+    /// The person and CSRF token behind a live sign-in cookie.
+    pub fn sign_in_csrf(&self, cookie: &str) -> Option<(Principal, String)> {
+        self.access.sign_in_csrf(cookie)
+    }
+
+    pub fn login_lifetime(&self) -> crate::access::LoginLifetime {
+        self.access.login_lifetime()
+    }
+
+    /// Sign-ins open now.
+    pub fn signed_in(&self) -> usize {
+        self.access.signed_in()
     }
 
     pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {

@@ -12,6 +12,8 @@ pub struct ApiError {
     pub status: StatusCode,
     pub code: &'static str,
     pub message: String,
+    /// `Retry-After` (s), for a 429.
+    pub retry_after_s: Option<u64>,
 }
 
 impl ApiError {
@@ -20,13 +22,14 @@ impl ApiError {
             status,
             code,
             message: message.into(),
+            retry_after_s: None,
         }
     }
     pub fn unauthorized() -> ApiError {
         ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
-            "a valid bearer token is required",
+            "sign in, or send a valid bearer token",
         )
     }
     pub fn bad_request(message: impl Into<String>) -> ApiError {
@@ -46,7 +49,16 @@ impl From<ConsoleError> for ApiError {
             ConsoleError::Invalid { .. } | ConsoleError::PlanRefused(_) => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "invalid")
             }
-            ConsoleError::Access(LeaseError::NotOperator) => (StatusCode::FORBIDDEN, "forbidden"),
+            ConsoleError::Access(LeaseError::NotOperator) | ConsoleError::Forbidden(_) => {
+                (StatusCode::FORBIDDEN, "forbidden")
+            }
+            ConsoleError::Unauthenticated(_) => (StatusCode::UNAUTHORIZED, "unauthorized"),
+            ConsoleError::Throttled { retry_after_s } => {
+                return ApiError {
+                    retry_after_s: Some(*retry_after_s),
+                    ..ApiError::new(StatusCode::TOO_MANY_REQUESTS, "throttled", message)
+                };
+            }
             ConsoleError::Access(LeaseError::NoReason) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
             ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
             ConsoleError::NoSession(_)
@@ -90,6 +102,9 @@ impl IntoResponse for ApiError {
             Json(json!({"error": {"code": self.code, "message": self.message}})),
         )
             .into_response();
+        if let Some(s) = self.retry_after_s {
+            r.headers_mut().insert(axum::http::header::RETRY_AFTER, s.into());
+        }
         if self.status == StatusCode::UNAUTHORIZED {
             r.headers_mut()
                 .insert("www-authenticate", axum::http::HeaderValue::from_static("Bearer"));

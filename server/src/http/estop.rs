@@ -24,6 +24,10 @@ const PREFLIGHT_MAX_AGE_S: &str = "7200";
 
 /// The router this listener serves.
 pub fn router(state: AppState) -> Router {
+    let state = AppState {
+        estop_listener: true,
+        ..state
+    };
     Router::new()
         .route("/api/estop", post(routes::estop).options(preflight))
         .route("/api/estop/reset", post(routes::reset_estop).options(preflight))
@@ -74,7 +78,12 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
     h.insert(header::ACCESS_CONTROL_ALLOW_METHODS, HeaderValue::from_static("POST"));
     h.insert(
         header::ACCESS_CONTROL_ALLOW_HEADERS,
-        HeaderValue::from_static("authorization, content-type"),
+        HeaderValue::from_static("authorization, content-type, x-csrf-token"),
+    );
+    // A signed-in page sends its cookie (same host, another port).
+    h.insert(
+        header::ACCESS_CONTROL_ALLOW_CREDENTIALS,
+        HeaderValue::from_static("true"),
     );
     h.insert(
         header::ACCESS_CONTROL_MAX_AGE,
@@ -84,20 +93,30 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
 }
 
 /// Serves `listener` on a thread of its own ("estop-http") with a
-/// current-thread runtime; the thread ends when the process does.
-pub fn spawn(listener: std::net::TcpListener, state: AppState) -> std::io::Result<std::thread::JoinHandle<()>> {
+/// current-thread runtime, over TLS when `tls` is given (the main
+/// listener's certificate, reloaded with it); the thread ends when the
+/// process does.
+pub fn spawn(
+    listener: std::net::TcpListener,
+    state: AppState,
+    tls: Option<axum_server::tls_rustls::RustlsConfig>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
     listener.set_nonblocking(true)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     std::thread::Builder::new().name("estop-http".into()).spawn(move || {
         runtime.block_on(async move {
-            let listener = match tokio::net::TcpListener::from_std(listener) {
-                Ok(l) => l,
-                Err(e) => {
-                    tracing::error!("the e-stop listener could not start: {e}");
-                    return;
-                }
+            let service = router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
+            let served = match tls {
+                Some(tls) => match axum_server::from_tcp_rustls(listener, tls) {
+                    Ok(server) => server.serve(service).await,
+                    Err(e) => Err(e),
+                },
+                None => match axum_server::from_tcp(listener) {
+                    Ok(server) => server.serve(service).await,
+                    Err(e) => Err(e),
+                },
             };
-            if let Err(e) = axum::serve(listener, router(state)).await {
+            if let Err(e) = served {
                 tracing::error!("the e-stop listener stopped: {e}");
             }
         })

@@ -11,16 +11,106 @@ use super::error::ApiError;
 use crate::access::Principal;
 
 /// The authenticated caller of a REST route: `Authorization: Bearer <token>`
-/// only (a token in a URL ends up in logs and browser histories).
+/// (a token in a URL ends up in logs and browser histories), a sign-on
+/// proxy's header from a trusted address, or the sign-in cookie (whose
+/// writes also carry `X-CSRF-Token` and this console's `Origin`).
 pub struct Caller(pub Principal);
 
+/// The sign-in cookie: `__Host-` under TLS (no other host or plain page
+/// can set or shadow it).
+pub const SESSION_COOKIE: &str = "ilc_session";
+pub const SECURE_SESSION_COOKIE: &str = "__Host-ilc_session";
+/// The header a cookie-authenticated write carries its CSRF token in.
+pub const CSRF_HEADER: &str = "x-csrf-token";
+
 fn bearer(parts: &Parts) -> Option<String> {
-    parts
-        .headers
+    bearer_of(&parts.headers).map(str::to_string)
+}
+
+fn bearer_of(headers: &HeaderMap) -> Option<&str> {
+    headers
         .get("authorization")
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
-        .map(|t| t.trim().to_string())
+        .map(str::trim)
+}
+
+/// The value of cookie `name`, if the request carries it.
+pub fn cookie<'h>(headers: &'h HeaderMap, name: &str) -> Option<&'h str> {
+    headers
+        .get_all(axum::http::header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|kv| {
+            let (k, v) = kv.trim().split_once('=')?;
+            (k == name).then_some(v)
+        })
+}
+
+/// The TCP peer's address (absent in router tests without one).
+pub fn peer(extensions: &axum::http::Extensions) -> Option<std::net::IpAddr> {
+    extensions
+        .get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
+        .map(|c| c.0.ip())
+}
+
+/// Whether a request's `Origin`, when it has one, is this console.
+fn same_origin(headers: &HeaderMap, state: &AppState) -> Option<bool> {
+    let origin = headers.get("origin").and_then(|v| v.to_str().ok())?;
+    let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
+    Some(if state.estop_listener {
+        state.console.origin_allowed_any_port(origin, host)
+    } else {
+        state.console.origin_allowed(origin, host)
+    })
+}
+
+/// Who sent a request, by any of the ways the console accepts.
+pub fn identify(
+    state: &AppState,
+    headers: &HeaderMap,
+    method: &axum::http::Method,
+    extensions: &axum::http::Extensions,
+) -> Result<(Principal, crate::console::Via), ApiError> {
+    use axum::http::Method;
+    let credentials = crate::console::Credentials {
+        bearer: bearer_of(headers),
+        cookie: cookie(headers, state.cookie_name()),
+        csrf: headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok()),
+        write: !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS),
+        same_origin: same_origin(headers, state),
+        peer: peer(extensions),
+    };
+    state
+        .console
+        .identify(&credentials, |name| {
+            headers.get(name).and_then(|v| v.to_str().ok()).map(str::to_string)
+        })
+        .map_err(ApiError::from)
+}
+
+impl FromRequestParts<AppState> for Caller {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        identify(state, &parts.headers, &parts.method, &parts.extensions).map(|(p, _)| Caller(p))
+    }
+}
+
+/// The TCP peer of a request, for the sign-in throttle.
+pub struct Peer(pub Option<std::net::IpAddr>);
+
+impl FromRequestParts<AppState> for Peer {
+    type Rejection = std::convert::Infallible;
+    async fn from_request_parts(parts: &mut Parts, _: &AppState) -> Result<Self, Self::Rejection> {
+        Ok(Peer(peer(&parts.extensions)))
+    }
+}
+
+/// Whether the request's `Origin`, when it has one, is this console (a
+/// page elsewhere may not sign anyone in or out).
+pub fn origin_or_none_allowed(headers: &HeaderMap, state: &AppState) -> bool {
+    same_origin(headers, state) != Some(false)
 }
 
 fn query_param(parts: &Parts, name: &str) -> Option<String> {
@@ -28,18 +118,6 @@ fn query_param(parts: &Parts, name: &str) -> Option<String> {
         let (k, v) = kv.split_once('=')?;
         (k == name).then(|| v.to_string())
     })
-}
-
-impl FromRequestParts<AppState> for Caller {
-    type Rejection = ApiError;
-    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
-        let token = bearer(parts).ok_or_else(ApiError::unauthorized)?;
-        state
-            .console
-            .authenticate(&token)
-            .map(Caller)
-            .ok_or_else(ApiError::unauthorized)
-    }
 }
 
 /// A page from another origin may not open the console's WebSocket with the

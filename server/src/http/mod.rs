@@ -12,6 +12,7 @@ mod extract;
 pub mod openapi;
 mod responses;
 mod routes;
+mod signin;
 mod slots;
 mod tuning;
 pub mod web;
@@ -51,14 +52,9 @@ pub(super) async fn audit(
     use axum::http::Method;
     let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
     let who = write
-        .then(|| {
-            req.headers()
-                .get("authorization")
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                .and_then(|t| state.console.authenticate(t.trim()))
-        })
-        .flatten();
+        .then(|| extract::identify(&state, req.headers(), req.method(), req.extensions()).ok())
+        .flatten()
+        .map(|(p, _)| p);
     let (method, path) = (req.method().to_string(), req.uri().path().to_string());
     let route = req
         .extensions()
@@ -86,9 +82,10 @@ async fn security_headers(
     ) {
         (Some(port), Some(host)) => {
             let name = crate::access::host_name(host);
+            let scheme = if state.tls { "https" } else { "http" };
             name.chars()
                 .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '[' | ']' | ':'))
-                .then(|| format!("http://{name}:{port}"))
+                .then(|| format!("{scheme}://{name}:{port}"))
         }
         _ => None,
     };
@@ -107,6 +104,13 @@ async fn security_headers(
     h.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
     h.insert(header::REFERRER_POLICY, HeaderValue::from_static("no-referrer"));
     h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    if state.tls {
+        // Browsers that saw the console over HTTPS never try plain HTTP again.
+        h.insert(
+            header::STRICT_TRANSPORT_SECURITY,
+            HeaderValue::from_static("max-age=31536000"),
+        );
+    }
     resp
 }
 
@@ -149,6 +153,10 @@ pub struct AppState {
     /// The e-stop's own listener (`estop.rs`), when one serves: the UI
     /// sends its stops there as well as to the main listener.
     pub estop_port: Option<u16>,
+    /// Served over HTTPS: HSTS, `Secure` cookies, `https://` sources.
+    pub tls: bool,
+    /// This router is the e-stop's listener (the page is on another port).
+    pub estop_listener: bool,
 }
 
 impl AppState {
@@ -156,6 +164,17 @@ impl AppState {
         AppState {
             console,
             estop_port: None,
+            tls: false,
+            estop_listener: false,
+        }
+    }
+
+    /// The sign-in cookie's name.
+    pub fn cookie_name(&self) -> &'static str {
+        if self.tls {
+            extract::SECURE_SESSION_COOKIE
+        } else {
+            extract::SESSION_COOKIE
         }
     }
 }
@@ -204,6 +223,9 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(tuning::start_sweep))
         .routes(routes!(tuning::sweep, tuning::cancel_sweep))
         .routes(routes!(routes::ws_ticket))
+        .routes(routes!(signin::sign_in))
+        .routes(routes!(signin::sign_out))
+        .routes(routes!(signin::me))
         .routes(routes!(ws::upgrade))
 }
 

@@ -79,6 +79,15 @@ pub enum EntryKind {
     NoteAdded,
     /// A sweep finished, failed or was cancelled.
     SweepEnded,
+    /// A person signed in with name and password…
+    SignedIn,
+    /// …failed to (wrong password, no such user)…
+    SignInFailed,
+    /// …or signed out.
+    SignedOut,
+    /// A user or token was added, removed or given a new password
+    /// (`ilc-console user …`, `token …`).
+    AccountChanged,
 }
 
 impl EntryKind {
@@ -105,6 +114,10 @@ impl EntryKind {
             EntryKind::SweepStarted => "sweep_started",
             EntryKind::NoteAdded => "note_added",
             EntryKind::SweepEnded => "sweep_ended",
+            EntryKind::SignedIn => "signed_in",
+            EntryKind::SignInFailed => "sign_in_failed",
+            EntryKind::SignedOut => "signed_out",
+            EntryKind::AccountChanged => "account_changed",
         }
     }
 }

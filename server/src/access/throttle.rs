@@ -1,0 +1,123 @@
+//! Failed sign-ins slow down guessing: per name and per client address,
+//! after [`FREE_FAILURES`] failures each further one doubles the wait
+//! before the next try (1 s, 2 s, … up to [`MAX_WAIT`]). A success clears
+//! the name's count; failures are forgotten after [`FORGET_AFTER`] quiet.
+
+use std::collections::HashMap;
+use std::net::IpAddr;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// Failures allowed before any wait.
+pub const FREE_FAILURES: u32 = 5;
+/// The longest wait.
+pub const MAX_WAIT: Duration = Duration::from_secs(15 * 60);
+/// A key without failures for this long starts afresh.
+pub const FORGET_AFTER: Duration = Duration::from_secs(60 * 60);
+/// Keys tracked at most (the quietest go first).
+const MAX_KEYS: usize = 100_000;
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Key {
+    Name(String),
+    Address(IpAddr),
+}
+
+struct Record {
+    failures: u32,
+    last: Instant,
+    blocked_until: Option<Instant>,
+}
+
+#[derive(Default)]
+pub struct SignInThrottle {
+    keys: Mutex<HashMap<Key, Record>>,
+}
+
+fn keys(name: &str, address: Option<IpAddr>) -> Vec<Key> {
+    let mut k = vec![Key::Name(name.to_lowercase())];
+    k.extend(address.map(Key::Address));
+    k
+}
+
+impl SignInThrottle {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<Key, Record>> {
+        self.keys.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// How long the caller must wait before trying `name` from `address`
+    /// (`None`: try now).
+    pub fn wait(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
+        let now = Instant::now();
+        let keys_now = self.lock();
+        keys(name, address)
+            .iter()
+            .filter_map(|k| keys_now.get(k)?.blocked_until)
+            .filter(|until| *until > now)
+            .map(|until| until - now)
+            .max()
+    }
+
+    /// Counts a failure; the wait it now imposes, if any.
+    pub fn failed(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
+        let now = Instant::now();
+        let mut map = self.lock();
+        if map.len() >= MAX_KEYS {
+            map.retain(|_, r| now.duration_since(r.last) < FORGET_AFTER);
+            if map.len() >= MAX_KEYS
+                && let Some(k) = map.iter().min_by_key(|(_, r)| r.last).map(|(k, _)| k.clone())
+            {
+                map.remove(&k);
+            }
+        }
+        let mut longest = None;
+        for k in keys(name, address) {
+            let r = map.entry(k).or_insert(Record {
+                failures: 0,
+                last: now,
+                blocked_until: None,
+            });
+            if now.duration_since(r.last) >= FORGET_AFTER {
+                r.failures = 0;
+            }
+            r.failures += 1;
+            r.last = now;
+            if r.failures > FREE_FAILURES {
+                let wait = Duration::from_secs(1u64 << (r.failures - FREE_FAILURES - 1).min(20)).min(MAX_WAIT);
+                r.blocked_until = Some(now + wait);
+                longest = longest.max(Some(wait));
+            }
+        }
+        longest
+    }
+
+    /// A success: the name starts afresh (the address's count stays).
+    pub fn succeeded(&self, name: &str) {
+        self.lock().remove(&Key::Name(name.to_lowercase()));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn waits_begin_after_the_free_failures_and_double() {
+        let t = SignInThrottle::default();
+        let a: IpAddr = "10.0.0.7".parse().unwrap();
+        for _ in 0..FREE_FAILURES {
+            assert_eq!(t.failed("ada", Some(a)), None);
+        }
+        assert_eq!(t.wait("ada", Some(a)), None);
+        assert_eq!(t.failed("ada", Some(a)), Some(Duration::from_secs(1)));
+        assert_eq!(t.failed("ada", Some(a)), Some(Duration::from_secs(2)));
+        assert!(t.wait("ADA", None).is_some(), "names are throttled whatever their case");
+        assert!(
+            t.wait("bob", Some(a)).is_some(),
+            "the address is throttled for any name"
+        );
+        assert!(t.wait("bob", Some("10.0.0.8".parse().unwrap())).is_none());
+        t.succeeded("ada");
+        assert!(t.wait("ada", None).is_none());
+    }
+}

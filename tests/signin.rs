@@ -1,0 +1,376 @@
+//! People who sign in (router tests with `oneshot`): the cookie's flags,
+//! CSRF and Origin on writes, roles, the throttle, revocation when the
+//! person is removed or changes password, the journal naming the person,
+//! and a sign-on proxy's header honoured only from a trusted address.
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use crate::common;
+
+use axum::Router;
+use axum::body::Body;
+use axum::extract::ConnectInfo;
+use axum::http::{Request, StatusCode};
+use common::server::*;
+use ilc_console::access::{ProxyAuth, Role, hash_password};
+use ilc_console::accounts::AccountStore;
+use ilc_console::console::AccessOptions;
+use ilc_console::http::{AppState, app};
+use serde_json::{Value, json};
+
+const ADA_PASSWORD: &str = "ada's long password";
+const VIC_PASSWORD: &str = "vic's long password";
+
+fn people(dir: &std::path::Path) -> AccountStore {
+    let store = AccountStore::open(dir).unwrap();
+    store
+        .add_user("ada", Role::Operator, &hash_password(ADA_PASSWORD).unwrap())
+        .unwrap();
+    store
+        .add_user("vic", Role::Viewer, &hash_password(VIC_PASSWORD).unwrap())
+        .unwrap();
+    store
+}
+
+struct Req<'a> {
+    method: &'a str,
+    uri: &'a str,
+    cookie: Option<&'a str>,
+    csrf: Option<&'a str>,
+    origin: Option<&'a str>,
+    peer: &'a str,
+    headers: Vec<(&'a str, &'a str)>,
+    body: Option<Value>,
+}
+
+impl<'a> Req<'a> {
+    fn new(method: &'a str, uri: &'a str) -> Req<'a> {
+        Req {
+            method,
+            uri,
+            cookie: None,
+            csrf: None,
+            origin: None,
+            peer: "127.0.0.1:50000",
+            headers: Vec::new(),
+            body: None,
+        }
+    }
+    async fn send(self, router: &Router) -> (StatusCode, axum::http::HeaderMap, Value) {
+        let mut r = Request::builder()
+            .method(self.method)
+            .uri(self.uri)
+            .header("host", "console.lab:8443");
+        if let Some(c) = self.cookie {
+            r = r.header("cookie", c);
+        }
+        if let Some(c) = self.csrf {
+            r = r.header("x-csrf-token", c);
+        }
+        if let Some(o) = self.origin {
+            r = r.header("origin", o);
+        }
+        for (k, v) in &self.headers {
+            r = r.header(*k, *v);
+        }
+        let mut req = match self.body {
+            Some(b) => r
+                .header("content-type", "application/json")
+                .body(Body::from(b.to_string()))
+                .unwrap(),
+            None => r.body(Body::empty()).unwrap(),
+        };
+        let peer: SocketAddr = self.peer.parse().unwrap();
+        req.extensions_mut().insert(ConnectInfo(peer));
+        send(router, req).await
+    }
+}
+
+const SAME: &str = "https://console.lab:8443";
+
+/// Signs in; the cookie pair (`name=value`) and the CSRF token.
+async fn sign_in(router: &Router, name: &str, password: &str) -> (String, String, axum::http::HeaderMap) {
+    let mut r = Req::new("POST", "/api/login");
+    r.origin = Some(SAME);
+    r.body = Some(json!({"name": name, "password": password}));
+    let (status, headers, body) = r.send(router).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let set = headers["set-cookie"].to_str().unwrap().to_string();
+    let pair = set.split(';').next().unwrap().to_string();
+    (pair, body["csrf_token"].as_str().unwrap().to_string(), headers)
+}
+
+#[tokio::test]
+async fn a_person_signs_in_and_writes_only_with_the_csrf_token_from_this_console_s_page() {
+    let dir = tempfile::tempdir().unwrap();
+    let _store = people(dir.path());
+    let console = console(dir.path());
+    let plain = app(AppState::new(console.clone()));
+    let tls = app(AppState {
+        tls: true,
+        ..AppState::new(console.clone())
+    });
+
+    // The cookie's flags: HttpOnly, SameSite=Strict, Path=/, a lifetime;
+    // under TLS also Secure and the __Host- prefix, and HSTS on answers.
+    let (_, _, h) = sign_in(&plain, "ada", ADA_PASSWORD).await;
+    let set = h["set-cookie"].to_str().unwrap();
+    for flag in ["HttpOnly", "SameSite=Strict", "Path=/", "Max-Age=43200"] {
+        assert!(set.contains(flag), "{set}");
+    }
+    assert!(set.starts_with("ilc_session=") && !set.contains("Secure"), "{set}");
+    let (cookie, csrf, h) = sign_in(&tls, "ada", ADA_PASSWORD).await;
+    let set = h["set-cookie"].to_str().unwrap();
+    assert!(
+        set.starts_with("__Host-ilc_session=") && set.contains("; Secure"),
+        "{set}"
+    );
+    assert!(h["strict-transport-security"].to_str().unwrap().contains("max-age="));
+
+    // Reading with the cookie alone.
+    let mut r = Req::new("GET", "/api/status");
+    r.cookie = Some(&cookie);
+    let (status, _, body) = r.send(&tls).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["caller"]["name"], "ada");
+    let mut r = Req::new("GET", "/api/me");
+    r.cookie = Some(&cookie);
+    let (_, _, me) = r.send(&tls).await;
+    assert_eq!(
+        (me["via"].as_str(), me["csrf_token"].as_str()),
+        (Some("sign_in"), Some(csrf.as_str()))
+    );
+
+    // A write: refused without the CSRF token, with a wrong one, from a
+    // foreign page, and without any Origin; accepted with all of them.
+    for (csrf, origin) in [
+        (None, Some(SAME)),
+        (Some("wrong"), Some(SAME)),
+        (Some(csrf.as_str()), Some("https://evil.example")),
+        (Some(csrf.as_str()), None),
+    ] {
+        let mut r = Req::new("POST", "/api/control/take");
+        r.cookie = Some(&cookie);
+        r.csrf = csrf;
+        r.origin = origin;
+        let (status, _, body) = r.send(&tls).await;
+        assert_eq!(status, StatusCode::FORBIDDEN, "csrf {csrf:?} origin {origin:?}: {body}");
+    }
+    let mut r = Req::new("POST", "/api/control/take");
+    r.cookie = Some(&cookie);
+    r.csrf = Some(&csrf);
+    r.origin = Some(SAME);
+    let (status, _, body) = r.send(&tls).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["control_holder"], "ada");
+
+    // A viewer may read and press the e-stop, never take control.
+    let (vcookie, vcsrf, _) = sign_in(&tls, "vic", VIC_PASSWORD).await;
+    let mut r = Req::new("POST", "/api/control/take");
+    r.cookie = Some(&vcookie);
+    r.csrf = Some(&vcsrf);
+    r.origin = Some(SAME);
+    let (status, _, _) = r.send(&tls).await;
+    assert_eq!(status, StatusCode::FORBIDDEN);
+
+    // Signing out ends it; the cookie is cleared.
+    let mut r = Req::new("POST", "/api/logout");
+    r.cookie = Some(&cookie);
+    r.origin = Some(SAME);
+    let (status, h, _) = r.send(&tls).await;
+    assert_eq!(status, StatusCode::NO_CONTENT);
+    assert!(h["set-cookie"].to_str().unwrap().contains("Max-Age=0"));
+    let mut r = Req::new("GET", "/api/status");
+    r.cookie = Some(&cookie);
+    assert_eq!(r.send(&tls).await.0, StatusCode::UNAUTHORIZED);
+
+    // The journal names the person: the takeover, the sign-ins, the sign-out.
+    let has = |kind: &str, actor: &str| {
+        console
+            .journal_entries(None, 1000)
+            .unwrap()
+            .iter()
+            .any(|e| e.kind == kind && e.actor == actor)
+    };
+    eventually(Duration::from_secs(5), "the sign-out is journalled", async || {
+        has("signed_out", "ada")
+    })
+    .await;
+    assert!(has("control_taken", "ada") && has("signed_in", "ada") && has("signed_in", "vic"));
+}
+
+#[tokio::test]
+async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
+    let dir = tempfile::tempdir().unwrap();
+    let _store = people(dir.path());
+    let console = console(dir.path());
+    let router = app(AppState::new(console.clone()));
+    let attempt = |password: &'static str, peer: &'static str| {
+        let router = router.clone();
+        async move {
+            let mut r = Req::new("POST", "/api/login");
+            r.peer = peer;
+            r.body = Some(json!({"name": "ada", "password": password}));
+            r.send(&router).await
+        }
+    };
+    for _ in 0..ilc_console::access::FREE_FAILURES {
+        assert_eq!(
+            attempt("not the password", "10.0.0.9:1").await.0,
+            StatusCode::UNAUTHORIZED
+        );
+    }
+    let (status, headers, body) = attempt("not the password", "10.0.0.9:1").await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+    assert_eq!(headers["retry-after"], "1");
+    // While the wait lasts even the right password is refused, from anywhere.
+    let (status, headers, _) = attempt(ADA_PASSWORD, "10.0.0.10:1").await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
+    let wait: u64 = headers["retry-after"].to_str().unwrap().parse().unwrap();
+    assert!((1..=2).contains(&wait), "{wait}");
+    // An unknown name is refused like a wrong password.
+    let mut r = Req::new("POST", "/api/login");
+    r.body = Some(json!({"name": "nobody", "password": "whatever it is"}));
+    assert_eq!(r.send(&router).await.0, StatusCode::UNAUTHORIZED);
+    // Bad input is a 422 naming the field, and not a failure.
+    let mut r = Req::new("POST", "/api/login");
+    r.body = Some(json!({"name": "a b", "password": "x"}));
+    let (status, _, body) = r.send(&router).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        body["error"]["message"].as_str().unwrap().starts_with("name:"),
+        "{body}"
+    );
+    let failed = || {
+        console
+            .journal_entries(None, 1000)
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.kind == "sign_in_failed")
+            .collect::<Vec<_>>()
+    };
+    let expected = ilc_console::access::FREE_FAILURES as usize + 2;
+    eventually(Duration::from_secs(5), "the failures are journalled", async || {
+        failed().len() >= expected
+    })
+    .await;
+    let failed = failed();
+    assert_eq!(failed.len(), expected, "{failed:?}");
+    assert!(
+        failed
+            .iter()
+            .any(|e| e.actor == "nobody" && e.detail["reason"] == "no such user")
+    );
+    assert!(failed.iter().any(|e| e.detail["address"] == "10.0.0.9"));
+}
+
+/// Waits until `probe` says yes, or fails after `deadline`.
+async fn eventually(deadline: Duration, what: &str, mut probe: impl AsyncFnMut() -> bool) {
+    let start = Instant::now();
+    while !probe().await {
+        assert!(start.elapsed() < deadline, "{what} within {deadline:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_come_and_go() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = people(dir.path());
+    let console = console(dir.path());
+    let router = app(AppState::new(console.clone()));
+    let (ada, _, _) = sign_in(&router, "ada", ADA_PASSWORD).await;
+    let (vic, _, _) = sign_in(&router, "vic", VIC_PASSWORD).await;
+    let status_with = |cookie: String| {
+        let router = router.clone();
+        async move {
+            let mut r = Req::new("GET", "/api/status");
+            r.cookie = Some(&cookie);
+            r.send(&router).await.0
+        }
+    };
+    assert_eq!(status_with(ada.clone()).await, StatusCode::OK);
+    // Another process (`ilc-console user passwd`, `user remove`) changes the database.
+    store
+        .set_password("ada", &hash_password("a brand new password").unwrap())
+        .unwrap();
+    store.remove_user("vic").unwrap();
+    eventually(Duration::from_secs(5), "ada's sign-in ends", async || {
+        status_with(ada.clone()).await == StatusCode::UNAUTHORIZED
+    })
+    .await;
+    eventually(Duration::from_secs(5), "vic's sign-in ends", async || {
+        status_with(vic.clone()).await == StatusCode::UNAUTHORIZED
+    })
+    .await;
+    sign_in(&router, "ada", "a brand new password").await;
+
+    // A token for a script: valid once the console has read it, gone when revoked.
+    let token = store.add_token("nightly", Role::Viewer).unwrap();
+    let (mut status, mut body) = (StatusCode::UNAUTHORIZED, Value::Null);
+    eventually(Duration::from_secs(5), "the new token is accepted", async || {
+        (status, body) = call(&router, "GET", "/api/status", Some(&token), None).await;
+        status == StatusCode::OK
+    })
+    .await;
+    assert_eq!(body["caller"]["name"], "nightly");
+    store.remove_token("nightly").unwrap();
+    eventually(Duration::from_secs(5), "the revoked token is refused", async || {
+        call(&router, "GET", "/api/status", Some(&token), None).await.0 == StatusCode::UNAUTHORIZED
+    })
+    .await;
+}
+
+#[tokio::test]
+async fn the_proxy_s_user_header_counts_only_from_a_trusted_address() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.access = AccessOptions {
+        proxy: ProxyAuth {
+            trusted_proxies: vec!["127.0.0.1".parse().unwrap()],
+            users: [("grace".to_string(), Role::Operator)].into(),
+            groups: [("lab-watchers".to_string(), Role::Viewer)].into(),
+            ..ProxyAuth::default()
+        },
+        ..AccessOptions::default()
+    };
+    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let router = app(AppState::new(console));
+    let as_user =
+        |peer: &'static str, user: &'static str, groups: &'static str, write: bool, origin: Option<&'static str>| {
+            let router = router.clone();
+            async move {
+                let mut r = Req::new(
+                    if write { "POST" } else { "GET" },
+                    if write { "/api/control/take" } else { "/api/status" },
+                );
+                r.peer = peer;
+                r.origin = origin;
+                r.headers = vec![("x-forwarded-user", user), ("x-forwarded-groups", groups)];
+                r.send(&router).await
+            }
+        };
+    let (status, _, body) = as_user("127.0.0.1:4180", "grace", "", false, None).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["caller"], json!({"name": "grace", "role": "operator"}));
+    let (_, _, body) = as_user("127.0.0.1:4180", "hal", "staff,lab-watchers", false, None).await;
+    assert_eq!(body["caller"], json!({"name": "hal", "role": "viewer"}));
+    // From anywhere else the header means nothing.
+    assert_eq!(
+        as_user("10.0.0.5:4180", "grace", "", false, None).await.0,
+        StatusCode::UNAUTHORIZED
+    );
+    // A user the mapping does not know is refused.
+    assert_eq!(
+        as_user("127.0.0.1:4180", "mallory", "x", false, None).await.0,
+        StatusCode::FORBIDDEN
+    );
+    // A write through the proxy must come from this console's page.
+    assert_eq!(
+        as_user("127.0.0.1:4180", "grace", "", true, None).await.0,
+        StatusCode::FORBIDDEN
+    );
+    let (status, _, body) = as_user("127.0.0.1:4180", "grace", "", true, Some(SAME)).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+}
