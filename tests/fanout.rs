@@ -44,6 +44,10 @@ fn median_push_ns(viewers: usize, dir: &std::path::Path) -> f64 {
     let fanout = spawn(
         consumer,
         Sinks {
+            live: ilc_console::foxglove::LiveTrial {
+                feed: ilc_console::foxglove::LiveFeed::new(16, None),
+                header: recording.header(),
+            },
             recording: recording.clone(),
             events: events.clone(),
             reference,

@@ -31,3 +31,4 @@ mod robot_sim;
 mod ros2_link;
 mod signin;
 mod sweep;
+mod tls;

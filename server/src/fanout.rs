@@ -1,5 +1,5 @@
 //! A trial's live samples, from the control thread's queue to the live
-//! recording and the WebSocket viewers, on a thread of normal priority: the
+//! recording, the WebSocket viewers and Foxglove clients, on a thread of normal priority: the
 //! control thread only pushes into the queue (see `trial::samples`), so
 //! its work per period is the same whatever the number of viewers, and a
 //! viewer that falls behind skips messages (`lagged`) without slowing
@@ -11,6 +11,7 @@ use std::time::Duration;
 use ilc_core::tasks::Trajectory;
 
 use crate::events::{Event, EventBus};
+use crate::foxglove::LiveTrial;
 use crate::recording::LiveRecording;
 use crate::trial::SampleConsumer;
 
@@ -22,6 +23,8 @@ const POLL: Duration = Duration::from_millis(2);
 /// Where one trial's samples go.
 pub struct Sinks {
     pub recording: Arc<LiveRecording>,
+    /// Foxglove clients get every sample.
+    pub live: LiveTrial,
     pub events: EventBus,
     pub reference: Arc<Trajectory>,
     /// Every `decimate`-th sample goes to viewers (all to the recording).
@@ -60,6 +63,7 @@ pub fn spawn(mut queue: SampleConsumer, sinks: Sinks) -> std::io::Result<std::th
 
 fn deliver(sinks: &Sinks, s: &crate::trial::QueuedSample<'_>) {
     sinks.recording.sample(s);
+    sinks.live.sample(s);
     if s.index.is_multiple_of(sinks.decimate) && sinks.events.subscribers() > 0 {
         let reference = &sinks.reference;
         let r = &reference.poses[s.index.min(reference.len() - 1)];

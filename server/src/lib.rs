@@ -21,6 +21,8 @@
 //! - `journal`: the durable record (SQLite) and its writer thread.
 //! - `events`: what WebSocket viewers are told; `fanout`: a trial's live
 //!   samples from the control thread's queue to the recording and viewers.
+//! - `foxglove`: the live view for Foxglove (its WebSocket protocol, the
+//!   channels, a trial's feed).
 //! - `plots`, `report`: figures of sessions; the HTML report and ZIP bundle.
 //! - `console`: the application, a front over its components.
 //! - `tls`: the served certificate (reloaded on SIGHUP), self-signed ones.
@@ -37,6 +39,7 @@ pub mod console;
 pub mod error;
 pub mod events;
 pub mod fanout;
+pub mod foxglove;
 pub mod http;
 pub mod journal;
 pub mod learning;

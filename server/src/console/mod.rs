@@ -44,6 +44,7 @@ use crate::access::{ControlLease, Principal, Role, Takeover, TokenStore};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
+use crate::foxglove::{FEED_CAPACITY, LiveFeed};
 use crate::journal::{Entry, EntryKind, Journal, JournalRow, JournalWriter, Page};
 use crate::learning::PlanId;
 use crate::recording::{OpenRecording, SessionStore, TrialData, open_file};
@@ -120,6 +121,7 @@ pub struct Console {
     sweeps: Sweeps,
     registration: Registration,
     renderer: Renderer,
+    feed: LiveFeed,
 }
 
 impl Console {
@@ -138,7 +140,9 @@ impl Console {
         let trials = Trials::start(hardware, options.exec, options.realtime, status)
             .map_err(|e| ConsoleError::Unavailable(format!("cannot start the control thread: {e}")))?;
         let models = Models::open(&options.data_dir, &options.robot, journal.clone())?;
+        let feed = LiveFeed::new(FEED_CAPACITY, Some(&options.robot.display_urdf));
         let sessions = SessionsOptions {
+            feed: feed.clone(),
             robot: options.robot,
             rate_hz: options.control_rate_hz,
             limits: options.limits,
@@ -166,6 +170,7 @@ impl Console {
             registration: Registration::new(options.mocap_up_axis),
             renderer: Renderer::default(),
             events,
+            feed,
             writer,
         }))
     }
@@ -177,6 +182,11 @@ impl Console {
 
     pub fn events(&self) -> &EventBus {
         &self.events
+    }
+
+    /// What Foxglove clients are fed.
+    pub fn live_feed(&self) -> &LiveFeed {
+        &self.feed
     }
 
     pub fn robot(&self) -> &LoadedRobot {

@@ -9,6 +9,7 @@ mod downloads;
 mod error;
 pub mod estop;
 mod extract;
+mod foxglove;
 pub mod openapi;
 mod responses;
 mod routes;
@@ -227,6 +228,7 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(signin::sign_out))
         .routes(routes!(signin::me))
         .routes(routes!(ws::upgrade))
+        .routes(routes!(foxglove::upgrade))
 }
 
 /// The OpenAPI document of [`api`].

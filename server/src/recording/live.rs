@@ -29,7 +29,7 @@ use ilc_core::nalgebra::Vector6;
 use mcap::records::MessageHeader;
 use serde_json::{Value, json};
 
-use super::schemas::{self, pose_json, stamp};
+use super::schemas::{self, error_json, frame, joints_json, link_transforms, pose_json, stamp};
 use crate::trial::{QueuedFrame, TrialRecord};
 
 /// The longest a written sample waits in memory before it is on disk.
@@ -255,6 +255,7 @@ impl Handoff {
 
 /// The recorder's side that the trial holds.
 pub struct LiveRecording {
+    header: Arc<RecordingHeader>,
     handoff: Arc<Handoff>,
     /// Carries the end of the trial (from the bookkeeping thread, not the control thread).
     tx: Option<Sender<Box<RecordingTail>>>,
@@ -269,6 +270,7 @@ pub struct LiveRecording {
 impl LiveRecording {
     /// Starts the recorder thread; the file is created there.
     pub fn start(path: &Path, header: RecordingHeader, open: OpenRecording) -> std::io::Result<LiveRecording> {
+        let header = Arc::new(header);
         let (tx, rx) = std::sync::mpsc::channel();
         let handoff = Arc::new(Handoff::default());
         let error = Arc::new(Mutex::new(None));
@@ -277,6 +279,7 @@ impl LiveRecording {
             let path = path.to_path_buf();
             let error = error.clone();
             let handoff = handoff.clone();
+            let header = header.clone();
             std::thread::Builder::new()
                 .name(format!("record-{}-{}", header.session_id, header.trial))
                 .spawn(move || {
@@ -288,6 +291,7 @@ impl LiveRecording {
                 })?
         };
         Ok(LiveRecording {
+            header,
             handoff,
             tx: Some(tx),
             handle: Some(handle),
@@ -296,6 +300,11 @@ impl LiveRecording {
             error,
             path: path.to_path_buf(),
         })
+    }
+
+    /// What the recording describes (the trial, its paths, the robot).
+    pub fn header(&self) -> Arc<RecordingHeader> {
+        self.header.clone()
     }
 
     /// Never waits on the recorder (called by the fan-out thread).
@@ -447,14 +456,6 @@ impl<W: Write + Seek> Out<W> {
     }
 }
 
-fn frame(ns: u64, p: &Pose) -> Value {
-    json!({"timestamp": stamp(ns), "frame_id": "base", "pose": pose_json(p)})
-}
-
-fn error_json(ns: u64, j: usize, e: &Vector6<f64>, gap: bool) -> Value {
-    json!({"timestamp": stamp(ns), "sample": j, "position_m": {"x": e[0], "y": e[1], "z": e[2]}, "rotation_rad": {"x": e[3], "y": e[4], "z": e[5]}, "mocap_gap": gap})
-}
-
 fn close(mut out: Out<Durable>) -> mcap::McapResult<()> {
     out.w.finish()?;
     out.w.into_inner().flush()?;
@@ -475,17 +476,13 @@ fn write_sample<W: Write + Seek>(
     if let Some(d) = h.desired.get(s.index) {
         out.put(ch.desired, ns, &frame(ns, d))?;
     }
-    out.put(
-        ch.commanded,
-        ns,
-        &json!({"timestamp": stamp(ns), "sample": s.index, "names": names, "positions": s.commanded}),
-    )?;
+    out.put(ch.commanded, ns, &joints_json(ns, s.index, None, names, &s.commanded))?;
+    // The state's arrival on the console's clock: the timeline the mocap
+    // frames' capture times are on.
     out.put(
         ch.measured_joints,
         ns,
-        // The state's arrival on the console's clock: the timeline the mocap
-        // frames' capture times are on.
-        &json!({"timestamp": stamp(ns), "sample": s.index, "time_s": s.time_s, "names": names, "positions": s.measured}),
+        &joints_json(ns, s.index, Some(s.time_s), names, &s.measured),
     )?;
     if let Some(robot) = &h.robot {
         out.put(ch.links, ns, &link_transforms(&robot.tree, ns, &s.measured))?;
@@ -504,23 +501,6 @@ fn write_sample<W: Write + Seek>(
 
 /// The raw mocap frames of a trial, as they arrived.
 pub const MOCAP_TOPIC: &str = "/mocap/raw";
-
-/// One `foxglove.FrameTransforms`: parent → child for every URDF joint, and
-/// `base` → the URDF root so the links sit in the frame the tool poses use.
-fn link_transforms(tree: &LinkTree, ns: u64, q: &[f64]) -> Value {
-    let transform = |parent: &str, child: &str, p: &Pose| {
-        let p = pose_json(p);
-        json!({"timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child, "translation": p["position"], "rotation": p["orientation"]})
-    };
-    let mut transforms = Vec::with_capacity(tree.joints.len() + 1);
-    if tree.root != "base" {
-        transforms.push(transform("base", &tree.root, &Pose::identity()));
-    }
-    for (j, t) in tree.joints.iter().zip(tree.transforms(q)) {
-        transforms.push(transform(&j.parent, &j.child, &t));
-    }
-    json!({ "transforms": transforms })
-}
 
 fn record(
     path: &Path,

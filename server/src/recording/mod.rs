@@ -4,7 +4,7 @@
 
 mod live;
 mod read;
-mod schemas;
+pub mod schemas;
 mod store;
 
 pub use live::{

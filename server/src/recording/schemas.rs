@@ -1,7 +1,8 @@
 //! JSON schemas of the recorded messages (Foxglove's where one exists) and
 //! their encoders.
 
-use ilc_core::kinematics::Pose;
+use ilc_core::kinematics::{LinkTree, Pose};
+use ilc_core::nalgebra::Vector6;
 use serde_json::{Value, json};
 
 const TIME: &str =
@@ -69,4 +70,40 @@ pub fn pose_json(p: &Pose) -> Value {
     let t = p.translation.vector;
     let q = p.rotation.coords;
     json!({"position": {"x": t.x, "y": t.y, "z": t.z}, "orientation": {"x": q.x, "y": q.y, "z": q.z, "w": q.w}})
+}
+
+/// A `foxglove.PoseInFrame` in the base frame.
+pub fn frame(ns: u64, p: &Pose) -> Value {
+    json!({"timestamp": stamp(ns), "frame_id": "base", "pose": pose_json(p)})
+}
+
+/// An `ilc.PoseError` of sample `j`.
+pub fn error_json(ns: u64, j: usize, e: &Vector6<f64>, gap: bool) -> Value {
+    json!({"timestamp": stamp(ns), "sample": j, "position_m": {"x": e[0], "y": e[1], "z": e[2]}, "rotation_rad": {"x": e[3], "y": e[4], "z": e[5]}, "mocap_gap": gap})
+}
+
+/// An `ilc.JointPositions` of sample `j` (with the state's arrival time, measured joints).
+pub fn joints_json(ns: u64, j: usize, time_s: Option<f64>, names: &[String], positions: &[f64]) -> Value {
+    let mut v = json!({"timestamp": stamp(ns), "sample": j, "names": names, "positions": positions});
+    if let Some(t) = time_s {
+        v["time_s"] = json!(t);
+    }
+    v
+}
+
+/// One `foxglove.FrameTransforms`: parent → child for every URDF joint, and
+/// `base` → the URDF root so the links sit in the frame the tool poses use.
+pub fn link_transforms(tree: &LinkTree, ns: u64, q: &[f64]) -> Value {
+    let transform = |parent: &str, child: &str, p: &Pose| {
+        let p = pose_json(p);
+        json!({"timestamp": stamp(ns), "parent_frame_id": parent, "child_frame_id": child, "translation": p["position"], "rotation": p["orientation"]})
+    };
+    let mut transforms = Vec::with_capacity(tree.joints.len() + 1);
+    if tree.root != "base" {
+        transforms.push(transform("base", &tree.root, &Pose::identity()));
+    }
+    for (j, t) in tree.joints.iter().zip(tree.transforms(q)) {
+        transforms.push(transform(&j.parent, &j.child, &t));
+    }
+    json!({ "transforms": transforms })
 }

@@ -15,6 +15,7 @@ use super::{Result, Sessions, lock};
 use crate::error::ConsoleError;
 use crate::events::Event;
 use crate::fanout::Sinks;
+use crate::foxglove::LiveTrial;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::PlanId;
 use crate::recording::{
@@ -253,8 +254,13 @@ impl Sessions {
         recording: Arc<LiveRecording>,
     ) -> Result<(Box<dyn FnMut(LiveSample<'_>) + Send>, std::thread::JoinHandle<()>)> {
         let (mut queue, consumer) = sample_queue(self.robot.model.dof(), LIVE_QUEUE_SAMPLES);
+        let live = LiveTrial {
+            feed: self.feed.clone(),
+            header: recording.header(),
+        };
         let sinks = Sinks {
             recording,
+            live,
             events: self.events.clone(),
             reference: entry.reference.clone(),
             decimate: ((self.rate_hz / 30.0).round() as usize).max(1),

@@ -32,6 +32,7 @@ use self::entry::{ReadOnlySession, SessionEntry};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::EventBus;
+use crate::foxglove::LiveFeed;
 use crate::journal::{Entry, EntryKind, Journal, JournalRow, Page};
 use crate::recording::{OpenRecording, SessionStore};
 use crate::session::{Manifest, RestoreFailure, SessionView};
@@ -52,6 +53,8 @@ pub struct SessionsOptions {
     pub limits: InputLimits,
     /// Where recordings are written (a test double can fail).
     pub open_recording: OpenRecording,
+    /// Foxglove clients' live feed of each trial.
+    pub feed: LiveFeed,
 }
 
 pub struct Sessions {
@@ -62,6 +65,7 @@ pub struct Sessions {
     store: SessionStore,
     journal: Arc<Journal>,
     events: EventBus,
+    feed: LiveFeed,
     registry: Mutex<BTreeMap<u64, Arc<SessionEntry>>>,
     /// Stored sessions this console shows but never runs.
     read_only: BTreeMap<u64, ReadOnlySession>,
@@ -88,6 +92,7 @@ impl Sessions {
             store,
             journal,
             events,
+            feed: options.feed,
             registry: Mutex::new(BTreeMap::new()),
             read_only: BTreeMap::new(),
             restore_failures: Vec::new(),
