@@ -3,7 +3,8 @@
 // screenshots go to tests/browser/artifacts/.
 import { execFileSync, spawn } from "node:child_process";
 import { createHash } from "node:crypto";
-import { appendFileSync, mkdirSync, mkdtempSync, writeFileSync } from "node:fs";
+import { appendFileSync, mkdirSync, mkdtempSync, readFileSync, writeFileSync } from "node:fs";
+import { createServer } from "node:http";
 import { tmpdir } from "node:os";
 import { join, dirname } from "node:path";
 import { fileURLToPath } from "node:url";
@@ -18,8 +19,7 @@ const binary = process.env.ILC_CONSOLE_BIN || join(repo, "target", "debug", "ilc
 const OPERATOR = "browser-operator-token";
 const VIEWER = "browser-viewer-token";
 
-function startServer(pacing, extraArgs = []) {
-  const data = mkdtempSync(join(tmpdir(), "ilc-browser-"));
+function startServer(pacing, extraArgs = [], data = mkdtempSync(join(tmpdir(), "ilc-browser-"))) {
   const child = spawn(binary, ["serve", "--bind", "127.0.0.1:0", "--data-dir", data, "--pacing", pacing, ...extraArgs], {
     cwd: repo,
     env: { ...process.env, ILC_OPERATOR_TOKEN: OPERATOR, ILC_VIEWER_TOKEN: VIEWER },
@@ -29,7 +29,7 @@ function startServer(pacing, extraArgs = []) {
     let out = "";
     child.stdout.on("data", (d) => {
       out += d;
-      const m = out.match(/listening on (http:\/\/[^\s/]+)/);
+      const m = out.match(/listening on (https?:\/\/[^\s/]+)/);
       if (m) resolve({ url: m[1], child });
     });
     child.stderr.on("data", (d) => process.stderr.write(d));
@@ -51,6 +51,8 @@ async function browserPage(browser, url, token) {
 const text = (page, sel) => page.textContent(sel);
 let failures = 0;
 async function test(name, fn) {
+  // `ILC_BROWSER_ONLY=words` runs the tests whose names contain them.
+  if (process.env.ILC_BROWSER_ONLY && !name.includes(process.env.ILC_BROWSER_ONLY)) return;
   try {
     await fn();
     console.log(`ok - ${name}`);
@@ -73,6 +75,21 @@ const robotDir = mkdtempSync(join(tmpdir(), "ilc-robot-"));
 execFileSync(binary, ["init", robotDir]);
 appendFileSync(join(robotDir, "robot.toml"), `\n[[server.tokens]]\nname = '${HOSTILE_NAME}'\nrole = "operator"\nsha256 = "${createHash("sha256").update(HOSTILE_TOKEN).digest("hex")}"\n`);
 const hostile = await startServer("fast", ["--config", join(robotDir, "robot.toml")]);
+// A console over HTTPS (a certificate by `ilc-console cert`) with two people.
+const tlsDir = mkdtempSync(join(tmpdir(), "ilc-tls-"));
+const certOut = execFileSync(binary, ["cert", "--out", join(tlsDir, "tls"), "--host", "localhost,127.0.0.1"]).toString();
+const FINGERPRINT = certOut.match(/SHA-256 fingerprint: (\S+)/)[1];
+const tlsConfig = readFileSync(join(repo, "config", "humanoid.toml"), "utf8")
+  .replace('urdf = "../assets/humanoid/humanoid.urdf"', `urdf = ${JSON.stringify(join(repo, "assets", "humanoid", "humanoid.urdf"))}`)
+  + `\n[server.tls]\ncert = ${JSON.stringify(join(tlsDir, "tls", "cert.pem"))}\nkey = ${JSON.stringify(join(tlsDir, "tls", "key.pem"))}\n`;
+writeFileSync(join(tlsDir, "robot.toml"), tlsConfig);
+const tlsData = join(tlsDir, "data");
+const PEOPLE = { ada: ["operator", "ada's long password"], vic: ["viewer", "vic's long password"] };
+for (const [name, [role, password]] of Object.entries(PEOPLE)) {
+  execFileSync(binary, ["user", "add", name, "--role", role, "--data-dir", tlsData], { input: password + "\n" });
+}
+const secure = await startServer("fast", ["--config", join(tlsDir, "robot.toml")], tlsData);
+const secureUrl = secure.url.replace("127.0.0.1", "localhost");
 
 try {
   await test("an operator runs a session to convergence by plan, preview and approve while a viewer watches", async () => {
@@ -471,8 +488,121 @@ try {
     await op.waitForFunction(() => document.querySelector("#conn").textContent === "connected");
     assert.ok(urls.length >= 1 && urls.every((u) => u.includes("ticket=") && !u.includes(OPERATOR)), urls.join(" "));
   });
+  await test("over HTTPS two people sign in: the operator approves a trial, the viewer's approve is refused, cross-site writes are refused, the journal names them, wrong passwords are throttled", async () => {
+    assert.match(secure.url, /^https:/);
+    assert.match(FINGERPRINT, /^([0-9A-F]{2}:){31}[0-9A-F]{2}$/);
+    // The lab's browser accepted the self-signed certificate once.
+    const signIn = async (name) => {
+      const context = await browser.newContext({ viewport: { width: 1400, height: 1000 }, ignoreHTTPSErrors: true });
+      const page = await context.newPage();
+      page.on("pageerror", (e) => { throw e; });
+      const first = await page.goto(secureUrl);
+      const tls = await first.securityDetails();
+      assert.equal(tls && tls.subjectName, "localhost", JSON.stringify(tls));
+      assert.match(first.headers()["strict-transport-security"], /max-age=/);
+      await page.fill("#login-name", name);
+      await page.fill("#login-password", PEOPLE[name][1]);
+      await page.click("#login-btn");
+      await page.waitForSelector("#app:not([hidden])");
+      return page;
+    };
+    const op = await signIn("ada");
+    assert.match(await text(op, "#role-badge"), /OPERATOR · ada/);
+    // The cookie: HttpOnly (no script reads it), Secure, SameSite=Strict, host-only.
+    const cookies = await op.context().cookies();
+    const c = cookies.find((k) => k.name === "__Host-ilc_session");
+    assert.ok(c, JSON.stringify(cookies));
+    assert.deepEqual([c.httpOnly, c.secure, c.sameSite, c.path], [true, true, "Strict", "/"]);
+    assert.equal(await op.evaluate(() => document.cookie), "", "the page's script cannot see the cookie");
+
+    await op.click("#take");
+    await op.waitForFunction(() => document.querySelector("#holder").textContent.includes("ada"));
+    await op.selectOption("#task", "glass");
+    await op.click("#new-session button[type=submit]");
+    await op.waitForFunction(() => document.querySelector("#session-title").textContent.startsWith("Session"));
+    await op.waitForSelector("#plan:not([disabled])");
+    await op.click("#plan");
+    await op.waitForSelector("#approve:not([disabled])");
+
+    // The viewer sees the session; the page offers no approve, and the API refuses one.
+    const viewer = await signIn("vic");
+    assert.match(await text(viewer, "#role-badge"), /VIEWER · vic/);
+    await viewer.click("#sessions li");
+    await viewer.waitForFunction(() => document.querySelector("#session-title").textContent.startsWith("Session"));
+    assert.equal(await viewer.isEnabled("#approve"), false);
+    const refused = await viewer.evaluate(async () => {
+      const me = await (await fetch("/api/me")).json();
+      const r = await fetch("/api/sessions/1/approve", { method: "POST", headers: { "X-CSRF-Token": me.csrf_token, "Content-Type": "application/json" }, body: "{}" });
+      return r.status;
+    });
+    assert.equal(refused, 403, "a viewer's approve is refused");
+
+    // A write with the cookie but without the CSRF token is refused, even from the console's page.
+    const noCsrf = await op.evaluate(async () => (await fetch("/api/control/release", { method: "POST" })).status);
+    assert.equal(noCsrf, 403);
+    // A page on another site (another origin) posts with the cookie: refused, nothing changes.
+    const attacker = createServer((_, res) => {
+      res.setHeader("content-type", "text/html");
+      res.end(`<script>fetch(${JSON.stringify(secureUrl + "/api/control/release")}, { method: "POST", mode: "no-cors", credentials: "include" }).finally(() => { document.title = "sent"; });</script>`);
+    });
+    await new Promise((r) => attacker.listen(0, "127.0.0.1", r));
+    const evil = await op.context().newPage();
+    await evil.goto(`http://127.0.0.1:${attacker.address().port}/`);
+    await evil.waitForFunction(() => document.title === "sent");
+    attacker.close();
+    await evil.close();
+    const holder = await op.evaluate(async () => (await (await fetch("/api/status")).json()).control_holder);
+    assert.equal(holder, "ada", "the cross-site write changed nothing");
+
+    // The operator approves; the trial runs to its end.
+    await op.click("#approve");
+    await op.waitForFunction(() => document.querySelectorAll("#trials tbody tr").length >= 1, null, { timeout: 60000 })
+      .catch(async (e) => { throw new Error(`${e.message}; the page says: ${await text(op, "#message")}`); });
+    await viewer.waitForFunction(() => document.querySelector("#live-status").textContent.includes("trial 1"), null, { timeout: 60000 });
+    await op.screenshot({ path: join(artifacts, "https-operator.png"), fullPage: true });
+    // The journal and the trial name the person who approved it.
+    const journal = await op.evaluate(async () => (await fetch("/api/journal?limit=1000")).json());
+    assert.ok(journal.some((e) => e.kind === "approved" && e.actor === "ada"), JSON.stringify(journal.slice(-10)));
+    assert.ok(journal.some((e) => e.kind === "signed_in" && e.actor === "vic"));
+    const trials = await op.evaluate(async () => (await fetch("/api/sessions/1/trials")).json());
+    assert.equal(trials[0].approved_by, "ada", JSON.stringify(trials[0]));
+
+    // The stop reaches the e-stop's own listener too, over TLS, with the cookie.
+    const port = await op.evaluate(async () => (await (await fetch("/api/status")).json()).estop_port);
+    const dedicated = op.waitForResponse((r) => r.url().includes(`:${port}/api/estop`) && r.request().method() === "POST");
+    await op.keyboard.press("Escape");
+    const answer = await dedicated;
+    assert.equal(answer.status(), 200, "the e-stop listener answered the signed-in page");
+    assert.match(answer.url(), /^https:/);
+    await op.waitForSelector("#estop-latched:not([hidden])");
+
+    // Signing out ends the sign-in: the cookie goes and the API answers 401.
+    await op.click("#logout");
+    await op.waitForSelector("#login:not([hidden])");
+    assert.equal((await op.context().cookies()).filter((k) => k.name === "__Host-ilc_session").length, 0);
+    assert.equal(await op.evaluate(async () => (await fetch("/api/status")).status), 401);
+
+    // Wrong passwords: after five, the console asks to wait (429, Retry-After).
+    for (let i = 0; i < 5; i++) {
+      const s = await op.evaluate(async () => (await fetch("/api/login", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ name: "ada", password: "not ada's password" }) })).status);
+      assert.equal(s, 401);
+    }
+    await op.fill("#login-name", "ada");
+    await op.fill("#login-password", "still not ada's password");
+    await op.click("#login-btn");
+    await op.waitForFunction(() => /try again in \d+ s/.test(document.querySelector("#message").textContent));
+    const [status, retry] = await op.evaluate(async () => {
+      const r = await fetch("/api/login", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ name: "ada", password: "ada's long password" }) });
+      return [r.status, r.headers.get("retry-after")];
+    });
+    assert.equal(status, 429, "even the right password waits");
+    assert.ok(Number(retry) >= 1, retry);
+    await op.context().close();
+    await viewer.context().close();
+  });
 } finally {
   await browser.close();
+  secure.child.kill();
   fast.child.kill();
   slow.child.kill();
   hostile.child.kill();

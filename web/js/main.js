@@ -292,8 +292,7 @@ async function logout() { await signOut(); location.reload(); }
 
 window.addEventListener("DOMContentLoaded", () => {
   $("login-form").onsubmit = (e) => { e.preventDefault(); login(); };
-  $("token-btn").onclick = tokenLogin;
-  $("token").addEventListener("keydown", (e) => e.key === "Enter" && tokenLogin());
+  $("token-form").onsubmit = (e) => { e.preventDefault(); tokenLogin(); };
   $("logout").onclick = logout;
   // A fresh single-use ticket per click: the link is worth one connection.
   $("foxglove").onclick = (e) => {

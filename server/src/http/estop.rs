@@ -35,6 +35,7 @@ pub fn router(state: AppState) -> Router {
         // console's, once per latch).
         .layer(axum::middleware::from_fn_with_state(state.clone(), super::audit))
         .layer(axum::middleware::from_fn_with_state(state.clone(), cors))
+        .layer(axum::middleware::from_fn(super::host_from_authority))
         .with_state(state)
 }
 

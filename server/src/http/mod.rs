@@ -70,6 +70,24 @@ pub(super) async fn audit(
     resp
 }
 
+/// HTTP/2 names the host in the `:authority` pseudo-header, not `Host`:
+/// it is copied into `Host` so every origin check reads one place.
+pub(super) async fn host_from_authority(
+    mut req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::http::{HeaderValue, header};
+    if !req.headers().contains_key(header::HOST)
+        && let Some(v) = req
+            .uri()
+            .authority()
+            .and_then(|a| HeaderValue::from_str(a.as_str()).ok())
+    {
+        req.headers_mut().insert(header::HOST, v);
+    }
+    next.run(req).await
+}
+
 async fn security_headers(
     axum::extract::State(state): axum::extract::State<AppState>,
     req: axum::extract::Request,
@@ -249,6 +267,7 @@ pub fn app(state: AppState) -> Router {
         .layer(axum::middleware::from_fn_with_state(state.clone(), audit))
         .layer(axum::middleware::from_fn(octet_stream_when_asked))
         .layer(axum::middleware::from_fn_with_state(state.clone(), security_headers))
+        .layer(axum::middleware::from_fn(host_from_authority))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }
