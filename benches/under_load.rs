@@ -21,7 +21,13 @@
 //!    from one viewer token, and an audit flood of viewer POSTs. The e-stop
 //!    is timed on its own listener and on the main one.
 //!
-//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers|mix` runs one part).
+//! 5. **Remote watchers.** 50 Foxglove clients (every channel) and 50
+//!    console viewers over TLS, with one Foxglove client that never reads,
+//!    during one 120 Hz writing trial: missed periods, each watcher's lag;
+//!    then e-stops over fresh TLS connections, against the same with
+//!    nobody watching.
+//!
+//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers|mix|remote` runs one part).
 
 use std::path::Path;
 use std::process::{Child, Command};
@@ -44,6 +50,15 @@ const OP: &str = "bench-operator";
 const VIEW: &str = "bench-viewer";
 /// Viewer tokens for the viewers bench: 300 sockets in 64 per caller.
 const VIEWER_TOKENS: usize = 6;
+
+/// [`percentile`] of a copy; NaN for no values.
+fn pct(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        percentile(&mut v.to_vec(), q)
+    }
+}
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -375,6 +390,11 @@ fn main() {
     if part.is_empty() || part == "mix" {
         estop_under_the_load_mix(config);
     }
+    if part.is_empty() || part == "remote" {
+        // The same e-stop with nobody watching, then with 50 + 50 watchers.
+        remote_watchers(config, 0, 0);
+        remote_watchers(config, 50, 50);
+    }
     if part.is_empty() || part == "viewers" {
         for hogs in [false, true] {
             for n in [50, 300] {
@@ -647,5 +667,272 @@ fn estop_under_the_load_mix(config: &Path) {
             hold_ms.iter().cloned().fold(0.0, f64::max),
             hold_ms.len(),
         );
+    });
+}
+
+/// A client TLS config trusting `cert_pem` only.
+#[allow(deprecated)] // ring's provider, the console's own
+fn trusting(cert_pem: &str) -> Arc<rustls::ClientConfig> {
+    use rustls::pki_types::{CertificateDer, pem::PemObject};
+    let mut roots = rustls::RootCertStore::empty();
+    for c in CertificateDer::pem_slice_iter(cert_pem.as_bytes()) {
+        roots.add(c.unwrap()).unwrap();
+    }
+    Arc::new(
+        rustls::ClientConfig::builder_with_provider(Arc::new(rustls::crypto::ring::default_provider()))
+            .with_safe_default_protocol_versions()
+            .unwrap()
+            .with_root_certificates(roots)
+            .with_no_client_auth(),
+    )
+}
+
+/// `POST /api/estop` over a fresh TLS connection on a thread of its own:
+/// connect, handshake, send, read the status line (what a browser that
+/// lost its connection pays).
+fn estop_tls(addr: &str, tls: Arc<rustls::ClientConfig>) -> (u16, f64) {
+    use std::io::{Read, Write};
+    let addr = addr.to_string();
+    std::thread::spawn(move || {
+        let t = Instant::now();
+        let tcp = std::net::TcpStream::connect(&addr).unwrap();
+        tcp.set_nodelay(true).unwrap();
+        let conn = rustls::ClientConnection::new(tls, "localhost".try_into().unwrap()).unwrap();
+        let mut s = rustls::StreamOwned::new(conn, tcp);
+        write!(
+            s,
+            "POST /api/estop HTTP/1.1\r\nHost: localhost\r\nAuthorization: Bearer {OP}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut buf = [0u8; 12];
+        s.read_exact(&mut buf).unwrap();
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        (std::str::from_utf8(&buf[9..12]).unwrap().parse().unwrap(), ms)
+    })
+    .join()
+    .unwrap()
+}
+
+/// Serves `console` over TLS as `serve` does (main listener on its own
+/// runtime, the e-stop's on its thread); both `host:port`s.
+fn serve_tls(console: &Arc<Console>, cert_pem: &str, key_pem: &str) -> (String, String) {
+    let (cert, key) = (cert_pem.as_bytes().to_vec(), key_pem.as_bytes().to_vec());
+    let tls = std::thread::spawn(move || {
+        tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap()
+            .block_on(axum_server::tls_rustls::RustlsConfig::from_pem(cert, key))
+            .unwrap()
+    })
+    .join()
+    .unwrap();
+    let estop = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let estop_addr = estop.local_addr().unwrap();
+    let state = AppState {
+        estop_port: Some(estop_addr.port()),
+        tls: true,
+        ..AppState::new(console.clone())
+    };
+    ilc_console::http::estop::spawn(estop, state.clone(), Some(tls.clone())).unwrap();
+    let main = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = main.local_addr().unwrap();
+    std::thread::spawn(move || {
+        tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap()
+            .block_on(async move {
+                axum_server::from_tcp_rustls(main, tls)
+                    .unwrap()
+                    .serve(app(state).into_make_service_with_connect_info::<std::net::SocketAddr>())
+                    .await
+                    .unwrap()
+            })
+    });
+    (addr.to_string(), estop_addr.to_string())
+}
+
+type Wss = tokio_tungstenite::WebSocketStream<tokio_rustls::client::TlsStream<tokio::net::TcpStream>>;
+
+async fn wss(addr: &str, path: &str, tls: &Arc<rustls::ClientConfig>, protocol: Option<&str>) -> Wss {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let stream = tokio_rustls::TlsConnector::from(tls.clone())
+        .connect("localhost".try_into().unwrap(), tcp)
+        .await
+        .unwrap();
+    let mut req = format!("wss://localhost{path}").into_client_request().unwrap();
+    if let Some(p) = protocol {
+        req.headers_mut().insert("sec-websocket-protocol", p.parse().unwrap());
+    }
+    tokio_tungstenite::client_async(req, stream).await.unwrap().0
+}
+
+/// One watcher's tally: messages, and its lag behind the trial (ms).
+#[derive(Default)]
+struct Watched {
+    messages: usize,
+    lag_ms: Vec<f64>,
+    skipped_notes: usize,
+}
+
+/// 50 Foxglove clients (every channel) and 50 console viewers over TLS
+/// during one 120 Hz writing trial, plus one Foxglove client that never
+/// reads; then e-stops over TLS with them all still connected, against the
+/// same console with nobody watching.
+fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
+    use futures_util::SinkExt;
+    use tokio_tungstenite::tungstenite::Message;
+    let dir = tempfile::tempdir().unwrap();
+    let console = console(config, dir.path(), true, 0.05);
+    let cert = ilc_console::tls::self_signed(&["localhost".into(), "127.0.0.1".into()]).unwrap();
+    let tls = trusting(&cert.cert_pem);
+    let (addr, estop_addr) = serve_tls(&console, &cert.cert_pem, &cert.key_pem);
+    let rt = client_runtime();
+    rt.block_on(async {
+        let http = reqwest::Client::builder()
+            .use_preconfigured_tls((*tls).clone())
+            .build()
+            .unwrap();
+        let base = format!("https://localhost:{}", addr.rsplit(':').next().unwrap());
+        call(&http, &base, "POST", "/api/control/take", None).await;
+        let (_, s) = call(&http, &base, "POST", "/api/sessions", Some(json!({"task": "lemniscate"}))).await;
+        let id = s["id"].as_u64().unwrap();
+        let done = Arc::new(AtomicBool::new(false));
+        let mut fox = Vec::new();
+        for _ in 0..foxglove_clients {
+            let (_, t) = call(&http, &base, "POST", "/api/ws-ticket", None).await;
+            let path = format!("/foxglove?ticket={}", t["ticket"].as_str().unwrap());
+            let mut ws = wss(&addr, &path, &tls, Some("foxglove.websocket.v1")).await;
+            let subs: Vec<Value> = (1..=10).map(|c| json!({"id": c, "channelId": c})).collect();
+            ws.send(Message::Text(json!({"op": "subscribe", "subscriptions": subs}).to_string().into()))
+                .await
+                .unwrap();
+            let done = done.clone();
+            fox.push(tokio::spawn(async move {
+                let mut w = Watched::default();
+                while !done.load(Ordering::Relaxed) {
+                    match tokio::time::timeout(Duration::from_millis(200), ws.next()).await {
+                        Ok(Some(Ok(Message::Binary(b)))) => {
+                            w.messages += 1;
+                            let log_ns = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                            let now = std::time::SystemTime::now()
+                                .duration_since(std::time::UNIX_EPOCH)
+                                .unwrap()
+                                .as_nanos() as u64;
+                            w.lag_ms.push(now.saturating_sub(log_ns) as f64 / 1e6);
+                        }
+                        Ok(Some(Ok(Message::Text(t)))) if t.contains("skipped") => w.skipped_notes += 1,
+                        Ok(Some(Ok(_))) => {}
+                        Ok(_) => break,
+                        Err(_) => {}
+                    }
+                }
+                w
+            }));
+        }
+        // One that subscribes to everything and never reads.
+        let (_, t) = call(&http, &base, "POST", "/api/ws-ticket", None).await;
+        let mut stalled = wss(
+            &addr,
+            &format!("/foxglove?ticket={}", t["ticket"].as_str().unwrap()),
+            &tls,
+            Some("foxglove.websocket.v1"),
+        )
+        .await;
+        let subs: Vec<Value> = (1..=10).map(|c| json!({"id": c, "channelId": c})).collect();
+        stalled
+            .send(Message::Text(json!({"op": "subscribe", "subscriptions": subs}).to_string().into()))
+            .await
+            .unwrap();
+        let mut views = Vec::new();
+        for k in 0..viewers {
+            let mut ws = wss(&addr, &format!("/api/ws?token={VIEW}-{}", k % VIEWER_TOKENS), &tls, None).await;
+            let done = done.clone();
+            views.push(tokio::spawn(async move {
+                let mut w = Watched::default();
+                // Lag: how far each live sample arrives behind the first one's pace.
+                let mut first: Option<(Instant, f64)> = None;
+                while !done.load(Ordering::Relaxed) {
+                    match tokio::time::timeout(Duration::from_millis(200), ws.next()).await {
+                        Ok(Some(Ok(Message::Text(t)))) => {
+                            w.messages += 1;
+                            let Ok(e) = serde_json::from_str::<Value>(&t) else { continue };
+                            if e["type"] == "lagged" {
+                                w.skipped_notes += 1;
+                            }
+                            if e["type"] != "sample" {
+                                continue;
+                            }
+                            let ts = e["time_s"].as_f64().unwrap();
+                            let (t0, ts0) = *first.get_or_insert((Instant::now(), ts));
+                            w.lag_ms.push(((t0.elapsed().as_secs_f64() - (ts - ts0)) * 1e3).max(0.0));
+                        }
+                        Ok(Some(Ok(_))) => {}
+                        Ok(_) => break,
+                        Err(_) => {}
+                    }
+                }
+                w
+            }));
+        }
+        let (_, preview) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+        call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), Some(json!({"plan_id": preview["plan_id"]}))).await;
+        wait_state(&http, &base, id, "executing").await;
+        wait_state(&http, &base, id, "ready").await;
+        let (_, st) = call(&http, &base, "GET", "/api/status", None).await;
+        let h = st["hardware"].clone();
+        // E-stops over TLS with everyone still connected: a trial, 2.5 s in.
+        let mut estop_ms = Vec::new();
+        for _ in 0..6 {
+            let (_, preview) = call(&http, &base, "POST", &format!("/api/sessions/{id}/plan"), None).await;
+            call(&http, &base, "POST", &format!("/api/sessions/{id}/approve"), Some(json!({"plan_id": preview["plan_id"]}))).await;
+            tokio::time::sleep(Duration::from_millis(2500)).await;
+            for _ in 0..10 {
+                let (a, t) = (estop_addr.clone(), tls.clone());
+                let (s, ms) = tokio::task::spawn_blocking(move || estop_tls(&a, t)).await.unwrap();
+                assert_eq!(s, 200);
+                estop_ms.push(ms);
+            }
+            wait_state(&http, &base, id, "ready").await;
+            assert_eq!(call(&http, &base, "POST", "/api/estop/reset", None).await.0, 200);
+        }
+        done.store(true, Ordering::Relaxed);
+        let summary = |ws: Vec<Watched>| {
+            let per_p99: Vec<f64> = ws.iter().map(|w| pct(&w.lag_ms, 0.99)).collect();
+            let counts: Vec<usize> = ws.iter().map(|w| w.messages).collect();
+            let skipped = ws.iter().filter(|w| w.skipped_notes > 0).count();
+            (per_p99, counts, skipped)
+        };
+        let mut f = Vec::new();
+        for c in fox {
+            f.push(c.await.unwrap());
+        }
+        let mut v = Vec::new();
+        for c in views {
+            v.push(c.await.unwrap());
+        }
+        let (fp99, fcounts, fskipped) = summary(f);
+        let (vp99, vcounts, vskipped) = summary(v);
+        println!(
+            "{foxglove_clients} Foxglove clients (every channel) + {viewers} console viewers over TLS + 1 Foxglove client that never reads, one writing trial at 120 Hz, control thread {}: jitter p99 {:.3} ms, worst {:.3} ms, missed periods {}; Foxglove lag behind the sample (p99 per client) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {fskipped} told they skipped; viewer lag behind the first sample's pace (p99 per viewer) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {vskipped} told they lagged; e-stop over a fresh TLS connection to its listener during a trial: p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}",
+            h["realtime"]["scheduling"].as_str().unwrap_or("?"),
+            h["jitter_p99_ms"].as_f64().unwrap_or(f64::NAN),
+            h["jitter_max_ms"].as_f64().unwrap_or(f64::NAN),
+            h["trial_missed_periods"],
+            pct(&fp99, 0.5),
+            pct(&fp99, 1.0),
+            fcounts.iter().min().copied().unwrap_or(0),
+            fcounts.iter().max().copied().unwrap_or(0),
+            pct(&vp99, 0.5),
+            pct(&vp99, 1.0),
+            vcounts.iter().min().copied().unwrap_or(0),
+            vcounts.iter().max().copied().unwrap_or(0),
+            percentile(&mut estop_ms.clone(), 0.5),
+            percentile(&mut estop_ms.clone(), 0.99),
+            percentile(&mut estop_ms.clone(), 1.0),
+            estop_ms.len(),
+        );
+        drop(stalled);
     });
 }

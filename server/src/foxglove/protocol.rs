@@ -10,13 +10,11 @@ use serde_json::{Value, json};
 
 use super::channels::Channel;
 
+pub use ilc_formats::foxglove::{ClientOp, MAX_CLIENT_MESSAGE_BYTES, MAX_SUBSCRIPTIONS, parse_client};
+
 /// Accepted subprotocols: the SDK's current name first, then the original
 /// one (the same messages).
 pub const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1", "foxglove.websocket.v1"];
-/// A client's text message longer than this is refused unread.
-pub const MAX_CLIENT_MESSAGE_BYTES: usize = 16 * 1024;
-/// Subscriptions one client may hold (one per channel, at most).
-pub const MAX_SUBSCRIPTIONS: usize = 64;
 
 /// The first message of every connection.
 pub fn server_info(session_id: &str) -> String {
@@ -67,55 +65,6 @@ pub fn message_data(subscription: u32, log_ns: u64, payload: &[u8]) -> Vec<u8> {
     frame
 }
 
-/// What a client's text message asks.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ClientOp {
-    /// (subscription id, channel id) pairs.
-    Subscribe(Vec<(u32, u32)>),
-    Unsubscribe(Vec<u32>),
-    /// An operation this server does not offer (named).
-    Unsupported(String),
-    /// Not a protocol message; why.
-    Malformed(String),
-}
-
-fn id(v: &Value) -> Option<u32> {
-    v.as_u64().and_then(|n| u32::try_from(n).ok())
-}
-
-/// Reads one client text message (at most [`MAX_CLIENT_MESSAGE_BYTES`]).
-pub fn parse_client(text: &str) -> ClientOp {
-    if text.len() > MAX_CLIENT_MESSAGE_BYTES {
-        return ClientOp::Malformed(format!("messages are at most {MAX_CLIENT_MESSAGE_BYTES} bytes"));
-    }
-    let Ok(v) = serde_json::from_str::<Value>(text) else {
-        return ClientOp::Malformed("not JSON".into());
-    };
-    let Some(op) = v["op"].as_str() else {
-        return ClientOp::Malformed("no `op`".into());
-    };
-    match op {
-        "subscribe" => {
-            let Some(subs) = v["subscriptions"].as_array() else {
-                return ClientOp::Malformed("subscribe: no `subscriptions` array".into());
-            };
-            let mut pairs = Vec::with_capacity(subs.len().min(MAX_SUBSCRIPTIONS));
-            for s in subs.iter().take(MAX_SUBSCRIPTIONS + 1) {
-                match (id(&s["id"]), id(&s["channelId"])) {
-                    (Some(sub), Some(channel)) => pairs.push((sub, channel)),
-                    _ => return ClientOp::Malformed("subscribe: each subscription needs `id` and `channelId`".into()),
-                }
-            }
-            ClientOp::Subscribe(pairs)
-        }
-        "unsubscribe" => match v["subscriptionIds"].as_array() {
-            Some(ids) => ClientOp::Unsubscribe(ids.iter().take(MAX_SUBSCRIPTIONS + 1).filter_map(id).collect()),
-            None => ClientOp::Malformed("unsubscribe: no `subscriptionIds` array".into()),
-        },
-        other => ClientOp::Unsupported(other.chars().take(64).collect()),
-    }
-}
-
 /// One client's subscriptions: channel → subscription id.
 #[derive(Debug, Default)]
 pub struct Subscriptions {
@@ -163,29 +112,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn frames_and_client_messages_read_as_the_protocol_says() {
+    fn frames_and_subscriptions_follow_the_protocol() {
         let f = message_data(7, 0x0102_0304_0506_0708, b"{}");
         assert_eq!(f[0], 1);
         assert_eq!(u32::from_le_bytes(f[1..5].try_into().unwrap()), 7);
         assert_eq!(u64::from_le_bytes(f[5..13].try_into().unwrap()), 0x0102_0304_0506_0708);
         assert_eq!(&f[13..], b"{}");
-        assert_eq!(
-            parse_client(r#"{"op":"subscribe","subscriptions":[{"id":0,"channelId":2}]}"#),
-            ClientOp::Subscribe(vec![(0, 2)])
-        );
-        assert_eq!(
-            parse_client(r#"{"op":"unsubscribe","subscriptionIds":[0]}"#),
-            ClientOp::Unsubscribe(vec![0])
-        );
-        assert_eq!(
-            parse_client(r#"{"op":"advertise","channels":[]}"#),
-            ClientOp::Unsupported("advertise".into())
-        );
-        assert!(matches!(parse_client("nope"), ClientOp::Malformed(_)));
-        assert!(matches!(
-            parse_client(r#"{"op":"subscribe","subscriptions":[{"id":-1,"channelId":2}]}"#),
-            ClientOp::Malformed(_)
-        ));
         let mut subs = Subscriptions::default();
         assert!(subs.subscribe(&[(0, 2), (1, 3)], |c| c <= 10).is_empty());
         assert_eq!(subs.subscribe(&[(0, 4), (5, 2), (6, 99)], |c| c <= 10).len(), 3);
