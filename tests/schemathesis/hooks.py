@@ -19,6 +19,7 @@ ALLOWED = {
     "POST /api/sweeps": {422: ["seeds:"], 409: ["a sweep is running"]},
     # An HTTP test client cannot make a WebSocket upgrade.
     "GET /api/ws": {400: ["upgrade", "websocket", "header"], 426: [""]},
+    "GET /foxglove": {400: ["upgrade", "websocket", "header"], 426: [""]},
 }
 
 

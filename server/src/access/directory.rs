@@ -25,13 +25,13 @@ pub struct Directory {
 /// A user or token name: 1 to this many characters…
 pub const MAX_NAME_CHARS: usize = 64;
 
-/// …of letters, digits, `.`, `_`, `-` and `@` (an e-mail address or a
-/// login), starting with a letter or digit: names appear in journals and
-/// reports, and a proxy's header may carry them.
+/// …of ASCII letters, digits, `.`, `_`, `-` and `@` (an e-mail address or
+/// a login), starting with a letter or digit: names appear in journals and
+/// reports, and a proxy's header carries them.
 pub fn valid_name(name: &str) -> bool {
-    (1..=MAX_NAME_CHARS).contains(&name.chars().count())
-        && name.chars().next().is_some_and(|c| c.is_alphanumeric())
+    (1..=MAX_NAME_CHARS).contains(&name.len())
+        && name.bytes().next().is_some_and(|c| c.is_ascii_alphanumeric())
         && name
-            .chars()
-            .all(|c| c.is_alphanumeric() || matches!(c, '.' | '_' | '-' | '@'))
+            .bytes()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, b'.' | b'_' | b'-' | b'@'))
 }

@@ -19,7 +19,7 @@ pub use hosts::{host_name, origin_host};
 pub use lease::{ControlLease, LeaseError, Takeover};
 pub use logins::{Login, LoginLifetime, Logins, MAX_LOGINS, MAX_LOGINS_PER_USER, NewLogin, same_secret};
 pub use passwords::{
-    MAX_PASSWORD_BYTES, MIN_PASSWORD_CHARS, PasswordError, hash_password, verify_nobody, verify_password,
+    MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS, PasswordError, hash_password, verify_nobody, verify_password,
 };
 pub use proxy::{MAX_PROXY_GROUPS, ProxyAuth, ProxyVerdict};
 pub use throttle::{FREE_FAILURES, SignInThrottle};

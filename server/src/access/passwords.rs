@@ -7,13 +7,13 @@ use argon2::{Argon2, PasswordHash, PasswordHasher, PasswordVerifier};
 /// Passwords shorter than this are refused when set…
 pub const MIN_PASSWORD_CHARS: usize = 10;
 /// …and longer than this are refused whenever seen (hashing cost is bounded).
-pub const MAX_PASSWORD_BYTES: usize = 1024;
+pub const MAX_PASSWORD_CHARS: usize = 1024;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PasswordError {
     #[error("the password must have at least {MIN_PASSWORD_CHARS} characters")]
     TooShort,
-    #[error("the password must have at most {MAX_PASSWORD_BYTES} bytes")]
+    #[error("the password must have at most {MAX_PASSWORD_CHARS} characters")]
     TooLong,
     #[error("the password could not be hashed: {0}")]
     Hash(String),
@@ -24,7 +24,7 @@ pub fn hash_password(password: &str) -> Result<String, PasswordError> {
     if password.chars().count() < MIN_PASSWORD_CHARS {
         return Err(PasswordError::TooShort);
     }
-    if password.len() > MAX_PASSWORD_BYTES {
+    if password.chars().count() > MAX_PASSWORD_CHARS {
         return Err(PasswordError::TooLong);
     }
     Argon2::default()
@@ -35,7 +35,7 @@ pub fn hash_password(password: &str) -> Result<String, PasswordError> {
 
 /// Whether `password` matches the PHC string `hash` (false for a malformed hash).
 pub fn verify_password(password: &str, hash: &str) -> bool {
-    if password.len() > MAX_PASSWORD_BYTES {
+    if password.chars().count() > MAX_PASSWORD_CHARS {
         return false;
     }
     match PasswordHash::new(hash) {

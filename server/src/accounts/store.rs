@@ -16,7 +16,7 @@ pub enum AccountError {
     #[error("accounts in {path}: {source}")]
     Sqlite { path: PathBuf, source: rusqlite::Error },
     #[error(
-        "name `{0}`: 1 to {MAX_NAME_CHARS} characters of letters, digits, `.`, `_`, `-` and `@`, starting with a letter or digit"
+        "name `{0}`: 1 to {MAX_NAME_CHARS} ASCII letters, digits, `.`, `_`, `-` and `@`, starting with a letter or digit"
     )]
     BadName(String),
     #[error("there is already a user named `{0}`")]

@@ -16,7 +16,7 @@ use super::error::ApiError;
 use super::extract::{Body, Peer, cookie, identify, origin_or_none_allowed};
 use super::responses::{Malformed, Unauthorized};
 use super::routes::blocking;
-use crate::access::{MAX_NAME_CHARS, MAX_PASSWORD_BYTES, Principal, valid_name};
+use crate::access::{MAX_NAME_CHARS, MAX_PASSWORD_CHARS, Principal, valid_name};
 use crate::console::Via;
 
 /// `POST /api/login`.
@@ -24,7 +24,7 @@ use crate::console::Via;
 #[serde(deny_unknown_fields)]
 pub struct SignInBody {
     /// The user's name (`ilc-console user add`).
-    #[schema(min_length = 1, max_length = 64)]
+    #[schema(min_length = 1, max_length = 64, pattern = r"^[A-Za-z0-9][A-Za-z0-9._@-]*$")]
     pub name: String,
     #[schema(min_length = 1, max_length = 1024)]
     pub password: String,
@@ -80,6 +80,7 @@ fn session_cookie(state: &AppState, value: &str, max_age_s: u64) -> HeaderValue 
         (status = 200, description = "signed in", body = SignedInBody),
         (status = 401, description = "wrong name or password", body = super::bodies::ErrorBody),
         (status = 403, description = "the request came from another site's page", body = super::bodies::ErrorBody),
+        (status = 415, description = "the body is not application/json", body = super::bodies::ErrorBody),
         (status = 422, description = "a field out of bounds", body = super::bodies::ErrorBody),
         (status = 429, description = "too many failed sign-ins; see Retry-After", body = super::bodies::ErrorBody),
         Malformed
@@ -99,14 +100,16 @@ pub async fn sign_in(
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid",
-            format!("name: 1 to {MAX_NAME_CHARS} letters, digits, `.`, `_`, `-` or `@`"),
+            format!(
+                "name: 1 to {MAX_NAME_CHARS} ASCII letters, digits, `.`, `_`, `-` or `@`, starting with a letter or digit"
+            ),
         ));
     }
-    if body.password.is_empty() || body.password.len() > MAX_PASSWORD_BYTES {
+    if body.password.is_empty() || body.password.chars().count() > MAX_PASSWORD_CHARS {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid",
-            format!("password: 1 to {MAX_PASSWORD_BYTES} bytes"),
+            format!("password: 1 to {MAX_PASSWORD_CHARS} characters"),
         ));
     }
     let console = s.console.clone();
