@@ -224,11 +224,13 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
     let (status, headers, body) = attempt("not the password", "10.0.0.9:1").await;
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
     assert_eq!(headers["retry-after"], "1");
-    // While the wait lasts even the right password is refused, from anywhere.
-    let (status, headers, _) = attempt(ADA_PASSWORD, "10.0.0.10:1").await;
+    // While the wait lasts even the right password is refused from there…
+    let (status, headers, _) = attempt(ADA_PASSWORD, "10.0.0.9:2").await;
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
     let wait: u64 = headers["retry-after"].to_str().unwrap().parse().unwrap();
     assert!((1..=2).contains(&wait), "{wait}");
+    // …but not from a clean address: a guesser cannot lock ada out.
+    assert_eq!(attempt(ADA_PASSWORD, "10.0.0.10:1").await.0, StatusCode::OK);
     // An unknown name is refused like a wrong password.
     let mut r = Req::new("POST", "/api/login");
     r.body = Some(json!({"name": "nobody", "password": "whatever it is"}));
@@ -291,6 +293,45 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
         }
     };
     assert_eq!(status_with(ada.clone()).await, StatusCode::OK);
+    // Vic watches over the console's WebSocket and Foxglove's (tickets from the sign-in).
+    let base = spawn(console.clone()).await;
+    let (_, vcsrf) = {
+        let mut r = Req::new("GET", "/api/me");
+        r.cookie = Some(&vic);
+        let (_, _, me) = r.send(&router).await;
+        ((), me["csrf_token"].as_str().unwrap().to_string())
+    };
+    let ticket = |purpose: &'static str| {
+        let (router, vic, vcsrf) = (router.clone(), vic.clone(), vcsrf.clone());
+        async move {
+            let uri = format!("/api/ws-ticket?for={purpose}");
+            let mut r = Req::new("POST", &uri);
+            r.cookie = Some(&vic);
+            r.csrf = Some(&vcsrf);
+            r.origin = Some(SAME);
+            let (status, _, t) = r.send(&router).await;
+            assert_eq!(status, StatusCode::OK, "{t}");
+            t["ticket"].as_str().unwrap().to_string()
+        }
+    };
+    let ws_url = base.replace("http://", "ws://");
+    let (mut events, _) = tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={}", ticket("events").await))
+        .await
+        .unwrap();
+    // A Foxglove ticket opens Foxglove only.
+    let fox_ticket = ticket("foxglove").await;
+    assert!(
+        tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={fox_ticket}")).await.is_err(),
+        "a Foxglove ticket does not open /api/ws"
+    );
+    let mut req = tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(format!(
+        "{ws_url}/foxglove?ticket={}",
+        ticket("foxglove").await
+    ))
+    .unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "foxglove.websocket.v1".parse().unwrap());
+    let (mut fox, _) = tokio_tungstenite::connect_async(req).await.unwrap();
     // Another process (`ilc-console user passwd`, `user remove`) changes the database.
     store
         .set_password("ada", &hash_password("a brand new password").unwrap())
@@ -305,6 +346,19 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
     })
     .await;
     sign_in(&router, "ada", "a brand new password").await;
+    // Vic's open sockets close too.
+    for (what, socket) in [("events", &mut events), ("foxglove", &mut fox)] {
+        let closed = tokio::time::timeout(Duration::from_secs(5), async {
+            while let Some(Ok(m)) = futures_util::StreamExt::next(socket).await {
+                if m.is_close() {
+                    return true;
+                }
+            }
+            true
+        })
+        .await;
+        assert_eq!(closed, Ok(true), "{what} closes within 5 s of vic's removal");
+    }
 
     // A token for a script: valid once the console has read it, gone when revoked.
     let token = store.add_token("nightly", Role::Viewer).unwrap();

@@ -20,6 +20,9 @@ pub enum ConsoleError {
     /// foreign Origin, a proxy user without a role).
     #[error("{0}")]
     Forbidden(String),
+    /// More sign-ins at once than passwords may be checked.
+    #[error("too many sign-ins at once; retry in 1 s")]
+    SignInsBusy,
     /// Too many failed sign-ins; try again after this long.
     #[error("too many failed sign-ins; try again in {retry_after_s} s")]
     Throttled { retry_after_s: u64 },

@@ -27,7 +27,7 @@ export async function api(method, path, body) {
 // The e-stop goes to the console's own listener and, when the status names
 // one, to the e-stop's dedicated listener (its own thread on the server):
 // whichever answers first confirms it, so no busy main listener delays it.
-export const estopRoute = { port: null };
+export const estopRoute = { port: null, onFailure: null };
 
 export async function sendEstop() {
   const tries = [api("POST", "/api/estop")];
@@ -36,6 +36,10 @@ export async function sendEstop() {
     tries.push(fetch(url, { method: "POST", headers: headers(), credentials: "include" }).then((r) => {
       if (!r.ok) throw Object.assign(new Error("HTTP " + r.status), { status: r.status });
       return r.json();
+    }).catch((e) => {
+      // Said, not swallowed: the operator must know the second path is down.
+      if (estopRoute.onFailure) estopRoute.onFailure(e, estopRoute.port);
+      throw e;
     }));
   }
   return Promise.any(tries).catch((e) => { throw e.errors ? e.errors[0] : e; });
@@ -93,7 +97,7 @@ export async function signOut() {
 
 // A Foxglove link for the console's live feed, with a fresh single-use ticket.
 export async function foxgloveUrl() {
-  const { ticket } = await api("POST", "/api/ws-ticket");
+  const { ticket } = await api("POST", "/api/ws-ticket?for=foxglove");
   const ws = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/foxglove?ticket=${encodeURIComponent(ticket)}`;
   return { ws, app: `https://app.foxglove.dev/~/view?ds=foxglove-websocket&ds.url=${encodeURIComponent(ws)}` };
 }

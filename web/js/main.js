@@ -272,8 +272,10 @@ async function enter() {
 
 async function login() {
   try {
-    await signIn($("login-name").value.trim(), $("login-password").value);
+    const s = await signIn($("login-name").value.trim(), $("login-password").value);
     $("login-password").value = "";
+    // Warned ten minutes before the sign-in's lifetime ends (the e-stop needs one).
+    setTimeout(() => show("Your sign-in ends in 10 minutes: sign out and in again to keep the e-stop working.", "danger"), Math.max(0, s.max_age_s - 600) * 1000);
     await enter();
   } catch (e) {
     show(e.status === 401 ? "Wrong name or password." : e.status === 429 ? e.message : e.message);
@@ -294,6 +296,7 @@ window.addEventListener("DOMContentLoaded", () => {
   $("login-form").onsubmit = (e) => { e.preventDefault(); login(); };
   $("token-form").onsubmit = (e) => { e.preventDefault(); tokenLogin(); };
   $("logout").onclick = logout;
+  estopRoute.onFailure = (e, port) => show(`The e-stop's own listener (port ${port}) did not answer (${e.message}); the stop went to the main listener. Over HTTPS with a self-signed certificate, open ${location.protocol}//${location.hostname}:${port}/ once to accept it, or set a fixed [server] estop_bind.`, "danger");
   // A fresh single-use ticket per click: the link is worth one connection.
   $("foxglove").onclick = (e) => {
     e.preventDefault();

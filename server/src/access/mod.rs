@@ -23,5 +23,5 @@ pub use passwords::{
 };
 pub use proxy::{MAX_PROXY_GROUPS, ProxyAuth, ProxyVerdict};
 pub use throttle::{FREE_FAILURES, SignInThrottle};
-pub use tickets::{TICKET_LIFETIME, Tickets};
+pub use tickets::{MAX_TICKETS_PER_CALLER, TICKET_LIFETIME, TicketPurpose, Tickets};
 pub use tokens::{Principal, Role, TokenStore, generate_token, sha256_hex};

@@ -65,6 +65,18 @@ impl ProxyAuth {
         })
     }
 
+    /// The client behind a trusted proxy: the last address the proxy added
+    /// to `X-Forwarded-For`; otherwise the peer itself.
+    pub fn client(&self, peer: Option<IpAddr>, forwarded_for: Option<&str>) -> Option<IpAddr> {
+        if !self.trusts(peer) {
+            return peer;
+        }
+        forwarded_for
+            .and_then(|f| f.rsplit(',').next())
+            .and_then(|a| a.trim().parse().ok())
+            .or(peer)
+    }
+
     /// The caller the proxy names, if `peer` is a trusted proxy.
     pub fn judge(&self, peer: Option<IpAddr>, header: impl Fn(&str) -> Option<String>) -> ProxyVerdict {
         if !self.trusts(peer) {

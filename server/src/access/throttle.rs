@@ -2,6 +2,11 @@
 //! after [`FREE_FAILURES`] failures each further one doubles the wait
 //! before the next try (1 s, 2 s, … up to [`MAX_WAIT`]). A success clears
 //! the name's count; failures are forgotten after [`FORGET_AFTER`] quiet.
+//!
+//! A name's wait holds only for addresses that failed themselves: whoever
+//! guesses at a name from elsewhere cannot lock its owner out, and each
+//! address that joins the guessing is throttled on its first failure.
+//! IPv6 addresses count by their /64 (one host holds a whole prefix).
 
 use std::collections::HashMap;
 use std::net::IpAddr;
@@ -36,8 +41,19 @@ pub struct SignInThrottle {
 
 fn keys(name: &str, address: Option<IpAddr>) -> Vec<Key> {
     let mut k = vec![Key::Name(name.to_lowercase())];
-    k.extend(address.map(Key::Address));
+    k.extend(address.map(|a| Key::Address(prefix(a))));
     k
+}
+
+/// An address as the throttle counts it: IPv4 whole, IPv6 by its /64.
+fn prefix(a: IpAddr) -> IpAddr {
+    match a {
+        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+            Some(v4) => IpAddr::V4(v4),
+            None => IpAddr::V6(std::net::Ipv6Addr::from(u128::from(v6) & !((1u128 << 64) - 1))),
+        },
+        v4 => v4,
+    }
 }
 
 impl SignInThrottle {
@@ -49,10 +65,17 @@ impl SignInThrottle {
     /// (`None`: try now).
     pub fn wait(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
         let now = Instant::now();
-        let keys_now = self.lock();
+        let map = self.lock();
+        let address_key = address.map(|a| Key::Address(prefix(a)));
+        // A clean address is not held by the name's wait.
+        let address_failed = address_key.as_ref().is_none_or(|k| {
+            map.get(k)
+                .is_some_and(|r| r.failures > 0 && now.duration_since(r.last) < FORGET_AFTER)
+        });
         keys(name, address)
             .iter()
-            .filter_map(|k| keys_now.get(k)?.blocked_until)
+            .filter(|k| matches!(k, Key::Address(_)) || address_failed)
+            .filter_map(|k| map.get(k)?.blocked_until)
             .filter(|until| *until > now)
             .map(|until| until - now)
             .max()

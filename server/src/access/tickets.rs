@@ -11,35 +11,74 @@ use super::tokens::{Principal, generate_token};
 
 /// How long a ticket may wait for its connection.
 pub const TICKET_LIFETIME: Duration = Duration::from_secs(30);
-/// Unused tickets kept at most (each authenticated caller may ask for more).
+/// Unused tickets kept at most…
 const MAX_OUTSTANDING: usize = 1024;
+/// …and per caller (its oldest goes first, so nobody evicts another's).
+pub const MAX_TICKETS_PER_CALLER: usize = 32;
+
+/// What a ticket opens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum TicketPurpose {
+    /// The console's own events (`/api/ws`) or Foxglove.
+    Events,
+    /// Foxglove's live view only: a link handed to another app opens
+    /// nothing else.
+    Foxglove,
+}
+
+struct Open {
+    principal: Principal,
+    purpose: TicketPurpose,
+    at: Instant,
+}
 
 #[derive(Default)]
 pub struct Tickets {
-    open: Mutex<HashMap<String, (Principal, Instant)>>,
+    open: Mutex<HashMap<String, Open>>,
 }
 
 impl Tickets {
     /// A new ticket for `p`.
-    pub fn issue(&self, p: &Principal) -> String {
+    pub fn issue(&self, p: &Principal, purpose: TicketPurpose) -> String {
         let ticket = generate_token();
         let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
-        open.retain(|_, (_, at)| at.elapsed() < TICKET_LIFETIME);
-        if open.len() >= MAX_OUTSTANDING {
-            // The oldest goes: a flood of requests cannot grow this without bound.
-            if let Some(oldest) = open.iter().min_by_key(|(_, (_, at))| *at).map(|(k, _)| k.clone()) {
-                open.remove(&oldest);
-            }
+        open.retain(|_, o| o.at.elapsed() < TICKET_LIFETIME);
+        let oldest = |open: &HashMap<String, Open>, mine: bool| {
+            open.iter()
+                .filter(|(_, o)| !mine || o.principal.name == p.name)
+                .min_by_key(|(_, o)| o.at)
+                .map(|(k, _)| k.clone())
+        };
+        if open.values().filter(|o| o.principal.name == p.name).count() >= MAX_TICKETS_PER_CALLER
+            && let Some(k) = oldest(&open, true)
+        {
+            open.remove(&k);
         }
-        open.insert(ticket.clone(), (p.clone(), Instant::now()));
+        if open.len() >= MAX_OUTSTANDING
+            && let Some(k) = oldest(&open, false)
+        {
+            // A flood from many callers cannot grow this without bound.
+            open.remove(&k);
+        }
+        open.insert(
+            ticket.clone(),
+            Open {
+                principal: p.clone(),
+                purpose,
+                at: Instant::now(),
+            },
+        );
         ticket
     }
 
-    /// Spends `ticket`: its principal, once, within its lifetime.
-    pub fn redeem(&self, ticket: &str) -> Option<Principal> {
+    /// Spends `ticket` if it opens `what`: its principal, once, within its
+    /// lifetime. A ticket for something else is spent too.
+    pub fn redeem(&self, ticket: &str, what: TicketPurpose) -> Option<Principal> {
         let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
-        let (p, at) = open.remove(ticket)?;
-        (at.elapsed() < TICKET_LIFETIME).then_some(p)
+        let o = open.remove(ticket)?;
+        let opens = o.purpose == what || (o.purpose == TicketPurpose::Events && what == TicketPurpose::Foxglove);
+        (o.at.elapsed() < TICKET_LIFETIME && opens).then_some(o.principal)
     }
 }
 
@@ -55,9 +94,26 @@ mod tests {
             name: "v".into(),
             role: Role::Viewer,
         };
-        let k = t.issue(&p);
-        assert_eq!(t.redeem(&k), Some(p));
-        assert_eq!(t.redeem(&k), None);
-        assert_eq!(t.redeem("made-up"), None);
+        let k = t.issue(&p, TicketPurpose::Events);
+        assert_eq!(t.redeem(&k, TicketPurpose::Events), Some(p.clone()));
+        assert_eq!(t.redeem(&k, TicketPurpose::Events), None);
+        assert_eq!(t.redeem("made-up", TicketPurpose::Events), None);
+        // A Foxglove ticket opens Foxglove only; an events ticket both.
+        let f = t.issue(&p, TicketPurpose::Foxglove);
+        assert_eq!(t.redeem(&f, TicketPurpose::Events), None);
+        let f = t.issue(&p, TicketPurpose::Foxglove);
+        assert_eq!(t.redeem(&f, TicketPurpose::Foxglove), Some(p.clone()));
+        let e = t.issue(&p, TicketPurpose::Events);
+        assert_eq!(t.redeem(&e, TicketPurpose::Foxglove), Some(p.clone()));
+        // One caller's flood evicts only its own.
+        let other = Principal {
+            name: "w".into(),
+            role: Role::Viewer,
+        };
+        let kept = t.issue(&other, TicketPurpose::Events);
+        for _ in 0..2 * MAX_TICKETS_PER_CALLER {
+            t.issue(&p, TicketPurpose::Events);
+        }
+        assert_eq!(t.redeem(&kept, TicketPurpose::Events), Some(other));
     }
 }

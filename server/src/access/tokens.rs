@@ -60,6 +60,10 @@ impl TokenStore {
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
+    /// Whether some token stands for `p`.
+    pub fn has(&self, p: &Principal) -> bool {
+        self.entries.iter().any(|(_, q)| q == p)
+    }
     /// The caller behind `token`, comparing hashes in constant time.
     pub fn authenticate(&self, token: &str) -> Option<Principal> {
         let h = sha256_hex(token);

@@ -55,6 +55,13 @@ pub struct TokenRow {
     pub created_unix_s: f64,
 }
 
+/// A random generation: a user removed and added again, or given a new
+/// password, never matches a sign-in made before.
+fn fresh_generation() -> i64 {
+    let hex = generate_token();
+    i64::from_str_radix(&hex[..15], 16).unwrap_or(0)
+}
+
 pub struct AccountStore {
     path: PathBuf,
     conn: Connection,
@@ -127,8 +134,8 @@ impl AccountStore {
             .conn
             .execute(
                 "INSERT OR IGNORE INTO users (name, role, password, created_unix_s, password_changed_unix_s, generation)
-                 VALUES (?1, ?2, ?3, ?4, ?4, 1)",
-                params![name, role_text(role), password_hash, now],
+                 VALUES (?1, ?2, ?3, ?4, ?4, ?5)",
+                params![name, role_text(role), password_hash, now, fresh_generation()],
             )
             .map_err(|e| self.err(e))?;
         if added == 0 {
@@ -137,13 +144,13 @@ impl AccountStore {
         Ok(())
     }
 
-    /// A new password: the generation moves on, which ends the user's sign-ins.
+    /// A new password: a new generation, which ends the user's sign-ins.
     pub fn set_password(&self, name: &str, password_hash: &str) -> Result<(), AccountError> {
         let changed = self
             .conn
             .execute(
-                "UPDATE users SET password = ?2, password_changed_unix_s = ?3, generation = generation + 1 WHERE name = ?1",
-                params![name, password_hash, crate::clock::unix_s_now()],
+                "UPDATE users SET password = ?2, password_changed_unix_s = ?3, generation = ?4 WHERE name = ?1",
+                params![name, password_hash, crate::clock::unix_s_now(), fresh_generation()],
             )
             .map_err(|e| self.err(e))?;
         if changed == 0 {
@@ -292,7 +299,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn users_and_tokens_round_trip_and_a_new_password_moves_the_generation() {
+    fn users_and_tokens_round_trip_and_a_new_password_or_a_new_user_gets_a_new_generation() {
         let dir = tempfile::tempdir().unwrap();
         let store = AccountStore::open(dir.path()).unwrap();
         store.add_user("ada", Role::Operator, "$argon2id$x").unwrap();
@@ -311,7 +318,7 @@ mod tests {
         let before = store.directory().unwrap().users["ada"].generation;
         store.set_password("ada", "$argon2id$y").unwrap();
         let d = store.directory().unwrap();
-        assert_eq!(d.users["ada"].generation, before + 1);
+        assert_ne!(d.users["ada"].generation, before);
         assert_eq!(d.users["ada"].password_hash, "$argon2id$y");
         let token = store.add_token("ci", Role::Viewer).unwrap();
         assert_eq!(
@@ -321,8 +328,13 @@ mod tests {
         assert_eq!(store.tokens().unwrap()[0].name, "ci");
         store.remove_token("ci").unwrap();
         assert!(store.directory().unwrap().tokens.authenticate(&token).is_none());
+        let current = store.directory().unwrap().users["ada"].generation;
         store.remove_user("ada").unwrap();
         assert!(matches!(store.remove_user("ada"), Err(AccountError::NoUser(_))));
+        // Added again: a sign-in from before does not match.
+        store.add_user("ada", Role::Operator, "$argon2id$z").unwrap();
+        assert_ne!(store.directory().unwrap().users["ada"].generation, current);
+        store.remove_user("ada").unwrap();
         assert!(store.users().unwrap().is_empty());
     }
 

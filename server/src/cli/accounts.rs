@@ -246,7 +246,22 @@ fn read_password(prompt: &str) -> Result<String> {
     Ok(first)
 }
 
-/// One line from the terminal with echo off (restored whatever happens).
+/// The terminal's settings before echo went off, for the Ctrl-C handler.
+#[cfg(unix)]
+static SAVED_TERMINAL: std::sync::OnceLock<libc::termios> = std::sync::OnceLock::new();
+
+/// Ctrl-C while a password is typed: echo back on, then exit as Ctrl-C does.
+#[cfg(unix)]
+extern "C" fn restore_and_exit(_: libc::c_int) {
+    if let Some(t) = SAVED_TERMINAL.get() {
+        // SAFETY: tcsetattr and _exit are async-signal-safe; `t` is initialised.
+        unsafe { libc::tcsetattr(0, libc::TCSANOW, t) };
+    }
+    unsafe { libc::_exit(130) };
+}
+
+/// One line from the terminal with echo off (restored whatever happens,
+/// Ctrl-C included).
 fn read_hidden(prompt: &str) -> Result<String> {
     eprint!("{prompt}");
     std::io::stderr().flush()?;
@@ -256,9 +271,13 @@ fn read_hidden(prompt: &str) -> Result<String> {
         let mut t: libc::termios = unsafe { std::mem::zeroed() };
         if unsafe { libc::tcgetattr(0, &mut t) } == 0 {
             let saved = t;
+            let _ = SAVED_TERMINAL.set(saved);
+            let handler: extern "C" fn(libc::c_int) = restore_and_exit;
+            // SAFETY: the handler only restores the terminal and exits.
+            unsafe { libc::signal(libc::SIGINT, handler as libc::sighandler_t) };
             t.c_lflag &= !libc::ECHO;
             t.c_lflag |= libc::ECHONL;
-            unsafe { libc::tcsetattr(0, libc::TCSANOW, &t) };
+            unsafe { libc::tcsetattr(0, libc::TCSAFLUSH, &t) };
             Some(saved)
         } else {
             None

@@ -28,6 +28,8 @@ pub fn run(args: &CertArgs) -> Result<()> {
     }
     super::serve::write_private(&key, made.key_pem.as_bytes())?;
     std::fs::write(&cert, made.cert_pem.as_bytes()).map_err(|e| format!("cannot write {}: {e}", cert.display()))?;
+    // Absolute: `[server.tls]` paths are relative to the config file, not here.
+    let (cert, key) = (std::fs::canonicalize(&cert)?, std::fs::canonicalize(&key)?);
     println!("certificate: {}", cert.display());
     println!("key:         {} (mode 0600)", key.display());
     println!("hosts:       {}", args.hosts.join(", "));
@@ -38,9 +40,9 @@ pub fn run(args: &CertArgs) -> Result<()> {
     println!("SHA-256 fingerprint: {}", made.fingerprint);
     println!("  compare it with the browser's certificate viewer before accepting the certificate");
     println!(
-        "serve it with\n  [server.tls]\n  cert = \"{}\"\n  key = \"{}\"",
-        cert.display(),
-        key.display()
+        "serve it with\n  [server.tls]\n  cert = {:?}\n  key = {:?}",
+        cert.display().to_string(),
+        key.display().to_string()
     );
     Ok(())
 }

@@ -433,6 +433,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             Some(files) => Some(Tls::load(&files.cert, &files.key).await?),
             None => None,
         };
+        // Before anything is served: SIGHUP's default action would end the process.
+        reload_on_hangup(tls.clone())?;
         let listener = std::net::TcpListener::bind(&server.bind)
             .map_err(|e| format!("cannot listen on {}: {e}", server.bind))?;
         let addr = listener.local_addr()?;
@@ -488,7 +490,6 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             ),
             None => tokio::spawn(axum_server::from_tcp(listener)?.handle(handle.clone()).serve(service)),
         };
-        reload_on_hangup(tls)?;
         let mut signals = Signals::new()?;
         let first = signals.next().await;
         // The robot first: hold, flush the recording and the journal. HTTP

@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use crate::access::{
     ControlLease, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
-    SignInThrottle, Takeover, Tickets, TokenStore, host_name, origin_host, same_secret, verify_nobody, verify_password,
+    SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, verify_nobody,
+    verify_password,
 };
 use crate::accounts::AccountStore;
 use crate::error::ConsoleError;
@@ -127,6 +128,8 @@ impl Access {
     /// (`ilc-console user …`) changes them.
     pub fn with_accounts(mut self, data_dir: &Path, options: AccessOptions) -> Result<Access> {
         let store = AccountStore::open(data_dir).map_err(|e| ConsoleError::Storage(e.to_string()))?;
+        // The version first: a change made while the first read runs is read again.
+        let version = store.data_version().ok();
         let first = store.directory().map_err(|e| ConsoleError::Storage(e.to_string()))?;
         *self.directory.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(first);
         self.logins = Logins::new(options.lifetime);
@@ -134,7 +137,7 @@ impl Access {
         let shared = Arc::downgrade(&self.directory);
         std::thread::Builder::new()
             .name("accounts-watch".into())
-            .spawn(move || watch_accounts(store, shared))
+            .spawn(move || watch_accounts(store, shared, version))
             .map_err(|e| ConsoleError::Unavailable(format!("cannot watch the accounts: {e}")))?;
         Ok(self)
     }
@@ -215,9 +218,17 @@ impl Access {
         if let Some(wait) = self.throttle.wait(name, peer) {
             return Err(throttled(wait));
         }
+        /// A place among the password checks running; given back on drop
+        /// (a panic in a check included).
+        struct Checking<'a>(&'a AtomicUsize);
+        impl Drop for Checking<'_> {
+            fn drop(&mut self) {
+                self.0.fetch_sub(1, Ordering::AcqRel);
+            }
+        }
+        let place = Checking(&self.signing_in);
         if self.signing_in.fetch_add(1, Ordering::AcqRel) >= MAX_CONCURRENT_SIGN_INS {
-            self.signing_in.fetch_sub(1, Ordering::AcqRel);
-            return Err(ConsoleError::Throttled { retry_after_s: 1 });
+            return Err(ConsoleError::SignInsBusy);
         }
         let directory = self.directory();
         let user = directory.users.get(name);
@@ -228,7 +239,7 @@ impl Access {
                 false
             }
         };
-        self.signing_in.fetch_sub(1, Ordering::AcqRel);
+        drop(place);
         let address = peer.map(|p| p.to_string());
         match user {
             Some(u) if ok => {
@@ -247,13 +258,18 @@ impl Access {
             _ => {
                 let wait = self.throttle.failed(name, peer);
                 let kept: String = name.chars().take(crate::access::MAX_NAME_CHARS).collect();
-                tracing::warn!(name = %kept, ?address, "sign-in failed");
-                self.writer
-                    .later(Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
-                        "address": address,
-                        "reason": if user.is_some() { "wrong password" } else { "no such user" },
-                        "wait_s": wait.map(|w| w.as_secs()),
-                    })));
+                // Bounded like the audit log: per address, a burst then a rate.
+                if self.audit_allowed(&format!("sign-in failures from {address:?}")) {
+                    tracing::warn!(name = %kept, ?address, "sign-in failed");
+                    self.writer
+                        .later(Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
+                            "address": address,
+                            "reason": if user.is_some() { "wrong password" } else { "no such user" },
+                            "wait_s": wait.map(|w| w.as_secs()),
+                        })));
+                } else {
+                    self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+                }
                 Err(match wait {
                     Some(w) => throttled(w),
                     None => ConsoleError::Unauthenticated("wrong name or password".into()),
@@ -267,6 +283,23 @@ impl Access {
         let p = self.logins.close(cookie)?;
         self.writer.later(Entry::new(EntryKind::SignedOut, p.name.clone()));
         Some(p)
+    }
+
+    /// The client a request comes from, as the sign-in throttle counts it.
+    pub fn client_address(&self, peer: Option<IpAddr>, forwarded_for: Option<&str>) -> Option<IpAddr> {
+        self.proxy.client(peer, forwarded_for)
+    }
+
+    /// Whether `p` may still be served (an open WebSocket checks now and
+    /// then): a configured or environment token's caller, a script token or
+    /// a person still on the accounts with that role, or anyone while a
+    /// sign-on proxy (which cannot be asked again) is configured.
+    pub fn still_allowed(&self, p: &Principal) -> bool {
+        let directory = self.directory();
+        self.tokens.has(p)
+            || directory.tokens.has(p)
+            || directory.users.get(&p.name).is_some_and(|u| u.role == p.role)
+            || self.proxy.enabled()
     }
 
     /// Sign-ins open now.
@@ -348,8 +381,8 @@ impl Access {
     }
 
     /// A single-use WebSocket ticket for `p`.
-    pub fn ws_ticket(&self, p: &Principal) -> String {
-        self.tickets.issue(p)
+    pub fn ws_ticket(&self, p: &Principal, purpose: TicketPurpose) -> String {
+        self.tickets.issue(p, purpose)
     }
 
     /// Whether a page from `origin` may open the WebSocket of the console
@@ -382,9 +415,9 @@ impl Access {
         !host.is_empty() && name(&origin_host) == name(&host)
     }
 
-    /// The caller behind a WebSocket ticket (spent by this call).
-    pub fn redeem_ticket(&self, ticket: &str) -> Option<Principal> {
-        self.tickets.redeem(ticket)
+    /// The caller behind a WebSocket ticket that opens `what` (spent by this call).
+    pub fn redeem_ticket(&self, ticket: &str, what: TicketPurpose) -> Option<Principal> {
+        self.tickets.redeem(ticket, what)
     }
 
     /// Records an authenticated write through the API (off the caller's
@@ -452,8 +485,7 @@ fn throttled(wait: Duration) -> ConsoleError {
 
 /// Re-reads the accounts whenever another connection changed the database;
 /// ends with the console (when the snapshot's owner is gone).
-fn watch_accounts(store: AccountStore, shared: std::sync::Weak<RwLock<Arc<Directory>>>) {
-    let mut version = store.data_version().ok();
+fn watch_accounts(store: AccountStore, shared: std::sync::Weak<RwLock<Arc<Directory>>>, mut version: Option<i64>) {
     let mut failing = false;
     loop {
         std::thread::sleep(ACCOUNTS_POLL);

@@ -232,6 +232,20 @@ impl Console {
         self.access.signed_in()
     }
 
+    /// Whether an open WebSocket's caller may still be served.
+    pub fn still_allowed(&self, p: &Principal) -> bool {
+        self.access.still_allowed(p)
+    }
+
+    /// The client behind a request (behind a trusted proxy, the one it names).
+    pub fn client_address(
+        &self,
+        peer: Option<std::net::IpAddr>,
+        forwarded_for: Option<&str>,
+    ) -> Option<std::net::IpAddr> {
+        self.access.client_address(peer, forwarded_for)
+    }
+
     pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {
         self.access.take_control(p, force)
     }
@@ -244,12 +258,12 @@ impl Console {
         self.access.control_holder()
     }
 
-    pub fn ws_ticket(&self, p: &Principal) -> String {
-        self.access.ws_ticket(p)
+    pub fn ws_ticket(&self, p: &Principal, purpose: crate::access::TicketPurpose) -> String {
+        self.access.ws_ticket(p, purpose)
     }
 
-    pub fn redeem_ticket(&self, ticket: &str) -> Option<Principal> {
-        self.access.redeem_ticket(ticket)
+    pub fn redeem_ticket(&self, ticket: &str, what: crate::access::TicketPurpose) -> Option<Principal> {
+        self.access.redeem_ticket(ticket, what)
     }
 
     /// Whether a browser page from `origin` may open the WebSocket of a

@@ -53,6 +53,12 @@ impl From<ConsoleError> for ApiError {
                 (StatusCode::FORBIDDEN, "forbidden")
             }
             ConsoleError::Unauthenticated(_) => (StatusCode::UNAUTHORIZED, "unauthorized"),
+            ConsoleError::SignInsBusy => {
+                return ApiError {
+                    retry_after_s: Some(1),
+                    ..ApiError::new(StatusCode::TOO_MANY_REQUESTS, "busy", message)
+                };
+            }
             ConsoleError::Throttled { retry_after_s } => {
                 return ApiError {
                     retry_after_s: Some(*retry_after_s),

@@ -35,6 +35,7 @@ pub fn router(state: AppState) -> Router {
         // console's, once per latch).
         .layer(axum::middleware::from_fn_with_state(state.clone(), super::audit))
         .layer(axum::middleware::from_fn_with_state(state.clone(), cors))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), hsts))
         .layer(axum::middleware::from_fn(super::host_from_authority))
         .with_state(state)
 }
@@ -90,6 +91,18 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
         header::ACCESS_CONTROL_MAX_AGE,
         HeaderValue::from_static(PREFLIGHT_MAX_AGE_S),
     );
+    resp
+}
+
+/// HSTS on this listener's answers too, under TLS.
+async fn hsts(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    let mut resp = next.run(req).await;
+    if s.tls {
+        resp.headers_mut().insert(
+            header::STRICT_TRANSPORT_SECURITY,
+            HeaderValue::from_static("max-age=31536000"),
+        );
+    }
     resp
 }
 

@@ -85,7 +85,13 @@ pub fn identify(
     state
         .console
         .identify(&credentials, |name| {
-            headers.get(name).and_then(|v| v.to_str().ok()).map(str::to_string)
+            // A header sent twice (a client's own beside the proxy's) names nobody.
+            let mut values = headers.get_all(name).iter();
+            let first = values.next()?;
+            if values.next().is_some() {
+                return Some(String::new());
+            }
+            first.to_str().ok().map(str::to_string)
         })
         .map_err(ApiError::from)
 }
@@ -97,13 +103,15 @@ impl FromRequestParts<AppState> for Caller {
     }
 }
 
-/// The TCP peer of a request, for the sign-in throttle.
+/// The client of a request, for the sign-in throttle: the TCP peer, or
+/// behind a trusted proxy the address it forwards.
 pub struct Peer(pub Option<std::net::IpAddr>);
 
 impl FromRequestParts<AppState> for Peer {
     type Rejection = std::convert::Infallible;
-    async fn from_request_parts(parts: &mut Parts, _: &AppState) -> Result<Self, Self::Rejection> {
-        Ok(Peer(peer(&parts.extensions)))
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        let forwarded = parts.headers.get("x-forwarded-for").and_then(|v| v.to_str().ok());
+        Ok(Peer(state.console.client_address(peer(&parts.extensions), forwarded)))
     }
 }
 
@@ -148,13 +156,17 @@ impl FromRequestParts<AppState> for WsCaller {
             ));
         }
         if let Some(ticket) = query_param(parts, "ticket") {
-            return state.console.redeem_ticket(&ticket).map(WsCaller).ok_or_else(|| {
-                ApiError::new(
-                    axum::http::StatusCode::UNAUTHORIZED,
-                    "unauthorized",
-                    "the ticket is unknown, spent or expired",
-                )
-            });
+            return state
+                .console
+                .redeem_ticket(&ticket, crate::access::TicketPurpose::Events)
+                .map(WsCaller)
+                .ok_or_else(|| {
+                    ApiError::new(
+                        axum::http::StatusCode::UNAUTHORIZED,
+                        "unauthorized",
+                        "the ticket is unknown, spent or expired",
+                    )
+                });
         }
         let token = bearer(parts)
             .or_else(|| query_param(parts, "token"))

@@ -95,7 +95,7 @@ pub async fn upgrade(
         return ApiError::bad_request("Sec-WebSocket-Protocol: offer foxglove.websocket.v1 (or foxglove.sdk.v1)")
             .into_response();
     }
-    let Some(p) = ticket(&uri).and_then(|t| s.console.redeem_ticket(&t)) else {
+    let Some(p) = ticket(&uri).and_then(|t| s.console.redeem_ticket(&t, crate::access::TicketPurpose::Foxglove)) else {
         return ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
@@ -118,7 +118,9 @@ pub async fn upgrade(
         .max_frame_size(foxglove::MAX_CLIENT_MESSAGE_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
-            serve(socket, live, events, description).await;
+            let console = s.console.clone();
+            let who = p.clone();
+            serve(socket, live, events, description, move || console.still_allowed(&who)).await;
             tracing::info!(who = %p.name, "Foxglove client left");
         })
 }
@@ -137,6 +139,7 @@ async fn serve(
     mut live: tokio::sync::broadcast::Receiver<Arc<LiveMessage>>,
     mut events: tokio::sync::broadcast::Receiver<Arc<str>>,
     description: Option<Arc<LiveMessage>>,
+    allowed: impl Fn() -> bool,
 ) {
     let session = format!("{}", crate::clock::unix_ns_now());
     for hello in [server_info(&session), advertise(channels())] {
@@ -147,9 +150,14 @@ async fn serve(
     let mut subs = Subscriptions::default();
     let (mut window, mut count) = (Instant::now(), 0u32);
     let mut skipped = 0u64;
-    let mut last_skip_note = Instant::now() - Duration::from_secs(10);
+    let mut last_skip_note: Option<Instant> = None;
+    let mut recheck = tokio::time::interval(super::ws::RECHECK);
     loop {
         tokio::select! {
+            _ = recheck.tick() => if !allowed() {
+                super::ws::close_revoked(&mut socket).await;
+                return;
+            },
             m = live.recv() => {
                 let mut batch = Vec::new();
                 match m {
@@ -165,10 +173,10 @@ async fn serve(
                         Err(_) => break,
                     }
                 }
-                if skipped > 0 && last_skip_note.elapsed() >= Duration::from_secs(1) {
+                if skipped > 0 && last_skip_note.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
                     let note = format!("this connection is slow: {skipped} messages skipped (the recording is complete)");
                     batch.push(Message::Text(status(foxglove::WARNING, &note).into()));
-                    (skipped, last_skip_note) = (0, Instant::now());
+                    (skipped, last_skip_note) = (0, Some(Instant::now()));
                 }
                 if !batch.is_empty() && !write_all(&mut socket, batch).await {
                     return;
@@ -192,6 +200,20 @@ async fn serve(
                 Err(RecvError::Closed) => return,
             },
             incoming = socket.recv() => {
+                if matches!(incoming, Some(Ok(Message::Text(_) | Message::Binary(_)))) {
+                    if window.elapsed() > Duration::from_secs(1) {
+                        (window, count) = (Instant::now(), 0);
+                    }
+                    count += 1;
+                    if count > MAX_INCOMING_PER_S {
+                        let close = axum::extract::ws::CloseFrame {
+                            code: axum::extract::ws::close_code::POLICY,
+                            reason: "more than 50 messages per second".into(),
+                        };
+                        send(&mut socket, Message::Close(Some(close))).await;
+                        return;
+                    }
+                }
                 let text = match incoming {
                     Some(Ok(Message::Text(t))) => t,
                     Some(Ok(Message::Binary(_))) => {
@@ -203,18 +225,6 @@ async fn serve(
                     Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return,
                     Some(Ok(_)) => continue,
                 };
-                if window.elapsed() > Duration::from_secs(1) {
-                    (window, count) = (Instant::now(), 0);
-                }
-                count += 1;
-                if count > MAX_INCOMING_PER_S {
-                    let close = axum::extract::ws::CloseFrame {
-                        code: axum::extract::ws::close_code::POLICY,
-                        reason: "more than 50 messages per second".into(),
-                    };
-                    send(&mut socket, Message::Close(Some(close))).await;
-                    return;
-                }
                 let mut replies: Vec<Message> = Vec::new();
                 match parse_client(text.as_str()) {
                     ClientOp::Subscribe(pairs) => {

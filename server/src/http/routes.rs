@@ -274,22 +274,42 @@ pub async fn take_control(
     }))
 }
 
-/// A single-use ticket for `GET /api/ws?ticket=…`, valid for 30 s.
+/// `?for=` of `POST /api/ws-ticket`.
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
+pub struct TicketQuery {
+    /// `events` (default): `/api/ws` or `/foxglove`; `foxglove`: `/foxglove`
+    /// only (a link handed to Foxglove's app opens nothing else).
+    #[serde(rename = "for")]
+    #[param(rename = "for", inline)]
+    pub purpose: Option<crate::access::TicketPurpose>,
+}
+
+/// A single-use ticket for `GET /api/ws?ticket=…` or `/foxglove?ticket=…`, valid for 30 s.
 #[utoipa::path(
     post,
     path = "/api/ws-ticket", operation_id = "create_ws_ticket", tag = "events",
     summary = "WebSocket ticket",
+    params(TicketQuery),
     responses(
-        (status = 200, description = "a single-use WebSocket ticket valid for 30 s", body = TicketBody),
+        (status = 200, description = "a single-use WebSocket ticket valid for 30 s (a caller's 32 newest are kept)", body = TicketBody),
+        Malformed,
         Unauthorized
     ),
     security(("bearer" = []))
 )]
-pub async fn ws_ticket(State(s): State<AppState>, Caller(p): Caller) -> Json<TicketBody> {
-    Json(TicketBody {
-        ticket: s.console.ws_ticket(&p),
+pub async fn ws_ticket(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    q: Result<axum::extract::Query<TicketQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Json<TicketBody>> {
+    let q = q.map_err(|e| ApiError::bad_request(format!("for: `events` or `foxglove` ({})", e.body_text())))?;
+    let purpose = q.0.purpose.unwrap_or(crate::access::TicketPurpose::Events);
+    Ok(Json(TicketBody {
+        ticket: s.console.ws_ticket(&p, purpose),
         expires_in_s: crate::access::TICKET_LIFETIME.as_secs(),
-    })
+    }))
 }
 
 #[utoipa::path(

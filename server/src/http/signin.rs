@@ -168,7 +168,7 @@ pub async fn me(
     State(s): State<AppState>,
     headers: HeaderMap,
     extensions: axum::http::Extensions,
-) -> Result<Json<MeBody>, ApiError> {
+) -> Result<Response, ApiError> {
     let (user, via) = identify(&s, &headers, &axum::http::Method::GET, &extensions)?;
     let csrf_token = match via {
         Via::SignIn => cookie(&headers, s.cookie_name())
@@ -176,7 +176,7 @@ pub async fn me(
             .map(|(_, csrf)| csrf),
         Via::Token | Via::Proxy => None,
     };
-    Ok(Json(MeBody {
+    let mut r = Json(MeBody {
         via: match via {
             Via::Token => "token",
             Via::SignIn => "sign_in",
@@ -185,5 +185,10 @@ pub async fn me(
         .into(),
         csrf_token,
         user,
-    }))
+    })
+    .into_response();
+    // It carries the CSRF token: never cached.
+    r.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    Ok(r)
 }

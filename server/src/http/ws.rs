@@ -66,7 +66,8 @@ pub async fn upgrade(
         .max_frame_size(MAX_INCOMING_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
-            forward(socket, rx, hello).await
+            let console = s.console.clone();
+            forward(socket, rx, hello, move || console.still_allowed(&p)).await
         })
 }
 
@@ -86,20 +87,43 @@ const MAX_INCOMING_PER_S: u32 = 20;
 const SEND_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// Sends `message`; false when the client is gone or stopped reading.
-async fn send(socket: &mut WebSocket, message: Message) -> bool {
+pub(super) async fn send(socket: &mut WebSocket, message: Message) -> bool {
     matches!(
         tokio::time::timeout(SEND_TIMEOUT, socket.send(message)).await,
         Ok(Ok(()))
     )
 }
 
-async fn forward(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<str>>, hello: String) {
+/// How often an open socket's caller is checked again (removed people and
+/// revoked tokens are disconnected within this).
+pub const RECHECK: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Closes `socket` because its caller is no longer allowed.
+pub(super) async fn close_revoked(socket: &mut WebSocket) {
+    let close = axum::extract::ws::CloseFrame {
+        code: axum::extract::ws::close_code::POLICY,
+        reason: "the caller was signed out or revoked".into(),
+    };
+    send(socket, Message::Close(Some(close))).await;
+}
+
+async fn forward(
+    mut socket: WebSocket,
+    mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<str>>,
+    hello: String,
+    allowed: impl Fn() -> bool,
+) {
     if !send(&mut socket, Message::Text(hello.into())).await {
         return;
     }
     let (mut window, mut count) = (std::time::Instant::now(), 0u32);
+    let mut recheck = tokio::time::interval(RECHECK);
     loop {
         tokio::select! {
+            _ = recheck.tick() => if !allowed() {
+                close_revoked(&mut socket).await;
+                return;
+            },
             event = rx.recv() => match event {
                 Ok(text) => {
                     if !send(&mut socket, Message::Text(text.as_ref().into())).await {
