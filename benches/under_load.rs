@@ -851,8 +851,9 @@ fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
             let done = done.clone();
             views.push(tokio::spawn(async move {
                 let mut w = Watched::default();
-                // Lag: how far each live sample arrives behind the first one's pace.
-                let mut first: Option<(Instant, f64)> = None;
+                // Lag: how far each live sample of the writing trial (the
+                // first trial seen) arrives behind its first sample's pace.
+                let mut first: Option<(Instant, f64, u64)> = None;
                 while !done.load(Ordering::Relaxed) {
                     match tokio::time::timeout(Duration::from_millis(200), ws.next()).await {
                         Ok(Some(Ok(Message::Text(t)))) => {
@@ -864,9 +865,11 @@ fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
                             if e["type"] != "sample" {
                                 continue;
                             }
-                            let ts = e["time_s"].as_f64().unwrap();
-                            let (t0, ts0) = *first.get_or_insert((Instant::now(), ts));
-                            w.lag_ms.push(((t0.elapsed().as_secs_f64() - (ts - ts0)) * 1e3).max(0.0));
+                            let (ts, trial) = (e["time_s"].as_f64().unwrap(), e["trial"].as_u64().unwrap_or(0));
+                            let (t0, ts0, first_trial) = *first.get_or_insert((Instant::now(), ts, trial));
+                            if trial == first_trial {
+                                w.lag_ms.push(((t0.elapsed().as_secs_f64() - (ts - ts0)) * 1e3).max(0.0));
+                            }
                         }
                         Ok(Some(Ok(_))) => {}
                         Ok(_) => break,

@@ -315,13 +315,16 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
         }
     };
     let ws_url = base.replace("http://", "ws://");
-    let (mut events, _) = tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={}", ticket("events").await))
-        .await
-        .unwrap();
+    let (mut events, _) =
+        tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={}", ticket("events").await))
+            .await
+            .unwrap();
     // A Foxglove ticket opens Foxglove only.
     let fox_ticket = ticket("foxglove").await;
     assert!(
-        tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={fox_ticket}")).await.is_err(),
+        tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={fox_ticket}"))
+            .await
+            .is_err(),
         "a Foxglove ticket does not open /api/ws"
     );
     let mut req = tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(format!(

@@ -415,6 +415,22 @@ async fn https_foxglove_over_tls_and_a_certificate_swapped_by_sighup_mid_trial()
         .collect();
     assert!(logs.iter().any(|l| l.contains("approved by operator")), "{logs:?}");
 
+    // The report names who watched live (this Foxglove client, still connected).
+    let report = http
+        .get(api("/api/sessions/1/report.html"))
+        .bearer_auth(OPERATOR)
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        report.contains("<dt>Watched live</dt><dd>operator (Foxglove)"),
+        "{}",
+        &report[..2000.min(report.len())]
+    );
+
     // New connections see the new certificate; the old one is no longer served.
     let new_trust = client_config(&tls.join("cert.pem"));
     assert!(

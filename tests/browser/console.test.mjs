@@ -566,6 +566,10 @@ try {
     assert.ok(journal.some((e) => e.kind === "signed_in" && e.actor === "vic"));
     const trials = await op.evaluate(async () => (await fetch("/api/sessions/1/trials")).json());
     assert.equal(trials[0].approved_by, "ada", JSON.stringify(trials[0]));
+    // The report names both: ada operated, vic watched live.
+    const report = await op.evaluate(async () => (await fetch("/api/sessions/1/report.html")).text());
+    assert.match(report, /<dt>Operators<\/dt><dd>ada<\/dd>/);
+    assert.match(report, /<dt>Watched live<\/dt><dd>[^<]*vic \(console\)/);
 
     // The stop reaches the e-stop's own listener too, over TLS, with the cookie.
     const port = await op.evaluate(async () => (await (await fetch("/api/status")).json()).estop_port);

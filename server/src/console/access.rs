@@ -84,15 +84,90 @@ pub struct Access {
     writer: JournalWriter,
     events: EventBus,
     /// Each caller's audit budget: tokens left, and when it was last filled.
-    audit_budget: Mutex<HashMap<String, (f64, Instant)>>,
+    audit_budget: Budgets,
     /// Audit entries not logged: over a caller's rate, or the queue full.
-    audit_dropped: AtomicU64,
+    audit_dropped: Arc<AtomicU64>,
     /// People and script tokens from the database, as last read.
     directory: Arc<RwLock<Arc<Directory>>>,
     logins: Logins,
     throttle: SignInThrottle,
     proxy: ProxyAuth,
     signing_in: AtomicUsize,
+    /// Live connections now: who, how, since when (Unix s).
+    watching: Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>,
+    next_watch: AtomicU64,
+}
+
+/// How someone watches live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Watch {
+    /// The console's page (`/api/ws`).
+    Console,
+    Foxglove,
+}
+
+impl Watch {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Watch::Console => "console",
+            Watch::Foxglove => "Foxglove",
+        }
+    }
+}
+
+/// Each caller's journal budget: tokens left, and when it was last filled.
+type Budgets = Arc<Mutex<HashMap<String, (f64, Instant)>>>;
+/// Budgets kept at most (full ones are forgotten first).
+const MAX_BUDGETS: usize = 10_000;
+
+/// A token bucket per key: [`AUDIT_BURST`] at once, then
+/// [`AUDIT_RATE_PER_S`].
+fn spend(budgets: &Budgets, who: &str) -> bool {
+    let now = Instant::now();
+    let mut budgets = lock(budgets);
+    if budgets.len() >= MAX_BUDGETS && !budgets.contains_key(who) {
+        // A bucket refilled to the brim is the same as none.
+        let full = std::time::Duration::from_secs_f64(AUDIT_BURST / AUDIT_RATE_PER_S);
+        budgets.retain(|_, (_, at)| now.duration_since(*at) < full);
+        if budgets.len() >= MAX_BUDGETS {
+            return false;
+        }
+    }
+    let (tokens, at) = budgets.entry(who.to_string()).or_insert((AUDIT_BURST, now));
+    *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * AUDIT_RATE_PER_S).min(AUDIT_BURST);
+    *at = now;
+    if *tokens >= 1.0 {
+        *tokens -= 1.0;
+        true
+    } else {
+        false
+    }
+}
+
+/// A live connection, registered while it lasts; journalled (`watched`,
+/// from when to when) when dropped, within the caller's journal budget.
+pub struct Watching {
+    id: u64,
+    watching: Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>,
+    writer: JournalWriter,
+    budget: Budgets,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Drop for Watching {
+    fn drop(&mut self) {
+        let Some((p, how, since)) = lock(&self.watching).remove(&self.id) else {
+            return;
+        };
+        if !spend(&self.budget, &p.name) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        self.writer
+            .later(Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
+                "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": crate::clock::unix_s_now(),
+            })));
+    }
 }
 
 impl Access {
@@ -113,13 +188,15 @@ impl Access {
                 .collect(),
             writer,
             events,
-            audit_budget: Mutex::new(HashMap::new()),
-            audit_dropped: AtomicU64::new(0),
+            audit_budget: Budgets::default(),
+            audit_dropped: Arc::default(),
             directory: Arc::default(),
             logins: Logins::new(LoginLifetime::default()),
             throttle: SignInThrottle::default(),
             proxy: ProxyAuth::default(),
             signing_in: AtomicUsize::new(0),
+            watching: Arc::default(),
+            next_watch: AtomicU64::new(0),
         }
     }
 
@@ -302,6 +379,27 @@ impl Access {
             || self.proxy.enabled()
     }
 
+    /// Registers a live connection of `p` until the guard drops.
+    pub fn watch(&self, p: &Principal, how: Watch) -> Watching {
+        let id = self.next_watch.fetch_add(1, Ordering::Relaxed);
+        lock(&self.watching).insert(id, (p.clone(), how, crate::clock::unix_s_now()));
+        Watching {
+            id,
+            watching: self.watching.clone(),
+            writer: self.writer.clone(),
+            budget: self.audit_budget.clone(),
+            dropped: self.audit_dropped.clone(),
+        }
+    }
+
+    /// Who watches now: (name, how, since when).
+    pub fn watchers(&self) -> Vec<(String, Watch, f64)> {
+        lock(&self.watching)
+            .values()
+            .map(|(p, how, since)| (p.name.clone(), *how, *since))
+            .collect()
+    }
+
     /// Sign-ins open now.
     pub fn signed_in(&self) -> usize {
         self.logins.count()
@@ -446,20 +544,8 @@ impl Access {
         }
     }
 
-    /// A token bucket per caller: [`AUDIT_BURST`] at once, then
-    /// [`AUDIT_RATE_PER_S`].
     fn audit_allowed(&self, who: &str) -> bool {
-        let now = Instant::now();
-        let mut budgets = lock(&self.audit_budget);
-        let (tokens, at) = budgets.entry(who.to_string()).or_insert((AUDIT_BURST, now));
-        *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * AUDIT_RATE_PER_S).min(AUDIT_BURST);
-        *at = now;
-        if *tokens >= 1.0 {
-            *tokens -= 1.0;
-            true
-        } else {
-            false
-        }
+        spend(&self.audit_budget, who)
     }
 
     /// Audit entries not logged since start (over a caller's rate, or the

@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Via};
+pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Via, Watch, Watching};
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use sessions::FloorView;
 pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
@@ -230,6 +230,11 @@ impl Console {
     /// Sign-ins open now.
     pub fn signed_in(&self) -> usize {
         self.access.signed_in()
+    }
+
+    /// Registers a live connection (journalled when it ends).
+    pub fn watch(&self, p: &Principal, how: Watch) -> Watching {
+        self.access.watch(p, how)
     }
 
     /// Whether an open WebSocket's caller may still be served.

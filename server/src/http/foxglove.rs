@@ -118,6 +118,7 @@ pub async fn upgrade(
         .max_frame_size(foxglove::MAX_CLIENT_MESSAGE_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
+            let _watching = s.console.watch(&p, crate::console::Watch::Foxglove);
             let console = s.console.clone();
             let who = p.clone();
             serve(socket, live, events, description, move || console.still_allowed(&who)).await;

@@ -66,6 +66,7 @@ pub async fn upgrade(
         .max_frame_size(MAX_INCOMING_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
+            let _watching = s.console.watch(&p, crate::console::Watch::Console);
             let console = s.console.clone();
             forward(socket, rx, hello, move || console.still_allowed(&p)).await
         })

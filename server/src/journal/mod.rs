@@ -88,6 +88,9 @@ pub enum EntryKind {
     /// A user or token was added, removed or given a new password
     /// (`ilc-console user …`, `token …`).
     AccountChanged,
+    /// Someone watched live (the console's WebSocket or Foxglove), from
+    /// when to when: written as the connection closes.
+    Watched,
 }
 
 impl EntryKind {
@@ -118,6 +121,7 @@ impl EntryKind {
             EntryKind::SignInFailed => "sign_in_failed",
             EntryKind::SignedOut => "signed_out",
             EntryKind::AccountChanged => "account_changed",
+            EntryKind::Watched => "watched",
         }
     }
 }

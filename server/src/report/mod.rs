@@ -75,6 +75,7 @@ pub fn html(
     plots: &[(String, Vec<u8>)],
     command: Option<&CommandSummary>,
     audit: &[JournalRow],
+    watchers: &[String],
 ) -> String {
     let mut h = String::new();
     let _ = write!(
@@ -82,7 +83,7 @@ pub fn html(
         r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><title>ILC session {id} report</title>
 <style>{style}</style></head><body>
 <h1>Session {id}: {task}</h1><p class="muted">Task-space iterative learning control · robot config {robot}</p>
-<dl><dt>Robot</dt><dd>{robot}</dd><dt>Task</dt><dd>{task}</dd><dt>Created</dt><dd><time datetime="{created}">{created}</time> by {by}</dd><dt>Duration</dt><dd>{duration}</dd><dt>Operators</dt><dd>{operators}</dd><dt>State</dt><dd>{state}{stopped}</dd><dt>Best trial</dt><dd>{best}</dd>
+<dl><dt>Robot</dt><dd>{robot}</dd><dt>Task</dt><dd>{task}</dd><dt>Created</dt><dd><time datetime="{created}">{created}</time> by {by}</dd><dt>Duration</dt><dd>{duration}</dd><dt>Operators</dt><dd>{operators}</dd><dt>Watched live</dt><dd>{watchers}</dd><dt>State</dt><dd>{state}{stopped}</dd><dt>Best trial</dt><dd>{best}</dd>
 <dt>Law</dt><dd>{law}</dd><dt>Γ</dt><dd>{gamma:?}</dd><dt>Filter</dt><dd>{filter}</dd><dt>Stop rule</dt><dd>patience {patience}, budget {budget} trials</dd></dl>
 "#,
         style = STYLE,
@@ -92,6 +93,11 @@ pub fn html(
         created = utc(view.created_unix_s),
         duration = duration(view),
         operators = esc(&operators(view).join(", ")),
+        watchers = if watchers.is_empty() {
+            "nobody".to_string()
+        } else {
+            esc(&watchers.join(", "))
+        },
         by = esc(&view.created_by),
         state = view.state.as_str(),
         stopped = view
@@ -309,6 +315,8 @@ pub struct ReportInput {
     pub audit: Vec<JournalRow>,
     /// (trial, recording) of every recorded trial.
     pub recordings: Vec<(usize, PathBuf)>,
+    /// Who watched live while it ran, as `name (how)`.
+    pub watchers: Vec<String>,
 }
 
 /// The report and the bundle's files.
@@ -328,6 +336,7 @@ pub fn build(input: ReportInput) -> Built {
         learned,
         audit,
         recordings,
+        watchers,
     } = input;
     let summary = learned.as_ref().map(|(t, d)| {
         let n = names.len();
@@ -347,7 +356,7 @@ pub fn build(input: ReportInput) -> Built {
             joints,
         }
     });
-    let html = html(&view, &robot, &plots, summary.as_ref(), &audit);
+    let html = html(&view, &robot, &plots, summary.as_ref(), &audit, &watchers);
     let mut files = vec![BundleEntry::bytes("summary.json", summary_json(&view))];
     if let Some((_, d)) = &learned {
         files.push(BundleEntry::bytes(
