@@ -865,16 +865,22 @@ fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
                             if e["type"] != "sample" {
                                 continue;
                             }
-                            let (ts, trial) = (e["time_s"].as_f64().unwrap(), e["trial"].as_u64().unwrap_or(0));
+                            // The sample's place in the trial at 120 Hz (no period was missed).
+                            let (ts, trial) = (e["index"].as_f64().unwrap() / 120.0, e["trial"].as_u64().unwrap_or(0));
                             let (t0, ts0, first_trial) = *first.get_or_insert((Instant::now(), ts, trial));
                             if trial == first_trial {
-                                w.lag_ms.push(((t0.elapsed().as_secs_f64() - (ts - ts0)) * 1e3).max(0.0));
+                                w.lag_ms.push((t0.elapsed().as_secs_f64() - (ts - ts0)) * 1e3);
                             }
                         }
                         Ok(Some(Ok(_))) => {}
                         Ok(_) => break,
                         Err(_) => {}
                     }
+                }
+                // Relative to the least delayed sample: the delay each adds.
+                let least = w.lag_ms.iter().copied().fold(f64::INFINITY, f64::min);
+                for l in &mut w.lag_ms {
+                    *l -= least;
                 }
                 w
             }));
@@ -918,7 +924,7 @@ fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
         let (fp99, fcounts, fskipped) = summary(f);
         let (vp99, vcounts, vskipped) = summary(v);
         println!(
-            "{foxglove_clients} Foxglove clients (every channel) + {viewers} console viewers over TLS + 1 Foxglove client that never reads, one writing trial at 120 Hz, control thread {}: jitter p99 {:.3} ms, worst {:.3} ms, missed periods {}; Foxglove lag behind the sample (p99 per client) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {fskipped} told they skipped; viewer lag behind the first sample's pace (p99 per viewer) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {vskipped} told they lagged; e-stop over a fresh TLS connection to its listener during a trial: p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}",
+            "{foxglove_clients} Foxglove clients (every channel) + {viewers} console viewers over TLS + 1 Foxglove client that never reads, one writing trial at 120 Hz, control thread {}: jitter p99 {:.3} ms, worst {:.3} ms, missed periods {}; Foxglove lag behind the sample (p99 per client) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {fskipped} told they skipped; viewer lag behind the trial's 120 Hz pace, beyond its least delayed sample (p99 per viewer) median {:.1} ms, worst {:.1} ms, {}–{} messages each, {vskipped} told they lagged; e-stop over a fresh TLS connection to its listener during a trial: p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}",
             h["realtime"]["scheduling"].as_str().unwrap_or("?"),
             h["jitter_p99_ms"].as_f64().unwrap_or(f64::NAN),
             h["jitter_max_ms"].as_f64().unwrap_or(f64::NAN),
