@@ -94,9 +94,12 @@ pub struct Access {
     proxy: ProxyAuth,
     signing_in: AtomicUsize,
     /// Live connections now: who, how, since when (Unix s).
-    watching: Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>,
+    watching: Watchers,
     next_watch: AtomicU64,
 }
+
+/// Live connections: who, how, since when (Unix s), by id.
+type Watchers = Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>;
 
 /// How someone watches live.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,7 +151,7 @@ fn spend(budgets: &Budgets, who: &str) -> bool {
 /// from when to when) when dropped, within the caller's journal budget.
 pub struct Watching {
     id: u64,
-    watching: Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>,
+    watching: Watchers,
     writer: JournalWriter,
     budget: Budgets,
     dropped: Arc<AtomicU64>,

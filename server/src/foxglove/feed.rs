@@ -123,10 +123,8 @@ impl LiveTrial {
                 f.publish(Topic::ToolMeasured, capture_ns, &frame(capture_ns, p));
             }
         }
-        if let Some(p) = &s.latest_pose {
-            if let Some(r) = reference {
-                f.publish(Topic::ErrorRaw, ns, &error_json(ns, j, &pose_error(r, p), false));
-            }
+        if let (Some(p), Some(r)) = (&s.latest_pose, reference) {
+            f.publish(Topic::ErrorRaw, ns, &error_json(ns, j, &pose_error(r, p), false));
         }
     }
 }
