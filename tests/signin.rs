@@ -362,6 +362,19 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
         .await;
         assert_eq!(closed, Ok(true), "{what} closes within 5 s of vic's removal");
     }
+    // Each closed connection is journalled: who watched, how, from when to when.
+    let watched = |via: &str| {
+        console.journal_entries(None, 1000).unwrap().iter().any(|e| {
+            e.kind == "watched"
+                && e.actor == "vic"
+                && e.detail["via"] == via
+                && e.detail["from_unix_s"].as_f64() <= e.detail["to_unix_s"].as_f64()
+        })
+    };
+    eventually(Duration::from_secs(5), "vic's watching is journalled", async || {
+        watched("console") && watched("Foxglove")
+    })
+    .await;
 
     // A token for a script: valid once the console has read it, gone when revoked.
     let token = store.add_token("nightly", Role::Viewer).unwrap();
