@@ -215,6 +215,8 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
             r.send(&router).await
         }
     };
+    // Ada signed in from her own machine before.
+    assert_eq!(attempt(ADA_PASSWORD, "10.0.0.10:1").await.0, StatusCode::OK);
     for _ in 0..ilc_console::access::FREE_FAILURES {
         assert_eq!(
             attempt("not the password", "10.0.0.9:1").await.0,
@@ -229,8 +231,13 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
     let wait: u64 = headers["retry-after"].to_str().unwrap().parse().unwrap();
     assert!((1..=2).contains(&wait), "{wait}");
-    // …but not from a clean address: a guesser cannot lock ada out.
-    assert_eq!(attempt(ADA_PASSWORD, "10.0.0.10:1").await.0, StatusCode::OK);
+    // …and from a fresh address (rotating gains a guesser nothing), but not
+    // from where ada signed in before: a guesser cannot lock her out.
+    assert_eq!(
+        attempt(ADA_PASSWORD, "10.0.0.11:1").await.0,
+        StatusCode::TOO_MANY_REQUESTS
+    );
+    assert_eq!(attempt(ADA_PASSWORD, "10.0.0.10:2").await.0, StatusCode::OK);
     // An unknown name is refused like a wrong password.
     let mut r = Req::new("POST", "/api/login");
     r.body = Some(json!({"name": "nobody", "password": "whatever it is"}));

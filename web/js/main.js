@@ -275,7 +275,7 @@ async function login() {
     const s = await signIn($("login-name").value.trim(), $("login-password").value);
     $("login-password").value = "";
     // Warned ten minutes before the sign-in's lifetime ends (the e-stop needs one).
-    setTimeout(() => show("Your sign-in ends in 10 minutes: sign out and in again to keep the e-stop working.", "danger"), Math.max(0, s.max_age_s - 600) * 1000);
+    setTimeout(() => show("Your sign-in ends in 10 minutes: sign out and in again to keep the e-stop working.", "danger"), Math.min(2 ** 31 - 1, Math.max(0, s.max_age_s - 600) * 1000));
     await enter();
   } catch (e) {
     show(e.status === 401 ? "Wrong name or password." : e.status === 429 ? e.message : e.message);

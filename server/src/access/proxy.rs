@@ -65,16 +65,19 @@ impl ProxyAuth {
         })
     }
 
-    /// The client behind a trusted proxy: the last address the proxy added
-    /// to `X-Forwarded-For`; otherwise the peer itself.
-    pub fn client(&self, peer: Option<IpAddr>, forwarded_for: Option<&str>) -> Option<IpAddr> {
+    /// The client behind a trusted proxy: the last address in
+    /// `X-Forwarded-For` (every header line joined in order: the proxy adds
+    /// its own last), as `ip`, `ip:port` or `[v6]:port`; `None` when that
+    /// is missing or unreadable (never the proxy, which all clients share).
+    /// From anyone else, the peer itself.
+    pub fn client(&self, peer: Option<IpAddr>, forwarded_for: &[&str]) -> Option<IpAddr> {
         if !self.trusts(peer) {
             return peer;
         }
-        forwarded_for
-            .and_then(|f| f.rsplit(',').next())
-            .and_then(|a| a.trim().parse().ok())
-            .or(peer)
+        let last = forwarded_for.iter().flat_map(|l| l.split(',')).next_back()?.trim();
+        last.parse::<IpAddr>()
+            .ok()
+            .or_else(|| last.parse::<std::net::SocketAddr>().ok().map(|a| a.ip()))
     }
 
     /// The caller the proxy names, if `peer` is a trusted proxy.
@@ -151,5 +154,17 @@ mod tests {
             auth.judge(local, headers("a b", "")),
             ProxyVerdict::Refused(_)
         ));
+        // The throttle's client: the last X-Forwarded-For entry, from the proxy only.
+        let client: Option<IpAddr> = Some("192.0.2.7".parse().unwrap());
+        assert_eq!(auth.client(local, &["203.0.113.9, 192.0.2.7"]), client);
+        // A line the client sent comes first; the proxy's own is last.
+        assert_eq!(auth.client(local, &["10.9.9.9", "192.0.2.7:5678"]), client);
+        assert_eq!(
+            auth.client(local, &["[2001:db8::1]:443"]),
+            Some("2001:db8::1".parse().unwrap())
+        );
+        assert_eq!(auth.client(local, &["unknown"]), None);
+        assert_eq!(auth.client(local, &[]), None);
+        assert_eq!(auth.client(other, &["192.0.2.7"]), other);
     }
 }

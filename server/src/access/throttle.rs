@@ -3,9 +3,9 @@
 //! before the next try (1 s, 2 s, … up to [`MAX_WAIT`]). A success clears
 //! the name's count; failures are forgotten after [`FORGET_AFTER`] quiet.
 //!
-//! A name's wait holds only for addresses that failed themselves: whoever
-//! guesses at a name from elsewhere cannot lock its owner out, and each
-//! address that joins the guessing is throttled on its first failure.
+//! A name's wait holds everywhere but at the addresses that name signed in
+//! from before: whoever guesses at a name cannot lock its owner out of the
+//! owner's usual machines, and rotating addresses gains a guesser nothing.
 //! IPv6 addresses count by their /64 (one host holds a whole prefix).
 
 use std::collections::HashMap;
@@ -34,9 +34,14 @@ struct Record {
     blocked_until: Option<Instant>,
 }
 
+/// A name's sign-ins are remembered per address this long…
+pub const KNOWN_FOR: Duration = Duration::from_secs(30 * 86_400);
+
 #[derive(Default)]
 pub struct SignInThrottle {
     keys: Mutex<HashMap<Key, Record>>,
+    /// (name, address) pairs that signed in, and when last.
+    known: Mutex<HashMap<(String, IpAddr), Instant>>,
 }
 
 fn keys(name: &str, address: Option<IpAddr>) -> Vec<Key> {
@@ -46,7 +51,7 @@ fn keys(name: &str, address: Option<IpAddr>) -> Vec<Key> {
 }
 
 /// An address as the throttle counts it: IPv4 whole, IPv6 by its /64.
-fn prefix(a: IpAddr) -> IpAddr {
+pub fn prefix(a: IpAddr) -> IpAddr {
     match a {
         IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
             Some(v4) => IpAddr::V4(v4),
@@ -66,15 +71,17 @@ impl SignInThrottle {
     pub fn wait(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
         let now = Instant::now();
         let map = self.lock();
-        let address_key = address.map(|a| Key::Address(prefix(a)));
-        // A clean address is not held by the name's wait.
-        let address_failed = address_key.as_ref().is_none_or(|k| {
-            map.get(k)
-                .is_some_and(|r| r.failures > 0 && now.duration_since(r.last) < FORGET_AFTER)
+        // Where the name signed in before, its wait does not hold.
+        let known = address.is_some_and(|a| {
+            self.known
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .get(&(name.to_lowercase(), prefix(a)))
+                .is_some_and(|at| now.duration_since(*at) < KNOWN_FOR)
         });
         keys(name, address)
             .iter()
-            .filter(|k| matches!(k, Key::Address(_)) || address_failed)
+            .filter(|k| matches!(k, Key::Address(_)) || !known)
             .filter_map(|k| map.get(k)?.blocked_until)
             .filter(|until| *until > now)
             .map(|until| until - now)
@@ -114,9 +121,21 @@ impl SignInThrottle {
         longest
     }
 
-    /// A success: the name starts afresh (the address's count stays).
-    pub fn succeeded(&self, name: &str) {
-        self.lock().remove(&Key::Name(name.to_lowercase()));
+    /// A success: remembered for the name at this address (the counts
+    /// stay: a guesser elsewhere gains nothing from the owner's sign-in).
+    pub fn succeeded(&self, name: &str, address: Option<IpAddr>) {
+        let Some(a) = address else { return };
+        let now = Instant::now();
+        let mut known = self.known.lock().unwrap_or_else(|e| e.into_inner());
+        if known.len() >= MAX_KEYS {
+            known.retain(|_, at| now.duration_since(*at) < KNOWN_FOR);
+            if known.len() >= MAX_KEYS
+                && let Some(k) = known.iter().min_by_key(|(_, at)| **at).map(|(k, _)| k.clone())
+            {
+                known.remove(&k);
+            }
+        }
+        known.insert((name.to_lowercase(), prefix(a)), now);
     }
 }
 
@@ -128,6 +147,10 @@ mod tests {
     fn waits_begin_after_the_free_failures_and_double() {
         let t = SignInThrottle::default();
         let a: IpAddr = "10.0.0.7".parse().unwrap();
+        let home: IpAddr = "10.0.0.8".parse().unwrap();
+        let fresh: IpAddr = "10.0.0.9".parse().unwrap();
+        // Ada signed in from home before.
+        t.succeeded("ada", Some(home));
         for _ in 0..FREE_FAILURES {
             assert_eq!(t.failed("ada", Some(a)), None);
         }
@@ -139,8 +162,17 @@ mod tests {
             t.wait("bob", Some(a)).is_some(),
             "the address is throttled for any name"
         );
-        assert!(t.wait("bob", Some("10.0.0.8".parse().unwrap())).is_none());
-        t.succeeded("ada");
-        assert!(t.wait("ada", None).is_none());
+        assert!(t.wait("bob", Some(fresh)).is_none());
+        // A fresh address gains a guesser nothing; ada's home is not locked out.
+        assert!(t.wait("ada", Some(fresh)).is_some());
+        assert!(t.wait("ada", Some(home)).is_none());
+        // IPv6 counts by /64.
+        let v6a: IpAddr = "2001:db8:1:2::1".parse().unwrap();
+        let v6b: IpAddr = "2001:db8:1:2::ffff".parse().unwrap();
+        for _ in 0..=FREE_FAILURES {
+            t.failed("cy", Some(v6a));
+        }
+        assert!(t.wait("dee", Some(v6b)).is_some(), "the same /64");
+        assert!(t.wait("dee", Some("2001:db8:1:3::1".parse().unwrap())).is_none());
     }
 }

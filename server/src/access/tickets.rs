@@ -27,8 +27,21 @@ pub enum TicketPurpose {
     Foxglove,
 }
 
+/// What a ticket's holder signed in with: what an open socket is checked
+/// against again.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Credential {
+    /// A bearer token (configured, environment, generated or `token add`).
+    Token,
+    /// A sign-in made under this password generation.
+    SignIn { generation: i64 },
+    /// A sign-on proxy's header.
+    Proxy,
+}
+
 struct Open {
     principal: Principal,
+    credential: Credential,
     purpose: TicketPurpose,
     at: Instant,
 }
@@ -40,7 +53,7 @@ pub struct Tickets {
 
 impl Tickets {
     /// A new ticket for `p`.
-    pub fn issue(&self, p: &Principal, purpose: TicketPurpose) -> String {
+    pub fn issue(&self, p: &Principal, credential: Credential, purpose: TicketPurpose) -> String {
         let ticket = generate_token();
         let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
         open.retain(|_, o| o.at.elapsed() < TICKET_LIFETIME);
@@ -65,6 +78,7 @@ impl Tickets {
             ticket.clone(),
             Open {
                 principal: p.clone(),
+                credential,
                 purpose,
                 at: Instant::now(),
             },
@@ -74,11 +88,11 @@ impl Tickets {
 
     /// Spends `ticket` if it opens `what`: its principal, once, within its
     /// lifetime. A ticket for something else is spent too.
-    pub fn redeem(&self, ticket: &str, what: TicketPurpose) -> Option<Principal> {
+    pub fn redeem(&self, ticket: &str, what: TicketPurpose) -> Option<(Principal, Credential)> {
         let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
         let o = open.remove(ticket)?;
         let opens = o.purpose == what || (o.purpose == TicketPurpose::Events && what == TicketPurpose::Foxglove);
-        (o.at.elapsed() < TICKET_LIFETIME && opens).then_some(o.principal)
+        (o.at.elapsed() < TICKET_LIFETIME && opens).then_some((o.principal, o.credential))
     }
 }
 
@@ -94,26 +108,35 @@ mod tests {
             name: "v".into(),
             role: Role::Viewer,
         };
-        let k = t.issue(&p, TicketPurpose::Events);
-        assert_eq!(t.redeem(&k, TicketPurpose::Events), Some(p.clone()));
+        let k = t.issue(&p, Credential::Token, TicketPurpose::Events);
+        assert_eq!(
+            t.redeem(&k, TicketPurpose::Events),
+            Some((p.clone(), Credential::Token))
+        );
         assert_eq!(t.redeem(&k, TicketPurpose::Events), None);
         assert_eq!(t.redeem("made-up", TicketPurpose::Events), None);
         // A Foxglove ticket opens Foxglove only; an events ticket both.
-        let f = t.issue(&p, TicketPurpose::Foxglove);
+        let f = t.issue(&p, Credential::Token, TicketPurpose::Foxglove);
         assert_eq!(t.redeem(&f, TicketPurpose::Events), None);
-        let f = t.issue(&p, TicketPurpose::Foxglove);
-        assert_eq!(t.redeem(&f, TicketPurpose::Foxglove), Some(p.clone()));
-        let e = t.issue(&p, TicketPurpose::Events);
-        assert_eq!(t.redeem(&e, TicketPurpose::Foxglove), Some(p.clone()));
+        let f = t.issue(&p, Credential::Token, TicketPurpose::Foxglove);
+        assert_eq!(
+            t.redeem(&f, TicketPurpose::Foxglove),
+            Some((p.clone(), Credential::Token))
+        );
+        let e = t.issue(&p, Credential::Token, TicketPurpose::Events);
+        assert_eq!(
+            t.redeem(&e, TicketPurpose::Foxglove),
+            Some((p.clone(), Credential::Token))
+        );
         // One caller's flood evicts only its own.
         let other = Principal {
             name: "w".into(),
             role: Role::Viewer,
         };
-        let kept = t.issue(&other, TicketPurpose::Events);
+        let kept = t.issue(&other, Credential::Token, TicketPurpose::Events);
         for _ in 0..2 * MAX_TICKETS_PER_CALLER {
-            t.issue(&p, TicketPurpose::Events);
+            t.issue(&p, Credential::Token, TicketPurpose::Events);
         }
-        assert_eq!(t.redeem(&kept, TicketPurpose::Events), Some(other));
+        assert_eq!(t.redeem(&kept, TicketPurpose::Events), Some((other, Credential::Token)));
     }
 }

@@ -250,14 +250,18 @@ fn read_password(prompt: &str) -> Result<String> {
 #[cfg(unix)]
 static SAVED_TERMINAL: std::sync::OnceLock<libc::termios> = std::sync::OnceLock::new();
 
-/// Ctrl-C while a password is typed: echo back on, then exit as Ctrl-C does.
+/// Ctrl-C while a password is typed: echo back on, then die by SIGINT (a
+/// calling shell loop stops too).
 #[cfg(unix)]
 extern "C" fn restore_and_exit(_: libc::c_int) {
     if let Some(t) = SAVED_TERMINAL.get() {
-        // SAFETY: tcsetattr and _exit are async-signal-safe; `t` is initialised.
+        // SAFETY: tcsetattr, signal and raise are async-signal-safe; `t` is initialised.
         unsafe { libc::tcsetattr(0, libc::TCSANOW, t) };
     }
-    unsafe { libc::_exit(130) };
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_DFL);
+        libc::raise(libc::SIGINT);
+    }
 }
 
 /// One line from the terminal with echo off (restored whatever happens,
@@ -273,12 +277,12 @@ fn read_hidden(prompt: &str) -> Result<String> {
             let saved = t;
             let _ = SAVED_TERMINAL.set(saved);
             let handler: extern "C" fn(libc::c_int) = restore_and_exit;
-            // SAFETY: the handler only restores the terminal and exits.
-            unsafe { libc::signal(libc::SIGINT, handler as libc::sighandler_t) };
+            // SAFETY: the handler only restores the terminal and re-raises.
+            let previous = unsafe { libc::signal(libc::SIGINT, handler as libc::sighandler_t) };
             t.c_lflag &= !libc::ECHO;
             t.c_lflag |= libc::ECHONL;
             unsafe { libc::tcsetattr(0, libc::TCSAFLUSH, &t) };
-            Some(saved)
+            Some((saved, previous))
         } else {
             None
         }
@@ -286,9 +290,12 @@ fn read_hidden(prompt: &str) -> Result<String> {
     let mut line = String::new();
     let read = std::io::stdin().lock().read_line(&mut line);
     #[cfg(unix)]
-    if let Some(saved) = restore {
-        // SAFETY: as above; puts back what was read.
-        unsafe { libc::tcsetattr(0, libc::TCSANOW, &saved) };
+    if let Some((saved, previous)) = restore {
+        // SAFETY: as above; puts back the terminal and Ctrl-C's handler.
+        unsafe {
+            libc::tcsetattr(0, libc::TCSANOW, &saved);
+            libc::signal(libc::SIGINT, previous);
+        }
     }
     read?;
     Ok(line.trim_end_matches(['\n', '\r']).to_string())

@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex, MutexGuard, RwLock};
 use std::time::{Duration, Instant};
 
 use crate::access::{
-    ControlLease, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
+    ControlLease, Credential, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
     SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, verify_nobody,
     verify_password,
 };
@@ -166,10 +166,12 @@ impl Drop for Watching {
             self.dropped.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        self.writer
-            .later(Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
-                "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": crate::clock::unix_s_now(),
-            })));
+        let entry = Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
+            "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": crate::clock::unix_s_now(),
+        }));
+        if !self.writer.later_audit(entry) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
     }
 }
 
@@ -323,7 +325,7 @@ impl Access {
         let address = peer.map(|p| p.to_string());
         match user {
             Some(u) if ok => {
-                self.throttle.succeeded(name);
+                self.throttle.succeeded(name, peer);
                 let principal = Principal {
                     name: name.to_string(),
                     role: u.role,
@@ -339,14 +341,17 @@ impl Access {
                 let wait = self.throttle.failed(name, peer);
                 let kept: String = name.chars().take(crate::access::MAX_NAME_CHARS).collect();
                 // Bounded like the audit log: per address, a burst then a rate.
-                if self.audit_allowed(&format!("sign-in failures from {address:?}")) {
+                let from = peer.map(crate::access::address_prefix);
+                if self.audit_allowed(&format!("sign-in failures from {from:?}")) {
                     tracing::warn!(name = %kept, ?address, "sign-in failed");
-                    self.writer
-                        .later(Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
-                            "address": address,
-                            "reason": if user.is_some() { "wrong password" } else { "no such user" },
-                            "wait_s": wait.map(|w| w.as_secs()),
-                        })));
+                    let entry = Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
+                        "address": address,
+                        "reason": if user.is_some() { "wrong password" } else { "no such user" },
+                        "wait_s": wait.map(|w| w.as_secs()),
+                    }));
+                    if !self.writer.later_audit(entry) {
+                        self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
                 } else {
                     self.audit_dropped.fetch_add(1, Ordering::Relaxed);
                 }
@@ -366,20 +371,24 @@ impl Access {
     }
 
     /// The client a request comes from, as the sign-in throttle counts it.
-    pub fn client_address(&self, peer: Option<IpAddr>, forwarded_for: Option<&str>) -> Option<IpAddr> {
+    pub fn client_address(&self, peer: Option<IpAddr>, forwarded_for: &[&str]) -> Option<IpAddr> {
         self.proxy.client(peer, forwarded_for)
     }
 
-    /// Whether `p` may still be served (an open WebSocket checks now and
-    /// then): a configured or environment token's caller, a script token or
-    /// a person still on the accounts with that role, or anyone while a
-    /// sign-on proxy (which cannot be asked again) is configured.
-    pub fn still_allowed(&self, p: &Principal) -> bool {
+    /// Whether `p`, connected with `credential`, may still be served (an
+    /// open WebSocket checks now and then): a token still known; a person
+    /// still on the accounts with the same role and password; a proxy's
+    /// user while the proxy is configured (it cannot be asked again).
+    pub fn still_allowed(&self, p: &Principal, credential: &Credential) -> bool {
         let directory = self.directory();
-        self.tokens.has(p)
-            || directory.tokens.has(p)
-            || directory.users.get(&p.name).is_some_and(|u| u.role == p.role)
-            || self.proxy.enabled()
+        match credential {
+            Credential::Token => self.tokens.has(p) || directory.tokens.has(p),
+            Credential::SignIn { generation } => directory
+                .users
+                .get(&p.name)
+                .is_some_and(|u| u.role == p.role && u.generation == *generation),
+            Credential::Proxy => self.proxy.enabled(),
+        }
     }
 
     /// Registers a live connection of `p` until the guard drops.
@@ -392,6 +401,19 @@ impl Access {
             writer: self.writer.clone(),
             budget: self.audit_budget.clone(),
             dropped: self.audit_dropped.clone(),
+        }
+    }
+
+    /// Journals every open connection as ended now (shutdown: before the
+    /// journal's last flush; their guards then find nothing to write).
+    pub fn end_watches(&self) {
+        let open: Vec<(Principal, Watch, f64)> = lock(&self.watching).drain().map(|(_, w)| w).collect();
+        let now = crate::clock::unix_s_now();
+        for (p, how, since) in open {
+            self.writer
+                .later(Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
+                    "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": now,
+                })));
         }
     }
 
@@ -482,8 +504,16 @@ impl Access {
     }
 
     /// A single-use WebSocket ticket for `p`.
-    pub fn ws_ticket(&self, p: &Principal, purpose: TicketPurpose) -> String {
-        self.tickets.issue(p, purpose)
+    pub fn ws_ticket(&self, p: &Principal, via: Via, purpose: TicketPurpose) -> String {
+        let credential = match via {
+            Via::Token => Credential::Token,
+            Via::Proxy => Credential::Proxy,
+            // The generation the sign-in was just checked against.
+            Via::SignIn => Credential::SignIn {
+                generation: self.directory().users.get(&p.name).map_or(i64::MIN, |u| u.generation),
+            },
+        };
+        self.tickets.issue(p, credential, purpose)
     }
 
     /// Whether a page from `origin` may open the WebSocket of the console
@@ -517,7 +547,7 @@ impl Access {
     }
 
     /// The caller behind a WebSocket ticket that opens `what` (spent by this call).
-    pub fn redeem_ticket(&self, ticket: &str, what: TicketPurpose) -> Option<Principal> {
+    pub fn redeem_ticket(&self, ticket: &str, what: TicketPurpose) -> Option<(Principal, Credential)> {
         self.tickets.redeem(ticket, what)
     }
 

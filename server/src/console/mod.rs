@@ -238,16 +238,12 @@ impl Console {
     }
 
     /// Whether an open WebSocket's caller may still be served.
-    pub fn still_allowed(&self, p: &Principal) -> bool {
-        self.access.still_allowed(p)
+    pub fn still_allowed(&self, p: &Principal, credential: &crate::access::Credential) -> bool {
+        self.access.still_allowed(p, credential)
     }
 
     /// The client behind a request (behind a trusted proxy, the one it names).
-    pub fn client_address(
-        &self,
-        peer: Option<std::net::IpAddr>,
-        forwarded_for: Option<&str>,
-    ) -> Option<std::net::IpAddr> {
+    pub fn client_address(&self, peer: Option<std::net::IpAddr>, forwarded_for: &[&str]) -> Option<std::net::IpAddr> {
         self.access.client_address(peer, forwarded_for)
     }
 
@@ -263,11 +259,15 @@ impl Console {
         self.access.control_holder()
     }
 
-    pub fn ws_ticket(&self, p: &Principal, purpose: crate::access::TicketPurpose) -> String {
-        self.access.ws_ticket(p, purpose)
+    pub fn ws_ticket(&self, p: &Principal, via: Via, purpose: crate::access::TicketPurpose) -> String {
+        self.access.ws_ticket(p, via, purpose)
     }
 
-    pub fn redeem_ticket(&self, ticket: &str, what: crate::access::TicketPurpose) -> Option<Principal> {
+    pub fn redeem_ticket(
+        &self,
+        ticket: &str,
+        what: crate::access::TicketPurpose,
+    ) -> Option<(Principal, crate::access::Credential)> {
         self.access.redeem_ticket(ticket, what)
     }
 
@@ -665,6 +665,8 @@ impl Console {
         self.trials.stop();
         // What was queued (the e-stop, control changes, audit rows) lands
         // before the shutdown's own entry.
+        // Open connections are journalled as ended before the last flush.
+        self.access.end_watches();
         if !self.writer.flush(deadline) {
             tracing::error!("the journal's queue did not drain before the shutdown deadline");
         }

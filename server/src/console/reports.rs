@@ -41,7 +41,7 @@ impl Console {
             }
         }
         for (name, how, since) in self.access.watchers() {
-            if since <= end.max(crate::clock::unix_s_now()) {
+            if since <= end {
                 add(&name, how.as_str());
             }
         }

@@ -110,8 +110,13 @@ pub struct Peer(pub Option<std::net::IpAddr>);
 impl FromRequestParts<AppState> for Peer {
     type Rejection = std::convert::Infallible;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
-        let forwarded = parts.headers.get("x-forwarded-for").and_then(|v| v.to_str().ok());
-        Ok(Peer(state.console.client_address(peer(&parts.extensions), forwarded)))
+        let forwarded: Vec<&str> = parts
+            .headers
+            .get_all("x-forwarded-for")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .collect();
+        Ok(Peer(state.console.client_address(peer(&parts.extensions), &forwarded)))
     }
 }
 
@@ -142,7 +147,7 @@ fn origin_allowed(headers: &HeaderMap, state: &AppState) -> bool {
 /// The caller of the WebSocket upgrade: the bearer header, a single-use
 /// `?ticket=` from `POST /api/ws-ticket` (what the browser uses), or
 /// `?token=` for clients that can do neither.
-pub struct WsCaller(pub Principal);
+pub struct WsCaller(pub Principal, pub crate::access::Credential);
 
 impl FromRequestParts<AppState> for WsCaller {
     type Rejection = ApiError;
@@ -159,7 +164,7 @@ impl FromRequestParts<AppState> for WsCaller {
             return state
                 .console
                 .redeem_ticket(&ticket, crate::access::TicketPurpose::Events)
-                .map(WsCaller)
+                .map(|(p, c)| WsCaller(p, c))
                 .ok_or_else(|| {
                     ApiError::new(
                         axum::http::StatusCode::UNAUTHORIZED,
@@ -174,7 +179,7 @@ impl FromRequestParts<AppState> for WsCaller {
         state
             .console
             .authenticate(&token)
-            .map(WsCaller)
+            .map(|p| WsCaller(p, crate::access::Credential::Token))
             .ok_or_else(ApiError::unauthorized)
     }
 }

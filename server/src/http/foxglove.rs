@@ -95,7 +95,9 @@ pub async fn upgrade(
         return ApiError::bad_request("Sec-WebSocket-Protocol: offer foxglove.websocket.v1 (or foxglove.sdk.v1)")
             .into_response();
     }
-    let Some(p) = ticket(&uri).and_then(|t| s.console.redeem_ticket(&t, crate::access::TicketPurpose::Foxglove)) else {
+    let Some((p, credential)) =
+        ticket(&uri).and_then(|t| s.console.redeem_ticket(&t, crate::access::TicketPurpose::Foxglove))
+    else {
         return ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
@@ -121,7 +123,10 @@ pub async fn upgrade(
             let _watching = s.console.watch(&p, crate::console::Watch::Foxglove);
             let console = s.console.clone();
             let who = p.clone();
-            serve(socket, live, events, description, move || console.still_allowed(&who)).await;
+            serve(socket, live, events, description, move || {
+                console.still_allowed(&who, &credential)
+            })
+            .await;
             tracing::info!(who = %p.name, "Foxglove client left");
         })
 }

@@ -301,13 +301,17 @@ pub struct TicketQuery {
 )]
 pub async fn ws_ticket(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    headers: axum::http::HeaderMap,
+    extensions: axum::http::Extensions,
     q: Result<axum::extract::Query<TicketQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Json<TicketBody>> {
-    let q = q.map_err(|e| ApiError::bad_request(format!("for: `events` or `foxglove` ({})", e.body_text())))?;
+    // How the caller got in goes with the ticket: its socket is checked against it.
+    let (p, via) = super::extract::identify(&s, &headers, &axum::http::Method::POST, &extensions)?;
+    // The only parameter is `for` (`events` or `foxglove`); serde names any other.
+    let q = q.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
     let purpose = q.0.purpose.unwrap_or(crate::access::TicketPurpose::Events);
     Ok(Json(TicketBody {
-        ticket: s.console.ws_ticket(&p, purpose),
+        ticket: s.console.ws_ticket(&p, via, purpose),
         expires_in_s: crate::access::TICKET_LIFETIME.as_secs(),
     }))
 }

@@ -37,7 +37,7 @@ use axum::response::IntoResponse;
 )]
 pub async fn upgrade(
     State(s): State<AppState>,
-    WsCaller(p): WsCaller,
+    WsCaller(p, credential): WsCaller,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
     // The upgrade's own refusals (plain text in axum) in the API's error shape.
@@ -68,7 +68,7 @@ pub async fn upgrade(
             let _slot = slot;
             let _watching = s.console.watch(&p, crate::console::Watch::Console);
             let console = s.console.clone();
-            forward(socket, rx, hello, move || console.still_allowed(&p)).await
+            forward(socket, rx, hello, move || console.still_allowed(&p, &credential)).await
         })
 }
 
