@@ -61,10 +61,6 @@ impl LiveFeed {
         self.tx.subscribe()
     }
 
-    pub fn clients(&self) -> usize {
-        self.tx.receiver_count()
-    }
-
     pub fn robot_description(&self) -> Option<Arc<LiveMessage>> {
         self.robot_description.clone()
     }

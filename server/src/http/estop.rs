@@ -98,10 +98,8 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
 async fn hsts(State(s): State<AppState>, req: Request, next: Next) -> Response {
     let mut resp = next.run(req).await;
     if s.tls {
-        resp.headers_mut().insert(
-            header::STRICT_TRANSPORT_SECURITY,
-            HeaderValue::from_static("max-age=31536000"),
-        );
+        resp.headers_mut()
+            .insert(header::STRICT_TRANSPORT_SECURITY, HeaderValue::from_static(super::HSTS));
     }
     resp
 }

@@ -73,15 +73,7 @@ pub async fn upgrade(
 ) -> Response {
     let ws = match ws {
         Ok(ws) => ws,
-        Err(e) => {
-            let status = e.status();
-            let code = if status == StatusCode::UPGRADE_REQUIRED {
-                "upgrade_required"
-            } else {
-                "bad_request"
-            };
-            return ApiError::new(status, code, e.body_text()).into_response();
-        }
+        Err(e) => return super::ws::refused_upgrade(e),
     };
     // Before the ticket is spent: a request that cannot speak Foxglove keeps it.
     let offered = headers

@@ -43,6 +43,9 @@ use crate::console::Console;
 /// keep it.
 const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
+/// `Strict-Transport-Security` under TLS (both listeners): a year.
+pub(super) const HSTS: &str = "max-age=31536000";
+
 /// Every authenticated write (anything but GET/HEAD/OPTIONS) goes to the
 /// journal's audit log: who, what, when, and the status it got.
 pub(super) async fn audit(
@@ -125,10 +128,7 @@ async fn security_headers(
     h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
     if state.tls {
         // Browsers that saw the console over HTTPS never try plain HTTP again.
-        h.insert(
-            header::STRICT_TRANSPORT_SECURITY,
-            HeaderValue::from_static("max-age=31536000"),
-        );
+        h.insert(header::STRICT_TRANSPORT_SECURITY, HeaderValue::from_static(HSTS));
     }
     resp
 }

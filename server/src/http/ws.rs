@@ -40,18 +40,9 @@ pub async fn upgrade(
     WsCaller(p, credential): WsCaller,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
-    // The upgrade's own refusals (plain text in axum) in the API's error shape.
     let ws = match ws {
         Ok(ws) => ws,
-        Err(e) => {
-            let status = e.status();
-            let code = if status == StatusCode::UPGRADE_REQUIRED {
-                "upgrade_required"
-            } else {
-                "bad_request"
-            };
-            return ApiError::new(status, code, e.body_text()).into_response();
-        }
+        Err(e) => return refused_upgrade(e),
     };
     let slot = match SOCKETS.take(&p) {
         Ok(slot) => slot,
@@ -70,6 +61,17 @@ pub async fn upgrade(
             let console = s.console.clone();
             forward(socket, rx, hello, move || console.still_allowed(&p, &credential)).await
         })
+}
+
+/// The upgrade's own refusals (plain text in axum) in the API's error shape.
+pub(super) fn refused_upgrade(e: WebSocketUpgradeRejection) -> Response {
+    let status = e.status();
+    let code = if status == StatusCode::UPGRADE_REQUIRED {
+        "upgrade_required"
+    } else {
+        "bad_request"
+    };
+    ApiError::new(status, code, e.body_text()).into_response()
 }
 
 /// The socket's own messages beside the console's events: `hello` opens
