@@ -3,7 +3,10 @@
 //! `tests/architecture.rs`, keeps it so):
 //!
 //! - `clock`, `error`: the shared clocks; why a console action was refused.
+//! - `listeners`: connection caps, shedding and timeouts for the HTTP
+//!   listeners, and the process's open-file budget.
 //! - `config`: robot, simulation and server configuration files.
+//! - `data_folder`: the data folder made private and locked to one console.
 //! - `ros2`: ROS 2 over DDS (names, messages, QoS, discovery) for the
 //!   ROS 2 robot link and mocap.
 //! - `robot`, `mocap`, `sim`: the robot link (and its safety wrapper), motion
@@ -36,6 +39,7 @@ pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod console;
+pub mod data_folder;
 pub mod error;
 pub mod events;
 pub mod fanout;
@@ -43,6 +47,7 @@ pub mod foxglove;
 pub mod http;
 pub mod journal;
 pub mod learning;
+pub mod listeners;
 pub mod mocap;
 pub mod plots;
 pub mod recording;

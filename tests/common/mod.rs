@@ -5,6 +5,9 @@ use std::path::{Path, PathBuf};
 
 use ilc_console::config::{LoadedRobot, load_robot};
 
+pub mod process;
+pub mod relay;
+
 /// The console's binary, run from the repository root.
 pub fn console_cli() -> std::process::Command {
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ilc-console"));

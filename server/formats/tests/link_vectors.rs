@@ -31,7 +31,7 @@ fn vectors() -> Vec<(&'static str, String)> {
             .try_into()
             .unwrap();
     assert_eq!(&welcome[48..64], &rn, "the robot's nonce comes from its run secret");
-    let Ok(Opened::Established { epoch, confirm }) = console.open(&welcome, 3_000_000) else {
+    let Ok(Opened::Established { epoch, confirm, .. }) = console.open(&welcome, 3_000_000) else {
         panic!("the welcome verifies")
     };
     let to_robot = key.tag_parts(&[b"ILC2 console to robot", &cn, &rn]);

@@ -21,7 +21,7 @@ pub use logins::{Login, LoginLifetime, Logins, MAX_LOGINS, MAX_LOGINS_PER_USER, 
 pub use passwords::{
     MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS, PasswordError, hash_password, verify_nobody, verify_password,
 };
-pub use proxy::{MAX_PROXY_GROUPS, ProxyAuth, ProxyVerdict};
+pub use proxy::{Cidr, DEFAULT_SECRET_HEADER, MAX_PROXY_GROUPS, ProxyAuth, ProxyVerdict};
 pub use throttle::{FREE_FAILURES, SignInThrottle, prefix as address_prefix};
 pub use tickets::{Credential, MAX_TICKETS_PER_CALLER, TICKET_LIFETIME, TicketPurpose, Tickets};
 pub use tokens::{Principal, Role, TokenStore, generate_token, sha256_hex};

@@ -96,8 +96,12 @@ fn open(at: &Where) -> Result<(Journal, AccountStore)> {
     let source = ConfigSource::from_arg(at.config.as_deref());
     let server = load_server_from(&source)?;
     let dir = super::serve::data_dir(at.data_dir.as_deref(), &server)?;
-    crate::config::create_private_dir(&dir)
-        .map_err(|e| format!("cannot create the data folder {}: {e}", dir.display()))?;
+    crate::data_folder::make_private(&dir)?;
+    // A console running on the folder re-reads the accounts within a
+    // second: the change goes through its database, no lock needed.
+    if let Some(holder) = crate::data_folder::holder(&dir) {
+        eprintln!("the console running on {} ({holder}) applies this within a second", dir.display());
+    }
     let journal = Journal::open(&dir)?;
     let store = AccountStore::open(&dir)?;
     Ok((journal, store))

@@ -44,7 +44,8 @@ pub fn run(args: &InitArgs) -> Result<()> {
     std::fs::create_dir_all(&args.dir).map_err(|e| format!("cannot create {}: {e}", args.dir.display()))?;
     for (name, text) in &files {
         let path = args.dir.join(name);
-        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        // The config may hold the link's key (`key_hex`): owner only.
+        super::serve::write_private(&path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
     let config = display(&args.dir.join("robot.toml"));

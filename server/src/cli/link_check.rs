@@ -31,6 +31,17 @@ pub fn run(args: &LinkCheckArgs) -> Result<()> {
     let source = ConfigSource::from_arg(Some(&args.config));
     let robot = load_robot_from(&source)?;
     let server = load_server_from(&source)?;
+    // Its own session would end the session of a console driving the robot.
+    if let Ok(dir) = super::serve::data_dir(None, &server)
+        && let Some(holder) = crate::data_folder::holder(&dir)
+    {
+        return Err(format!(
+            "a console ({holder}) is running on this config's data folder {} and may be driving the robot; \
+             link-check would end its link session: stop the console first",
+            dir.display()
+        )
+        .into());
+    }
     println!("{}", super::serve::STOP_NOTICE);
     if args.track_in_place {
         println!(

@@ -81,8 +81,13 @@ pub struct RobotSimArgs {
     /// The task whose payload the simulated hand carries.
     #[arg(long, default_value = "glass")]
     pub payload_task: String,
-    /// Shared HMAC-SHA256 key (hex, at least 16 bytes): only datagrams with
-    /// its tag are accepted, and every datagram sent carries one.
+    /// A file holding the shared HMAC-SHA256 key (hex, at least 16 bytes):
+    /// only datagrams with its tag are accepted, and every datagram sent
+    /// carries one. Or the environment's `ILC_LINK_KEY`.
+    #[arg(long)]
+    pub link_key_file: Option<PathBuf>,
+    /// The key on the command line: readable by every local user in
+    /// `/proc/<pid>/cmdline` (warned; use `--link-key-file` or `ILC_LINK_KEY`).
     #[arg(long)]
     pub link_key: Option<String>,
     /// Run without a key (an isolated test network only): replays are still
@@ -379,6 +384,22 @@ pub fn data_dir(arg: Option<&Path>, server: &ServerConfig) -> Result<PathBuf> {
 }
 
 pub fn serve(args: &ServeArgs) -> Result<()> {
+    // First: every descriptor opened later counts against this limit.
+    let open_files = crate::listeners::budget::raise_open_files();
+    if open_files.soft > open_files.soft_at_start {
+        tracing::info!(
+            from = open_files.soft_at_start,
+            to = open_files.soft,
+            hard = open_files.hard,
+            "raised the open-file limit"
+        );
+    } else {
+        tracing::info!(
+            soft = open_files.soft,
+            hard = open_files.hard,
+            "open-file limit (already at the hard limit)"
+        );
+    }
     let source = ConfigSource::from_arg(args.config.as_deref());
     let robot = load_robot_from(&source)?;
     let mut server = load_server_from(&source)?;
@@ -386,8 +407,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         server.bind = b.clone();
     }
     let data_dir = data_dir(args.data_dir.as_deref(), &server)?;
-    crate::config::create_private_dir(&data_dir)
-        .map_err(|e| format!("cannot create the data folder {}: {e}", data_dir.display()))?;
+    // Before recovery reads it, and held until the process ends.
+    let folder = crate::data_folder::DataFolder::lock(&data_dir)?;
     match args.pacing.as_deref() {
         None => {}
         Some("realtime") => server.pacing = Pacing::Realtime,
@@ -413,7 +434,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             .then(|| Duration::from_secs_f64(server.audit_retention_days * 86_400.0)),
         access: crate::console::AccessOptions {
             lifetime: server.auth.lifetime(),
-            proxy: server.auth.proxy(),
+            proxy: server.auth.proxy(server.unix_socket.is_some())?,
         },
         mocap_up_axis: match &server.mocap {
             MocapConfig::Natnet(n) => n.up_axis,
@@ -442,12 +463,25 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         let estop_listener = std::net::TcpListener::bind(&estop_bind)
             .map_err(|e| format!("cannot listen for the e-stop on {estop_bind}: {e}"))?;
         let estop_addr = estop_listener.local_addr()?;
+        let split = crate::listeners::budget::split(open_files.soft, &server.connections);
+        let console_conns = crate::listeners::Connections::new("console", split.console);
+        let estop_conns = crate::listeners::Connections::new("estop", split.estop);
         let state = AppState {
             estop_port: Some(estop_addr.port()),
             tls: tls.is_some(),
+            listeners: Some(Arc::new(crate::http::Listeners {
+                open_files,
+                each: vec![console_conns.clone(), estop_conns.clone()],
+            })),
             ..AppState::new(console.clone())
         };
-        crate::http::estop::spawn(estop_listener, state.clone(), tls.as_ref().map(Tls::rustls))?;
+        crate::http::estop::spawn(
+            estop_listener,
+            state.clone(),
+            tls.as_ref().map(Tls::rustls),
+            estop_conns,
+            server.connections,
+        )?;
         let scheme = if tls.is_some() { "https" } else { "http" };
         println!("ILC console listening on {scheme}://{addr}/");
         println!("e-stop listener (its own thread) on {scheme}://{estop_addr}/api/estop");
@@ -480,16 +514,40 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
                 println!("WARNING: {DDS_NOTICE}");
             }
         }
+        println!(
+            "connections: at most {} on the console's listener, {} kept for the e-stop's (open-file limit {})",
+            split.console, split.estop, open_files.soft
+        );
         let handle = axum_server::Handle::new();
-        let service = app(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
-        let http = match &tls {
-            Some(t) => tokio::spawn(
-                axum_server::from_tcp_rustls(listener, t.rustls())?
-                    .handle(handle.clone())
-                    .serve(service),
-            ),
-            None => tokio::spawn(axum_server::from_tcp(listener)?.handle(handle.clone()).serve(service)),
-        };
+        let (unix_state, unix_conns) = (state.clone(), console_conns.clone());
+        let http = tokio::spawn(crate::listeners::serve(
+            listener,
+            tls.as_ref().map(Tls::rustls),
+            console_conns,
+            server.connections,
+            handle.clone(),
+            app(state),
+        ));
+        if let Some(weak) = server.auth.weakness(server.unix_socket.is_some()) {
+            tracing::warn!("{weak}");
+            println!("WARNING: {weak}");
+        }
+        #[cfg(unix)]
+        if let Some(path) = &server.unix_socket {
+            let listener = bind_unix_socket(path)?;
+            println!("sign-on proxy socket (mode 0660) on {}", path.display());
+            // Shares the console listener's connections: its cap holds for both.
+            let router = app(unix_state).layer(axum::Extension(crate::http::FromUnixSocket));
+            let conns = unix_conns.clone();
+            let limits = server.connections;
+            tokio::spawn(async move {
+                if let Err(e) =
+                    crate::listeners::serve_unix(listener, conns, limits, axum_server::Handle::new(), router).await
+                {
+                    tracing::error!("the sign-on proxy's socket stopped: {e}");
+                }
+            });
+        }
         let mut signals = Signals::new()?;
         let first = signals.next().await;
         // The robot first: hold, flush the recording and the journal. HTTP
@@ -509,8 +567,26 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             },
             s = signals.next() => exit_now(s),
         }
+        drop(folder);
         Ok::<(), Box<dyn std::error::Error + Send + Sync>>(())
     })
+}
+
+/// Binds the sign-on proxy's Unix socket, mode 0660: a stale socket file
+/// from an earlier run is replaced, anything else at the path is an error.
+#[cfg(unix)]
+fn bind_unix_socket(path: &Path) -> Result<std::os::unix::net::UnixListener> {
+    use std::os::unix::fs::{FileTypeExt, PermissionsExt};
+    if let Ok(meta) = std::fs::symlink_metadata(path) {
+        if !meta.file_type().is_socket() {
+            return Err(format!("[server] unix_socket {}: something other than a socket is there", path.display()).into());
+        }
+        std::fs::remove_file(path)?;
+    }
+    let listener = std::os::unix::net::UnixListener::bind(path)
+        .map_err(|e| format!("cannot listen on the Unix socket {}: {e}", path.display()))?;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660))?;
+    Ok(listener)
 }
 
 /// Said at start when plain HTTP is served beyond loopback.
@@ -607,6 +683,28 @@ fn six(flag: &str, text: Option<&str>) -> Result<Offset> {
     })
 }
 
+/// The link key's hex: `--link-key-file`, else `ILC_LINK_KEY`, else
+/// `--link-key` (with a warning: the command line is public on the host).
+fn link_key_hex(args: &RobotSimArgs) -> Result<Option<String>> {
+    if let Some(path) = &args.link_key_file {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("--link-key-file {}: {e}", path.display()))?;
+        return Ok(Some(text.trim().to_string()));
+    }
+    if let Ok(hex) = std::env::var("ILC_LINK_KEY")
+        && !hex.trim().is_empty()
+    {
+        return Ok(Some(hex.trim().to_string()));
+    }
+    if let Some(hex) = &args.link_key {
+        eprintln!(
+            "warning: --link-key is readable by every local user (/proc/{}/cmdline); use --link-key-file or ILC_LINK_KEY",
+            std::process::id()
+        );
+        return Ok(Some(hex.clone()));
+    }
+    Ok(None)
+}
+
 pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
     let source = ConfigSource::from_arg(args.config.as_deref());
     let robot = load_robot_from(&source)?;
@@ -689,14 +787,19 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
             .map(|n| format!(", NatNet {} on udp://{n}", args.natnet_version))
             .unwrap_or_default()
     );
-    let key = match (&args.link_key, args.insecure_no_key) {
-        (Some(hex), false) => Some(LinkKey::from_hex(hex).ok_or("--link-key must be hex of at least 16 bytes")?),
+    let key = match (link_key_hex(args)?, args.insecure_no_key) {
+        (Some(hex), false) => Some(LinkKey::from_hex(&hex).ok_or("the link key must be hex of at least 16 bytes")?),
         (None, true) => {
             println!("robot-sim: no link key (--insecure-no-key): anyone on this network can command it");
             None
         }
-        (None, false) => return Err("robot-sim needs --link-key (hex, at least 16 bytes) or --insecure-no-key".into()),
-        (Some(_), true) => return Err("--link-key and --insecure-no-key contradict each other".into()),
+        (None, false) => {
+            return Err(
+                "robot-sim needs a link key (--link-key-file, or ILC_LINK_KEY; hex, at least 16 bytes) or --insecure-no-key"
+                    .into(),
+            );
+        }
+        (Some(_), true) => return Err("a link key and --insecure-no-key contradict each other".into()),
     };
     let stop = Arc::new(AtomicBool::new(false));
     serve_robot(link, mocap, &args.bind, natnet, key, &|| stop.load(Ordering::Relaxed))?;

@@ -38,8 +38,16 @@ pub struct AuthConfig {
     pub session_idle_min: f64,
     /// …and this many hours after sign-in in any case (1 to 720).
     pub session_max_hours: f64,
-    /// Addresses of sign-on proxies whose `user_header` is believed.
-    pub trusted_proxies: Vec<std::net::IpAddr>,
+    /// Addresses or ranges (`10.0.0.0/8`) of sign-on proxies whose
+    /// `user_header` is believed. A loopback address trusts every local
+    /// process: pair it with `proxy_secret_file`, or use `[server] unix_socket`.
+    pub trusted_proxies: Vec<crate::access::Cidr>,
+    /// A file holding a secret the proxy adds to every request in
+    /// `proxy_secret_header` (at least 16 characters; relative to the
+    /// config). Without it, the address alone is trusted.
+    pub proxy_secret_file: Option<PathBuf>,
+    /// The header the secret comes in.
+    pub proxy_secret_header: String,
     /// The proxy's header naming the user (oauth2-proxy: `X-Forwarded-User`).
     pub user_header: String,
     /// The proxy's header listing the user's groups, comma-separated.
@@ -57,6 +65,8 @@ impl Default for AuthConfig {
             session_idle_min: 30.0,
             session_max_hours: 12.0,
             trusted_proxies: proxy.trusted_proxies,
+            proxy_secret_file: None,
+            proxy_secret_header: proxy.secret_header,
             user_header: proxy.user_header,
             groups_header: proxy.groups_header,
             users: proxy.users,
@@ -66,14 +76,45 @@ impl Default for AuthConfig {
 }
 
 impl AuthConfig {
-    pub fn proxy(&self) -> crate::access::ProxyAuth {
-        crate::access::ProxyAuth {
+    /// The proxy's trust, its secret read from `proxy_secret_file`;
+    /// `unix_socket` when the console serves one.
+    pub fn proxy(&self, unix_socket: bool) -> Result<crate::access::ProxyAuth, String> {
+        let secret = match &self.proxy_secret_file {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| format!("[server.auth] proxy_secret_file {}: {e}", path.display()))?;
+                let secret = text.trim().as_bytes().to_vec();
+                if secret.len() < 16 {
+                    return Err(format!(
+                        "[server.auth] proxy_secret_file {}: the secret must be at least 16 characters",
+                        path.display()
+                    ));
+                }
+                Some(secret)
+            }
+            None => None,
+        };
+        Ok(crate::access::ProxyAuth {
             trusted_proxies: self.trusted_proxies.clone(),
+            unix_socket,
+            secret,
+            secret_header: self.proxy_secret_header.clone(),
             user_header: self.user_header.clone(),
             groups_header: self.groups_header.clone(),
             users: self.users.clone(),
             groups: self.groups.clone(),
-        }
+        })
+    }
+
+    /// Why this proxy trust is weak, to warn of at start.
+    pub fn weakness(&self, unix_socket: bool) -> Option<String> {
+        let loopback = self.trusted_proxies.iter().any(|c| c.has_loopback());
+        (loopback && self.proxy_secret_file.is_none()).then(|| {
+            format!(
+                "[server.auth] trusted_proxies includes a loopback address without proxy_secret_file: any local process can claim to be any user{}",
+                if unix_socket { " (the Unix socket alone would be safe)" } else { "; use [server] unix_socket or a proxy secret" }
+            )
+        })
     }
 
     pub fn lifetime(&self) -> crate::access::LoginLifetime {
@@ -99,6 +140,7 @@ impl AuthConfig {
         for (key, h) in [
             ("user_header", &self.user_header),
             ("groups_header", &self.groups_header),
+            ("proxy_secret_header", &self.proxy_secret_header),
         ] {
             if axum::http::HeaderName::from_bytes(h.as_bytes()).is_err() {
                 return Err(format!("[server.auth] {key} `{h}` is not a header name"));
@@ -176,6 +218,11 @@ pub struct ServerConfig {
     /// port, printed at start and shown in `/api/status` as `estop_port`).
     /// Set a fixed port where a firewall must know it.
     pub estop_bind: Option<String>,
+    /// A Unix-domain socket the console also serves (mode 0660) for a
+    /// sign-on proxy on this host: requests on it are the proxy's, and who
+    /// may connect is decided by the file's owner and group. Relative to
+    /// the config file.
+    pub unix_socket: Option<PathBuf>,
     /// Where sessions are stored, relative to the config file; without it,
     /// the platform's data directory (`config::default_data_dir`).
     pub data_dir: Option<PathBuf>,
@@ -216,6 +263,8 @@ pub struct ServerConfig {
     pub tls: Option<TlsConfig>,
     /// Sign-ins and a sign-on proxy.
     pub auth: AuthConfig,
+    /// Connection caps and timeouts of the HTTP listeners.
+    pub connections: crate::listeners::ConnectionLimits,
 }
 
 impl Default for ServerConfig {
@@ -223,6 +272,7 @@ impl Default for ServerConfig {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
             estop_bind: None,
+            unix_socket: None,
             audit_retention_days: 90.0,
             data_dir: None,
             pacing: Pacing::Realtime,
@@ -243,6 +293,7 @@ impl Default for ServerConfig {
             allowed_origins: Vec::new(),
             tls: None,
             auth: AuthConfig::default(),
+            connections: crate::listeners::ConnectionLimits::default(),
         }
     }
 }
@@ -269,11 +320,19 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
     if let (Some(d), Some(base)) = (&s.data_dir, source.base_dir()) {
         s.data_dir = Some(base.join(d));
     }
+    if let Some(base) = source.base_dir() {
+        if let Some(u) = &mut s.unix_socket {
+            *u = base.join(&*u);
+        }
+        if let Some(f) = &mut s.auth.proxy_secret_file {
+            *f = base.join(&*f);
+        }
+    }
     if let (Some(tls), Some(base)) = (&mut s.tls, source.base_dir()) {
         tls.cert = base.join(&tls.cert);
         tls.key = base.join(&tls.key);
     }
-    if let Err(message) = s.auth.validate() {
+    if let Err(message) = s.auth.validate().and_then(|_| s.connections.validate()) {
         return Err(ConfigError::Parse {
             path: source.path(),
             message,

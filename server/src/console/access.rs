@@ -58,6 +58,8 @@ pub struct Credentials<'a> {
     pub same_origin: Option<bool>,
     /// The TCP peer (a proxy, when one is in front).
     pub peer: Option<IpAddr>,
+    /// Arrived on the console's Unix socket (the proxy's, by file permissions).
+    pub unix_socket: bool,
 }
 
 /// By what a caller was recognised.
@@ -244,7 +246,7 @@ impl Access {
                 .map(|p| (p, Via::Token))
                 .ok_or_else(|| ConsoleError::Unauthenticated("the bearer token is not valid".into()));
         }
-        match self.proxy.judge(c.peer, header) {
+        match self.proxy.judge(c.peer, c.unix_socket, header) {
             ProxyVerdict::Principal(p) => {
                 // The proxy's cookie rides along on any request to it: a
                 // write must come from this console's own page.
@@ -371,8 +373,8 @@ impl Access {
     }
 
     /// The client a request comes from, as the sign-in throttle counts it.
-    pub fn client_address(&self, peer: Option<IpAddr>, forwarded_for: &[&str]) -> Option<IpAddr> {
-        self.proxy.client(peer, forwarded_for)
+    pub fn client_address(&self, peer: Option<IpAddr>, unix_socket: bool, forwarded_for: &[&str]) -> Option<IpAddr> {
+        self.proxy.client(peer, unix_socket, forwarded_for)
     }
 
     /// Whether `p`, connected with `credential`, may still be served (an

@@ -243,8 +243,8 @@ impl Console {
     }
 
     /// The client behind a request (behind a trusted proxy, the one it names).
-    pub fn client_address(&self, peer: Option<std::net::IpAddr>, forwarded_for: &[&str]) -> Option<std::net::IpAddr> {
-        self.access.client_address(peer, forwarded_for)
+    pub fn client_address(&self, peer: Option<std::net::IpAddr>, unix_socket: bool, forwarded_for: &[&str]) -> Option<std::net::IpAddr> {
+        self.access.client_address(peer, unix_socket, forwarded_for)
     }
 
     pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {

@@ -51,6 +51,16 @@ pub struct StatusBody {
     /// disk stalls for minutes).
     pub journal_dropped: u64,
     pub version: String,
+    /// The listeners' connections (where `serve` runs them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub connections: Option<ConnectionsBody>,
+}
+
+/// The open-file limit and each listener's connections since start.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ConnectionsBody {
+    pub open_files: crate::listeners::OpenFiles,
+    pub listeners: Vec<crate::listeners::ListenerStats>,
 }
 
 /// `GET /api/robot`.

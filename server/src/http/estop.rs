@@ -106,28 +106,22 @@ async fn hsts(State(s): State<AppState>, req: Request, next: Next) -> Response {
 
 /// Serves `listener` on a thread of its own ("estop-http") with a
 /// current-thread runtime, over TLS when `tls` is given (the main
-/// listener's certificate, reloaded with it); the thread ends when the
-/// process does.
+/// listener's certificate, reloaded with it), holding at most `conns`'
+/// cap of connections (its own share of the open-file limit); the thread
+/// ends when the process does.
 pub fn spawn(
     listener: std::net::TcpListener,
     state: AppState,
     tls: Option<axum_server::tls_rustls::RustlsConfig>,
+    conns: std::sync::Arc<crate::listeners::Connections>,
+    limits: crate::listeners::ConnectionLimits,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     listener.set_nonblocking(true)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     std::thread::Builder::new().name("estop-http".into()).spawn(move || {
         runtime.block_on(async move {
-            let service = router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
-            let served = match tls {
-                Some(tls) => match axum_server::from_tcp_rustls(listener, tls) {
-                    Ok(server) => server.serve(service).await,
-                    Err(e) => Err(e),
-                },
-                None => match axum_server::from_tcp(listener) {
-                    Ok(server) => server.serve(service).await,
-                    Err(e) => Err(e),
-                },
-            };
+            let handle = axum_server::Handle::new();
+            let served = crate::listeners::serve(listener, tls, conns, limits, handle, router(state)).await;
             if let Err(e) = served {
                 tracing::error!("the e-stop listener stopped: {e}");
             }

@@ -66,6 +66,11 @@ fn same_origin(headers: &HeaderMap, state: &AppState) -> Option<bool> {
     })
 }
 
+/// A request that came in on the console's Unix socket (a request
+/// extension its listener adds): the sign-on proxy's, by file permissions.
+#[derive(Debug, Clone, Copy)]
+pub struct FromUnixSocket;
+
 /// Who sent a request, by any of the ways the console accepts.
 pub fn identify(
     state: &AppState,
@@ -81,8 +86,9 @@ pub fn identify(
         write: !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS),
         same_origin: same_origin(headers, state),
         peer: peer(extensions),
+        unix_socket: extensions.get::<FromUnixSocket>().is_some(),
     };
-    state
+    let identified = state
         .console
         .identify(&credentials, |name| {
             // A header sent twice (a client's own beside the proxy's) names nobody.
@@ -93,7 +99,13 @@ pub fn identify(
             }
             first.to_str().ok().map(str::to_string)
         })
-        .map_err(ApiError::from)
+        .map_err(ApiError::from)?;
+    // Shedding at the connection cap spares a connection that proved who
+    // is on it.
+    if let Some(conn) = extensions.get::<crate::listeners::Conn>() {
+        conn.authenticated();
+    }
+    Ok(identified)
 }
 
 impl FromRequestParts<AppState> for Caller {
@@ -116,7 +128,12 @@ impl FromRequestParts<AppState> for Peer {
             .iter()
             .filter_map(|v| v.to_str().ok())
             .collect();
-        Ok(Peer(state.console.client_address(peer(&parts.extensions), &forwarded)))
+        let unix_socket = parts.extensions.get::<FromUnixSocket>().is_some();
+        Ok(Peer(state.console.client_address(
+            peer(&parts.extensions),
+            unix_socket,
+            &forwarded,
+        )))
     }
 }
 

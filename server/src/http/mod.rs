@@ -28,6 +28,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 pub use error::ApiError;
+pub use extract::FromUnixSocket;
 pub use routes::MAX_SESSION_ID;
 pub use ws::SOCKET_MESSAGES;
 
@@ -176,6 +177,15 @@ pub struct AppState {
     pub tls: bool,
     /// This router is the e-stop's listener (the page is on another port).
     pub estop_listener: bool,
+    /// The listeners' connection counters, where `serve` runs them.
+    pub listeners: Option<Arc<Listeners>>,
+}
+
+/// What `/api/status` tells of the listeners (`connections`).
+#[derive(Clone)]
+pub struct Listeners {
+    pub open_files: crate::listeners::OpenFiles,
+    pub each: Vec<Arc<crate::listeners::Connections>>,
 }
 
 impl AppState {
@@ -185,6 +195,7 @@ impl AppState {
             estop_port: None,
             tls: false,
             estop_listener: false,
+            listeners: None,
         }
     }
 

@@ -7,7 +7,7 @@ use serde::Deserialize;
 
 use super::AppState;
 use super::bodies::{
-    ApprovedBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
+    ApprovedBody, ConnectionsBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
     TicketBody, TreeJointBody, TrialBody,
 };
 use super::downloads::{DOWNLOADS, stream};
@@ -102,6 +102,10 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
         audit_dropped,
         journal_dropped,
         version: env!("CARGO_PKG_VERSION").into(),
+        connections: s.listeners.as_ref().map(|l| ConnectionsBody {
+            open_files: l.open_files,
+            listeners: l.each.iter().map(|c| c.stats()).collect(),
+        }),
     })
 }
 

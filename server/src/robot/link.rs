@@ -65,6 +65,12 @@ pub struct LinkStats {
     /// Sessions opened: 1 after connecting, one more after each restart of
     /// either end.
     pub sessions: u64,
+    /// The largest round trip measured in the current session (µs; 0 before
+    /// one): the hello → welcome exchange, then command → acknowledging state.
+    pub round_trip_us: u64,
+    /// Periods a command may go unacknowledged now: `ack_periods` plus the
+    /// measured round trip, in periods.
+    pub ack_window_periods: u64,
 }
 
 /// How the link's datagrams are protected.

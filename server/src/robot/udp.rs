@@ -13,15 +13,25 @@
 
 use std::collections::VecDeque;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use super::link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
-use ilc_formats::link::{Initiator, LinkKey, Nonce, Opened, Payload, Refusal, RefusalCounter};
+use ilc_formats::link::{Initiator, LinkKey, MAX_AGE_NS, Nonce, Opened, Payload, Refusal, RefusalCounter, peek};
 
 /// Between hellos while the robot does not answer.
 const HELLO_INTERVAL: Duration = Duration::from_millis(100);
+/// A session just opened is given this long to be heard before a new hello
+/// may replace it (docs/robot-link-protocol.md: 400 ms, twice the longest
+/// round trip the protocol accepts).
+pub const SESSION_GRACE: Duration = Duration::from_millis(400);
+/// The longest round trip the protocol supports: a welcome later than this
+/// after its hello is stale, so no session opens over a slower path.
+pub const MAX_ROUND_TRIP: Duration = Duration::from_nanos(MAX_AGE_NS);
+/// The socket's receive buffer asked for: a burst of junk from anywhere
+/// must not fill it before the receiver thread drains it.
+const RECEIVE_BUFFER_BYTES: libc::c_int = 4 << 20;
 
 struct Latest {
     arrival: Instant,
@@ -37,7 +47,18 @@ struct Shared {
     /// heard before a new hello would replace it.
     established: Option<Instant>,
     latest: Option<Latest>,
+    /// The largest round trip measured in the current session.
+    round_trip: Option<Duration>,
     stats: LinkStats,
+}
+
+/// Refused before the shared state's lock is taken: junk from another
+/// address, or that is no datagram of the protocol, costs no contention
+/// with the control thread.
+#[derive(Default)]
+struct Early {
+    stray: AtomicU64,
+    malformed: AtomicU64,
 }
 
 /// Settings of a UDP link.
@@ -59,9 +80,11 @@ pub struct UdpLink {
     peer: SocketAddr,
     options: UdpLinkOptions,
     epoch: Instant,
-    /// Wire seqs of the commands since the last hold, newest last.
-    in_flight: VecDeque<u64>,
+    /// Wire seqs of the commands since the last hold and when they left,
+    /// newest last.
+    in_flight: VecDeque<(u64, Instant)>,
     shared: Arc<Mutex<Shared>>,
+    early: Arc<Early>,
     stop: Arc<AtomicBool>,
     receiver: Option<std::thread::JoinHandle<()>>,
 }
@@ -90,24 +113,28 @@ impl UdpLink {
             .ok_or_else(|| LinkError::Io(format!("cannot resolve {peer}")))?;
         let socket = UdpSocket::bind(local).map_err(io)?;
         socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
+        set_receive_buffer(&socket, RECEIVE_BUFFER_BYTES);
         let shared = Arc::new(Mutex::new(Shared {
             session: Initiator::new(options.key.clone()),
             last_hello: None,
             established: None,
             latest: None,
+            round_trip: None,
             stats: LinkStats::default(),
         }));
+        let early = Arc::new(Early::default());
         let stop = Arc::new(AtomicBool::new(false));
         crate::clock::now_s();
         let epoch = Instant::now();
         let receiver = {
             let socket = socket.try_clone().map_err(io)?;
             let shared = shared.clone();
+            let early = early.clone();
             let stop = stop.clone();
             let options = options.clone();
             std::thread::Builder::new()
                 .name("udp-link-rx".into())
-                .spawn(move || receive(socket, peer, options, epoch, shared, stop))
+                .spawn(move || receive(socket, peer, options, epoch, shared, early, stop))
                 .map_err(io)?
         };
         let mut link = UdpLink {
@@ -117,6 +144,7 @@ impl UdpLink {
             epoch,
             in_flight: VecDeque::new(),
             shared,
+            early,
             stop,
             receiver: Some(receiver),
         };
@@ -176,6 +204,39 @@ impl UdpLink {
     pub fn session_epoch(&self) -> Option<u64> {
         guard(&self.shared).session.epoch()
     }
+
+    /// Periods a command may go unacknowledged: the configured
+    /// `ack_periods` (the robot's own latency) plus the largest round trip
+    /// measured in this session, in periods (at most [`MAX_ROUND_TRIP`]'s).
+    fn ack_window(&self, round_trip: Option<Duration>) -> usize {
+        let rtt = round_trip.unwrap_or_default().min(MAX_ROUND_TRIP);
+        self.options.ack_periods + (rtt.as_secs_f64() / self.options.period_s).ceil() as usize
+    }
+
+    /// The most commands kept in flight: the widest window, and one.
+    fn max_in_flight(&self) -> usize {
+        self.ack_window(Some(MAX_ROUND_TRIP)) + 1
+    }
+}
+
+/// `SO_RCVBUF`, as far as the system allows (a refusal keeps its default).
+pub fn set_receive_buffer(socket: &UdpSocket, bytes: libc::c_int) {
+    #[cfg(unix)]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: a valid socket descriptor and an int of the size passed.
+        let _ = unsafe {
+            libc::setsockopt(
+                socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUF,
+                (&bytes as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+    }
+    #[cfg(not(unix))]
+    let _ = (socket, bytes);
 }
 
 fn count(stats: &mut LinkStats, refusal: &Refusal) {
@@ -196,6 +257,7 @@ fn receive(
     options: UdpLinkOptions,
     epoch: Instant,
     shared: Arc<Mutex<Shared>>,
+    early: Arc<Early>,
     stop: Arc<AtomicBool>,
 ) {
     let mut buf = [0u8; 4096];
@@ -206,15 +268,24 @@ fn receive(
         };
         let arrival = Instant::now();
         let arrival_ns = (arrival - epoch).as_nanos() as u64;
-        let mut s = guard(&shared);
+        // Cheap checks first, without the lock: the address, the size and
+        // the magic. Only then the session's epoch and the tag.
         if from != peer {
-            s.stats.stray += 1;
+            early.stray.fetch_add(1, Ordering::Relaxed);
             continue;
         }
+        if peek(&buf[..n]).is_err() {
+            early.malformed.fetch_add(1, Ordering::Relaxed);
+            continue;
+        }
+        let mut s = guard(&shared);
         match s.session.open(&buf[..n], arrival_ns) {
-            Ok(Opened::Established { confirm, .. }) => {
+            Ok(Opened::Established {
+                confirm, round_trip_ns, ..
+            }) => {
                 s.stats.sessions += 1;
                 s.established = Some(arrival);
+                s.round_trip = Some(Duration::from_nanos(round_trip_ns));
                 // States of the old session are void; the confirm switches
                 // the robot to the new one (heartbeats repeat it until the
                 // robot is heard).
@@ -269,15 +340,15 @@ impl RobotLink for UdpLink {
         let seq = self.send_payload(Payload::Command {
             positions: positions.to_vec(),
         })?;
-        self.in_flight.push_back(seq);
-        if self.in_flight.len() > self.options.ack_periods + 1 {
+        self.in_flight.push_back((seq, Instant::now()));
+        if self.in_flight.len() > self.max_in_flight() {
             self.in_flight.pop_front();
         }
         guard(&self.shared).stats.commands_sent += 1;
         Ok(())
     }
     fn state(&mut self) -> Result<JointState, LinkError> {
-        let s = guard(&self.shared);
+        let mut s = guard(&self.shared);
         let Some(latest) = &s.latest else {
             return Err(LinkError::Silent {
                 silent_ms: self.epoch.elapsed().as_secs_f64() * 1e3,
@@ -289,17 +360,27 @@ impl RobotLink for UdpLink {
                 silent_ms: silent.as_secs_f64() * 1e3,
             });
         }
-        // The command `ack_periods` periods ago must have been applied by now.
-        if self.in_flight.len() > self.options.ack_periods {
-            let due = self.in_flight[0];
-            if latest.ack_seq < due {
+        // The acknowledged command's round trip widens the window.
+        let (arrival, ack_seq) = (latest.arrival, latest.ack_seq);
+        if let Some(&(_, sent)) = self.in_flight.iter().find(|(seq, _)| *seq == ack_seq) {
+            let rtt = arrival.saturating_duration_since(sent);
+            if s.round_trip.is_none_or(|r| rtt > r) {
+                s.round_trip = Some(rtt);
+            }
+        }
+        // The command a window's periods ago must have been applied by now.
+        let window = self.ack_window(s.round_trip);
+        if self.in_flight.len() > window {
+            let due = self.in_flight[self.in_flight.len() - 1 - window].0;
+            if ack_seq < due {
                 return Err(LinkError::NotAcknowledged {
-                    sent: *self.in_flight.back().expect("non-empty"),
-                    acked: latest.ack_seq,
-                    periods: self.options.ack_periods,
+                    sent: self.in_flight.back().expect("non-empty").0,
+                    acked: ack_seq,
+                    periods: window,
                 });
             }
         }
+        let latest = s.latest.as_ref().expect("checked above");
         Ok(JointState {
             time_s: crate::clock::seconds_at(latest.arrival),
             command_seq: latest.ack_seq,
@@ -314,11 +395,19 @@ impl RobotLink for UdpLink {
     /// Keeps the session alive, and opens a new one while the robot is
     /// silent (it restarted, or never answered).
     fn heartbeat(&mut self) -> Result<(), LinkError> {
+        // A session is live from its welcome on: it gets its grace to be
+        // heard (the confirm crossing the network, the robot's first state
+        // coming back) before a new hello could replace it.
         let silent = {
             let s = guard(&self.shared);
-            s.latest
+            let heard = s
+                .latest
                 .as_ref()
-                .is_none_or(|l| l.arrival.elapsed() > self.options.silence)
+                .is_some_and(|l| l.arrival.elapsed() <= self.options.silence);
+            let fresh = s
+                .established
+                .is_some_and(|t| t.elapsed() < SESSION_GRACE.max(self.options.silence));
+            !heard && !fresh
         };
         if silent {
             self.hello()?;
@@ -329,7 +418,13 @@ impl RobotLink for UdpLink {
         }
     }
     fn stats(&self) -> LinkStats {
-        guard(&self.shared).stats
+        let s = guard(&self.shared);
+        let mut stats = s.stats;
+        stats.stray += self.early.stray.load(Ordering::Relaxed);
+        stats.malformed += self.early.malformed.load(Ordering::Relaxed);
+        stats.round_trip_us = s.round_trip.map_or(0, |r| r.as_micros() as u64);
+        stats.ack_window_periods = self.ack_window(s.round_trip) as u64;
+        stats
     }
     fn security(&self) -> LinkSecurity {
         match self.options.key {

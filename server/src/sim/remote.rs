@@ -21,9 +21,12 @@ use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Ver
 const CONSOLE_TIMEOUT: Duration = Duration::from_millis(80);
 /// Unicast NatNet clients are dropped without a keep-alive for this long.
 const CLIENT_TIMEOUT: Duration = Duration::from_secs(5);
-/// Datagrams read per control period at most: a flood cannot keep the loop
-/// from its silence check and its state (the rest wait in the socket).
-const MAX_DATAGRAMS_PER_PERIOD: usize = 64;
+/// The socket is drained every period, for at most this share of it: junk
+/// costs a size and magic check each (the session's epoch and address
+/// next, the tag last), so a keyed datagram is never queued behind it,
+/// and a flood beyond that rate still cannot keep the loop from its
+/// silence check and its state.
+const DRAIN_SHARE_OF_PERIOD: f64 = 0.5;
 /// The link counters are printed at most this often, when they changed.
 const COUNTS_INTERVAL: Duration = Duration::from_millis(200);
 
@@ -284,6 +287,7 @@ pub fn serve_robot(
 ) -> std::io::Result<()> {
     let socket = UdpSocket::bind(bind)?;
     socket.set_nonblocking(true)?;
+    crate::robot::set_receive_buffer(&socket, 4 << 20);
     let mut natnet = match natnet {
         Some(config) => {
             let s = UdpSocket::bind(&config.bind)?;
@@ -325,7 +329,8 @@ pub fn serve_robot(
     let mut buf = [0u8; 4096];
     while !stop() {
         pacer.wait_period(period);
-        for _ in 0..MAX_DATAGRAMS_PER_PERIOD {
+        let drain_until = Instant::now() + Duration::from_secs_f64(period * DRAIN_SHARE_OF_PERIOD);
+        while Instant::now() < drain_until {
             let Ok((n, from)) = socket.recv_from(&mut buf) else {
                 break;
             };

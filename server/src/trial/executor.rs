@@ -513,7 +513,10 @@ fn stream_trial(
     let approach_s = (1.875 * distance / options.approach_speed).max(options.min_approach_s);
     let approach_n = (approach_s / period).ceil() as usize;
     let settle_n = (options.settle_s / period).ceil() as usize;
-    let grace = options.holding_grace_periods;
+    // A holding robot switches to tracking one round trip after the first
+    // command: the grace counts from there.
+    let round_trip_periods = (link.stats().round_trip_us as f64 / 1e6 / period).ceil() as usize;
+    let grace = options.holding_grace_periods + round_trip_periods;
     let approach = |i: usize| -> Vec<f64> {
         let s = minimum_jerk(i as f64 / approach_n as f64);
         start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect()

@@ -249,6 +249,8 @@ pub enum Opened {
     Established {
         epoch: u64,
         confirm: Vec<u8>,
+        /// From the answered hello to its welcome (on this end's clock).
+        round_trip_ns: u64,
     },
     Datagram {
         datagram: Datagram,
@@ -371,7 +373,11 @@ impl Initiator {
         );
         self.session = Some(session);
         self.heard_in_session = false;
-        Ok(Opened::Established { epoch, confirm })
+        Ok(Opened::Established {
+            epoch,
+            confirm,
+            round_trip_ns: round_trip,
+        })
     }
 }
 

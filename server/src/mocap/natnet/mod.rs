@@ -358,6 +358,8 @@ impl NatNetClient {
                 s
             }
         };
+        // A burst of junk must not fill the buffer before the thread drains it.
+        crate::robot::set_receive_buffer(&data, 4 << 20);
         let mut threads = Vec::new();
         {
             let shared = shared.clone();
@@ -591,6 +593,7 @@ fn receive(
     stop: Arc<AtomicBool>,
 ) {
     let mut buf = vec![0u8; 65536];
+    let mut foreign = 0u64;
     while !stop.load(Ordering::Relaxed) {
         if requests.replies_apart {
             while let Ok((n, from)) = requests.socket.recv_from(&mut buf) {
@@ -608,9 +611,13 @@ fn receive(
         };
         let arrival = Instant::now();
         // Frames only from the server the config names: a forged frame would
-        // move the measured tool, and so the learned command.
+        // move the measured tool, and so the learned command. Junk is
+        // counted without the lock the control thread reads frames under.
         if from.ip() != server {
-            shared.lock().expect("natnet lock").counters.foreign += 1;
+            foreign += 1;
+            if foreign >= 1024 {
+                shared.lock().expect("natnet lock").counters.foreign += std::mem::take(&mut foreign);
+            }
             continue;
         }
         match message_id(&buf[..n]) {
@@ -622,6 +629,7 @@ fn receive(
             _ => continue,
         }
         let mut s = shared.lock().expect("natnet lock");
+        s.counters.foreign += std::mem::take(&mut foreign);
         match decode_frame(&buf[..n], convert.version) {
             Ok(f) => {
                 if f.params & PARAMS_MODELS_CHANGED != 0 && matches!(convert.source, Source::Named { .. }) {
