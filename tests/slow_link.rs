@@ -86,7 +86,10 @@ async fn trial_through(delay_ms: u64, loss: f64) {
         "{delay_ms} ms each way: the acknowledgement window {window} periods"
     );
     if loss > 0.0 {
-        assert!(relay.dropped.load(std::sync::atomic::Ordering::Relaxed) > 20, "the relay lost datagrams");
+        assert!(
+            relay.dropped.load(std::sync::atomic::Ordering::Relaxed) > 20,
+            "the relay lost datagrams"
+        );
         assert!(stats["lost"].as_u64().unwrap() > 0, "{stats}");
     }
 }

@@ -28,7 +28,10 @@ impl std::str::FromStr for Cidr {
     fn from_str(s: &str) -> Result<Cidr, String> {
         let bad = || format!("`{s}` is not an address or a range (`10.0.0.0/8`)");
         let (addr, prefix) = match s.trim().split_once('/') {
-            Some((a, p)) => (a.parse::<IpAddr>().map_err(|_| bad())?, Some(p.parse::<u8>().map_err(|_| bad())?)),
+            Some((a, p)) => (
+                a.parse::<IpAddr>().map_err(|_| bad())?,
+                Some(p.parse::<u8>().map_err(|_| bad())?),
+            ),
             None => (s.trim().parse::<IpAddr>().map_err(|_| bad())?, None),
         };
         let addr = canonical(addr);
@@ -70,7 +73,9 @@ impl Cidr {
 
     /// Whether any loopback address is in it.
     pub fn has_loopback(&self) -> bool {
-        ["127.0.0.1", "::1"].iter().any(|l| self.contains(l.parse().expect("an address")))
+        ["127.0.0.1", "::1"]
+            .iter()
+            .any(|l| self.contains(l.parse().expect("an address")))
     }
 }
 
@@ -143,7 +148,9 @@ impl ProxyAuth {
     /// Whether the request carries the shared secret (always, without one).
     fn secret_ok(&self, header: &impl Fn(&str) -> Option<String>) -> bool {
         let Some(secret) = &self.secret else { return true };
-        let Some(sent) = header(&self.secret_header) else { return false };
+        let Some(sent) = header(&self.secret_header) else {
+            return false;
+        };
         // Constant time over the secret's length: no byte-by-byte timing.
         let sent = sent.trim().as_bytes();
         let mut diff = u8::from(sent.len() != secret.len());
@@ -247,7 +254,10 @@ mod tests {
             auth.judge(local, false, headers("cy", "x")),
             ProxyVerdict::Refused(_)
         ));
-        assert_eq!(auth.judge(other, false, headers("ada", "")), ProxyVerdict::NotApplicable);
+        assert_eq!(
+            auth.judge(other, false, headers("ada", "")),
+            ProxyVerdict::NotApplicable
+        );
         assert_eq!(auth.judge(None, false, headers("ada", "")), ProxyVerdict::NotApplicable);
         assert!(matches!(
             auth.judge(local, false, headers("a b", "")),
@@ -297,8 +307,14 @@ mod tests {
         };
         let local = Some("127.0.0.1".parse().unwrap());
         assert!(matches!(auth.judge(local, false, with(None)), ProxyVerdict::Refused(_)));
-        assert!(matches!(auth.judge(local, false, with(Some("s3cret-s3cret-s3creT"))), ProxyVerdict::Refused(_)));
-        assert!(matches!(auth.judge(local, false, with(Some("s3cret"))), ProxyVerdict::Refused(_)));
+        assert!(matches!(
+            auth.judge(local, false, with(Some("s3cret-s3cret-s3creT"))),
+            ProxyVerdict::Refused(_)
+        ));
+        assert!(matches!(
+            auth.judge(local, false, with(Some("s3cret"))),
+            ProxyVerdict::Refused(_)
+        ));
         assert!(matches!(
             auth.judge(local, false, with(Some("s3cret-s3cret-s3cret"))),
             ProxyVerdict::Principal(_)
@@ -307,6 +323,9 @@ mod tests {
             auth.judge(None, true, with(Some("s3cret-s3cret-s3cret"))),
             ProxyVerdict::Principal(_)
         ));
-        assert_eq!(auth.judge(None, false, with(Some("s3cret-s3cret-s3cret"))), ProxyVerdict::NotApplicable);
+        assert_eq!(
+            auth.judge(None, false, with(Some("s3cret-s3cret-s3cret"))),
+            ProxyVerdict::NotApplicable
+        );
     }
 }

@@ -100,7 +100,10 @@ fn open(at: &Where) -> Result<(Journal, AccountStore)> {
     // A console running on the folder re-reads the accounts within a
     // second: the change goes through its database, no lock needed.
     if let Some(holder) = crate::data_folder::holder(&dir) {
-        eprintln!("the console running on {} ({holder}) applies this within a second", dir.display());
+        eprintln!(
+            "the console running on {} ({holder}) applies this within a second",
+            dir.display()
+        );
     }
     let journal = Journal::open(&dir)?;
     let store = AccountStore::open(&dir)?;

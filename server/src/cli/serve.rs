@@ -579,7 +579,11 @@ fn bind_unix_socket(path: &Path) -> Result<std::os::unix::net::UnixListener> {
     use std::os::unix::fs::{FileTypeExt, PermissionsExt};
     if let Ok(meta) = std::fs::symlink_metadata(path) {
         if !meta.file_type().is_socket() {
-            return Err(format!("[server] unix_socket {}: something other than a socket is there", path.display()).into());
+            return Err(format!(
+                "[server] unix_socket {}: something other than a socket is there",
+                path.display()
+            )
+            .into());
         }
         std::fs::remove_file(path)?;
     }

@@ -243,7 +243,12 @@ impl Console {
     }
 
     /// The client behind a request (behind a trusted proxy, the one it names).
-    pub fn client_address(&self, peer: Option<std::net::IpAddr>, unix_socket: bool, forwarded_for: &[&str]) -> Option<std::net::IpAddr> {
+    pub fn client_address(
+        &self,
+        peer: Option<std::net::IpAddr>,
+        unix_socket: bool,
+        forwarded_for: &[&str],
+    ) -> Option<std::net::IpAddr> {
         self.access.client_address(peer, unix_socket, forwarded_for)
     }
 

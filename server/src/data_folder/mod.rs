@@ -20,11 +20,11 @@ pub const LOCK_FILE: &str = "console.lock";
 pub enum DataFolderError {
     #[error("cannot create the data folder {path}: {source}")]
     Create { path: PathBuf, source: std::io::Error },
-    #[error(
-        "cannot make {path} private (owner only): {source}; fix its owner or mode, or choose another --data-dir"
-    )]
+    #[error("cannot make {path} private (owner only): {source}; fix its owner or mode, or choose another --data-dir")]
     NotPrivate { path: PathBuf, source: std::io::Error },
-    #[error("the data folder {folder} is in use by another console ({holder}); stop it first, or choose another --data-dir")]
+    #[error(
+        "the data folder {folder} is in use by another console ({holder}); stop it first, or choose another --data-dir"
+    )]
     Locked { folder: PathBuf, holder: String },
     #[error("cannot lock {path}: {source}")]
     Lock { path: PathBuf, source: std::io::Error },

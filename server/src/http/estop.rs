@@ -119,6 +119,7 @@ pub fn spawn(
     listener.set_nonblocking(true)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     std::thread::Builder::new().name("estop-http".into()).spawn(move || {
+        above_ordinary_threads();
         runtime.block_on(async move {
             let handle = axum_server::Handle::new();
             let served = crate::listeners::serve(listener, tls, conns, limits, handle, router(state)).await;
@@ -127,4 +128,28 @@ pub fn spawn(
             }
         })
     })
+}
+
+/// SCHED_FIFO priority of this listener's thread: above every ordinary
+/// thread (a flood's own work on the main runtime, other processes), far
+/// below the control thread (80) and interrupt threads (50), so a stop is
+/// read at once even on a busy machine. Where real-time scheduling is not
+/// permitted the thread stays ordinary (logged once).
+pub const ESTOP_THREAD_PRIORITY: i32 = 10;
+
+fn above_ordinary_threads() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param {
+            sched_priority: ESTOP_THREAD_PRIORITY,
+        };
+        // SAFETY: sets this thread's own scheduling with a valid param.
+        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if rc != 0 {
+            tracing::info!(
+                "the e-stop listener runs at ordinary priority (SCHED_FIFO not permitted: {})",
+                std::io::Error::from_raw_os_error(rc)
+            );
+        }
+    }
 }

@@ -7,8 +7,8 @@ use serde::Deserialize;
 
 use super::AppState;
 use super::bodies::{
-    ApprovedBody, ConnectionsBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody, StatusBody, TaskBody,
-    TicketBody, TreeJointBody, TrialBody,
+    ApprovedBody, ConnectionsBody, ControlBody, ErrorBody, EstopBody, FrameBody, JointBody, MotionBody, RobotBody,
+    StatusBody, TaskBody, TicketBody, TreeJointBody, TrialBody,
 };
 use super::downloads::{DOWNLOADS, stream};
 use super::error::ApiError;

@@ -54,8 +54,15 @@ impl<I: AsyncRead + Unpin> AsyncRead for Tracked<I> {
         if self.state.is_closed() {
             return Poll::Ready(Err(closed()));
         }
+        let before = buf.filled().len();
         match Pin::new(&mut self.inner).poll_read(cx, buf) {
             Poll::Pending => self.pending(0, cx),
+            Poll::Ready(Ok(())) => {
+                if buf.filled().len() > before {
+                    self.state.spoke();
+                }
+                Poll::Ready(Ok(()))
+            }
             ready => ready,
         }
     }
@@ -166,34 +173,85 @@ where
 #[derive(Clone)]
 pub struct Guarded {
     conns: Arc<Connections>,
+    waiting: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl Guarded {
     pub fn new(conns: Arc<Connections>) -> Guarded {
-        Guarded { conns }
+        Guarded {
+            conns,
+            waiting: Arc::default(),
+        }
     }
 }
 
-impl<I, S> Accept<I, S> for Guarded {
+/// A new connection may take this long to send its first bytes before it
+/// is counted: one that speaks (a stop's request) is then admitted as
+/// having spoken, and shedding takes silent sockets first.
+const FIRST_BYTES_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+/// Connections waiting for their first bytes at once, at most (their
+/// descriptors come out of the reserve); beyond it, a connection is
+/// admitted without waiting.
+const MAX_WAITING: usize = 64;
+
+/// A stream that can say when it has bytes to read.
+pub trait Readable {
+    fn readable(&self) -> impl Future<Output = io::Result<()>> + Send;
+}
+
+impl Readable for tokio::net::TcpStream {
+    fn readable(&self) -> impl Future<Output = io::Result<()>> + Send {
+        tokio::net::TcpStream::readable(self)
+    }
+}
+
+#[cfg(unix)]
+impl Readable for tokio::net::UnixStream {
+    fn readable(&self) -> impl Future<Output = io::Result<()>> + Send {
+        tokio::net::UnixStream::readable(self)
+    }
+}
+
+impl<I, S> Accept<I, S> for Guarded
+where
+    I: Readable + Send + 'static,
+    S: Send + 'static,
+{
     type Stream = Tracked<I>;
     type Service = ConnService<S>;
-    type Future = std::future::Ready<io::Result<(Tracked<I>, ConnService<S>)>>;
+    type Future = BoxFuture<io::Result<(Tracked<I>, ConnService<S>)>>;
 
     fn accept(&self, stream: I, service: S) -> Self::Future {
-        std::future::ready(match self.conns.admit() {
-            Some(state) => Ok((
+        let conns = self.conns.clone();
+        let waiting = self.waiting.clone();
+        Box::pin(async move {
+            use std::sync::atomic::Ordering;
+            let spoke = if waiting.fetch_add(1, Ordering::AcqRel) < MAX_WAITING {
+                let r = tokio::time::timeout(FIRST_BYTES_WAIT, stream.readable()).await;
+                waiting.fetch_sub(1, Ordering::AcqRel);
+                matches!(r, Ok(Ok(())))
+            } else {
+                waiting.fetch_sub(1, Ordering::AcqRel);
+                false
+            };
+            let Some(state) = conns.admit() else {
+                return Err(io::Error::other("at the connection cap"));
+            };
+            if spoke {
+                state.spoke();
+            }
+            Ok((
                 Tracked {
                     inner: stream,
                     state: state.clone(),
-                    conns: self.conns.clone(),
+                    conns: conns.clone(),
                 },
                 ConnService {
                     inner: service,
                     state,
-                    conns: self.conns.clone(),
+                    conns,
                 },
-            )),
-            None => Err(io::Error::other("at the connection cap")),
+            ))
         })
     }
 }
@@ -246,7 +304,10 @@ pub async fn serve(
         .accept_error_handler(|_, _| {});
     // Bounds a later request head on a keep-alive connection (the first
     // one is the reaper's); hyper starts this clock when it waits for a head.
-    server.http_builder().http1().header_read_timeout(limits.keep_alive_idle());
+    server
+        .http_builder()
+        .http1()
+        .header_read_timeout(limits.keep_alive_idle());
     let guarded = Guarded::new(conns);
     let served = match tls {
         Some(tls) => {
@@ -284,7 +345,10 @@ pub async fn serve_unix(
     let mut server = axum_server::from_unix(listener)?
         .handle(handle)
         .accept_error_handler(|_, _| {});
-    server.http_builder().http1().header_read_timeout(limits.keep_alive_idle());
+    server
+        .http_builder()
+        .http1()
+        .header_read_timeout(limits.keep_alive_idle());
     let served = server
         .acceptor(Guarded::new(conns))
         .serve(router.into_make_service())

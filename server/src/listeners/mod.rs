@@ -82,7 +82,9 @@ impl ConnectionLimits {
             ("keep_alive_idle_s", self.keep_alive_idle_s, 600.0),
         ] {
             if !(v.is_finite() && (1.0..=hi).contains(&v)) {
-                return Err(format!("[server.connections] {key} must be between 1 and {hi}, got {v}"));
+                return Err(format!(
+                    "[server.connections] {key} must be between 1 and {hi}, got {v}"
+                ));
             }
         }
         if !(8..=65_536).contains(&self.estop) {

@@ -20,7 +20,7 @@ pub struct ListenerStats {
     /// that had not authenticated).
     pub shed: u64,
     /// Closed at once: the cap was reached and every open connection had
-    /// authenticated.
+    /// authenticated or had a request in flight.
     pub refused: u64,
     /// Closed for not sending a complete request head (or finishing a TLS
     /// handshake) in time.
@@ -35,6 +35,8 @@ pub struct ConnState {
     opened: Instant,
     authenticated: AtomicBool,
     upgraded: AtomicBool,
+    /// It has sent something: not merely an idle socket.
+    spoke: AtomicBool,
     requests: AtomicU64,
     in_flight: AtomicUsize,
     /// Since the registry's epoch (ms): when the last request ended.
@@ -87,9 +89,32 @@ impl ConnState {
         self.authenticated.store(true, Ordering::Release);
     }
 
-    /// Whether shedding may close it: nobody proved who they are on it.
-    fn sheddable(&self) -> bool {
-        !self.authenticated.load(Ordering::Acquire) && !self.upgraded.load(Ordering::Acquire) && !self.is_closed()
+    pub(super) fn spoke(&self) {
+        if !self.spoke.load(Ordering::Relaxed) {
+            self.spoke.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Whether shedding may close it, and how readily (lower first): a
+    /// socket that never sent a byte, then one with no complete request
+    /// (slow), then an unauthenticated keep-alive. Never one that
+    /// authenticated, became a WebSocket, or has a request in flight (a
+    /// stop is in flight before its handler checks the token).
+    fn shed_rank(&self) -> Option<u8> {
+        if self.authenticated.load(Ordering::Acquire)
+            || self.upgraded.load(Ordering::Acquire)
+            || self.is_closed()
+            || self.in_flight.load(Ordering::Acquire) > 0
+        {
+            return None;
+        }
+        Some(if !self.spoke.load(Ordering::Relaxed) {
+            0
+        } else if self.requests.load(Ordering::Relaxed) == 0 {
+            1
+        } else {
+            2
+        })
     }
 }
 
@@ -156,6 +181,7 @@ impl Connections {
             opened: Instant::now(),
             authenticated: AtomicBool::new(false),
             upgraded: AtomicBool::new(false),
+            spoke: AtomicBool::new(false),
             requests: AtomicU64::new(0),
             in_flight: AtomicUsize::new(0),
             idle_since_ms: AtomicU64::new(self.now_ms()),
@@ -167,7 +193,20 @@ impl Connections {
             // Closed ones still count until their stream is dropped: the
             // descriptor is only free then.
             let shed = if open.len() >= self.cap {
-                match open.values().find(|c| c.sheddable()) {
+                // The oldest of the most readily shed kind.
+                let mut victim: Option<(u8, &Arc<ConnState>)> = None;
+                for c in open.values() {
+                    match (c.shed_rank(), victim) {
+                        (Some(0), _) => {
+                            victim = Some((0, c));
+                            break;
+                        }
+                        (Some(r), Some((best, _))) if r < best => victim = Some((r, c)),
+                        (Some(r), None) => victim = Some((r, c)),
+                        _ => {}
+                    }
+                }
+                match victim.map(|(_, c)| c) {
                     Some(victim) => {
                         victim.close();
                         true
@@ -175,7 +214,7 @@ impl Connections {
                     None => {
                         drop(open);
                         self.refused.fetch_add(1, Ordering::Relaxed);
-                        self.warn("refused a connection: at the cap and every open one has authenticated");
+                        self.warn("refused a connection: at the cap, every open one authenticated or busy");
                         return None;
                     }
                 }
@@ -277,6 +316,7 @@ mod tests {
         Conn(a.clone()).authenticated();
         let b = c.admit().unwrap();
         let d = c.admit().unwrap();
+        d.spoke();
         let e = c.admit().unwrap();
         assert!(!a.is_closed(), "authenticated: spared");
         assert!(b.is_closed(), "the oldest unauthenticated one");
@@ -285,6 +325,17 @@ mod tests {
         // The shed one's descriptor is free once its stream drops.
         c.remove(&b);
         assert_eq!(c.stats().open, 3);
+        // A request in flight is spared: d (which spoke) goes.
+        e.request_started();
+        let f = c.admit().unwrap();
+        assert!(d.is_closed() && !e.is_closed() && !f.is_closed());
+        c.remove(&d);
+        // A silent socket goes before an older one that spoke.
+        e.request_ended(c.now_ms());
+        e.spoke();
+        let g = c.admit().unwrap();
+        assert!(f.is_closed(), "the silent one, though newer than e");
+        assert!(!g.is_closed() && !e.is_closed());
     }
 
     #[test]
