@@ -490,7 +490,14 @@ fn serve_with_estop(console: &Arc<Console>) -> (String, String) {
         estop_port: Some(estop_addr.port()),
         ..AppState::new(console.clone())
     };
-    ilc_console::http::estop::spawn(estop, state.clone(), None).unwrap();
+    ilc_console::http::estop::spawn(
+        estop,
+        state.clone(),
+        None,
+        ilc_console::listeners::Connections::new("estop", 128),
+        ilc_console::listeners::ConnectionLimits::default(),
+    )
+    .unwrap();
     let (addr_tx, addr_rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let server_rt = tokio::runtime::Builder::new_multi_thread()
@@ -733,7 +740,14 @@ fn serve_tls(console: &Arc<Console>, cert_pem: &str, key_pem: &str) -> (String, 
         tls: true,
         ..AppState::new(console.clone())
     };
-    ilc_console::http::estop::spawn(estop, state.clone(), Some(tls.clone())).unwrap();
+    ilc_console::http::estop::spawn(
+        estop,
+        state.clone(),
+        Some(tls.clone()),
+        ilc_console::listeners::Connections::new("estop", 128),
+        ilc_console::listeners::ConnectionLimits::default(),
+    )
+    .unwrap();
     let main = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = main.local_addr().unwrap();
     std::thread::spawn(move || {

@@ -12,6 +12,7 @@ mod cli_ik;
 mod cli_learn;
 mod core_fixtures;
 mod crash;
+mod data_folder;
 mod fanout;
 mod faults;
 mod floor;

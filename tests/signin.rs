@@ -451,3 +451,58 @@ async fn the_proxy_s_user_header_counts_only_from_a_trusted_address() {
     let (status, _, body) = as_user("127.0.0.1:4180", "grace", "", true, Some(SAME)).await;
     assert_eq!(status, StatusCode::OK, "{body}");
 }
+
+#[tokio::test]
+async fn behind_a_loopback_proxy_the_shared_secret_is_required_and_ranges_are_trusted() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = options(dir.path());
+    options.access = AccessOptions {
+        proxy: ProxyAuth {
+            trusted_proxies: vec!["127.0.0.1".parse().unwrap(), "10.0.0.0/8".parse().unwrap()],
+            secret: Some(b"proxy-secret-0123456789".to_vec()),
+            users: [("grace".to_string(), Role::Operator)].into(),
+            ..ProxyAuth::default()
+        },
+        ..AccessOptions::default()
+    };
+    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let router = app(AppState::new(console));
+    let as_grace = |peer: &'static str, secret: Option<&'static str>| {
+        let router = router.clone();
+        async move {
+            let mut r = Req::new("GET", "/api/status");
+            r.peer = peer;
+            r.headers = vec![("x-forwarded-user", "grace")];
+            if let Some(s) = secret {
+                r.headers.push(("x-ilc-proxy-secret", s));
+            }
+            r.send(&router).await
+        }
+    };
+    // Any local process can claim a user, but not without the secret.
+    let (status, _, body) = as_grace("127.0.0.1:4180", None).await;
+    assert_eq!(status, StatusCode::FORBIDDEN, "{body}");
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("X-ILC-Proxy-Secret"),
+        "{body}"
+    );
+    assert_eq!(
+        as_grace("127.0.0.1:4180", Some("proxy-secret-012345678")).await.0,
+        StatusCode::FORBIDDEN
+    );
+    let (status, _, body) = as_grace("127.0.0.1:4180", Some("proxy-secret-0123456789")).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["caller"]["name"], "grace");
+    // A range: anywhere in 10/8, nowhere else.
+    assert_eq!(
+        as_grace("10.20.30.40:4180", Some("proxy-secret-0123456789")).await.0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        as_grace("11.0.0.1:4180", Some("proxy-secret-0123456789")).await.0,
+        StatusCode::UNAUTHORIZED
+    );
+}

@@ -94,6 +94,7 @@ pub fn limit_open_files(command: &mut Command, limit: u64) {
 
 /// Raises this process's soft open-file limit to its hard one (the test's
 /// own sockets), returning the soft limit now.
+#[allow(clippy::unnecessary_cast)] // rlim_t is u64 here, not everywhere
 pub fn raise_own_open_files() -> u64 {
     let mut r = libc::rlimit {
         rlim_cur: 0,

@@ -15,6 +15,7 @@ pub struct OpenFiles {
 /// Raises the soft `RLIMIT_NOFILE` to the hard limit (a systemd service
 /// starts at 1024 soft); where that fails the old limit stays and is
 /// reported as it is.
+#[allow(clippy::unnecessary_cast)] // rlim_t is u64 here, not everywhere
 pub fn raise_open_files() -> OpenFiles {
     #[cfg(unix)]
     {
