@@ -132,7 +132,10 @@ fn the_robots_status_and_acknowledgements_reach_the_console() {
             .err()
             .filter(|e| matches!(e, LinkError::NotAcknowledged { .. }))
     });
-    assert!(e.to_string().contains("3 periods behind"), "{e}");
+    // `ack_periods` (3) plus the measured round trip, in periods (0 on loopback).
+    let window = link.stats().ack_window_periods;
+    assert!((3..=4).contains(&window), "{window}");
+    assert!(e.to_string().contains(&format!("{window} periods behind")), "{e}");
     // A hold clears what is in flight.
     link.hold().unwrap();
     assert_eq!(robot.receive().payload, Payload::Hold);

@@ -210,7 +210,7 @@ impl UdpLink {
     /// measured in this session, in periods (at most [`MAX_ROUND_TRIP`]'s).
     fn ack_window(&self, round_trip: Option<Duration>) -> usize {
         let rtt = round_trip.unwrap_or_default().min(MAX_ROUND_TRIP);
-        self.options.ack_periods + (rtt.as_secs_f64() / self.options.period_s).ceil() as usize
+        self.options.ack_periods + (rtt.as_secs_f64() / self.options.period_s).round() as usize
     }
 
     /// The most commands kept in flight: the widest window, and one.
