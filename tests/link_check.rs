@@ -193,3 +193,30 @@ fn a_controller_without_a_silence_watchdog_fails_r3_when_it_tracks_in_place() {
     assert_eq!(r3["passed"], false, "{r3}");
     assert!(String::from_utf8_lossy(&out.stderr).contains("R3"));
 }
+
+#[test]
+fn link_check_refuses_while_a_console_runs_on_the_configs_data_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let config = config(dir.path(), free_udp_port());
+    let text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(
+        &config,
+        format!("{text}\n[server]\ndata_dir = {:?}\n", data.to_str().unwrap()),
+    )
+    .unwrap();
+    let console = crate::common::process::serve(crate::common::process::serve_command(
+        &data,
+        "link-check-operator-token",
+    ));
+    let (out, _) = link_check(&config);
+    assert!(!out.status.success(), "link-check must refuse beside a running console");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "a console (pid {}) is running on this config's data folder",
+            console.child.id()
+        )),
+        "{stderr}"
+    );
+}

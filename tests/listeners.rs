@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use common::process::{Served, limit_open_files, raise_own_open_files, serve};
+use common::process::{Served, limit_open_files, raise_own_open_files, serve, serve_command};
 use serde_json::{Value, json};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -22,13 +22,7 @@ const SLOW: usize = 200;
 const STOPS: usize = 20;
 
 fn start(data: &std::path::Path) -> Served {
-    let mut c = common::console_cli();
-    c.args(["serve", "--bind", "127.0.0.1:0", "--config"])
-        .arg(common::repo().join("config/humanoid.toml"))
-        .arg("--data-dir")
-        .arg(data)
-        .env("ILC_OPERATOR_TOKEN", OPERATOR)
-        .env("RUST_LOG", "error");
+    let mut c = serve_command(data, OPERATOR);
     limit_open_files(&mut c, 1024);
     serve(c)
 }

@@ -64,9 +64,15 @@ pub(crate) fn start_robot_sim_with(link: u16, natnet: u16, version: &str, extra:
 }
 
 fn connect(link: u16, natnet: u16) -> Hardware {
-    let robot = humanoid();
     // Twelve periods: the console, robot-sim and the test share two cores.
-    let mut udp = UdpLink::connect(&format!("127.0.0.1:{link}"), "127.0.0.1:0", udp_options(15, 100)).unwrap();
+    connect_to(&format!("127.0.0.1:{link}"), natnet, udp_options(15, 100))
+}
+
+/// The UDP link to `link` (a robot-sim, or a relay in front of one) with
+/// `options`, once it answers, and NatNet from robot-sim's `natnet` port.
+pub(crate) fn connect_to(link: &str, natnet: u16, options: UdpLinkOptions) -> Hardware {
+    let robot = humanoid();
+    let mut udp = UdpLink::connect(link, "127.0.0.1:0", options).unwrap();
     udp.wait_connected(Duration::from_secs(10)).expect("robot-sim answers");
     let config = NatNetConfig {
         rate_hz: 100.0,
@@ -390,7 +396,7 @@ fn natnet_multicast_works_on_the_loopback_interface_alone() {
 
     // The sender's interface option, read back: loopback.
     let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    ilc_console::sim::remote::set_multicast_interface(&s, std::net::Ipv4Addr::LOCALHOST).unwrap();
+    ilc_console::socket_options::set_multicast_interface(&s, std::net::Ipv4Addr::LOCALHOST).unwrap();
     let mut addr = libc::in_addr { s_addr: 0 };
     let mut len = std::mem::size_of::<libc::in_addr>() as libc::socklen_t;
     // SAFETY: a valid socket, and a buffer of the size passed.

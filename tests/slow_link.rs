@@ -10,14 +10,11 @@ use std::time::Duration;
 
 use common::relay::Relay;
 use common::server::*;
-use common::*;
-use ilc_console::cli::serve::safety_limits;
-use ilc_console::console::Hardware;
-use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
-use ilc_console::robot::{SafeLink, UdpLink, UdpLinkOptions};
-use ilc_console::trial::Pacing;
+use ilc_console::robot::UdpLinkOptions;
 
-use crate::robot_sim::{LINK_KEY, call, free_udp_port, plan_and_approve, short_task, start_robot_sim, wait_trials};
+use crate::robot_sim::{
+    LINK_KEY, call, connect_to, free_udp_port, plan_and_approve, short_task, start_robot_sim, wait_trials,
+};
 
 fn options() -> UdpLinkOptions {
     UdpLinkOptions {
@@ -42,19 +39,7 @@ async fn trial_through(delay_ms: u64, loss: f64) {
         loss,
         7 + delay_ms,
     );
-    let mut udp = UdpLink::connect(&relay.front.to_string(), "127.0.0.1:0", options()).unwrap();
-    udp.wait_connected(Duration::from_secs(10))
-        .expect("robot-sim answers through the relay");
-    let mocap = NatNetClient::connect(&NatNetConfig {
-        rate_hz: 100.0,
-        ..NatNetConfig::rigid_body("127.0.0.1", natnet_port, 1)
-    })
-    .unwrap();
-    let hardware = Hardware {
-        link: Box::new(SafeLink::new(udp, safety_limits(&humanoid()))),
-        mocap: Box::new(mocap),
-        pacing: Pacing::Realtime,
-    };
+    let hardware = connect_to(&relay.front.to_string(), natnet_port, options());
     let dir = tempfile::tempdir().unwrap();
     let console = console_with(dir.path(), hardware);
     let base = spawn(console.clone()).await;

@@ -230,6 +230,38 @@ async fn https_foxglove_over_tls_and_a_certificate_swapped_by_sighup_mid_trial()
             .unwrap()
             .starts_with("max-age=")
     );
+    // A handshake begun and never finished, and one finished but never
+    // followed by a request: the console closes both (5 s each, checked
+    // at the end of the test).
+    let port = server
+        .base
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .trim_end_matches('/')
+        .to_string();
+    let half_handshake = tokio::spawn(async move {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let opened = Instant::now();
+        let mut tcp = tokio::net::TcpStream::connect(format!("127.0.0.1:{port}"))
+            .await
+            .unwrap();
+        tcp.write_all(&[0x16, 0x03, 0x01, 0x02, 0x00]).await.unwrap();
+        let mut b = [0u8; 64];
+        while matches!(tcp.read(&mut b).await, Ok(n) if n > 0) {}
+        opened.elapsed()
+    });
+    let silent_after_handshake = {
+        let (base, trust) = (server.base.clone(), old_trust.clone());
+        tokio::spawn(async move {
+            use tokio::io::AsyncReadExt;
+            let opened = Instant::now();
+            let mut tls = tls_connect(&base, &trust).await.unwrap();
+            let mut b = [0u8; 64];
+            while matches!(tls.read(&mut b).await, Ok(n) if n > 0) {}
+            opened.elapsed()
+        })
+    };
     let (status, body) = call(&http, &server.estop, "POST", None).await;
     assert_eq!((status, body["estop_latched"].as_bool()), (200, Some(true)), "{body}");
     assert_eq!(
@@ -445,4 +477,14 @@ async fn https_foxglove_over_tls_and_a_certificate_swapped_by_sighup_mid_trial()
         tls_connect(&server.estop, &new_trust).await.is_ok(),
         "the e-stop listener reloaded too"
     );
+    for (what, closed) in [
+        ("an unfinished handshake", half_handshake),
+        ("a handshake with no request", silent_after_handshake),
+    ] {
+        let after = tokio::time::timeout(Duration::from_secs(30), closed)
+            .await
+            .unwrap_or_else(|_| panic!("{what}: still open after 30 s"))
+            .unwrap();
+        assert!(after < Duration::from_secs(12), "{what}: closed after {after:?}");
+    }
 }

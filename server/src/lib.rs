@@ -3,6 +3,8 @@
 //! `tests/architecture.rs`, keeps it so):
 //!
 //! - `clock`, `error`: the shared clocks; why a console action was refused.
+//! - `socket_options`: receive buffers and the multicast interface of UDP
+//!   sockets.
 //! - `listeners`: connection caps, shedding and timeouts for the HTTP
 //!   listeners, and the process's open-file budget.
 //! - `config`: robot, simulation and server configuration files.
@@ -57,5 +59,6 @@ pub mod robot;
 pub mod ros2;
 pub mod session;
 pub mod sim;
+pub mod socket_options;
 pub mod tls;
 pub mod trial;

@@ -32,6 +32,20 @@ pub fn listening(line: &str) -> Option<(&'static str, String)> {
         .map(|rest| ("estop", rest.trim().to_string()))
 }
 
+/// `ilc-console serve` on an ephemeral loopback port with the humanoid's
+/// config, `data` as its data folder and `operator_token` as the operator's
+/// token (`ILC_OPERATOR_TOKEN`), logging errors only.
+pub fn serve_command(data: &std::path::Path, operator_token: &str) -> Command {
+    let mut c = super::console_cli();
+    c.args(["serve", "--bind", "127.0.0.1:0", "--config"])
+        .arg(super::repo().join("config/humanoid.toml"))
+        .arg("--data-dir")
+        .arg(data)
+        .env("ILC_OPERATOR_TOKEN", operator_token)
+        .env("RUST_LOG", "error");
+    c
+}
+
 /// Starts `command` (an `ilc-console serve …`) and waits for both addresses.
 pub fn serve(mut command: Command) -> Served {
     let mut child = command

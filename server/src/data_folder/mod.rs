@@ -32,7 +32,6 @@ pub enum DataFolderError {
 
 /// A data folder this process holds: the lock lasts while this lives.
 pub struct DataFolder {
-    path: PathBuf,
     _lock: File,
 }
 
@@ -58,14 +57,7 @@ impl DataFolder {
         let _ = file.rewind();
         let _ = write!(file, "{}", std::process::id());
         let _ = file.sync_all();
-        Ok(DataFolder {
-            path: path.to_path_buf(),
-            _lock: file,
-        })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
+        Ok(DataFolder { _lock: file })
     }
 }
 
@@ -148,28 +140,20 @@ pub fn make_private(dir: &Path) -> Result<(), DataFolderError> {
 #[cfg(unix)]
 fn restrict(path: &Path) -> Result<(), DataFolderError> {
     use std::os::unix::fs::PermissionsExt;
-    let meta = std::fs::symlink_metadata(path).map_err(|source| DataFolderError::NotPrivate {
+    let not_private = |source| DataFolderError::NotPrivate {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let meta = std::fs::symlink_metadata(path).map_err(not_private)?;
     if meta.file_type().is_symlink() {
         return Ok(());
     }
     let mode = meta.permissions().mode();
     if mode & 0o077 != 0 {
-        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode & 0o700)).map_err(|source| {
-            DataFolderError::NotPrivate {
-                path: path.to_path_buf(),
-                source,
-            }
-        })?;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode & 0o700)).map_err(not_private)?;
     }
     if meta.is_dir() {
-        let entries = std::fs::read_dir(path).map_err(|source| DataFolderError::NotPrivate {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        for e in entries.flatten() {
+        for e in std::fs::read_dir(path).map_err(not_private)?.flatten() {
             restrict(&e.path())?;
         }
     }

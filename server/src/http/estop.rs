@@ -138,18 +138,12 @@ pub fn spawn(
 pub const ESTOP_THREAD_PRIORITY: i32 = 10;
 
 fn above_ordinary_threads() {
-    #[cfg(target_os = "linux")]
-    {
-        let param = libc::sched_param {
-            sched_priority: ESTOP_THREAD_PRIORITY,
-        };
-        // SAFETY: sets this thread's own scheduling with a valid param.
-        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
-        if rc != 0 {
-            tracing::info!(
-                "the e-stop listener runs at ordinary priority (SCHED_FIFO not permitted: {})",
-                std::io::Error::from_raw_os_error(rc)
-            );
-        }
+    let got = crate::trial::enter_realtime(&crate::trial::RealtimeRequest {
+        enabled: true,
+        priority: ESTOP_THREAD_PRIORITY,
+        lock_memory: false,
+    });
+    if let Some(why) = got.fallback_reason {
+        tracing::info!("the e-stop listener runs at ordinary priority ({why})");
     }
 }

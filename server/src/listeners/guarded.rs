@@ -274,8 +274,9 @@ fn deepen_backlog(listener: &std::net::TcpListener) {
 }
 
 /// Serves `router` on `listener` (over TLS with `tls`) through [`Guarded`]
-/// with `limits`' timeouts, until `handle` shuts it down. The reaper runs
-/// on the calling runtime beside it.
+/// with `limits`' timeouts, until `handle` shuts it down. The registry's
+/// reaper runs on the calling runtime beside it (one per registry, however
+/// many listeners share it).
 pub async fn serve(
     listener: std::net::TcpListener,
     tls: Option<RustlsConfig>,
@@ -284,17 +285,7 @@ pub async fn serve(
     handle: axum_server::Handle<SocketAddr>,
     router: Router,
 ) -> io::Result<()> {
-    let reaper = {
-        let conns = conns.clone();
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(std::time::Duration::from_millis(250));
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            loop {
-                tick.tick().await;
-                conns.reap(limits.request_head_timeout(), limits.keep_alive_idle());
-            }
-        })
-    };
+    conns.start_reaper(limits);
     deepen_backlog(&listener);
     let service = router.into_make_service_with_connect_info::<SocketAddr>();
     let mut server = axum_server::from_tcp(listener)?
@@ -309,7 +300,7 @@ pub async fn serve(
         .http1()
         .header_read_timeout(limits.keep_alive_idle());
     let guarded = Guarded::new(conns);
-    let served = match tls {
+    match tls {
         Some(tls) => {
             let acceptor = RustlsAcceptor::new(tls)
                 .handshake_timeout(limits.tls_handshake_timeout())
@@ -317,9 +308,7 @@ pub async fn serve(
             server.acceptor(acceptor).serve(service).await
         }
         None => server.acceptor(guarded).serve(service).await,
-    };
-    reaper.abort();
-    served
+    }
 }
 
 /// Serves `router` on a Unix-domain socket through [`Guarded`], as
@@ -332,16 +321,7 @@ pub async fn serve_unix(
     handle: axum_server::Handle<std::os::unix::net::SocketAddr>,
     router: Router,
 ) -> io::Result<()> {
-    let reaper = {
-        let conns = conns.clone();
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(std::time::Duration::from_millis(250));
-            loop {
-                tick.tick().await;
-                conns.reap(limits.request_head_timeout(), limits.keep_alive_idle());
-            }
-        })
-    };
+    conns.start_reaper(limits);
     let mut server = axum_server::from_unix(listener)?
         .handle(handle)
         .accept_error_handler(|_, _| {});
@@ -349,10 +329,8 @@ pub async fn serve_unix(
         .http_builder()
         .http1()
         .header_read_timeout(limits.keep_alive_idle());
-    let served = server
+    server
         .acceptor(Guarded::new(conns))
         .serve(router.into_make_service())
-        .await;
-    reaper.abort();
-    served
+        .await
 }

@@ -144,6 +144,8 @@ pub struct Connections {
     idle_closed: AtomicU64,
     /// Since the epoch (ms): when the last warning went to the log.
     warned_ms: AtomicU64,
+    /// Its reaper runs (one per registry, on the runtime that started it).
+    reaping: AtomicBool,
 }
 
 impl Connections {
@@ -160,6 +162,7 @@ impl Connections {
             head_timeouts: AtomicU64::new(0),
             idle_closed: AtomicU64::new(0),
             warned_ms: AtomicU64::new(u64::MAX),
+            reaping: AtomicBool::new(false),
         })
     }
 
@@ -237,15 +240,32 @@ impl Connections {
         lock(&self.open).remove(&state.id);
     }
 
+    /// Starts the reaper on the current runtime, unless it runs already:
+    /// [`Connections::reap`] four times a second, for as long as the process.
+    pub fn start_reaper(self: &Arc<Self>, limits: super::ConnectionLimits) {
+        if self.reaping.swap(true, Ordering::AcqRel) {
+            return;
+        }
+        let conns = self.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_millis(250));
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                conns.reap(limits.request_head_timeout(), limits.keep_alive_idle());
+            }
+        });
+    }
+
     /// Closes the connections that overstayed: no complete first request
     /// head within `head`, or no request for `idle` (WebSockets are spared).
     pub fn reap(&self, head: Duration, idle: Duration) {
         let now_ms = self.now_ms();
         let idle_ms = idle.as_millis() as u64;
         let (mut heads, mut idles) = (0, 0);
-        // The table's lock is released before the warning reads the counts.
-        let open: Vec<Arc<ConnState>> = lock(&self.open).values().cloned().collect();
-        for c in &open {
+        // Under the table's lock (closing takes only each connection's own);
+        // it is released before the warning reads the counts.
+        for c in lock(&self.open).values() {
             if c.is_closed() || c.upgraded.load(Ordering::Acquire) || c.in_flight.load(Ordering::Acquire) > 0 {
                 continue;
             }

@@ -73,6 +73,20 @@ pub struct LinkStats {
     pub ack_window_periods: u64,
 }
 
+impl LinkStats {
+    /// The measured round trip in whole control periods (nearest; 0 before
+    /// one is measured): what the acknowledgement window and the holding
+    /// grace add to their configured periods.
+    pub fn round_trip_periods(&self, period_s: f64) -> usize {
+        round_trip_periods(std::time::Duration::from_micros(self.round_trip_us), period_s)
+    }
+}
+
+/// `round_trip` in whole periods of `period_s` (nearest).
+pub fn round_trip_periods(round_trip: std::time::Duration, period_s: f64) -> usize {
+    (round_trip.as_secs_f64() / period_s).round() as usize
+}
+
 /// How the link's datagrams are protected.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]

@@ -12,4 +12,4 @@ mod udp;
 pub use link::{JointState, LinkError, LinkSecurity, LinkStats, RobotLink, RobotStatus};
 pub use ros2::{MAX_TRAJECTORY_BYTES, Ros2Link, Ros2LinkConfig, Ros2Mode};
 pub use safety::{SafeLink, SafetyLimits};
-pub use udp::{UdpLink, UdpLinkOptions, fresh_nonce, set_receive_buffer};
+pub use udp::{UdpLink, UdpLinkOptions, fresh_nonce};

@@ -29,9 +29,6 @@ pub const SESSION_GRACE: Duration = Duration::from_millis(400);
 /// The longest round trip the protocol supports: a welcome later than this
 /// after its hello is stale, so no session opens over a slower path.
 pub const MAX_ROUND_TRIP: Duration = Duration::from_nanos(MAX_AGE_NS);
-/// The socket's receive buffer asked for: a burst of junk from anywhere
-/// must not fill it before the receiver thread drains it.
-const RECEIVE_BUFFER_BYTES: libc::c_int = 4 << 20;
 
 struct Latest {
     arrival: Instant,
@@ -113,7 +110,7 @@ impl UdpLink {
             .ok_or_else(|| LinkError::Io(format!("cannot resolve {peer}")))?;
         let socket = UdpSocket::bind(local).map_err(io)?;
         socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
-        set_receive_buffer(&socket, RECEIVE_BUFFER_BYTES);
+        crate::socket_options::set_receive_buffer(&socket);
         let shared = Arc::new(Mutex::new(Shared {
             session: Initiator::new(options.key.clone()),
             last_hello: None,
@@ -207,36 +204,16 @@ impl UdpLink {
 
     /// Periods a command may go unacknowledged: the configured
     /// `ack_periods` (the robot's own latency) plus the largest round trip
-    /// measured in this session, in periods (at most [`MAX_ROUND_TRIP`]'s).
+    /// measured in this session (at most [`MAX_ROUND_TRIP`]), in periods.
     fn ack_window(&self, round_trip: Option<Duration>) -> usize {
-        let rtt = round_trip.unwrap_or_default().min(MAX_ROUND_TRIP);
-        self.options.ack_periods + (rtt.as_secs_f64() / self.options.period_s).round() as usize
+        self.options.ack_periods
+            + super::link::round_trip_periods(round_trip.unwrap_or_default(), self.options.period_s)
     }
 
     /// The most commands kept in flight: the widest window, and one.
     fn max_in_flight(&self) -> usize {
         self.ack_window(Some(MAX_ROUND_TRIP)) + 1
     }
-}
-
-/// `SO_RCVBUF`, as far as the system allows (a refusal keeps its default).
-pub fn set_receive_buffer(socket: &UdpSocket, bytes: libc::c_int) {
-    #[cfg(unix)]
-    {
-        use std::os::fd::AsRawFd;
-        // SAFETY: a valid socket descriptor and an int of the size passed.
-        let _ = unsafe {
-            libc::setsockopt(
-                socket.as_raw_fd(),
-                libc::SOL_SOCKET,
-                libc::SO_RCVBUF,
-                (&bytes as *const libc::c_int).cast(),
-                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-            )
-        };
-    }
-    #[cfg(not(unix))]
-    let _ = (socket, bytes);
 }
 
 fn count(stats: &mut LinkStats, refusal: &Refusal) {
@@ -363,7 +340,9 @@ impl RobotLink for UdpLink {
         // The acknowledged command's round trip widens the window.
         let (arrival, ack_seq) = (latest.arrival, latest.ack_seq);
         if let Some(&(_, sent)) = self.in_flight.iter().find(|(seq, _)| *seq == ack_seq) {
-            let rtt = arrival.saturating_duration_since(sent);
+            // A stall longer than the protocol's round trip is no round
+            // trip: the window and the holding grace never grow past it.
+            let rtt = arrival.saturating_duration_since(sent).min(MAX_ROUND_TRIP);
             if s.round_trip.is_none_or(|r| rtt > r) {
                 s.round_trip = Some(rtt);
             }

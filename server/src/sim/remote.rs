@@ -287,7 +287,7 @@ pub fn serve_robot(
 ) -> std::io::Result<()> {
     let socket = UdpSocket::bind(bind)?;
     socket.set_nonblocking(true)?;
-    crate::robot::set_receive_buffer(&socket, 4 << 20);
+    crate::socket_options::set_receive_buffer(&socket);
     let mut natnet = match natnet {
         Some(config) => {
             let s = UdpSocket::bind(&config.bind)?;
@@ -299,7 +299,7 @@ pub fn serve_robot(
                 if let SocketAddr::V4(local) = s.local_addr()?
                     && !local.ip().is_unspecified()
                 {
-                    set_multicast_interface(&s, *local.ip())?;
+                    crate::socket_options::set_multicast_interface(&s, *local.ip())?;
                     if local.ip().is_loopback() {
                         s.set_multicast_ttl_v4(0)?;
                     }
@@ -410,27 +410,4 @@ pub fn serve_robot(
         }
     }
     Ok(())
-}
-
-/// `IP_MULTICAST_IF`: the interface multicast datagrams leave by.
-pub fn set_multicast_interface(socket: &UdpSocket, interface: std::net::Ipv4Addr) -> std::io::Result<()> {
-    use std::os::fd::AsRawFd;
-    let addr = libc::in_addr {
-        s_addr: u32::from_ne_bytes(interface.octets()),
-    };
-    // SAFETY: a valid socket descriptor, and an in_addr of the size passed.
-    let rc = unsafe {
-        libc::setsockopt(
-            socket.as_raw_fd(),
-            libc::IPPROTO_IP,
-            libc::IP_MULTICAST_IF,
-            (&addr as *const libc::in_addr).cast(),
-            std::mem::size_of::<libc::in_addr>() as libc::socklen_t,
-        )
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error())
-    }
 }

@@ -515,8 +515,7 @@ fn stream_trial(
     let settle_n = (options.settle_s / period).ceil() as usize;
     // A holding robot switches to tracking one round trip after the first
     // command: the grace counts from there.
-    let round_trip_periods = (link.stats().round_trip_us as f64 / 1e6 / period).ceil() as usize;
-    let grace = options.holding_grace_periods + round_trip_periods;
+    let grace = options.holding_grace_periods + link.stats().round_trip_periods(period);
     let approach = |i: usize| -> Vec<f64> {
         let s = minimum_jerk(i as f64 / approach_n as f64);
         start.iter().zip(first).map(|(a, b)| a + (b - a) * s).collect()

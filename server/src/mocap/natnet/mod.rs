@@ -359,7 +359,7 @@ impl NatNetClient {
             }
         };
         // A burst of junk must not fill the buffer before the thread drains it.
-        crate::robot::set_receive_buffer(&data, 4 << 20);
+        crate::socket_options::set_receive_buffer(&data);
         let mut threads = Vec::new();
         {
             let shared = shared.clone();
