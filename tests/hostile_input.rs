@@ -60,6 +60,19 @@ async fn every_bound_is_a_4xx_naming_the_field_and_nothing_is_stored() {
         (json!({"task": "glass", "patience": 0}), "patience"),
         (json!({"task": "glass", "patience": 5000}), "patience"),
         (json!({"task": "glass", "max_trials": 100000}), "max_trials"),
+        // Auto-approval bounds that bound nothing, or a misspelt one.
+        (
+            json!({"task": "glass", "auto_approve": {"max_change_rad": 1e308, "max_speed_rad_s": 3.0}}),
+            "auto_approve.max_change_rad",
+        ),
+        (
+            json!({"task": "glass", "auto_approve": {"max_change_rad": 0.5, "max_speed_rad_s": 1e308}}),
+            "auto_approve.max_speed_rad_s",
+        ),
+        (
+            json!({"task": "glass", "auto_approve": {"max_change_rad": 0.5, "max_speed_rad_s": 3.0, "max_speeed": 1}}),
+            "max_speeed",
+        ),
     ];
     for (body, needle) in cases {
         let (s, v) = call(&router, "POST", "/api/sessions", Some(OPERATOR), Some(body.clone())).await;

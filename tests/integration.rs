@@ -20,6 +20,7 @@ mod hostile_input;
 mod http_router;
 mod http_session;
 mod http_tuning;
+mod junk_flood;
 mod learning;
 mod link_check;
 mod link_replay;

@@ -238,9 +238,10 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
         StatusCode::TOO_MANY_REQUESTS
     );
     assert_eq!(attempt(ADA_PASSWORD, "10.0.0.10:2").await.0, StatusCode::OK);
-    // An unknown name is refused like a wrong password.
+    // An unknown name is refused like a wrong password (here a password
+    // typed one field too early).
     let mut r = Req::new("POST", "/api/login");
-    r.body = Some(json!({"name": "nobody", "password": "whatever it is"}));
+    r.body = Some(json!({"name": "Tr0ub4dor3", "password": "whatever it is"}));
     assert_eq!(r.send(&router).await.0, StatusCode::UNAUTHORIZED);
     // Bad input is a 422 naming the field, and not a failure.
     let mut r = Req::new("POST", "/api/login");
@@ -266,12 +267,58 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
     .await;
     let failed = failed();
     assert_eq!(failed.len(), expected, "{failed:?}");
+    let unknown = failed
+        .iter()
+        .find(|e| e.detail["reason"] == "no such user")
+        .expect("the unknown name's failure");
+    assert_eq!(unknown.actor, "unknown");
+    assert_eq!(
+        unknown.detail["name_sha256"].as_str().map(str::len),
+        Some(12),
+        "{unknown:?}"
+    );
+    let everything = serde_json::to_string(&console.journal_entries(None, 10_000).unwrap()).unwrap();
     assert!(
-        failed
-            .iter()
-            .any(|e| e.actor == "nobody" && e.detail["reason"] == "no such user")
+        !everything.to_lowercase().contains("tr0ub4dor3"),
+        "a name nobody has is never kept in clear"
     );
     assert!(failed.iter().any(|e| e.detail["address"] == "10.0.0.9"));
+}
+
+#[tokio::test]
+async fn guessing_behind_a_shared_address_does_not_lock_out_who_signs_in_there_even_after_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let _store = people(dir.path());
+    let attempt = |router: Router, name: &'static str, password: &'static str| async move {
+        let mut r = Req::new("POST", "/api/login");
+        r.peer = "192.0.2.1:4000";
+        r.body = Some(json!({"name": name, "password": password}));
+        r.send(&router).await.0
+    };
+    {
+        let console = console(dir.path());
+        let router = app(AppState::new(console.clone()));
+        assert_eq!(attempt(router, "ada", ADA_PASSWORD).await, StatusCode::OK);
+        tokio::task::spawn_blocking(move || console.shutdown(Duration::from_secs(5)))
+            .await
+            .unwrap();
+    }
+    // Another console on the same folder: what the journal says is known.
+    let console = console(dir.path());
+    let router = app(AppState::new(console.clone()));
+    for name in ["root", "admin", "ops", "lab", "test", "guest", "pi", "x"] {
+        attempt(router.clone(), name, "guess").await;
+    }
+    assert_eq!(
+        attempt(router.clone(), "vic", VIC_PASSWORD).await,
+        StatusCode::TOO_MANY_REQUESTS,
+        "vic never signed in from there: the address's wait holds"
+    );
+    assert_eq!(
+        attempt(router.clone(), "ada", ADA_PASSWORD).await,
+        StatusCode::OK,
+        "ada signed in from there before the restart"
+    );
 }
 
 /// Waits until `probe` says yes, or fails after `deadline`.
@@ -399,6 +446,130 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
     .await;
 }
 
+/// Whether `socket` is closed by the server within `deadline` (a close
+/// frame or the end of the stream); `Some(code)` of its close frame.
+async fn closed_within<S>(socket: &mut S, deadline: Duration) -> Option<Option<u16>>
+where
+    S: futures_util::Stream<
+            Item = Result<tokio_tungstenite::tungstenite::Message, tokio_tungstenite::tungstenite::Error>,
+        > + Unpin,
+{
+    tokio::time::timeout(deadline, async {
+        while let Some(Ok(m)) = futures_util::StreamExt::next(socket).await {
+            if let tokio_tungstenite::tungstenite::Message::Close(frame) = m {
+                return frame.map(|f| u16::from(f.code));
+            }
+        }
+        None
+    })
+    .await
+    .ok()
+}
+
+#[tokio::test]
+async fn a_socket_ends_with_its_own_credential_and_pings_count_against_foxglove_s_frame_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = people(dir.path());
+    let console = console(dir.path());
+    let router = app(AppState::new(console.clone()));
+    let base = spawn(console.clone()).await;
+    let ws_url = base.replace("http://", "ws://");
+    let open_with_token = |token: String| {
+        let ws_url = ws_url.clone();
+        async move {
+            let mut req = tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(format!(
+                "{ws_url}/api/ws"
+            ))
+            .unwrap();
+            req.headers_mut()
+                .insert("authorization", format!("Bearer {token}").parse().unwrap());
+            tokio_tungstenite::connect_async(req).await.unwrap().0
+        }
+    };
+    // A token removed and made again under the same name and role is
+    // another token: the old one's socket ends, the new one's stays.
+    let old = store.add_token("nightly", Role::Viewer).unwrap();
+    eventually(Duration::from_secs(5), "the token is known", async || {
+        call(&router, "GET", "/api/status", Some(&old), None).await.0 == StatusCode::OK
+    })
+    .await;
+    let mut old_socket = open_with_token(old.clone()).await;
+    store.remove_token("nightly").unwrap();
+    let new = store.add_token("nightly", Role::Viewer).unwrap();
+    eventually(Duration::from_secs(5), "the new token is known", async || {
+        call(&router, "GET", "/api/status", Some(&new), None).await.0 == StatusCode::OK
+    })
+    .await;
+    let mut new_socket = open_with_token(new.clone()).await;
+    assert!(
+        closed_within(&mut old_socket, Duration::from_secs(5)).await.is_some(),
+        "the old token's socket closes"
+    );
+    assert!(
+        closed_within(&mut new_socket, Duration::from_millis(2500))
+            .await
+            .is_none(),
+        "the new token's socket stays open"
+    );
+
+    // A socket opened from a sign-in ends when that sign-in does.
+    let (vic, vcsrf, _) = sign_in(&router, "vic", VIC_PASSWORD).await;
+    let ticket = |purpose: &'static str| {
+        let (router, vic, vcsrf) = (router.clone(), vic.clone(), vcsrf.clone());
+        async move {
+            let uri = format!("/api/ws-ticket?for={purpose}");
+            let mut r = Req::new("POST", &uri);
+            r.cookie = Some(&vic);
+            r.csrf = Some(&vcsrf);
+            r.origin = Some(SAME);
+            let (status, _, t) = r.send(&router).await;
+            assert_eq!(status, StatusCode::OK, "{t}");
+            t["ticket"].as_str().unwrap().to_string()
+        }
+    };
+    let fox = |ticket: String| {
+        let ws_url = ws_url.clone();
+        async move {
+            let mut req = tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(format!(
+                "{ws_url}/foxglove?ticket={ticket}"
+            ))
+            .unwrap();
+            req.headers_mut()
+                .insert("sec-websocket-protocol", "foxglove.websocket.v1".parse().unwrap());
+            tokio_tungstenite::connect_async(req).await.unwrap().0
+        }
+    };
+    let (mut events, _) =
+        tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={}", ticket("events").await))
+            .await
+            .unwrap();
+    let mut pinger = fox(ticket("foxglove").await).await;
+    // Pings are frames: 60 in a second close Foxglove's socket (policy).
+    for _ in 0..60 {
+        futures_util::SinkExt::send(
+            &mut pinger,
+            tokio_tungstenite::tungstenite::Message::Ping(vec![1u8].into()),
+        )
+        .await
+        .unwrap();
+    }
+    assert_eq!(
+        closed_within(&mut pinger, Duration::from_secs(5)).await,
+        Some(Some(1008)),
+        "60 pings in a second close the socket with 1008"
+    );
+    let mut r = Req::new("POST", "/api/logout");
+    r.cookie = Some(&vic);
+    r.csrf = Some(&vcsrf);
+    r.origin = Some(SAME);
+    let (status, _, body) = r.send(&router).await;
+    assert!(status.is_success(), "{status} {body}");
+    assert!(
+        closed_within(&mut events, Duration::from_secs(5)).await.is_some(),
+        "the signed-out person's socket closes"
+    );
+}
+
 #[tokio::test]
 async fn the_proxy_s_user_header_counts_only_from_a_trusted_address() {
     let dir = tempfile::tempdir().unwrap();
@@ -505,4 +676,73 @@ async fn behind_a_loopback_proxy_the_shared_secret_is_required_and_ranges_are_tr
         as_grace("11.0.0.1:4180", Some("proxy-secret-0123456789")).await.0,
         StatusCode::UNAUTHORIZED
     );
+}
+
+/// One HTTP/1.1 request over a Unix socket: the status and the JSON body.
+fn over_unix_socket(path: &std::path::Path, request: &str) -> (u16, Value) {
+    use std::io::{Read, Write};
+    let mut s = std::os::unix::net::UnixStream::connect(path).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    s.write_all(request.as_bytes()).unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out).unwrap();
+    let text = String::from_utf8_lossy(&out);
+    let status = text.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = text.split("\r\n\r\n").nth(1).unwrap_or("");
+    (status, serde_json::from_str(body).unwrap_or(Value::String(body.into())))
+}
+
+#[test]
+fn a_sign_on_proxy_on_the_unix_socket_is_trusted_and_nobody_on_tcp_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, socket) = (dir.path().join("data"), dir.path().join("console.sock"));
+    let urdf = common::repo().join("assets/humanoid/humanoid.urdf");
+    let text = std::fs::read_to_string(common::repo().join("config/humanoid.toml"))
+        .unwrap()
+        .replace("../assets/humanoid/humanoid.urdf", urdf.to_str().unwrap());
+    let config = common::write_temp(
+        dir.path(),
+        "proxied.toml",
+        &format!(
+            "{text}\n[server]\nunix_socket = {:?}\n[server.auth.users]\ngrace = \"operator\"\n",
+            socket.to_str().unwrap()
+        ),
+    );
+    let mut command = common::console_cli();
+    command
+        .args(["serve", "--bind", "127.0.0.1:0", "--config"])
+        .arg(&config)
+        .arg("--data-dir")
+        .arg(&data)
+        .env("ILC_OPERATOR_TOKEN", "unix-socket-operator-token")
+        .env("RUST_LOG", "error");
+    let served = common::process::serve(command);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !socket.exists() {
+        assert!(Instant::now() < deadline, "the Unix socket appears");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&socket).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o660, "only the owner and group may connect");
+    let request = |user: &str| {
+        format!("GET /api/status HTTP/1.1\r\nHost: localhost\r\nX-Forwarded-User: {user}\r\nConnection: close\r\n\r\n")
+    };
+    let (status, body) = over_unix_socket(&socket, &request("grace"));
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(body["caller"]["name"], "grace", "{body}");
+    assert_eq!(body["caller"]["role"], "operator", "{body}");
+    // A user the mapping does not know is refused, on the socket too.
+    assert_eq!(over_unix_socket(&socket, &request("mallory")).0, 403);
+    // The same header over TCP from this host is nobody's word.
+    let tcp = served.base.trim_start_matches("http://").to_string();
+    let mut s = std::net::TcpStream::connect(&tcp).unwrap();
+    {
+        use std::io::{Read, Write};
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        s.write_all(request("grace").as_bytes()).unwrap();
+        let mut out = String::new();
+        let _ = s.read_to_string(&mut out);
+        assert!(out.starts_with("HTTP/1.1 401"), "{out}");
+    }
 }

@@ -123,6 +123,23 @@ impl Logins {
         Some(l.clone())
     }
 
+    /// Whether the sign-in whose cookie hashes to `cookie_sha256` is still
+    /// live (an open socket of its page asks now and then, and counts as
+    /// activity: the absolute lifetime, a sign-out or a new password end it).
+    pub fn still_open(&self, cookie_sha256: &str, valid: impl Fn(&Login) -> bool) -> bool {
+        let now = Instant::now();
+        let mut open = self.lock();
+        let Some(l) = open.get_mut(cookie_sha256) else {
+            return false;
+        };
+        if !self.live(l, now) || !valid(l) {
+            open.remove(cookie_sha256);
+            return false;
+        }
+        l.last_seen = now;
+        true
+    }
+
     /// Ends one sign-in (sign-out).
     pub fn close(&self, cookie: &str) -> Option<Principal> {
         self.lock().remove(&sha256_hex(cookie)).map(|l| l.principal)

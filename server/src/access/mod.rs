@@ -22,6 +22,6 @@ pub use passwords::{
     MAX_PASSWORD_CHARS, MIN_PASSWORD_CHARS, PasswordError, hash_password, verify_nobody, verify_password,
 };
 pub use proxy::{Cidr, DEFAULT_SECRET_HEADER, MAX_PROXY_GROUPS, ProxyAuth, ProxyVerdict};
-pub use throttle::{FREE_FAILURES, SignInThrottle, prefix as address_prefix};
-pub use tickets::{Credential, MAX_TICKETS_PER_CALLER, TICKET_LIFETIME, TicketPurpose, Tickets};
+pub use throttle::{FREE_FAILURES, KNOWN_FOR, SignInThrottle, prefix as address_prefix};
+pub use tickets::{Credential, MAX_TICKETS_PER_CALLER, TICKET_LIFETIME, TicketPurpose, Tickets, Via};
 pub use tokens::{Principal, Role, TokenStore, generate_token, sha256_hex};

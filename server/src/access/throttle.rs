@@ -1,16 +1,24 @@
-//! Failed sign-ins slow down guessing: per name and per client address,
-//! after [`FREE_FAILURES`] failures each further one doubles the wait
-//! before the next try (1 s, 2 s, … up to [`MAX_WAIT`]). A success clears
-//! the name's count; failures are forgotten after [`FORGET_AFTER`] quiet.
+//! Failed sign-ins slow down guessing: after [`FREE_FAILURES`] failures
+//! each further one doubles the wait before the next try (1 s, 2 s, … up
+//! to [`MAX_WAIT`]); failures are forgotten after [`FORGET_AFTER`] quiet.
 //!
-//! A name's wait holds everywhere but at the addresses that name signed in
-//! from before: whoever guesses at a name cannot lock its owner out of the
-//! owner's usual machines, and rotating addresses gains a guesser nothing.
+//! What is counted depends on whether the name signed in from the address
+//! before (within [`KNOWN_FOR`], remembered across restarts through the
+//! journal):
+//! - a name at an address it never signed in from counts against the name
+//!   (everywhere but at its known addresses: a guesser cannot lock the
+//!   owner out of the owner's usual machines, and rotating addresses gains
+//!   nothing) and against the address (one host guessing many names);
+//! - a name at one of its known addresses counts against that pair only,
+//!   and the address's wait does not hold for it: a guesser behind a lab's
+//!   NAT does not lock out the colleagues who sign in there every day,
+//!   and guessing their names from there is still throttled, per name.
+//!
 //! IPv6 addresses count by their /64 (one host holds a whole prefix).
 
 use std::collections::HashMap;
 use std::net::IpAddr;
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 /// Failures allowed before any wait.
@@ -19,13 +27,17 @@ pub const FREE_FAILURES: u32 = 5;
 pub const MAX_WAIT: Duration = Duration::from_secs(15 * 60);
 /// A key without failures for this long starts afresh.
 pub const FORGET_AFTER: Duration = Duration::from_secs(60 * 60);
-/// Keys tracked at most (the quietest go first).
+/// A name's sign-in is remembered at its address this long.
+pub const KNOWN_FOR: Duration = Duration::from_secs(30 * 86_400);
+/// Keys tracked at most, and known pairs at most (the quietest go first).
 const MAX_KEYS: usize = 100_000;
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 enum Key {
     Name(String),
     Address(IpAddr),
+    /// A name at an address it signed in from before.
+    Pair(String, IpAddr),
 }
 
 struct Record {
@@ -34,20 +46,11 @@ struct Record {
     blocked_until: Option<Instant>,
 }
 
-/// A name's sign-ins are remembered per address this long…
-pub const KNOWN_FOR: Duration = Duration::from_secs(30 * 86_400);
-
 #[derive(Default)]
 pub struct SignInThrottle {
     keys: Mutex<HashMap<Key, Record>>,
     /// (name, address) pairs that signed in, and when last.
     known: Mutex<HashMap<(String, IpAddr), Instant>>,
-}
-
-fn keys(name: &str, address: Option<IpAddr>) -> Vec<Key> {
-    let mut k = vec![Key::Name(name.to_lowercase())];
-    k.extend(address.map(|a| Key::Address(prefix(a))));
-    k
 }
 
 /// An address as the throttle counts it: IPv4 whole, IPv6 by its /64.
@@ -61,27 +64,56 @@ pub fn prefix(a: IpAddr) -> IpAddr {
     }
 }
 
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Makes room for one more entry: the stale first, then the quietest.
+fn make_room<K: Clone + Eq + std::hash::Hash, V>(
+    map: &mut HashMap<K, V>,
+    stale: impl Fn(&V) -> bool,
+    age: impl Fn(&V) -> Instant,
+) {
+    if map.len() < MAX_KEYS {
+        return;
+    }
+    map.retain(|_, v| !stale(v));
+    if map.len() >= MAX_KEYS
+        && let Some(k) = map.iter().min_by_key(|(_, v)| age(v)).map(|(k, _)| k.clone())
+    {
+        map.remove(&k);
+    }
+}
+
 impl SignInThrottle {
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<Key, Record>> {
-        self.keys.lock().unwrap_or_else(|e| e.into_inner())
+    fn known(&self, name: &str, address: Option<IpAddr>, now: Instant) -> Option<IpAddr> {
+        let a = prefix(address?);
+        lock(&self.known)
+            .get(&(name.to_lowercase(), a))
+            .is_some_and(|at| now.duration_since(*at) < KNOWN_FOR)
+            .then_some(a)
+    }
+
+    /// What a try of `name` from `address` counts against.
+    fn keys(&self, name: &str, address: Option<IpAddr>, now: Instant) -> Vec<Key> {
+        let name = name.to_lowercase();
+        match self.known(&name, address, now) {
+            Some(a) => vec![Key::Pair(name, a)],
+            None => {
+                let mut k = vec![Key::Name(name)];
+                k.extend(address.map(|a| Key::Address(prefix(a))));
+                k
+            }
+        }
     }
 
     /// How long the caller must wait before trying `name` from `address`
     /// (`None`: try now).
     pub fn wait(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
         let now = Instant::now();
-        let map = self.lock();
-        // Where the name signed in before, its wait does not hold.
-        let known = address.is_some_and(|a| {
-            self.known
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .get(&(name.to_lowercase(), prefix(a)))
-                .is_some_and(|at| now.duration_since(*at) < KNOWN_FOR)
-        });
-        keys(name, address)
-            .iter()
-            .filter(|k| matches!(k, Key::Address(_)) || !known)
+        let keys = self.keys(name, address, now);
+        let map = lock(&self.keys);
+        keys.iter()
             .filter_map(|k| map.get(k)?.blocked_until)
             .filter(|until| *until > now)
             .map(|until| until - now)
@@ -91,17 +123,11 @@ impl SignInThrottle {
     /// Counts a failure; the wait it now imposes, if any.
     pub fn failed(&self, name: &str, address: Option<IpAddr>) -> Option<Duration> {
         let now = Instant::now();
-        let mut map = self.lock();
-        if map.len() >= MAX_KEYS {
-            map.retain(|_, r| now.duration_since(r.last) < FORGET_AFTER);
-            if map.len() >= MAX_KEYS
-                && let Some(k) = map.iter().min_by_key(|(_, r)| r.last).map(|(k, _)| k.clone())
-            {
-                map.remove(&k);
-            }
-        }
+        let keys = self.keys(name, address, now);
+        let mut map = lock(&self.keys);
+        make_room(&mut map, |r| now.duration_since(r.last) >= FORGET_AFTER, |r| r.last);
         let mut longest = None;
-        for k in keys(name, address) {
+        for k in keys {
             let r = map.entry(k).or_insert(Record {
                 failures: 0,
                 last: now,
@@ -121,21 +147,25 @@ impl SignInThrottle {
         longest
     }
 
-    /// A success: remembered for the name at this address (the counts
-    /// stay: a guesser elsewhere gains nothing from the owner's sign-in).
+    /// A success: remembered for the name at this address, and that pair's
+    /// count cleared (the name's and the address's stay: a guesser
+    /// elsewhere gains nothing from the owner's sign-in).
     pub fn succeeded(&self, name: &str, address: Option<IpAddr>) {
+        self.remember(name, address, Instant::now());
+        if let Some(a) = address {
+            lock(&self.keys).remove(&Key::Pair(name.to_lowercase(), prefix(a)));
+        }
+    }
+
+    /// A sign-in of `name` from `address` at `at` (a past one, read back
+    /// from the journal at start, or one now).
+    pub fn remember(&self, name: &str, address: Option<IpAddr>, at: Instant) {
         let Some(a) = address else { return };
         let now = Instant::now();
-        let mut known = self.known.lock().unwrap_or_else(|e| e.into_inner());
-        if known.len() >= MAX_KEYS {
-            known.retain(|_, at| now.duration_since(*at) < KNOWN_FOR);
-            if known.len() >= MAX_KEYS
-                && let Some(k) = known.iter().min_by_key(|(_, at)| **at).map(|(k, _)| k.clone())
-            {
-                known.remove(&k);
-            }
-        }
-        known.insert((name.to_lowercase(), prefix(a)), now);
+        let mut known = lock(&self.known);
+        make_room(&mut known, |at| now.duration_since(*at) >= KNOWN_FOR, |at| *at);
+        let slot = known.entry((name.to_lowercase(), prefix(a))).or_insert(at);
+        *slot = (*slot).max(at);
     }
 }
 
@@ -174,5 +204,45 @@ mod tests {
         }
         assert!(t.wait("dee", Some(v6b)).is_some(), "the same /64");
         assert!(t.wait("dee", Some("2001:db8:1:3::1".parse().unwrap())).is_none());
+    }
+
+    #[test]
+    fn a_guesser_behind_a_shared_address_does_not_lock_out_those_known_there() {
+        let t = SignInThrottle::default();
+        let nat: IpAddr = "192.0.2.1".parse().unwrap();
+        t.succeeded("ada", Some(nat));
+        // Someone behind the same NAT guesses names.
+        for name in ["root", "admin", "ops", "lab", "test", "x", "y", "z"] {
+            t.failed(name, Some(nat));
+        }
+        assert!(
+            t.wait("newcomer", Some(nat)).is_some(),
+            "unknown names wait at the address"
+        );
+        assert!(t.wait("ada", Some(nat)).is_none(), "ada signs in there every day");
+        // Guessing ada's password from there is throttled all the same…
+        for _ in 0..FREE_FAILURES {
+            assert_eq!(t.failed("ada", Some(nat)), None);
+        }
+        assert_eq!(t.failed("ada", Some(nat)), Some(Duration::from_secs(1)));
+        assert!(t.wait("ada", Some(nat)).is_some());
+        // …without locking ada out of her other known place.
+        let home: IpAddr = "198.51.100.4".parse().unwrap();
+        t.remember("ada", Some(home), Instant::now() - Duration::from_secs(86_400));
+        assert!(t.wait("ada", Some(home)).is_none());
+    }
+
+    #[test]
+    fn a_sign_in_too_long_ago_is_not_known() {
+        let t = SignInThrottle::default();
+        let a: IpAddr = "10.1.0.1".parse().unwrap();
+        let Some(long_ago) = Instant::now().checked_sub(KNOWN_FOR + Duration::from_secs(1)) else {
+            return; // a machine up for less than KNOWN_FOR cannot express it
+        };
+        t.remember("ada", Some(a), long_ago);
+        for _ in 0..=FREE_FAILURES {
+            t.failed("bob", Some(a));
+        }
+        assert!(t.wait("ada", Some(a)).is_some());
     }
 }

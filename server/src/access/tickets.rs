@@ -31,11 +31,33 @@ pub enum TicketPurpose {
 /// against again.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Credential {
-    /// A bearer token (configured, environment, generated or `token add`).
-    Token,
-    /// A sign-in made under this password generation.
-    SignIn { generation: i64 },
+    /// A bearer token (configured, environment, generated or `token add`),
+    /// by its SHA-256: a token removed and added again under the same name
+    /// is another token, and the old one's sockets end.
+    Token { sha256: String },
+    /// A sign-in: its cookie's SHA-256 (the socket ends with the sign-in:
+    /// signed out, past its lifetime) and the password generation.
+    SignIn { cookie_sha256: String, generation: i64 },
     /// A sign-on proxy's header.
+    Proxy,
+}
+
+impl Credential {
+    /// By what kind of credential.
+    pub fn via(&self) -> Via {
+        match self {
+            Credential::Token { .. } => Via::Token,
+            Credential::SignIn { .. } => Via::SignIn,
+            Credential::Proxy => Via::Proxy,
+        }
+    }
+}
+
+/// By what a caller was recognised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Via {
+    Token,
+    SignIn,
     Proxy,
 }
 
@@ -99,6 +121,12 @@ impl Tickets {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    impl Credential {
+        fn token() -> Credential {
+            Credential::Token { sha256: "t".into() }
+        }
+    }
     use crate::access::Role;
 
     #[test]
@@ -108,35 +136,38 @@ mod tests {
             name: "v".into(),
             role: Role::Viewer,
         };
-        let k = t.issue(&p, Credential::Token, TicketPurpose::Events);
+        let k = t.issue(&p, Credential::token(), TicketPurpose::Events);
         assert_eq!(
             t.redeem(&k, TicketPurpose::Events),
-            Some((p.clone(), Credential::Token))
+            Some((p.clone(), Credential::token()))
         );
         assert_eq!(t.redeem(&k, TicketPurpose::Events), None);
         assert_eq!(t.redeem("made-up", TicketPurpose::Events), None);
         // A Foxglove ticket opens Foxglove only; an events ticket both.
-        let f = t.issue(&p, Credential::Token, TicketPurpose::Foxglove);
+        let f = t.issue(&p, Credential::token(), TicketPurpose::Foxglove);
         assert_eq!(t.redeem(&f, TicketPurpose::Events), None);
-        let f = t.issue(&p, Credential::Token, TicketPurpose::Foxglove);
+        let f = t.issue(&p, Credential::token(), TicketPurpose::Foxglove);
         assert_eq!(
             t.redeem(&f, TicketPurpose::Foxglove),
-            Some((p.clone(), Credential::Token))
+            Some((p.clone(), Credential::token()))
         );
-        let e = t.issue(&p, Credential::Token, TicketPurpose::Events);
+        let e = t.issue(&p, Credential::token(), TicketPurpose::Events);
         assert_eq!(
             t.redeem(&e, TicketPurpose::Foxglove),
-            Some((p.clone(), Credential::Token))
+            Some((p.clone(), Credential::token()))
         );
         // One caller's flood evicts only its own.
         let other = Principal {
             name: "w".into(),
             role: Role::Viewer,
         };
-        let kept = t.issue(&other, Credential::Token, TicketPurpose::Events);
+        let kept = t.issue(&other, Credential::token(), TicketPurpose::Events);
         for _ in 0..2 * MAX_TICKETS_PER_CALLER {
-            t.issue(&p, Credential::Token, TicketPurpose::Events);
+            t.issue(&p, Credential::token(), TicketPurpose::Events);
         }
-        assert_eq!(t.redeem(&kept, TicketPurpose::Events), Some((other, Credential::Token)));
+        assert_eq!(
+            t.redeem(&kept, TicketPurpose::Events),
+            Some((other, Credential::token()))
+        );
     }
 }

@@ -60,9 +60,9 @@ impl TokenStore {
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
-    /// Whether some token stands for `p`.
-    pub fn has(&self, p: &Principal) -> bool {
-        self.entries.iter().any(|(_, q)| q == p)
+    /// Whether the token with this SHA-256 still stands for `p`.
+    pub fn has(&self, sha256: &str, p: &Principal) -> bool {
+        self.entries.iter().any(|(h, q)| h == sha256 && q == p)
     }
     /// The caller behind `token`, comparing hashes in constant time.
     pub fn authenticate(&self, token: &str) -> Option<Principal> {

@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use crate::access::{
     ControlLease, Credential, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
-    SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, verify_nobody,
-    verify_password,
+    SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, sha256_hex,
+    verify_nobody, verify_password,
 };
 use crate::accounts::AccountStore;
 use crate::error::ConsoleError;
@@ -60,14 +60,6 @@ pub struct Credentials<'a> {
     pub peer: Option<IpAddr>,
     /// Arrived on the console's Unix socket (the proxy's, by file permissions).
     pub unix_socket: bool,
-}
-
-/// By what a caller was recognised.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Via {
-    Token,
-    SignIn,
-    Proxy,
 }
 
 /// Options of the people side of access.
@@ -226,24 +218,62 @@ impl Access {
         Ok(self)
     }
 
+    /// The sign-ins of the last [`crate::access::KNOWN_FOR`], read back
+    /// from the journal: who signed in where before a restart is still
+    /// known there to the throttle.
+    pub fn remember_sign_ins(&self, journal: &crate::journal::Journal) -> Result<usize> {
+        let page = crate::journal::Page {
+            limit: 100_000,
+            newest_first: true,
+            before: None,
+        };
+        let rows = journal.page(None, Some(EntryKind::SignedIn), page)?;
+        let (now, now_s) = (Instant::now(), crate::clock::unix_s_now());
+        let mut n = 0;
+        for row in rows {
+            let ago = Duration::try_from_secs_f64(now_s - row.at_unix_s).unwrap_or_default();
+            let (Some(at), Some(address)) = (
+                now.checked_sub(ago).filter(|_| ago < crate::access::KNOWN_FOR),
+                row.detail["address"].as_str().and_then(|a| a.parse::<IpAddr>().ok()),
+            ) else {
+                continue;
+            };
+            self.throttle.remember(&row.actor, Some(address), at);
+            n += 1;
+        }
+        Ok(n)
+    }
+
     fn directory(&self) -> Arc<Directory> {
         self.directory.read().unwrap_or_else(|e| e.into_inner()).clone()
     }
 
-    pub fn authenticate(&self, token: &str) -> Option<Principal> {
-        self.tokens
+    /// The caller behind a bearer token, and the token as a socket's
+    /// credential.
+    pub fn authenticate(&self, token: &str) -> Option<(Principal, Credential)> {
+        let p = self
+            .tokens
             .authenticate(token)
-            .or_else(|| self.directory().tokens.authenticate(token))
+            .or_else(|| self.directory().tokens.authenticate(token))?;
+        Some((
+            p,
+            Credential::Token {
+                sha256: sha256_hex(token),
+            },
+        ))
     }
 
     /// The caller of a request: a bearer token, a sign-on proxy's header
     /// (from a trusted address only), or a sign-in cookie, whose writes
     /// also need the CSRF token and a same-origin `Origin`.
-    pub fn identify(&self, c: &Credentials<'_>, header: impl Fn(&str) -> Option<String>) -> Result<(Principal, Via)> {
+    pub fn identify(
+        &self,
+        c: &Credentials<'_>,
+        header: impl Fn(&str) -> Option<String>,
+    ) -> Result<(Principal, Credential)> {
         if let Some(token) = c.bearer {
             return self
                 .authenticate(token)
-                .map(|p| (p, Via::Token))
                 .ok_or_else(|| ConsoleError::Unauthenticated("the bearer token is not valid".into()));
         }
         match self.proxy.judge(c.peer, c.unix_socket, header) {
@@ -255,7 +285,7 @@ impl Access {
                         "a write through the sign-on proxy needs this console's Origin".into(),
                     ));
                 }
-                return Ok((p, Via::Proxy));
+                return Ok((p, Credential::Proxy));
             }
             ProxyVerdict::Refused(why) => return Err(ConsoleError::Forbidden(why)),
             ProxyVerdict::NotApplicable => {}
@@ -280,7 +310,11 @@ impl Access {
                 ));
             }
         }
-        Ok((login.principal, Via::SignIn))
+        let credential = Credential::SignIn {
+            cookie_sha256: sha256_hex(cookie),
+            generation: login.generation,
+        };
+        Ok((login.principal, credential))
     }
 
     /// The CSRF token of a live sign-in (the page reloaded).
@@ -341,14 +375,24 @@ impl Access {
             }
             _ => {
                 let wait = self.throttle.failed(name, peer);
-                let kept: String = name.chars().take(crate::access::MAX_NAME_CHARS).collect();
+                // A name nobody has is often a password typed one field too
+                // early: it is kept only as a short hash, which tells
+                // repeated tries apart and reveals nothing.
+                let (actor, name_sha256) = match user {
+                    Some(_) => (name.to_string(), None),
+                    None => (
+                        "unknown".to_string(),
+                        Some(sha256_hex(&name.to_lowercase())[..12].to_string()),
+                    ),
+                };
                 // Bounded like the audit log: per address, a burst then a rate.
                 let from = peer.map(crate::access::address_prefix);
                 if self.audit_allowed(&format!("sign-in failures from {from:?}")) {
-                    tracing::warn!(name = %kept, ?address, "sign-in failed");
-                    let entry = Entry::new(EntryKind::SignInFailed, kept).detail(serde_json::json!({
+                    tracing::warn!(name = %actor, ?name_sha256, ?address, "sign-in failed");
+                    let entry = Entry::new(EntryKind::SignInFailed, actor).detail(serde_json::json!({
                         "address": address,
                         "reason": if user.is_some() { "wrong password" } else { "no such user" },
+                        "name_sha256": name_sha256,
                         "wait_s": wait.map(|w| w.as_secs()),
                     }));
                     if !self.writer.later_audit(entry) {
@@ -384,11 +428,17 @@ impl Access {
     pub fn still_allowed(&self, p: &Principal, credential: &Credential) -> bool {
         let directory = self.directory();
         match credential {
-            Credential::Token => self.tokens.has(p) || directory.tokens.has(p),
-            Credential::SignIn { generation } => directory
-                .users
-                .get(&p.name)
-                .is_some_and(|u| u.role == p.role && u.generation == *generation),
+            Credential::Token { sha256 } => self.tokens.has(sha256, p) || directory.tokens.has(sha256, p),
+            Credential::SignIn {
+                cookie_sha256,
+                generation,
+            } => {
+                directory
+                    .users
+                    .get(&p.name)
+                    .is_some_and(|u| u.role == p.role && u.generation == *generation)
+                    && self.logins.still_open(cookie_sha256, |l| still_valid(&directory, l))
+            }
             Credential::Proxy => self.proxy.enabled(),
         }
     }
@@ -505,16 +555,9 @@ impl Access {
         self.lease.holder()
     }
 
-    /// A single-use WebSocket ticket for `p`.
-    pub fn ws_ticket(&self, p: &Principal, via: Via, purpose: TicketPurpose) -> String {
-        let credential = match via {
-            Via::Token => Credential::Token,
-            Via::Proxy => Credential::Proxy,
-            // The generation the sign-in was just checked against.
-            Via::SignIn => Credential::SignIn {
-                generation: self.directory().users.get(&p.name).map_or(i64::MIN, |u| u.generation),
-            },
-        };
+    /// A single-use WebSocket ticket for `p`, whose socket stands while
+    /// `credential` does.
+    pub fn ws_ticket(&self, p: &Principal, credential: Credential, purpose: TicketPurpose) -> String {
         self.tickets.issue(p, credential, purpose)
     }
 

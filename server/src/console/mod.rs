@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Via, Watch, Watching};
+pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Watch, Watching};
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use sessions::FloorView;
 pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
@@ -160,6 +160,7 @@ impl Console {
             events.clone(),
         )
         .with_accounts(&options.data_dir, options.access)?;
+        access.remember_sign_ins(&journal)?;
         Ok(Arc::new(Console {
             rate_hz: options.control_rate_hz,
             access,
@@ -195,12 +196,16 @@ impl Console {
 
     // ----- access -----
 
-    pub fn authenticate(&self, token: &str) -> Option<Principal> {
+    pub fn authenticate(&self, token: &str) -> Option<(Principal, crate::access::Credential)> {
         self.access.authenticate(token)
     }
 
     /// The caller of a request (token, proxy header or sign-in cookie).
-    pub fn identify(&self, c: &Credentials<'_>, header: impl Fn(&str) -> Option<String>) -> Result<(Principal, Via)> {
+    pub fn identify(
+        &self,
+        c: &Credentials<'_>,
+        header: impl Fn(&str) -> Option<String>,
+    ) -> Result<(Principal, crate::access::Credential)> {
         self.access.identify(c, header)
     }
 
@@ -264,8 +269,13 @@ impl Console {
         self.access.control_holder()
     }
 
-    pub fn ws_ticket(&self, p: &Principal, via: Via, purpose: crate::access::TicketPurpose) -> String {
-        self.access.ws_ticket(p, via, purpose)
+    pub fn ws_ticket(
+        &self,
+        p: &Principal,
+        credential: crate::access::Credential,
+        purpose: crate::access::TicketPurpose,
+    ) -> String {
+        self.access.ws_ticket(p, credential, purpose)
     }
 
     pub fn redeem_ticket(

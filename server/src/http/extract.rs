@@ -77,7 +77,7 @@ pub fn identify(
     headers: &HeaderMap,
     method: &axum::http::Method,
     extensions: &axum::http::Extensions,
-) -> Result<(Principal, crate::console::Via), ApiError> {
+) -> Result<(Principal, crate::access::Credential), ApiError> {
     use axum::http::Method;
     let credentials = crate::console::Credentials {
         bearer: bearer_of(headers),
@@ -196,7 +196,7 @@ impl FromRequestParts<AppState> for WsCaller {
         state
             .console
             .authenticate(&token)
-            .map(|p| WsCaller(p, crate::access::Credential::Token))
+            .map(|(p, c)| WsCaller(p, c))
             .ok_or_else(ApiError::unauthorized)
     }
 }

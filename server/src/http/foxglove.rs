@@ -198,7 +198,9 @@ async fn serve(
                 Err(RecvError::Closed) => return,
             },
             incoming = socket.recv() => {
-                if matches!(incoming, Some(Ok(Message::Text(_) | Message::Binary(_)))) {
+                // Every frame counts, pings and pongs too: each costs a
+                // reply or a wake-up as much as a subscribe does.
+                if matches!(incoming, Some(Ok(_))) {
                     if window.elapsed() > Duration::from_secs(1) {
                         (window, count) = (Instant::now(), 0);
                     }
@@ -206,7 +208,7 @@ async fn serve(
                     if count > MAX_INCOMING_PER_S {
                         let close = axum::extract::ws::CloseFrame {
                             code: axum::extract::ws::close_code::POLICY,
-                            reason: "more than 50 messages per second".into(),
+                            reason: "more than 50 frames per second".into(),
                         };
                         send(&mut socket, Message::Close(Some(close))).await;
                         return;

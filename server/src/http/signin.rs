@@ -16,8 +16,8 @@ use super::error::ApiError;
 use super::extract::{Body, Peer, cookie, identify, origin_or_none_allowed};
 use super::responses::{Malformed, Unauthorized};
 use super::routes::blocking;
+use crate::access::Via;
 use crate::access::{MAX_NAME_CHARS, MAX_PASSWORD_CHARS, Principal, valid_name};
-use crate::console::Via;
 
 /// `POST /api/login`.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -170,14 +170,14 @@ pub async fn me(
     extensions: axum::http::Extensions,
 ) -> Result<Response, ApiError> {
     let (user, via) = identify(&s, &headers, &axum::http::Method::GET, &extensions)?;
-    let csrf_token = match via {
+    let csrf_token = match via.via() {
         Via::SignIn => cookie(&headers, s.cookie_name())
             .and_then(|c| s.console.sign_in_csrf(c))
             .map(|(_, csrf)| csrf),
         Via::Token | Via::Proxy => None,
     };
     let mut r = Json(MeBody {
-        via: match via {
+        via: match via.via() {
             Via::Token => "token",
             Via::SignIn => "sign_in",
             Via::Proxy => "proxy",

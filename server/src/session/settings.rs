@@ -49,17 +49,27 @@ fn default_floor_factor() -> f64 {
     ilc_core::ilc::FloorTarget::DEFAULT_FACTOR
 }
 
+/// Bounds within which a plan is approved without an operator.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct AutoApprove {
-    /// Largest allowed change of any joint from the previous command (rad).
-    #[schema(exclusive_minimum = 0.0)]
+    /// Largest allowed change of any joint from the previous command (rad),
+    /// in (0, [`AutoApprove::MAX_CHANGE_RAD`]].
+    #[schema(exclusive_minimum = 0.0, maximum = 3.0)]
     pub max_change_rad: f64,
-    /// Largest allowed joint speed in the command (rad/s).
-    #[schema(exclusive_minimum = 0.0)]
+    /// Largest allowed joint speed in the command (rad/s), in
+    /// (0, [`AutoApprove::MAX_SPEED_RAD_S`]].
+    #[schema(exclusive_minimum = 0.0, maximum = 50.0)]
     pub max_speed_rad_s: f64,
 }
 
 impl AutoApprove {
+    /// The largest bound on a joint's change: nearly half a turn (beyond
+    /// it, a bound no longer bounds anything).
+    pub const MAX_CHANGE_RAD: f64 = 3.0;
+    /// The largest bound on a joint's speed (no arm joint runs faster).
+    pub const MAX_SPEED_RAD_S: f64 = 50.0;
+
     /// Whether `preview` stays within the bounds: every sample solved, no
     /// joint faster, none changed more from the previous command (the
     /// first trial has none, so it is never approved automatically).
@@ -234,10 +244,27 @@ pub fn validate_spec(spec: &SettingsSpec, rate_hz: f64, samples: usize) -> Resul
             format!("must be between 1 and {max}, got {}", spec.patience),
         ));
     }
-    if let Some(a) = spec.auto_approve
-        && !(a.max_change_rad > 0.0 && a.max_speed_rad_s > 0.0)
-    {
-        return Err(ConsoleError::invalid("auto_approve", "bounds must be > 0"));
+    if let Some(a) = spec.auto_approve {
+        if !(a.max_change_rad > 0.0 && a.max_change_rad <= AutoApprove::MAX_CHANGE_RAD) {
+            return Err(ConsoleError::invalid(
+                "auto_approve.max_change_rad",
+                format!(
+                    "must be in (0, {}], got {}",
+                    AutoApprove::MAX_CHANGE_RAD,
+                    a.max_change_rad
+                ),
+            ));
+        }
+        if !(a.max_speed_rad_s > 0.0 && a.max_speed_rad_s <= AutoApprove::MAX_SPEED_RAD_S) {
+            return Err(ConsoleError::invalid(
+                "auto_approve.max_speed_rad_s",
+                format!(
+                    "must be in (0, {}], got {}",
+                    AutoApprove::MAX_SPEED_RAD_S,
+                    a.max_speed_rad_s
+                ),
+            ));
+        }
     }
     if let Some(f) = spec.floor {
         if !(f.e_norm > 0.0 && f.e_norm < 1.0) {

@@ -104,11 +104,16 @@ impl TrialRunner {
     ) -> std::io::Result<TrialRunner> {
         let (tx, rx) = channel;
         let status = Arc::new(Mutex::new(status));
+        // Bookkeeping (files, learner, journal) runs on one thread started
+        // now: the control thread hands each record over a channel and is
+        // back at its heartbeat and e-stop duty at once, and no trial's
+        // record depends on a thread that could not be started later.
+        let finisher = Finisher::start()?;
         let handle = {
             let status = status.clone();
             std::thread::Builder::new()
                 .name("control".into())
-                .spawn(move || control_loop(hardware, interlock, exec, realtime, status, rx))?
+                .spawn(move || control_loop(hardware, interlock, exec, realtime, status, rx, finisher))?
         };
         Ok(TrialRunner {
             tx,
@@ -179,6 +184,7 @@ fn control_loop(
     realtime: RealtimeRequest,
     status: Arc<Mutex<HardwareStatus>>,
     rx: Receiver<Command>,
+    finisher: Finisher,
 ) {
     let rt = enter_realtime(&realtime);
     match &rt.fallback_reason {
@@ -204,7 +210,7 @@ fn control_loop(
         }
         match rx.recv_timeout(HEARTBEAT) {
             Ok(Command::Run(job)) => {
-                run_job(&mut hw, &interlock, &exec, &status, &mut held, *job);
+                run_job(&mut hw, &interlock, &exec, &status, &mut held, &finisher, *job);
                 // Trips seen during the trial were held by the trial itself.
                 handled_trips = interlock.trips();
             }
@@ -304,6 +310,7 @@ fn run_job(
     exec: &ExecOptions,
     status: &Mutex<HardwareStatus>,
     held: &mut Held,
+    finisher: &Finisher,
     job: TrialJob,
 ) {
     let TrialJob {
@@ -418,12 +425,32 @@ fn run_job(
     // while it settles.
     held.positions = record.measured_joints.last().cloned();
     held.since = Instant::now();
-    // Bookkeeping (files, learner, journal) runs on its own thread, so the
-    // control thread is back at its heartbeat and e-stop duty at once.
-    let spawned = std::thread::Builder::new()
-        .name("trial-finish".into())
-        .spawn(move || done(record));
-    if let Err(e) = spawned {
-        tracing::error!(error = %e, "cannot start the trial bookkeeping thread");
+    finisher.finish(done, record);
+}
+
+type Finish = (Box<dyn FnOnce(TrialRecord) + Send>, TrialRecord);
+
+/// The thread that finishes trials, in the order they ended.
+struct Finisher(Sender<Finish>);
+
+impl Finisher {
+    fn start() -> std::io::Result<Finisher> {
+        let (tx, rx) = std::sync::mpsc::channel::<Finish>();
+        std::thread::Builder::new().name("trial-finish".into()).spawn(move || {
+            for (done, record) in rx {
+                // A panic in one trial's bookkeeping leaves the next ones theirs.
+                if catch_unwind(AssertUnwindSafe(|| done(record))).is_err() {
+                    tracing::error!("a trial's bookkeeping panicked");
+                }
+            }
+        })?;
+        Ok(Finisher(tx))
+    }
+
+    /// Hands `record` to `done` on the finishing thread (never blocks).
+    fn finish(&self, done: Box<dyn FnOnce(TrialRecord) + Send>, record: TrialRecord) {
+        if self.0.send((done, record)).is_err() {
+            tracing::error!("the trial bookkeeping thread has ended: this trial's record is lost");
+        }
     }
 }

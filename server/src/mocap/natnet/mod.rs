@@ -215,6 +215,8 @@ pub struct NatNetClient {
     description: String,
     /// `(base_from_world, body_from_tool)`, as configured.
     registration: (Pose, Pose),
+    /// Where frames arrive (the command socket's address when unicast).
+    data_address: SocketAddr,
     pub version: Version,
 }
 
@@ -360,6 +362,7 @@ impl NatNetClient {
         };
         // A burst of junk must not fill the buffer before the thread drains it.
         crate::socket_options::set_receive_buffer(&data);
+        let data_address = data.local_addr().map_err(io)?;
         let mut threads = Vec::new();
         {
             let shared = shared.clone();
@@ -405,8 +408,14 @@ impl NatNetClient {
             rate_hz: config.rate_hz,
             registration: (config.registration(), config.body_from_tool.pose()),
             description: format!("natnet {version} {mode} from {server} ({})", info.app_name),
+            data_address,
             version,
         })
+    }
+
+    /// The local address frames arrive at.
+    pub fn data_address(&self) -> SocketAddr {
+        self.data_address
     }
 
     /// Frames received, datagrams that did not decode, and what was tolerated.
