@@ -13,6 +13,7 @@ mod cli_learn;
 mod core_fixtures;
 mod crash;
 mod data_folder;
+mod docs;
 mod fanout;
 mod faults;
 mod floor;

@@ -573,7 +573,7 @@ impl Drop for Process {
     }
 }
 
-/// The README's walk-through: `robot-sim --ros2` and `serve` with the
+/// docs/ros2.md's walk-through: `robot-sim --ros2` and `serve` with the
 /// example config, two processes talking ROS 2 only, and the console learns.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {

@@ -2,7 +2,7 @@
 # The fuzz smoke run: every cargo-fuzz target (fuzz/) for a bounded time
 # from its seeds, then every kept crash input (fuzz/regressions/) once.
 # Installs cargo-fuzz when missing; needs the nightly toolchain.
-#   FUZZ_SECONDS   time per target (default 20; the README's figures are 600)
+#   FUZZ_SECONDS   time per target (default 20; docs/benchmarks.md's figures are 600)
 set -euo pipefail
 cd "$(dirname "$0")/../../fuzz"
 seconds="${FUZZ_SECONDS:-20}"
