@@ -27,7 +27,13 @@
 //!    then e-stops over fresh TLS connections, against the same with
 //!    nobody watching.
 //!
-//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers|mix|remote` runs one part).
+//! 6. **E-stop under a connection flood.** `ilc-console serve` as its own
+//!    process under an open-file limit of 1,024 (soft and hard), with 2,000
+//!    idle and 200 slow-loris connections on each listener, reconnecting
+//!    whenever the console closes them: writing trials started and stopped
+//!    2.5 s in, the stop timed on both listeners, and the hold.
+//!
+//! `cargo bench --bench under_load` (`ILC_BENCH=jitter|estop|viewers|mix|remote|flood` runs one part).
 
 use std::path::Path;
 use std::process::{Child, Command};
@@ -47,6 +53,26 @@ use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 
 const OP: &str = "bench-operator";
+/// The served console's operator token (environment tokens have 16 characters at least).
+const FLOOD_OP: &str = "bench-flood-operator-token";
+
+#[allow(dead_code)]
+#[path = "../tests/common/flood.rs"]
+mod flood;
+#[allow(dead_code)]
+#[path = "../tests/common/process.rs"]
+mod process;
+
+/// The console's binary, as the tests' kit starts it.
+fn console_cli() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ilc-console"));
+    c.current_dir(repo());
+    c
+}
+
+fn repo() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
 const VIEW: &str = "bench-viewer";
 /// Viewer tokens for the viewers bench: 300 sockets in 64 per caller.
 const VIEWER_TOKENS: usize = 6;
@@ -140,15 +166,19 @@ fn estop_raw(addr: &str) -> (u16, f64) {
 }
 
 fn request_raw(addr: &str, line: &str) -> (u16, f64) {
+    request_raw_as(addr, line, OP)
+}
+
+fn request_raw_as(addr: &str, line: &str, token: &str) -> (u16, f64) {
     use std::io::{Read, Write};
-    let (addr, line) = (addr.to_string(), line.to_string());
+    let (addr, line, token) = (addr.to_string(), line.to_string(), token.to_string());
     std::thread::spawn(move || {
         let t = Instant::now();
         let mut s = std::net::TcpStream::connect(&addr).unwrap();
         s.set_nodelay(true).unwrap();
         write!(
             s,
-            "{line} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {OP}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+            "{line} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
         )
         .unwrap();
         let mut buf = [0u8; 12];
@@ -394,6 +424,9 @@ fn main() {
         // The same e-stop with nobody watching, then with 50 + 50 watchers.
         remote_watchers(config, 0, 0);
         remote_watchers(config, 50, 50);
+    }
+    if part.is_empty() || part == "flood" {
+        estop_under_a_flood();
     }
     if part.is_empty() || part == "viewers" {
         for hogs in [false, true] {
@@ -958,4 +991,142 @@ fn remote_watchers(config: &Path, foxglove_clients: usize, viewers: usize) {
         );
         drop(stalled);
     });
+}
+
+/// Part 6: the e-stop with both listeners flooded (see the file's head).
+fn estop_under_a_flood() {
+    const IDLE: usize = 2000;
+    const SLOW: usize = 200;
+    const ROUNDS: usize = 6;
+    let own = process::raise_own_open_files();
+    assert!(
+        own as usize > 2 * (IDLE + SLOW) + 512,
+        "the bench needs more descriptors: {own}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut command = process::serve_command(dir.path(), FLOOD_OP);
+    process::limit_open_files(&mut command, 1024);
+    let served = process::serve(command);
+    let (base, estop_url) = (served.base.clone(), served.estop.clone());
+    let (main_addr, estop_addr) = (flood::host_port(&base), flood::host_port(&estop_url));
+    let rt = client_runtime();
+    rt.block_on(async {
+        let http = reqwest::Client::new();
+        let call = |method: &'static str, path: String, body: Option<Value>| {
+            let (http, base) = (http.clone(), base.clone());
+            async move {
+                let mut req = http.request(method.parse().unwrap(), format!("{base}{path}")).bearer_auth(FLOOD_OP);
+                if let Some(b) = body {
+                    req = req.json(&b);
+                }
+                let resp = req.send().await.unwrap();
+                let s = resp.status().as_u16();
+                (s, resp.json::<Value>().await.unwrap_or(Value::Null))
+            }
+        };
+        assert_eq!(call("POST", "/api/control/take".into(), None).await.0, 200);
+        let (s, session) = call("POST", "/api/sessions".into(), Some(json!({"task": "lemniscate"}))).await;
+        assert_eq!(s, 201, "{session}");
+        let id = session["id"].as_u64().unwrap();
+        // The flood, from a runtime of its own.
+        let flood_rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .unwrap();
+        let stop_flood = Arc::new(AtomicBool::new(false));
+        for addr in [main_addr.clone(), estop_addr.clone()] {
+            for _ in 0..IDLE {
+                flood_rt.spawn(flood::idle(addr.clone(), stop_flood.clone()));
+            }
+            for _ in 0..SLOW {
+                flood_rt.spawn(flood::slow_loris(addr.clone(), stop_flood.clone()));
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let (_, st) = call("GET", "/api/status".into(), None).await;
+            let full = st["connections"]["listeners"].as_array().is_some_and(|ls| {
+                ls.iter().all(|l| {
+                    l["open"].as_u64() >= Some(l["cap"].as_u64().unwrap_or(0) * 9 / 10)
+                        && l["accepted"].as_u64() >= Some((IDLE + SLOW) as u64)
+                })
+            });
+            if full {
+                break;
+            }
+            assert!(Instant::now() < deadline, "the flood did not fill the listeners: {st}");
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        let (mut own, mut main, mut hold_ms) = (Vec::new(), Vec::new(), Vec::new());
+        for round in 0..ROUNDS {
+            let (s, plan) = call("POST", format!("/api/sessions/{id}/plan"), None).await;
+            assert_eq!(s, 200, "{plan}");
+            let (s, v) = call(
+                "POST",
+                format!("/api/sessions/{id}/approve"),
+                Some(json!({"plan_id": plan["plan_id"]})),
+            )
+            .await;
+            assert_eq!(s, 202, "{v}");
+            tokio::time::sleep(Duration::from_millis(2500)).await;
+            // The trial's stop alternates between the listeners.
+            let a = if round % 2 == 0 { estop_addr.clone() } else { main_addr.clone() };
+            let (s, ms) = tokio::task::spawn_blocking(move || request_raw_as(&a, "POST /api/estop", FLOOD_OP))
+                .await
+                .unwrap();
+            assert_eq!(s, 200);
+            if round % 2 == 0 { own.push(ms) } else { main.push(ms) }
+            let deadline = Instant::now() + Duration::from_secs(60);
+            loop {
+                let (_, v) = call("GET", format!("/api/sessions/{id}"), None).await;
+                if v["state"] == "ready" {
+                    break;
+                }
+                assert!(Instant::now() < deadline, "the stopped trial did not end: {v}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            let (_, st) = call("GET", "/api/status".into(), None).await;
+            if let Some(h) = st["estop_to_hold_ms"].as_f64() {
+                hold_ms.push(h);
+            }
+            for k in 0..20u32 {
+                let a = if k.is_multiple_of(2) { estop_addr.clone() } else { main_addr.clone() };
+                let (_, ms) = tokio::task::spawn_blocking(move || request_raw_as(&a, "POST /api/estop", FLOOD_OP))
+                    .await
+                    .unwrap();
+                if k.is_multiple_of(2) { own.push(ms) } else { main.push(ms) }
+            }
+            let a = estop_addr.clone();
+            let (s, _) = tokio::task::spawn_blocking(move || request_raw_as(&a, "POST /api/estop/reset", FLOOD_OP))
+                .await
+                .unwrap();
+            assert_eq!(s, 200);
+        }
+        let (_, st) = call("GET", "/api/status".into(), None).await;
+        let counts: Vec<String> = st["connections"]["listeners"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| format!("{}: shed {}, head timeouts {}", l["listener"], l["shed"], l["head_timeouts"]))
+            .collect();
+        stop_flood.store(true, Ordering::Relaxed);
+        flood_rt.shutdown_background();
+        println!(
+            "e-stop under a connection flood ({IDLE} idle + {SLOW} slow-loris per listener, open-file limit 1024; {}): own listener p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}; main listener p50 {:.2} ms, p99 {:.2} ms, worst {:.2} ms over {}; request to hold during a trial: mean {:.2} ms, worst {:.2} ms over {} trials (period 8.33 ms)",
+            counts.join("; "),
+            percentile(&mut own.clone(), 0.5),
+            percentile(&mut own.clone(), 0.99),
+            percentile(&mut own.clone(), 1.0),
+            own.len(),
+            percentile(&mut main.clone(), 0.5),
+            percentile(&mut main.clone(), 0.99),
+            percentile(&mut main.clone(), 1.0),
+            main.len(),
+            hold_ms.iter().sum::<f64>() / hold_ms.len().max(1) as f64,
+            hold_ms.iter().cloned().fold(0.0, f64::max),
+            hold_ms.len(),
+        );
+    });
+    drop(served);
 }

@@ -11,10 +11,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use common::flood::{host_port, idle, slow_loris};
 use common::process::{Served, limit_open_files, raise_own_open_files, serve, serve_command};
 use serde_json::{Value, json};
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::TcpStream;
 
 const OPERATOR: &str = "listener-flood-operator-token";
 const IDLE: usize = 2000;
@@ -35,58 +34,6 @@ async fn call(http: &reqwest::Client, url: &str, method: &str, body: Option<Valu
     let resp = req.send().await.unwrap();
     let s = resp.status().as_u16();
     (s, resp.json().await.unwrap_or(Value::Null))
-}
-
-/// Holds a connection that sends nothing until the console closes it, and
-/// reconnects a second later while the flood lasts. Nothing here ever
-/// closes a connection: whatever goes, the console closed.
-async fn idle(addr: String, stop: Arc<AtomicBool>) {
-    while !stop.load(Ordering::Relaxed) {
-        if let Ok(mut s) = TcpStream::connect(&addr).await {
-            wait_closed(&mut s).await;
-        }
-        tokio::time::sleep(Duration::from_secs(1)).await;
-    }
-}
-
-async fn wait_closed(s: &mut TcpStream) {
-    let mut b = [0u8; 256];
-    while matches!(s.read(&mut b).await, Ok(n) if n > 0) {}
-}
-
-/// Sends a request head one byte a second while the flood lasts, holding
-/// the connection until the console closes it; reconnects a second later.
-async fn slow_loris(addr: String, stop: Arc<AtomicBool>) {
-    let head = b"POST /api/estop HTTP/1.1\r\nHost: x\r\nX-Slow: aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa";
-    while !stop.load(Ordering::Relaxed) {
-        if let Ok(s) = TcpStream::connect(&addr).await {
-            let (mut r, mut w) = s.into_split();
-            let writer = {
-                let stop = stop.clone();
-                async move {
-                    for b in head.iter().cycle() {
-                        if stop.load(Ordering::Relaxed) || w.write_all(&[*b]).await.is_err() {
-                            break;
-                        }
-                        tokio::time::sleep(Duration::from_secs(1)).await;
-                    }
-                    // Stopped writing: hold the connection open.
-                    std::future::pending::<()>().await;
-                }
-            };
-            let mut b = [0u8; 256];
-            let reader = async { while matches!(r.read(&mut b).await, Ok(n) if n > 0) {} };
-            tokio::select! {
-                _ = writer => {}
-                _ = reader => {}
-            }
-        }
-        tokio::time::sleep(Duration::from_secs(1)).await;
-    }
-}
-
-fn host_port(url: &str) -> String {
-    url.trim_start_matches("http://").split('/').next().unwrap().to_string()
 }
 
 fn p99(mut ms: Vec<f64>) -> f64 {
@@ -205,11 +152,11 @@ async fn a_flood_of_idle_and_slow_connections_cannot_take_the_stop_away() {
         "stops under the flood, p99 of {STOPS}: console listener {main_p99:.1} ms, e-stop listener {estop_p99:.1} ms"
     );
     println!("console {main_ms:.1?}\ne-stop {estop_ms:.1?}");
-    // The e-stop listener is the stop's own path (its own thread, above
-    // ordinary priority): 50 ms. The console's listener shares the main
-    // runtime and these two cores with the flood's own generator: twice that.
+    // 50 ms on both: the e-stop listener is the stop's own path (its own
+    // thread, above ordinary priority); the console's shares the main
+    // runtime, and these two cores with the flood's own generator.
     assert!(estop_p99 < 50.0, "e-stop listener: {estop_ms:?}");
-    assert!(main_p99 < 100.0, "console listener: {main_ms:?}");
+    assert!(main_p99 < 50.0, "console listener: {main_ms:?}");
 
     let (_, st) = call(&http, &format!("{base}/api/status"), "GET", None).await;
     assert_eq!(st["estop_latched"], true, "{st}");

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use ilc_console::config::{LoadedRobot, load_robot};
 
+pub mod flood;
 pub mod process;
 pub mod relay;
 
