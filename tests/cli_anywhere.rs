@@ -136,8 +136,8 @@ async fn serve_runs_outside_the_repository_and_keeps_data_in_the_platform_folder
     let mut data_line = None;
     while base.is_none() || data_line.is_none() {
         let l = rx.recv_timeout(Duration::from_secs(60)).expect("serve starts");
-        if let Some(rest) = l.strip_prefix("ILC console listening on ") {
-            base = Some(rest.trim_end_matches('/').to_string());
+        if let Some(("console", b)) = crate::common::process::listening(&l) {
+            base = Some(b);
         }
         if l.starts_with("sessions are stored in ") {
             data_line = Some(l);

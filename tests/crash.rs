@@ -50,8 +50,8 @@ fn start(data: &Path) -> Server {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(rest) = line.strip_prefix("ILC console listening on ") {
-                let _ = tx.send(rest.trim_end_matches('/').to_string());
+            if let Some(("console", base)) = crate::common::process::listening(&line) {
+                let _ = tx.send(base);
             }
         }
     });
@@ -352,8 +352,8 @@ async fn a_burst_of_large_plots_keeps_the_server_within_bounded_memory() {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(rest) = line.strip_prefix("ILC console listening on ") {
-                let _ = tx.send(rest.trim_end_matches('/').to_string());
+            if let Some(("console", base)) = crate::common::process::listening(&line) {
+                let _ = tx.send(base);
             }
         }
     });

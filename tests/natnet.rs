@@ -6,7 +6,8 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use ilc_console::mocap::MocapSource;
-use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
+use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
+use ilc_console::mocap::{Offset, UpAxis};
 use ilc_core::kinematics::pose_from_xyz_quat;
 use ilc_core::nalgebra::Vector3;
 use ilc_formats::natnet::{

@@ -473,7 +473,7 @@ fn jog(udp: &mut UdpLink, from: &[f64], target: &[f64], seconds: f64, seq: &mut 
 
 #[test]
 fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_poses() {
-    use ilc_console::mocap::natnet::{Offset, UpAxis};
+    use ilc_console::mocap::{Offset, UpAxis};
     use ilc_console::registration::{CaptureSettings, capture_held_pose, solve};
     use ilc_console::trial::RealTime;
     use ilc_core::kinematics::pose_error;
@@ -573,6 +573,7 @@ fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_pos
         up_axis: UpAxis::Y,
         ..NatNetConfig::rigid_body("", 0, 1)
     }
+    .placement()
     .registration();
     let found = NatNetConfig {
         base_from_world: Offset {
@@ -582,6 +583,7 @@ fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_pos
         up_axis: UpAxis::Y,
         ..NatNetConfig::rigid_body("", 0, 1)
     }
+    .placement()
     .registration();
     let e = pose_error(&hidden, &found);
     assert!(

@@ -618,8 +618,8 @@ async fn robot_sim_ros2_and_the_example_config_run_the_whole_loop_over_ros2() {
         let line = rx
             .recv_timeout(Duration::from_secs(60))
             .expect("serve prints its address");
-        if let Some(rest) = line.strip_prefix("ILC console listening on ") {
-            break rest.trim_end_matches('/').to_string();
+        if let Some(("console", b)) = crate::common::process::listening(&line) {
+            break b;
         }
         printed.push(line);
     };

@@ -117,11 +117,10 @@ fn start(dir: &Path, tls: &Path) -> Server {
         let line = lines
             .recv_timeout(deadline.saturating_duration_since(Instant::now()))
             .expect("the console prints both addresses within 60 s");
-        if let Some(rest) = line.strip_prefix("ILC console listening on ") {
-            base = Some(rest.trim_end_matches('/').replace("127.0.0.1", "localhost"));
-        }
-        if let Some(rest) = line.strip_prefix("e-stop listener (its own thread) on ") {
-            estop = Some(rest.replace("127.0.0.1", "localhost"));
+        match crate::common::process::listening(&line) {
+            Some(("console", b)) => base = Some(b.replace("127.0.0.1", "localhost")),
+            Some((_, e)) => estop = Some(e.replace("127.0.0.1", "localhost")),
+            None => {}
         }
     }
     Server {

@@ -60,5 +60,6 @@ pub mod ros2;
 pub mod session;
 pub mod sim;
 pub mod socket_options;
+pub mod sync;
 pub mod tls;
 pub mod trial;

@@ -16,9 +16,10 @@
 //!
 //! IPv6 addresses count by their /64 (one host holds a whole prefix).
 
+use crate::sync::lock;
 use std::collections::HashMap;
 use std::net::IpAddr;
-use std::sync::{Mutex, MutexGuard};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// Failures allowed before any wait.
@@ -62,10 +63,6 @@ pub fn prefix(a: IpAddr) -> IpAddr {
         },
         v4 => v4,
     }
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Makes room for one more entry: the stale first, then the quietest.

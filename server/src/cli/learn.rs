@@ -82,7 +82,7 @@ pub struct TrialFiles {
     joint_names: Vec<String>,
     reference: Arc<Vec<ilc_core::kinematics::Pose>>,
     period_s: f64,
-    error: Option<String>,
+    error: Option<crate::recording::RecordingError>,
 }
 
 impl TrialFiles {

@@ -13,8 +13,9 @@ use crate::config::{
 };
 use crate::console::{Console, ConsoleOptions, Hardware};
 use crate::http::{AppState, app};
-use crate::mocap::natnet::{NatNetClient, NatNetConfig, Offset, UpAxis};
+use crate::mocap::natnet::NatNetClient;
 use crate::mocap::{MocapSource, Ros2Mocap};
+use crate::mocap::{Offset, UpAxis};
 use crate::robot::{
     LinkSecurity, RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions,
 };
@@ -772,12 +773,7 @@ pub fn robot_sim(args: &RobotSimArgs) -> Result<()> {
                     "z" => UpAxis::Z,
                     other => return Err(format!("--natnet-up-axis must be `y` or `z`, not `{other}`").into()),
                 };
-                NatNetConfig {
-                    base_from_world: offset,
-                    up_axis,
-                    ..NatNetConfig::rigid_body("", 0, 1)
-                }
-                .registration()
+                up_axis.registration(&offset)
             },
             body_from_tool: six("--natnet-body-from-tool", args.natnet_body_from_tool.as_deref())?.pose(),
         }),

@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::net::IpAddr;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
 use crate::access::{
@@ -23,6 +23,7 @@ use crate::accounts::AccountStore;
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, JournalWriter};
+use crate::sync::lock;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -38,10 +39,6 @@ pub const MAX_CONCURRENT_SIGN_INS: usize = 4;
 /// How often the accounts on disk are looked at for changes (a removed
 /// user's sign-ins end within this).
 pub const ACCOUNTS_POLL: Duration = Duration::from_secs(1);
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// How a request says who it is, as the HTTP layer read it.
 #[derive(Debug, Clone, Default)]

@@ -79,7 +79,7 @@ pub struct ConsoleOptions {
     /// Where recordings are written (a test double can fail).
     pub open_recording: OpenRecording,
     /// The mocap world's vertical axis, for the registration's settings.
-    pub mocap_up_axis: crate::mocap::natnet::UpAxis,
+    pub mocap_up_axis: crate::mocap::UpAxis,
     /// Pages that may open the WebSocket (`scheme://host[:port]`); empty:
     /// the console's own host.
     pub allowed_origins: Vec<String>,

@@ -2,17 +2,14 @@
 //! registration (at most [`MAX_POSES`]) and the solve over them. Its one
 //! lock guards the list and is never held during a capture or a solve.
 
-use std::sync::{Mutex, MutexGuard};
+use std::sync::Mutex;
 
 use ilc_core::registration::HeldPose;
 
 use crate::error::ConsoleError;
-use crate::mocap::natnet::UpAxis;
+use crate::mocap::UpAxis;
 use crate::registration::{MAX_POSES, RegistrationView};
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
+use crate::sync::lock;
 
 pub struct Registration {
     poses: Mutex<Vec<HeldPose>>,

@@ -2,9 +2,10 @@
 //! first plot and kept warm. Its lock is held while the device is created
 //! (once) and to clone the handle; rendering runs outside it.
 
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 
 use crate::error::ConsoleError;
+use crate::sync::lock;
 
 type Slot = Option<Result<Arc<ilc_plot::Renderer>, String>>;
 
@@ -12,10 +13,6 @@ type Slot = Option<Result<Arc<ilc_plot::Renderer>, String>>;
 pub struct Renderer {
     /// `Err` says why this machine has none.
     slot: Mutex<Slot>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl Renderer {

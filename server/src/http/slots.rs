@@ -3,12 +3,13 @@
 //! when the holder drops its [`Slot`]. Counted per process.
 
 use std::collections::HashMap;
-use std::sync::{Mutex, MutexGuard};
+use std::sync::Mutex;
 
 use axum::http::StatusCode;
 
 use super::error::ApiError;
 use crate::access::Principal;
+use crate::sync::lock;
 
 /// One kind of place and its bounds.
 pub struct Slots {
@@ -26,10 +27,6 @@ pub struct Slots {
 pub struct Slot {
     slots: &'static Slots,
     caller: String,
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl Slots {

@@ -7,10 +7,11 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use super::{Entry, Journal};
+use crate::sync::lock as guard;
 
 /// Entries waiting at most (both lanes).
 pub const MAX_QUEUED: usize = 10_000;
@@ -46,10 +47,6 @@ struct Shared {
     lanes: Mutex<Lanes>,
     wake: Condvar,
     dropped: AtomicU64,
-}
-
-fn guard<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// A handle on the writer thread; clones share it. The thread ends when the

@@ -1,9 +1,10 @@
 //! One listener's open connections: admission at the cap (shedding the
 //! oldest unauthenticated one), the timeouts, and the counters.
 
+use crate::sync::lock;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 use std::task::Waker;
 use std::time::{Duration, Instant};
 
@@ -44,10 +45,6 @@ pub struct ConnState {
     closed: AtomicBool,
     /// The read and the write side's wakers, woken by [`ConnState::close`].
     wakers: Mutex<[Option<Waker>; 2]>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl ConnState {

@@ -3,9 +3,11 @@
 
 mod align;
 pub mod natnet;
+mod placement;
 mod ros2;
 mod source;
 
 pub use align::{AlignedPoses, align_to_timeline};
+pub use placement::{Offset, Placement, UpAxis, y_up_turn};
 pub use ros2::{Ros2Mocap, Ros2MocapConfig};
 pub use source::{MocapError, MocapFrame, MocapHealth, MocapSource};

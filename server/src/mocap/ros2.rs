@@ -10,7 +10,7 @@ use ilc_core::kinematics::Pose;
 use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::Deserialize;
 
-use super::natnet::{Offset, UpAxis};
+use super::placement::{Offset, Placement, UpAxis};
 use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
 use crate::ros2::msgs::PoseStamped;
 use crate::ros2::{Participant, Qos, Reliability, StampClock, Subscription, TopicHealth};
@@ -46,6 +46,15 @@ pub struct Ros2MocapConfig {
 }
 
 impl Ros2MocapConfig {
+    /// Where the tool and the mocap world sit.
+    pub fn placement(&self) -> Placement {
+        Placement {
+            body_from_tool: self.body_from_tool.clone(),
+            base_from_world: self.base_from_world.clone(),
+            up_axis: self.up_axis,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         crate::ros2::dds_topic_name(&self.pose_topic).map_err(|e| format!("[server.mocap] pose_topic: {e}"))?;
         if !(self.rate_hz.is_finite() && (1.0..=2000.0).contains(&self.rate_hz)) {
@@ -122,8 +131,8 @@ impl Ros2Mocap {
                 stamps: StampClock::default(),
             }),
             rate_hz: config.rate_hz,
-            base_from_world: config.up_axis.registration(&config.base_from_world),
-            body_from_tool: config.body_from_tool.pose(),
+            base_from_world: config.placement().registration(),
+            body_from_tool: config.placement().body_from_tool.pose(),
             description: format!("ros2 {} ({})", config.pose_topic, participant.describe()),
         })
     }

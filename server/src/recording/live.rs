@@ -10,10 +10,11 @@
 //! at least every [`FLUSH_INTERVAL`], flushing and fsyncing the file, so a
 //! kill -9 loses at most the last second. Each sample brings the raw mocap
 //! frames of its period (`/mocap/raw`, capture and receive times), so the
-//! tool's poses survive a crash too: [`recover`] reads them back and the
+//! tool's poses survive a crash too: recovery reads them back and the
 //! interrupted trial is aligned from them. When the trial ends the learner's
 //! results (aligned poses, errors, metrics) are appended and the file gets
-//! its summary. A file left without a summary is repaired by [`recover`].
+//! its summary. A file left without a summary is repaired by
+//! [`super::recover`] (`recovery.rs`).
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -29,6 +30,7 @@ use ilc_core::nalgebra::Vector6;
 use mcap::records::MessageHeader;
 use serde_json::{Value, json};
 
+use super::RecordingError;
 use super::schemas::{self, error_json, frame, joints_json, link_transforms, pose_json, stamp};
 use crate::trial::{QueuedFrame, TrialRecord};
 
@@ -208,8 +210,8 @@ pub fn write_finished_trial(
     record: &TrialRecord,
     period_s: f64,
     tail: RecordingTail,
-) -> Result<(), String> {
-    let recording = LiveRecording::start(path, header, open_file()).map_err(|e| format!("{}: {e}", path.display()))?;
+) -> Result<(), RecordingError> {
+    let recording = LiveRecording::start(path, header, open_file()).map_err(|e| RecordingError::io(path, e))?;
     for (j, (commanded, measured)) in record.commanded.iter().zip(&record.measured_joints).enumerate() {
         recording.sample(&crate::trial::QueuedSample {
             index: j,
@@ -223,7 +225,7 @@ pub fn write_finished_trial(
             frames_cut: 0,
         });
     }
-    recording.finish(tail).map_err(|e| format!("{}: {e}", path.display()))
+    recording.finish(tail)
 }
 
 struct Sample {
@@ -259,7 +261,7 @@ pub struct LiveRecording {
     handoff: Arc<Handoff>,
     /// Carries the end of the trial (from the bookkeeping thread, not the control thread).
     tx: Option<Sender<Box<RecordingTail>>>,
-    handle: Option<std::thread::JoinHandle<Result<(), String>>>,
+    handle: Option<std::thread::JoinHandle<Result<(), RecordingError>>>,
     dropped: Arc<AtomicU64>,
     /// Mocap frames beyond the ring's per-sample bound, missing from `/mocap/raw`.
     frames_cut: AtomicU64,
@@ -283,9 +285,9 @@ impl LiveRecording {
             std::thread::Builder::new()
                 .name(format!("record-{}-{}", header.session_id, header.trial))
                 .spawn(move || {
-                    let r = record(&path, &header, open, &handoff, rx).map_err(|e| e.to_string());
+                    let r = record(&path, &header, open, &handoff, rx).map_err(|e| RecordingError::mcap(&path, e));
                     if let Err(e) = &r {
-                        *error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.clone());
+                        *error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
                     }
                     r
                 })?
@@ -345,7 +347,7 @@ impl LiveRecording {
     }
 
     /// Appends the trial's results and writes the summary; blocks until done.
-    pub fn finish(mut self, tail: RecordingTail) -> Result<(), String> {
+    pub fn finish(mut self, tail: RecordingTail) -> Result<(), RecordingError> {
         self.handoff.hand_over();
         let dropped = self.dropped();
         if dropped > 0 {
@@ -362,9 +364,11 @@ impl LiveRecording {
         self.join()
     }
 
-    fn join(&mut self) -> Result<(), String> {
+    fn join(&mut self) -> Result<(), RecordingError> {
         match self.handle.take() {
-            Some(h) => h.join().unwrap_or_else(|_| Err("the recorder thread panicked".into())),
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(RecordingError::Panicked(self.path.clone()))),
             None => Ok(()),
         }
     }
@@ -372,7 +376,7 @@ impl LiveRecording {
 
 impl Drop for LiveRecording {
     /// Without `finish` the file is left flushed but without a summary:
-    /// exactly what a crash leaves, and what [`recover`] repairs.
+    /// exactly what a crash leaves, and what [`super::recover`] repairs.
     fn drop(&mut self) {
         self.handoff.hand_over();
         self.tx.take();
@@ -629,196 +633,4 @@ fn write_tail<W: Write + Seek>(
             "samples": t.times_unix_ns.len(),
         }),
     )
-}
-
-/// What [`recover`] found in an unfinished recording.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Recovered {
-    pub messages: usize,
-    /// Per trial sample, in order: (log time ns, commanded, measured joints).
-    pub samples: Vec<(u64, Vec<f64>, Vec<f64>)>,
-    /// Each recovered sample's time (s) from the first one: the state's
-    /// arrival on the console's clock where the recording has it, else the
-    /// sample's nominal instant.
-    pub times_s: Vec<f64>,
-    /// The raw mocap frames kept, in capture order: (capture time on the
-    /// same timeline as `times_s`, the tool pose or `None` when untracked).
-    pub mocap_frames: Vec<(f64, Option<Pose>)>,
-    /// The file already had its summary; nothing was rewritten.
-    pub was_complete: bool,
-}
-
-/// A pose as [`pose_json`] writes it; `None` for null or anything non-finite.
-fn read_pose(v: &Value) -> Option<Pose> {
-    let n = |x: &Value| x.as_f64().filter(|x| x.is_finite());
-    let (p, q) = (&v["position"], &v["orientation"]);
-    let t = ilc_core::nalgebra::Translation3::new(n(&p["x"])?, n(&p["y"])?, n(&p["z"])?);
-    let r = ilc_core::nalgebra::Quaternion::new(n(&q["w"])?, n(&q["x"])?, n(&q["y"])?, n(&q["z"])?);
-    Some(Pose::from_parts(
-        t,
-        ilc_core::nalgebra::UnitQuaternion::from_quaternion(r),
-    ))
-}
-
-/// Reads back every message of a recording that a crash left without a
-/// summary, and rewrites it as a complete file (same channels, schemas and
-/// metadata) through a temporary file and an atomic rename.
-pub fn recover(path: &Path) -> Result<Recovered, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let complete = mcap::Summary::read(&bytes).ok().flatten().is_some();
-    let options = mcap::read::Options::IgnoreEndMagic.into();
-    let stream = mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| e.to_string())?;
-    let mut messages = Vec::new();
-    for m in stream {
-        match m {
-            Ok(m) => messages.push(m),
-            // The torn end of the file: everything before it is kept.
-            Err(_) => break,
-        }
-    }
-    let metadata = read_metadata(&bytes);
-    let mut commanded = BTreeMap::new();
-    let mut measured = BTreeMap::new();
-    let mut mocap_frames = Vec::new();
-    for m in &messages {
-        let topic = m.channel.topic.as_str();
-        if topic == MOCAP_TOPIC {
-            if let Ok(v) = serde_json::from_slice::<Value>(&m.data) {
-                mocap_frames.push((m.log_time, v["capture_time_s"].as_f64(), read_pose(&v["pose"])));
-            }
-            continue;
-        }
-        if topic != "/joints/commanded" && topic != "/joints/measured" {
-            continue;
-        }
-        let Ok(v) = serde_json::from_slice::<Value>(&m.data) else {
-            continue;
-        };
-        let (Some(index), Some(positions)) = (v["sample"].as_u64(), v["positions"].as_array()) else {
-            continue;
-        };
-        let q: Vec<f64> = positions.iter().filter_map(Value::as_f64).collect();
-        if topic == "/joints/commanded" {
-            commanded.insert(index as usize, (m.log_time, q));
-        } else {
-            measured.insert(index as usize, (v["time_s"].as_f64(), q));
-        }
-    }
-    // Only samples with both halves, contiguous from 0: what the learner could replay.
-    let mut samples = Vec::new();
-    let mut clock_s = Vec::new();
-    for (i, (ns, c)) in &commanded {
-        if *i != samples.len() {
-            break;
-        }
-        let Some((t, m)) = measured.get(i) else { break };
-        samples.push((*ns, c.clone(), m.clone()));
-        clock_s.push(*t);
-    }
-    // The console's clock where every sample and frame has it (recordings
-    // since it was written), else the nominal instants.
-    let on_clock = clock_s.iter().all(Option::is_some) && mocap_frames.iter().all(|f| f.1.is_some());
-    let (times_s, frames) = match (on_clock, clock_s.first().copied().flatten(), samples.first()) {
-        (true, Some(t0), _) => (
-            clock_s.iter().map(|t| t.unwrap_or(t0) - t0).collect(),
-            mocap_frames
-                .iter()
-                .map(|f| (f.1.unwrap_or(t0) - t0, f.2))
-                .collect::<Vec<_>>(),
-        ),
-        (_, _, first) => {
-            let ns0 = first.map_or(0, |s| s.0) as f64;
-            (
-                samples.iter().map(|s| (s.0 as f64 - ns0) / 1e9).collect(),
-                mocap_frames.iter().map(|f| ((f.0 as f64 - ns0) / 1e9, f.2)).collect(),
-            )
-        }
-    };
-    let mut mocap_frames: Vec<(f64, Option<Pose>)> = frames;
-    mocap_frames.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let found = Recovered {
-        messages: messages.len(),
-        samples,
-        times_s,
-        mocap_frames,
-        was_complete: complete,
-    };
-    if complete {
-        return Ok(found);
-    }
-    let tmp = path.with_extension("mcap.recovering");
-    {
-        let file = BufWriter::new(std::fs::File::create(&tmp).map_err(|e| e.to_string())?);
-        let mut w = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .profile("")
-            .library("ilc-console (recovered)")
-            .create(file)
-            .map_err(|e| e.to_string())?;
-        for md in metadata {
-            w.write_metadata(&md).map_err(|e| e.to_string())?;
-        }
-        for a in read_attachments(&bytes) {
-            w.attach(&a).map_err(|e| e.to_string())?;
-        }
-        let mut recovered = BTreeMap::new();
-        recovered.insert("recovered".to_string(), "true".to_string());
-        recovered.insert("messages".to_string(), messages.len().to_string());
-        w.write_metadata(&mcap::records::Metadata {
-            name: "recovery".into(),
-            metadata: recovered,
-        })
-        .map_err(|e| e.to_string())?;
-        for m in &messages {
-            w.write(m).map_err(|e| e.to_string())?;
-        }
-        w.finish().map_err(|e| e.to_string())?;
-        let mut file = w.into_inner();
-        file.flush().map_err(|e| e.to_string())?;
-        file.get_ref().sync_all().map_err(|e| e.to_string())?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
-    Ok(found)
-}
-
-/// Walks a (possibly torn) file's records in order, up to the tear.
-fn each_record(bytes: &[u8], mut f: impl FnMut(mcap::records::Record<'_>)) {
-    let Ok(reader) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
-    else {
-        return;
-    };
-    for record in reader {
-        match record {
-            Ok(r) => f(r),
-            Err(_) => break,
-        }
-    }
-}
-
-/// Attachments (the URDF) of a (possibly torn) file.
-fn read_attachments(bytes: &[u8]) -> Vec<mcap::Attachment<'static>> {
-    let mut out = Vec::new();
-    each_record(bytes, |r| {
-        if let mcap::records::Record::Attachment { header, data, .. } = r {
-            out.push(mcap::Attachment {
-                log_time: header.log_time,
-                create_time: header.create_time,
-                name: header.name,
-                media_type: header.media_type,
-                data: std::borrow::Cow::Owned(data.into_owned()),
-            });
-        }
-    });
-    out
-}
-
-/// Metadata records of a (possibly torn) file.
-pub(super) fn read_metadata(bytes: &[u8]) -> Vec<mcap::records::Metadata> {
-    let mut out = Vec::new();
-    each_record(bytes, |r| {
-        if let mcap::records::Record::Metadata(m) = r {
-            out.push(m);
-        }
-    });
-    out
 }

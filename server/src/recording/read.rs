@@ -82,7 +82,7 @@ pub fn read_trial(path: &Path) -> Result<RecordedTrial, ReadError> {
         source,
     };
     let stream = mcap::MessageStream::new(&bytes).map_err(not_mcap)?;
-    let metadata = super::live::read_metadata(&bytes)
+    let metadata = super::recovery::read_metadata(&bytes)
         .into_iter()
         .find(|m| m.name == "trial")
         .map(|m| m.metadata)

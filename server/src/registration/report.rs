@@ -1,11 +1,11 @@
 //! The solved registration as the operator sees it: the two transforms in
 //! the form `[server.mocap]` takes them, the residuals, and the TOML to paste.
 
-use ilc_core::kinematics::{Pose, pose_from_xyz_rpy};
+use ilc_core::kinematics::Pose;
 use ilc_core::registration::{HeldPose, RegistrationError, register};
 use serde::Serialize;
 
-use crate::mocap::natnet::UpAxis;
+use crate::mocap::{UpAxis, y_up_turn};
 
 /// A transform as the config writes it: metres and URDF roll-pitch-yaw (rad).
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
@@ -46,11 +46,6 @@ pub struct RegistrationReport {
     pub condition: f64,
     /// The `[server.mocap]` lines to paste.
     pub toml: String,
-}
-
-/// The turn `up_axis = "y"` applies before `base_from_world`.
-fn y_up_turn() -> Pose {
-    pose_from_xyz_rpy([0.0; 3], [std::f64::consts::FRAC_PI_2, 0.0, 0.0])
 }
 
 fn toml_array(v: &[f64; 3]) -> String {

@@ -13,7 +13,7 @@
 mod store;
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 
 pub use store::{ModelStore, ModelView, ModelsView};
 
@@ -23,6 +23,7 @@ use crate::config::LoadedRobot;
 use crate::error::ConsoleError;
 use crate::journal::{Entry, EntryKind, Journal};
 use crate::recording::write_atomic;
+use crate::sync::lock;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -32,10 +33,6 @@ pub const MAX_CALIBRATION_SESSIONS: usize = 16;
 /// [`CALIBRATION_SAMPLES_PER_TRIAL`]), so a calibration takes seconds.
 pub const MAX_CALIBRATION_TRIALS: usize = 64;
 pub const CALIBRATION_SAMPLES_PER_TRIAL: usize = 200;
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 pub struct Models {
     /// The robot config's own model: what `None` means.

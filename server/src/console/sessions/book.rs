@@ -518,7 +518,7 @@ impl TrialContext {
         }
         let rec = lock(&self.recording).take()?;
         match Arc::try_unwrap(rec) {
-            Ok(r) => r.finish(tail).err(),
+            Ok(r) => r.finish(tail).err().map(|e| e.to_string()),
             Err(_) => Some("the recording is still in use; it is closed when released".into()),
         }
     }

@@ -23,7 +23,7 @@ mod replay;
 mod restore;
 
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 
 pub use floor::FloorView;
 pub use lifecycle::AbortTarget;
@@ -36,12 +36,9 @@ use crate::foxglove::LiveFeed;
 use crate::journal::{Entry, EntryKind, Journal, JournalRow, Page};
 use crate::recording::{OpenRecording, SessionStore};
 use crate::session::{Manifest, RestoreFailure, SessionView};
+use crate::sync::lock;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// How a session's IK model is found from the id its manifest names.
 pub type ModelFor<'a> = &'a dyn Fn(Option<u32>) -> Result<Arc<LoadedRobot>>;

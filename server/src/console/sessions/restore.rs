@@ -127,7 +127,7 @@ impl Sessions {
         }
         let path = self.store.trial_mcap(manifest.id, f.trial);
         let recovered = if path.exists() {
-            recover(&path).map_err(ConsoleError::Storage)?
+            recover(&path)?
         } else {
             Recovered {
                 messages: 0,

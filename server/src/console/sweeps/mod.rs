@@ -9,7 +9,7 @@
 mod request;
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 pub use request::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
@@ -20,12 +20,9 @@ use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, Journal};
 use crate::learning::{SweepPlan, SweepState, load_task, recommend, run_sweep};
 use crate::sim::Scenario;
+use crate::sync::lock;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 struct SweepJob {
     view: SweepView,

@@ -1,11 +1,8 @@
 //! "A trial is on the robot or being booked": one at a time.
 
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use crate::sync::lock;
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 #[derive(Default)]
 pub struct Activity {

@@ -8,13 +8,14 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
 
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::hardware::{Hardware, HardwareStatus, jitter_summary};
 use super::interlock::Interlock;
 use crate::registration::{CaptureError, CaptureSettings, capture_held_pose};
 use crate::robot::RobotLink;
+use crate::sync::lock as guard;
 use crate::trial::{
     ExecOptions, Fault, LiveSample, RealtimeRequest, StopCause, StopRequest, TrialPlan, TrialRecord, enter_realtime,
     run_trial_into,
@@ -52,10 +53,6 @@ pub struct TrialRunner {
     tx: Sender<Command>,
     handle: Mutex<Option<std::thread::JoinHandle<()>>>,
     status: Arc<Mutex<HardwareStatus>>,
-}
-
-fn guard<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Sends hold and handles its failure once: logged as an error.

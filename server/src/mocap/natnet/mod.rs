@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use ilc_core::kinematics::{Pose, pose_from_xyz_quat, pose_from_xyz_rpy};
+use ilc_core::kinematics::{Pose, pose_from_xyz_quat};
 use ilc_core::markers::fit_rigid;
 use ilc_core::nalgebra::Vector3;
 use serde::Deserialize;
@@ -31,22 +31,8 @@ use ilc_formats::natnet::{
     encode_request_model_definitions, message_id,
 };
 
+use super::placement::{Offset, Placement, UpAxis};
 use super::source::{MocapError, MocapFrame, MocapHealth, MocapSource};
-
-#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
-#[serde(deny_unknown_fields)]
-pub struct Offset {
-    #[serde(default)]
-    pub xyz: [f64; 3],
-    #[serde(default)]
-    pub rpy: [f64; 3],
-}
-
-impl Offset {
-    pub fn pose(&self) -> Pose {
-        pose_from_xyz_rpy(self.xyz, self.rpy)
-    }
-}
 
 fn default_command_port() -> u16 {
     1510
@@ -128,27 +114,12 @@ impl NatNetConfig {
         }
     }
 
-    /// `base_from_world`, with the turn from a Y-up world first.
-    pub fn registration(&self) -> Pose {
-        self.up_axis.registration(&self.base_from_world)
-    }
-}
-
-/// `up_axis`: which axis of the mocap world points up.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum UpAxis {
-    Y,
-    #[default]
-    Z,
-}
-
-impl UpAxis {
-    /// `base_from_world` of a Z-up world, with the turn from this axis first.
-    pub fn registration(self, base_from_world: &Offset) -> Pose {
-        match self {
-            UpAxis::Z => base_from_world.pose(),
-            UpAxis::Y => base_from_world.pose() * pose_from_xyz_rpy([0.0; 3], [std::f64::consts::FRAC_PI_2, 0.0, 0.0]),
+    /// Where the tool and the mocap world sit.
+    pub fn placement(&self) -> Placement {
+        Placement {
+            body_from_tool: self.body_from_tool.clone(),
+            base_from_world: self.base_from_world.clone(),
+            up_axis: self.up_axis,
         }
     }
 }
@@ -328,7 +299,7 @@ impl NatNetClient {
         let convert = Converter {
             source,
             body_from_tool: config.body_from_tool.pose(),
-            base_from_world: config.registration(),
+            base_from_world: config.placement().registration(),
             clock_hz,
             version,
         };
@@ -406,7 +377,7 @@ impl NatNetClient {
             stop,
             threads,
             rate_hz: config.rate_hz,
-            registration: (config.registration(), config.body_from_tool.pose()),
+            registration: config.placement().poses(),
             description: format!("natnet {version} {mode} from {server} ({})", info.app_name),
             data_address,
             version,
