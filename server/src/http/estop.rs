@@ -29,8 +29,11 @@ pub fn router(state: AppState) -> Router {
         ..state
     };
     Router::new()
-        .route("/api/estop", post(routes::estop).options(preflight))
-        .route("/api/estop/reset", post(routes::reset_estop).options(preflight))
+        .route("/api/estop", post(routes::control::estop).options(preflight))
+        .route(
+            "/api/estop/reset",
+            post(routes::control::reset_estop).options(preflight),
+        )
         // Audited as on the main listener (the e-stop entry itself is the
         // console's, once per latch).
         .layer(axum::middleware::from_fn_with_state(state.clone(), super::audit))

@@ -4,7 +4,6 @@
 //! and shutdown. Every error leaves as one JSON shape with the right status.
 
 mod bodies;
-mod compare;
 mod downloads;
 mod error;
 pub mod estop;
@@ -13,9 +12,7 @@ mod foxglove;
 pub mod openapi;
 mod responses;
 mod routes;
-mod signin;
 mod slots;
-mod tuning;
 pub mod web;
 mod ws;
 
@@ -216,46 +213,52 @@ fn api() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(openapi::ApiDoc::openapi())
         .routes(routes!(web::index))
         .routes(routes!(openapi::document))
-        .routes(routes!(routes::status))
-        .routes(routes!(routes::robot))
-        .routes(routes!(routes::tasks))
-        .routes(routes!(routes::take_control))
-        .routes(routes!(routes::release_control))
-        .routes(routes!(routes::estop))
-        .routes(routes!(routes::reset_estop))
-        .routes(routes!(routes::list_sessions, routes::create_session))
-        .routes(routes!(routes::get_session))
-        .routes(routes!(routes::update_settings))
-        .routes(routes!(routes::plan))
-        .routes(routes!(routes::pending))
-        .routes(routes!(routes::approve))
-        .routes(routes!(routes::reject))
-        .routes(routes!(routes::abort))
-        .routes(routes!(routes::trials))
-        .routes(routes!(routes::trial_json))
-        .routes(routes!(routes::trial_csv))
-        .routes(routes!(routes::trial_mcap))
-        .routes(routes!(routes::plot_png))
-        .routes(routes!(routes::report_html))
-        .routes(routes!(routes::bundle_zip))
-        .routes(routes!(routes::journal))
-        .routes(routes!(routes::restore_failures))
-        .routes(routes!(routes::registration))
-        .routes(routes!(routes::capture_registration_pose, routes::clear_registration))
-        .routes(routes!(tuning::session_floor))
-        .routes(routes!(tuning::add_note))
-        .routes(routes!(tuning::models, tuning::calibrate))
-        .routes(routes!(tuning::set_active_model))
-        .routes(routes!(tuning::model_report))
-        .routes(routes!(compare::compare))
-        .routes(routes!(compare::convergence_png))
-        .routes(routes!(compare::report_html))
-        .routes(routes!(tuning::start_sweep))
-        .routes(routes!(tuning::sweep, tuning::cancel_sweep))
-        .routes(routes!(routes::ws_ticket))
-        .routes(routes!(signin::sign_in))
-        .routes(routes!(signin::sign_out))
-        .routes(routes!(signin::me))
+        .routes(routes!(routes::status::status))
+        .routes(routes!(routes::status::robot))
+        .routes(routes!(routes::status::tasks))
+        .routes(routes!(routes::control::take_control))
+        .routes(routes!(routes::control::release_control))
+        .routes(routes!(routes::control::estop))
+        .routes(routes!(routes::control::reset_estop))
+        .routes(routes!(
+            routes::sessions::list_sessions,
+            routes::sessions::create_session
+        ))
+        .routes(routes!(routes::sessions::get_session))
+        .routes(routes!(routes::sessions::update_settings))
+        .routes(routes!(routes::trials::plan))
+        .routes(routes!(routes::trials::pending))
+        .routes(routes!(routes::trials::approve))
+        .routes(routes!(routes::trials::reject))
+        .routes(routes!(routes::trials::abort))
+        .routes(routes!(routes::trials::trials))
+        .routes(routes!(routes::trial_data::trial_json))
+        .routes(routes!(routes::trial_data::trial_csv))
+        .routes(routes!(routes::trial_data::trial_mcap))
+        .routes(routes!(routes::plots::plot_png))
+        .routes(routes!(routes::reports::report_html))
+        .routes(routes!(routes::reports::bundle_zip))
+        .routes(routes!(routes::journal::journal))
+        .routes(routes!(routes::status::restore_failures))
+        .routes(routes!(routes::registration::registration))
+        .routes(routes!(
+            routes::registration::capture_registration_pose,
+            routes::registration::clear_registration
+        ))
+        .routes(routes!(routes::sessions::session_floor))
+        .routes(routes!(routes::sessions::add_note))
+        .routes(routes!(routes::models::models, routes::models::calibrate))
+        .routes(routes!(routes::models::set_active_model))
+        .routes(routes!(routes::models::model_report))
+        .routes(routes!(routes::compare::compare))
+        .routes(routes!(routes::compare::convergence_png))
+        .routes(routes!(routes::compare::report_html))
+        .routes(routes!(routes::sweeps::start_sweep))
+        .routes(routes!(routes::sweeps::sweep, routes::sweeps::cancel_sweep))
+        .routes(routes!(routes::access::ws_ticket))
+        .routes(routes!(routes::access::sign_in))
+        .routes(routes!(routes::access::sign_out))
+        .routes(routes!(routes::access::me))
         .routes(routes!(ws::upgrade))
         .routes(routes!(foxglove::upgrade))
 }

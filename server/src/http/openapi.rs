@@ -19,7 +19,7 @@ use super::{routes, web};
     ),
     // Every other route is declared once, in `http::api`.
     paths(web::file),
-    components(schemas(routes::PlotFile, web::WebFile, crate::journal::EntryKind)),
+    components(schemas(routes::plots::PlotFile, web::WebFile, crate::journal::EntryKind)),
     modifiers(&Bearer)
 )]
 pub struct ApiDoc;

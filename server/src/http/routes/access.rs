@@ -3,21 +3,22 @@
 //! CSRF token the page sends back on writes; `POST /api/logout` ends it;
 //! `GET /api/me` says who the caller is (and, for a sign-in, its CSRF
 //! token again, for a page that reloaded).
+//! `POST /api/ws-ticket` hands out the single-use tickets a WebSocket opens with.
 
+use super::ApiResult;
+use super::blocking;
+use crate::access::{MAX_NAME_CHARS, MAX_PASSWORD_CHARS, Principal, Via, valid_name};
+use crate::http::AppState;
+use crate::http::bodies::TicketBody;
+use crate::http::error::ApiError;
+use crate::http::extract::{Body, Peer, cookie, identify, origin_or_none_allowed};
+use crate::http::responses::{Malformed, Unauthorized};
 use axum::Json;
 use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
-
-use super::AppState;
-use super::error::ApiError;
-use super::extract::{Body, Peer, cookie, identify, origin_or_none_allowed};
-use super::responses::{Malformed, Unauthorized};
-use super::routes::blocking;
-use crate::access::Via;
-use crate::access::{MAX_NAME_CHARS, MAX_PASSWORD_CHARS, Principal, valid_name};
 
 /// `POST /api/login`.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -78,11 +79,11 @@ fn session_cookie(state: &AppState, value: &str, max_age_s: u64) -> HeaderValue 
     request_body = SignInBody,
     responses(
         (status = 200, description = "signed in", body = SignedInBody),
-        (status = 401, description = "wrong name or password", body = super::bodies::ErrorBody),
-        (status = 403, description = "the request came from another site's page", body = super::bodies::ErrorBody),
-        (status = 415, description = "the body is not application/json", body = super::bodies::ErrorBody),
-        (status = 422, description = "a field out of bounds", body = super::bodies::ErrorBody),
-        (status = 429, description = "too many failed sign-ins; see Retry-After", body = super::bodies::ErrorBody),
+        (status = 401, description = "wrong name or password", body = crate::http::bodies::ErrorBody),
+        (status = 403, description = "the request came from another site's page", body = crate::http::bodies::ErrorBody),
+        (status = 415, description = "the body is not application/json", body = crate::http::bodies::ErrorBody),
+        (status = 422, description = "a field out of bounds", body = crate::http::bodies::ErrorBody),
+        (status = 429, description = "too many failed sign-ins; see Retry-After", body = crate::http::bodies::ErrorBody),
         Malformed
     ),
     security(())
@@ -137,7 +138,7 @@ pub async fn sign_in(
     summary = "Sign out",
     responses(
         (status = 204, description = "signed out (or was not signed in); the cookie is cleared"),
-        (status = 403, description = "the request came from another site's page", body = super::bodies::ErrorBody)
+        (status = 403, description = "the request came from another site's page", body = crate::http::bodies::ErrorBody)
     ),
     security(())
 )]
@@ -191,4 +192,46 @@ pub async fn me(
     r.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(r)
+}
+
+/// `?for=` of `POST /api/ws-ticket`.
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
+pub struct TicketQuery {
+    /// `events` (default): `/api/ws` or `/foxglove`; `foxglove`: `/foxglove`
+    /// only (a link handed to Foxglove's app opens nothing else).
+    #[serde(rename = "for")]
+    #[param(rename = "for", inline)]
+    pub purpose: Option<crate::access::TicketPurpose>,
+}
+
+/// A single-use ticket for `GET /api/ws?ticket=…` or `/foxglove?ticket=…`, valid for 30 s.
+#[utoipa::path(
+    post,
+    path = "/api/ws-ticket", operation_id = "create_ws_ticket", tag = "events",
+    summary = "WebSocket ticket",
+    params(TicketQuery),
+    responses(
+        (status = 200, description = "a single-use WebSocket ticket valid for 30 s (a caller's 32 newest are kept)", body = TicketBody),
+        Malformed,
+        Unauthorized
+    ),
+    security(("bearer" = []))
+)]
+pub async fn ws_ticket(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+    extensions: axum::http::Extensions,
+    q: Result<axum::extract::Query<TicketQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Json<TicketBody>> {
+    // How the caller got in goes with the ticket: its socket is checked against it.
+    let (p, via) = crate::http::extract::identify(&s, &headers, &axum::http::Method::POST, &extensions)?;
+    // The only parameter is `for` (`events` or `foxglove`); serde names any other.
+    let q = q.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
+    let purpose = q.0.purpose.unwrap_or(crate::access::TicketPurpose::Events);
+    Ok(Json(TicketBody {
+        ticket: s.console.ws_ticket(&p, via, purpose),
+        expires_in_s: crate::access::TICKET_LIFETIME.as_secs(),
+    }))
 }

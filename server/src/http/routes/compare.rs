@@ -1,22 +1,20 @@
 //! `GET /api/compare…`: sessions side by side, as JSON, a plot and a report
 //! section.
 
+use super::ApiResult;
+use super::{MAX_SESSION_ID, blocking, render_slot, report_page};
+use crate::error::ConsoleError;
+use crate::http::AppState;
+use crate::http::bodies::ErrorBody;
+use crate::http::error::ApiError;
+use crate::http::extract::Caller;
+use crate::http::responses::{Binary, RenderUnavailable, Unauthorized};
+use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
 use axum::Json;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-
-use super::AppState;
-use super::bodies::ErrorBody;
-use super::error::ApiError;
-use super::extract::Caller;
-use super::responses::{Binary, RenderUnavailable, Unauthorized};
-use super::routes::{MAX_SESSION_ID, blocking, render_slot, report_page};
-use crate::error::ConsoleError;
-use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
-
-type ApiResult<T> = Result<T, ApiError>;
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
