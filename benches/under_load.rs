@@ -43,7 +43,7 @@ use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
 use ilc_console::access::{Principal, Role, TokenStore};
-use ilc_console::cli::serve::safety_limits;
+use ilc_console::cli::hardware::safety_limits;
 use ilc_console::config::{load_robot, load_simulation};
 use ilc_console::console::{Console, ConsoleOptions, Hardware};
 use ilc_console::http::{AppState, app};

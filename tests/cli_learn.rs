@@ -80,8 +80,14 @@ fn learn_refuses_bad_input_with_clear_messages() {
         (vec!["--task", "glass", "--gamma", "0"], "out of range"),
         (vec!["--task", "glass", "--gamma", "0.3,0.3"], "give one gain or six"),
         (vec!["--task", "glass", "--gamma", "abc"], "`abc` is not a number"),
-        (vec!["--task", "glass", "--law", "magic"], "--law must be"),
-        (vec!["--task", "glass", "--scenario", "broken"], "--scenario must be"),
+        (
+            vec!["--task", "glass", "--law", "magic"],
+            "invalid value 'magic' for '--law <LAW>': no learning law is called `magic`",
+        ),
+        (
+            vec!["--task", "glass", "--scenario", "broken"],
+            "invalid value 'broken' for '--scenario <SCENARIO>'",
+        ),
         (vec!["--task", empty.to_str().unwrap()], "the file is empty"),
         (
             vec!["--task", backwards.to_str().unwrap()],

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use common::humanoid;
 use common::server::*;
-use ilc_console::cli::serve::safety_limits;
+use ilc_console::cli::hardware::safety_limits;
 use ilc_console::console::Hardware;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{SafeLink, UdpLink, UdpLinkOptions};

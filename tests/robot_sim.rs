@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use common::*;
-use ilc_console::cli::serve::safety_limits;
+use ilc_console::cli::hardware::safety_limits;
 use ilc_console::console::Hardware;
 use ilc_console::mocap::MocapSource;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use common::*;
-use ilc_console::cli::serve::safety_limits;
+use ilc_console::cli::hardware::safety_limits;
 use ilc_console::console::Hardware;
 use ilc_console::mocap::{Ros2Mocap, Ros2MocapConfig};
 use ilc_console::robot::{LinkError, Ros2Link, Ros2LinkConfig, Ros2Mode, SafeLink};

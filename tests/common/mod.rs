@@ -83,7 +83,7 @@ pub mod server {
     use axum::body::Body;
     use axum::http::{HeaderMap, Request, StatusCode};
     use ilc_console::access::{Principal, Role, TokenStore};
-    use ilc_console::cli::serve::safety_limits;
+    use ilc_console::cli::hardware::safety_limits;
     use ilc_console::config::load_simulation;
     use ilc_console::console::{Console, ConsoleOptions, Hardware};
     use ilc_console::http::{AppState, app};

@@ -26,7 +26,7 @@ pub fn run(args: &CertArgs) -> Result<()> {
             return Err(format!("{} exists (--force replaces it)", p.display()).into());
         }
     }
-    super::serve::write_private(&key, made.key_pem.as_bytes())?;
+    super::tokens::write_private(&key, made.key_pem.as_bytes())?;
     std::fs::write(&cert, made.cert_pem.as_bytes()).map_err(|e| format!("cannot write {}: {e}", cert.display()))?;
     // Absolute: `[server.tls]` paths are relative to the config file, not here.
     let (cert, key) = (std::fs::canonicalize(&cert)?, std::fs::canonicalize(&key)?);

@@ -45,7 +45,7 @@ pub fn run(args: &InitArgs) -> Result<()> {
     for (name, text) in &files {
         let path = args.dir.join(name);
         // The config may hold the link's key (`key_hex`): owner only.
-        super::serve::write_private(&path, text.as_bytes())?;
+        super::tokens::write_private(&path, text.as_bytes())?;
         println!("wrote {}", path.display());
     }
     let config = display(&args.dir.join("robot.toml"));

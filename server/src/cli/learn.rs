@@ -25,10 +25,10 @@ pub struct LearnArgs {
     /// One gain for all six axes, or six comma-separated (x,y,z,rx,ry,rz); each 0 < γ ≤ 1.
     /// Default: the law's own (0.3 for `paper`, 1 for `secant`).
     #[arg(long)]
-    pub gamma: Option<String>,
+    pub gamma: Option<Gain>,
     /// Learning law: `paper` or `secant`.
     #[arg(long, default_value = "paper")]
-    pub law: String,
+    pub law: LawKind,
     /// Trial budget (trial 1 included).
     #[arg(long, default_value_t = defaults::MAX_TRIALS)]
     pub max_trials: usize,
@@ -57,18 +57,6 @@ pub struct LearnArgs {
     /// trial's recording (`trials/trial-NNN.mcap`).
     #[arg(long)]
     pub out: PathBuf,
-}
-
-pub fn parse_gamma(text: &str) -> Result<Gain> {
-    let values = text
-        .split(',')
-        .map(|v| {
-            v.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("--gamma: `{v}` is not a number"))
-        })
-        .collect::<std::result::Result<Vec<f64>, String>>()?;
-    Ok(Gain::from_slice(&values).map_err(|e| format!("--gamma: {e}"))?)
 }
 
 /// Trial recordings of a headless run, in `<out>/trials/`, written by the
@@ -215,10 +203,9 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         scenario,
         reference,
     } = args.twin.load(&args.limits)?;
-    let law =
-        LawKind::parse(&args.law).ok_or_else(|| format!("--law must be `paper` or `secant`, not `{}`", args.law))?;
-    let gain = match &args.gamma {
-        Some(g) => parse_gamma(g)?,
+    let law = args.law;
+    let gain = match args.gamma {
+        Some(g) => g,
         None => Gain::uniform(law.default_gain()).expect("defaults are valid"),
     };
     if !(args.mocap_dropout >= 0.0 && args.mocap_dropout < 1.0) {

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use super::anyhow_lite::Result;
-use super::serve::{safety_limits, udp_link};
+use super::hardware::{safety_limits, udp_link};
 use crate::config::{ConfigSource, load_robot_from, load_server_from};
 use crate::robot::SafeLink;
 use crate::robot::link_check::{CheckOptions, check};

@@ -5,12 +5,15 @@ pub mod calibrate;
 mod cert;
 mod doctor;
 pub mod floor;
+pub mod hardware;
 mod ik;
 mod init;
 pub mod learn;
 pub mod link_check;
+pub mod robot_sim;
 pub mod serve;
 pub mod sweep;
+pub mod tokens;
 mod twin;
 
 use std::path::PathBuf;
@@ -53,7 +56,7 @@ pub enum Command {
     /// Run the operator console server (the default command).
     Serve(serve::ServeArgs),
     /// Run the simulated robot as its own process (UDP robot link, NatNet mocap).
-    RobotSim(serve::RobotSimArgs),
+    RobotSim(robot_sim::RobotSimArgs),
     /// Write an editable copy of the default robot (config, URDF, an example task).
     Init(init::InitArgs),
     /// Check the robot side of the configured link against the safety manual's requirements (no motion).
@@ -80,7 +83,7 @@ pub fn run(cli: Cli) -> anyhow_lite::Result<()> {
     }));
     match command {
         Command::Serve(args) => serve::serve(&args),
-        Command::RobotSim(args) => serve::robot_sim(&args),
+        Command::RobotSim(args) => robot_sim::robot_sim(&args),
         Command::Ik { config, targets, out } => ik::run(config.as_deref(), &targets, &out),
         Command::Learn(args) => learn::run(&args),
         Command::Calibrate(args) => calibrate::run(&args),

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use ilc_core::ilc::{FloorTarget, LawKind};
+use ilc_core::ilc::{FloorTarget, Gain, LawKind};
 use ilc_plot::{Figure, LineStyle, Panel, Series, palette};
 use serde_json::json;
 
@@ -20,14 +20,14 @@ pub struct SweepArgs {
     #[command(flatten)]
     pub twin: TwinArgs,
     /// Laws, comma-separated.
-    #[arg(long, default_value = "paper,secant")]
-    pub law: String,
+    #[arg(long, value_delimiter = ',', default_value = "paper,secant", required = true)]
+    pub law: Vec<LawKind>,
     /// γ values (one for all axes), comma-separated, each in (0, 1].
-    #[arg(long, default_value = "0.3,0.6,1")]
-    pub gamma: String,
+    #[arg(long, value_delimiter = ',', default_value = "0.3,0.6,1", value_parser = gamma, required = true)]
+    pub gamma: Vec<f64>,
     /// Filter cutoffs (Hz), comma-separated; 0 = no filter.
-    #[arg(long, default_value = "1")]
-    pub cutoff: String,
+    #[arg(long, value_delimiter = ',', default_value = "1", value_parser = cutoff, required = true)]
+    pub cutoff: Vec<f64>,
     /// Seeds 1..=N of the simulated robot per setting.
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
@@ -51,15 +51,20 @@ pub struct SweepArgs {
     pub out: PathBuf,
 }
 
-fn list<T>(flag: &str, text: &str, parse: impl Fn(&str) -> Option<T>) -> Result<Vec<T>> {
-    let values: Vec<T> = text
-        .split(',')
-        .map(|v| parse(v.trim()).ok_or_else(|| format!("--{flag}: `{}` is not valid", v.trim())))
-        .collect::<std::result::Result<_, _>>()?;
-    if values.is_empty() {
-        return Err(format!("--{flag}: at least one value").into());
+/// One γ for all six axes, in (0, 1].
+fn gamma(text: &str) -> std::result::Result<f64, String> {
+    let g: f64 = text.trim().parse().map_err(|_| format!("`{text}` is not a number"))?;
+    Gain::uniform(g).map(|_| g).map_err(|e| e.to_string())
+}
+
+/// A filter cutoff (Hz), finite and ≥ 0 (0: no filter).
+fn cutoff(text: &str) -> std::result::Result<f64, String> {
+    let c: f64 = text.trim().parse().map_err(|_| format!("`{text}` is not a number"))?;
+    if c.is_finite() && c >= 0.0 {
+        Ok(c)
+    } else {
+        Err(format!("{c} is not a cutoff ≥ 0 Hz"))
     }
-    Ok(values)
 }
 
 fn setting_label(s: &SweepSetting) -> String {
@@ -106,20 +111,14 @@ fn plot(summaries: &[SettingSummary], target: f64) -> Figure {
 }
 
 pub fn run(args: &SweepArgs) -> Result<()> {
-    let laws = list("law", &args.law, LawKind::parse)?;
-    let gammas = list("gamma", &args.gamma, |v| {
-        v.parse::<f64>().ok().filter(|g| *g > 0.0 && *g <= 1.0)
-    })?;
-    let cutoffs = list("cutoff", &args.cutoff, |v| {
-        v.parse::<f64>().ok().filter(|c| c.is_finite() && *c >= 0.0)
-    })?;
+    let (laws, gammas, cutoffs) = (&args.law, &args.gamma, &args.cutoff);
     if args.seeds == 0 || args.max_trials == 0 || args.patience == 0 {
         return Err("--seeds, --max-trials and --patience must be at least 1".into());
     }
     let mut settings = Vec::new();
-    for &law in &laws {
-        for &gamma in &gammas {
-            for &cutoff_hz in &cutoffs {
+    for &law in laws {
+        for &gamma in gammas {
+            for &cutoff_hz in cutoffs {
                 settings.push(SweepSetting { law, gamma, cutoff_hz });
             }
         }

@@ -23,9 +23,9 @@ pub struct TwinArgs {
     /// `lemniscate`, `glass`, or a CSV of timed poses `t,x,y,z,qx,qy,qz,qw`.
     #[arg(long)]
     pub task: String,
-    /// `identified` or `pot-miscalibration`.
-    #[arg(long, default_value = "identified")]
-    pub scenario: String,
+    /// The simulated robot's errors.
+    #[arg(long, value_enum, default_value = "identified")]
+    pub scenario: Scenario,
 }
 
 /// What [`TwinArgs::load`] read.
@@ -45,12 +45,7 @@ impl TwinArgs {
         let mut robot = load_robot_from(&source)?;
         apply_limits(&mut robot, limits)?;
         let mut sim = load_simulation_from(&source)?;
-        let scenario = Scenario::parse(&self.scenario).ok_or_else(|| {
-            format!(
-                "--scenario must be `identified` or `pot-miscalibration`, not `{}`",
-                self.scenario
-            )
-        })?;
+        let scenario = self.scenario;
         let (reference, payload_kg) = load_task(&robot, &self.task, CONTROL_RATE_HZ)?;
         sim.payload_kg = payload_kg;
         let model = match &self.model {

@@ -29,7 +29,7 @@ impl Offset {
 }
 
 /// `up_axis`: which axis of the mocap world points up.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum UpAxis {
     Y,

@@ -10,7 +10,7 @@ use rustdds::{DomainParticipant, DomainParticipantBuilder};
 use serde::Deserialize;
 
 /// `discovery`: how far the console looks for other DDS participants.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Discovery {
     /// This machine only (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`): the

@@ -4,7 +4,8 @@
 use serde::Deserialize;
 
 /// Which errors the simulated robot has.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
 pub enum Scenario {
     /// The errors left after calibration (§IV-B e).
     Identified,

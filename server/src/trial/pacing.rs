@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 /// How trials are paced in wall-clock time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Pacing {
     /// One command per control period of real time (real robots, demos).

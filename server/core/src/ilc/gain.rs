@@ -10,6 +10,8 @@ pub enum GainError {
     OutOfRange { index: usize, value: f64 },
     #[error("give one gain or six (x, y, z, rx, ry, rz), not {0}")]
     Count(usize),
+    #[error("`{0}` is not a number")]
+    NotANumber(String),
 }
 
 impl Gain {
@@ -34,5 +36,22 @@ impl Gain {
     }
     pub fn values(&self) -> [f64; 6] {
         self.0
+    }
+}
+
+/// `"0.3"` (Γ = 0.3·I) or six comma-separated values, as the command line
+/// and config files write a gain.
+impl std::str::FromStr for Gain {
+    type Err = GainError;
+    fn from_str(text: &str) -> Result<Gain, GainError> {
+        let values = text
+            .split(',')
+            .map(|v| {
+                v.trim()
+                    .parse::<f64>()
+                    .map_err(|_| GainError::NotANumber(v.trim().to_string()))
+            })
+            .collect::<Result<Vec<f64>, GainError>>()?;
+        Gain::from_slice(&values)
     }
 }

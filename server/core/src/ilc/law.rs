@@ -52,6 +52,18 @@ impl LawKind {
     }
 }
 
+/// A law's name that no law has.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("no learning law is called `{0}` (`paper` or `secant`)")]
+pub struct UnknownLaw(pub String);
+
+impl std::str::FromStr for LawKind {
+    type Err = UnknownLaw;
+    fn from_str(name: &str) -> Result<LawKind, UnknownLaw> {
+        LawKind::parse(name).ok_or_else(|| UnknownLaw(name.to_string()))
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LearnError {
     #[error("trial has {got} measured samples, the trajectory has {expected}")]

@@ -13,6 +13,8 @@ mod stop;
 
 pub use floor::{FloorError, RepeatabilityFloor, repeatability_floor};
 pub use gain::{Gain, GainError};
-pub use law::{LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, compose, offset_from};
+pub use law::{
+    LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, UnknownLaw, compose, offset_from,
+};
 pub use metrics::{TrialMetrics, e_norm, tracking_errors};
 pub use stop::{FloorTarget, StopReason, StopRule, StopTracker};
