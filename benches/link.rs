@@ -141,7 +141,7 @@ fn fan_out(config: &Path) {
             }));
         }
         let op = Principal { name: "op".into(), role: Role::Operator };
-        console.take_control(&op, None).unwrap();
+        console.access.take_control(&op, None).unwrap();
         let session = console.create_session(&op, serde_json::from_value(serde_json::json!({"task": "glass"})).unwrap()).unwrap();
         let c = console.clone();
         let op2 = op.clone();
@@ -153,8 +153,8 @@ fn fan_out(config: &Path) {
         }
         let c = console.clone();
         tokio::task::spawn_blocking(move || c.wait_idle()).await.unwrap();
-        let status = console.hardware_status();
-        let trial = &console.trials(session.id).unwrap()[0];
+        let status = console.trials.status();
+        let trial = &console.sessions.trials(session.id).unwrap()[0];
         println!(
             "fan-out: 50 WebSocket viewers during a {:.1} s 120 Hz trial ({} samples): missed command periods {}, jitter p50 {:.3} ms, p99 {:.3} ms; {} messages delivered ({} per viewer); trial {}",
             started.elapsed().as_secs_f64(),

@@ -373,7 +373,7 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool, lock_memory: bool) {
         name: "op".into(),
         role: Role::Operator,
     };
-    console.take_control(&op, None).unwrap();
+    console.access.take_control(&op, None).unwrap();
     let session = console
         .create_session(&op, serde_json::from_value(json!({"task": "glass"})).unwrap())
         .unwrap();
@@ -383,12 +383,12 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool, lock_memory: bool) {
         let preview = console.plan(&op, session.id).unwrap();
         console.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
         assert!(console.wait_idle());
-        let st = console.hardware_status();
+        let st = console.trials.status();
         p99.push(st.jitter_p99_ms.unwrap());
         worst = worst.max(st.jitter_max_ms.unwrap_or(0.0));
         missed += st.trial_missed_periods.unwrap_or(0);
     }
-    let st = console.hardware_status();
+    let st = console.trials.status();
     println!(
         "jitter with 4 CPU-bound processes, 3 glass trials at 120 Hz, control thread {} ({}): period jitter p99 per trial {:?} ms, worst {worst:.3} ms; missed periods {missed}",
         if realtime {
@@ -570,14 +570,14 @@ fn estop_under_the_load_mix(config: &Path) {
             name: "op".into(),
             role: Role::Operator,
         };
-        fast.take_control(&op, None).unwrap();
+        fast.access.take_control(&op, None).unwrap();
         let session = fast
             .create_session(&op, serde_json::from_value(long_task(config)).unwrap())
             .unwrap();
         let preview = fast.plan(&op, session.id).unwrap();
         fast.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
         assert!(fast.wait_idle());
-        let t = fast.trials(session.id).unwrap()[0].clone();
+        let t = fast.sessions.trials(session.id).unwrap()[0].clone();
         assert_eq!(t.samples, 72_001, "{t:?}");
         fast.shutdown(Duration::from_secs(30));
     }

@@ -221,7 +221,7 @@ fn viewer() -> Principal {
 
 /// A glass session with control taken.
 fn session(console: &Arc<Console>) -> u64 {
-    console.take_control(&alice(), None).unwrap();
+    console.access.take_control(&alice(), None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": 30})).unwrap();
     console.create_session(&alice(), req).unwrap().id
 }
@@ -231,7 +231,7 @@ fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::session::TrialMeta
     let preview = console.plan(&alice(), id).unwrap();
     console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
     assert!(console.wait_idle(), "the trial was booked");
-    console.trials(id).unwrap().last().unwrap().clone()
+    console.sessions.trials(id).unwrap().last().unwrap().clone()
 }
 
 /// Blocks until the trial streams sample `index` (seen on the event bus).
@@ -282,8 +282,8 @@ fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
         faults.holds.load(Ordering::SeqCst) > holds_before,
         "the robot was told to hold"
     );
-    assert!(!console.trial_running());
-    assert_eq!(console.session(id).unwrap().state, SessionState::Ready);
+    assert!(!console.trials.busy());
+    assert_eq!(console.sessions.view(id).unwrap().state, SessionState::Ready);
     // The e-stop still works and resets; the next trial runs normally.
     console.emergency_stop(&viewer());
     console.reset_emergency_stop(&alice()).unwrap();
@@ -291,6 +291,7 @@ fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
     assert_eq!(t3.trial, 3);
     assert_eq!(t3.outcome.as_str(), "completed");
     let kinds: Vec<String> = console
+        .sessions
         .journal_entries(Some(id), 100)
         .unwrap()
         .into_iter()
@@ -328,7 +329,7 @@ fn a_disk_that_refuses_writes_fails_the_trial_and_the_session_goes_on() {
     // Writes work again: the next trial records and completes.
     budget.store(u64::MAX, Ordering::SeqCst);
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
-    let bytes = std::fs::read(console.trial_recording(id, 2).unwrap()).unwrap();
+    let bytes = std::fs::read(console.sessions.trial_recording(id, 2).unwrap()).unwrap();
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
 }
 
@@ -375,7 +376,7 @@ fn a_fault_reported_by_the_robot_aborts_the_trial_with_the_reason() {
     let sends = faults.sends.load(Ordering::SeqCst);
     faults.fault_from_send.store(sends + 1, Ordering::SeqCst);
     assert!(console.wait_idle());
-    let t = console.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(id).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert_eq!(t.abort_reason.as_deref(), Some("the robot reports a fault"));
     assert!(t.samples > 0 && t.samples < 721);
@@ -391,9 +392,9 @@ fn a_robot_moved_while_held_is_refused_before_anything_moves() {
     let id = session(&console);
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
     // The control thread takes the held position at its next heartbeat.
-    let ticks = console.hardware_status().idle_ticks;
+    let ticks = console.trials.status().idle_ticks;
     wait_until("a heartbeat after the trial", Duration::from_secs(5), || {
-        console.hardware_status().idle_ticks > ticks
+        console.trials.status().idle_ticks > ticks
     });
     *faults.drift.lock().unwrap() = 0.2;
     let sends = faults.sends.load(Ordering::SeqCst);
@@ -424,7 +425,7 @@ fn an_approval_is_bound_to_the_exact_plan() {
         console.approve(&alice(), id, None, false).unwrap_err(),
         ilc_console::error::ConsoleError::MissingPlanId { .. }
     ));
-    assert!(!console.trial_running(), "nothing ran");
+    assert!(!console.trials.busy(), "nothing ran");
     // plan -> reject -> change gamma -> plan: gamma acts on the next update,
     // so the command and its id are the same; the id names a command, not an event.
     console.reject(&alice(), id, Some("check gamma".into())).unwrap();
@@ -434,14 +435,15 @@ fn an_approval_is_bound_to_the_exact_plan() {
     assert_eq!(again.plan_id, second.plan_id);
     console.approve(&alice(), id, Some(&again.plan_id), false).unwrap();
     assert!(console.wait_idle());
-    let t = console.trials(id).unwrap()[1].clone();
+    let t = console.sessions.trials(id).unwrap()[1].clone();
     assert_eq!(t.plan_id.as_ref(), Some(&again.plan_id));
     // Trial 3's plan, after the gamma change took effect, differs again.
     let third = console.plan(&alice(), id).unwrap();
     assert_ne!(third.plan_id, again.plan_id);
-    let v = console.session(id).unwrap();
+    let v = console.sessions.view(id).unwrap();
     assert_eq!(v.rejected[0].plan_id.as_ref(), Some(&second.plan_id));
     let approvals: Vec<_> = console
+        .sessions
         .journal_entries(Some(id), 100)
         .unwrap()
         .into_iter()
@@ -508,7 +510,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
         "hold {delay:?} after the e-stop during the approach"
     );
     assert!(console.wait_idle());
-    let t = console.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(id).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert_eq!(t.abort_reason.as_deref(), Some("emergency stop"));
     assert_eq!(t.samples, 0, "stopped before the trial itself");
@@ -525,13 +527,14 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     let delay = holds_within(before, at);
     assert!(delay < 3 * period, "hold {delay:?} after the e-stop during the trial");
     assert!(console.wait_idle());
-    let t = console.trials(id).unwrap()[1].clone();
+    let t = console.sessions.trials(id).unwrap()[1].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert!(t.samples > 0 && t.samples < 721, "{}", t.samples);
-    let ms = console.last_estop_to_hold_ms().unwrap();
+    let ms = console.trials.last_estop_to_hold_ms().unwrap();
     assert!(ms < 3.0 * 1000.0 / 120.0, "{ms} ms from e-stop to hold");
     wait_until("the e-stops journalled", Duration::from_secs(5), || {
         console
+            .sessions
             .journal_entries(None, 1000)
             .unwrap()
             .iter()
@@ -560,12 +563,12 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     std::fs::create_dir_all(session_dir.join("trial-001.tmp")).unwrap();
     console.emergency_stop(&viewer());
     assert!(console.wait_idle());
-    let t = console.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(id).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "failed", "{t:?}");
     assert!(t.abort_reason.as_deref().unwrap().contains("not stored"), "{t:?}");
     console.reset_emergency_stop(&alice()).unwrap();
-    assert_eq!(console.session(id).unwrap().state, SessionState::Ready);
-    assert!(!console.trial_running());
+    assert_eq!(console.sessions.view(id).unwrap().state, SessionState::Ready);
+    assert!(!console.trials.busy());
 }
 
 #[test]
@@ -586,15 +589,16 @@ fn a_session_that_fails_to_restore_is_listed_with_its_reason_and_its_id_is_never
     .unwrap();
     drop(db);
     let console = console(dir.path());
-    let failures = console.restore_failures();
+    let failures = console.sessions.restore_failures();
     assert_eq!(failures.len(), 1);
     assert_eq!(failures[0].session, 1);
     assert!(failures[0].reason.contains("does not parse"), "{}", failures[0].reason);
-    assert!(console.sessions().is_empty());
+    assert!(console.sessions.views().is_empty());
     // The next session does not take the damaged one's id (or its files).
     assert_eq!(session(&console), 2);
     assert!(dir.path().join("sessions/000001/trial-001.mcap").exists());
     let journalled = console
+        .sessions
         .journal_entries(Some(1), 100)
         .unwrap()
         .into_iter()
@@ -614,7 +618,7 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
         .collect();
     {
         let console = console(dir.path());
-        console.take_control(&alice(), None).unwrap();
+        console.access.take_control(&alice(), None).unwrap();
         let req = serde_json::from_value(serde_json::json!({"task": "custom", "points": points})).unwrap();
         let id = console.create_session(&alice(), req).unwrap().id;
         assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
@@ -625,28 +629,29 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
     options.limits.max_task_duration_s = 2.0;
     let console = Console::new(options, sim_hardware(Pacing::Fast)).unwrap();
     assert!(
-        console.restore_failures().is_empty(),
+        console.sessions.restore_failures().is_empty(),
         "{:?}",
-        console.restore_failures()
+        console.sessions.restore_failures()
     );
-    let sessions = console.sessions();
+    let sessions = console.sessions.views();
     assert_eq!(sessions.len(), 2, "nothing is dropped");
-    let stored = console.session(1).unwrap();
+    let stored = console.sessions.view(1).unwrap();
     assert_eq!(stored.state, SessionState::ReadOnly);
     let note = stored.read_only.clone().unwrap();
     assert!(note.contains("max_task_duration_s") && note.contains("4 s"), "{note}");
     assert_eq!(stored.trials.len(), 1, "its trials are still listed");
-    assert!(console.session(2).unwrap().read_only.is_none());
+    assert!(console.sessions.view(2).unwrap().read_only.is_none());
     // Shown, never run: every action refuses with the note.
-    console.take_control(&alice(), None).unwrap();
+    console.access.take_control(&alice(), None).unwrap();
     match console.plan(&alice(), 1) {
         Err(ConsoleError::ReadOnly { session: 1, note: n }) => assert_eq!(n, note),
         other => panic!("plan on a read-only session: {other:?}"),
     }
     // Its recording can still be fetched, and the other session runs.
-    assert!(console.trial_recording(1, 1).unwrap().is_file());
+    assert!(console.sessions.trial_recording(1, 1).unwrap().is_file());
     assert_eq!(run_trial(&console, 2).outcome.as_str(), "completed");
     let journalled = console
+        .sessions
         .journal_entries(Some(1), 100)
         .unwrap()
         .into_iter()
@@ -704,7 +709,7 @@ fn the_tool_check_lets_uncalibrated_robots_learn() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         let console = console_with(dir.path(), sim_hardware_with(Pacing::Fast, scenario, seed));
-        console.take_control(&alice(), None).unwrap();
+        console.access.take_control(&alice(), None).unwrap();
         for task in ["glass", "lemniscate"] {
             let req = serde_json::from_value(serde_json::json!({"task": task})).unwrap();
             let id = console.create_session(&alice(), req).unwrap().id;
@@ -738,7 +743,7 @@ fn recording_times_are_the_trials_own_wall_clock_times() {
     console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
     assert!(console.wait_idle());
     let after = unix_ns();
-    let t = console.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(id).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
     let bytes = std::fs::read(dir.path().join(format!("sessions/{id:06}/trial-001.mcap"))).unwrap();
     let mut commanded = Vec::new();
@@ -792,7 +797,7 @@ fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
     let console = console_with(dir.path(), hw);
     let id = session(&console);
     let clean = run_trial(&console, id);
-    assert_eq!(console.hardware_status().last_mocap_jumps, 0);
+    assert_eq!(console.trials.status().last_mocap_jumps, 0);
     // Mid-trial, one frame jumps 1 m (a marker swap): far beyond what the
     // arm can move in one mocap period.
     faults
@@ -801,7 +806,7 @@ fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
     let t = run_trial(&console, id);
     assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
     assert_eq!(faults.jump_from_poll.load(Ordering::SeqCst), 0, "the jump was injected");
-    let hw = console.hardware_status();
+    let hw = console.trials.status();
     assert_eq!(hw.last_mocap_jumps, 1, "{hw:?}");
     // The learner never saw it: the error stays that of a clean trial, not
     // one with a metre in it.
@@ -818,7 +823,7 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     // Real-time pacing: a capture takes its whole half-second window.
     let (hw, faults) = faulty_hardware(Pacing::Realtime);
     let console = console_with(dir.path(), hw);
-    console.take_control(&alice(), None).unwrap();
+    console.access.take_control(&alice(), None).unwrap();
     assert_eq!(console.capture_registration_pose(&alice()).unwrap().poses, 1);
     let window = faults.polls.load(Ordering::SeqCst);
 
@@ -837,9 +842,9 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     let polled = faults.polls.load(Ordering::SeqCst) - before;
     assert!(polled < window / 2, "{polled} polls of a {window}-poll window");
     wait_until("the e-stop's hold", Duration::from_secs(5), || {
-        console.last_estop_to_hold_ms().is_some()
+        console.trials.last_estop_to_hold_ms().is_some()
     });
-    assert_eq!(console.registration().poses, 1, "nothing half-captured was kept");
+    assert_eq!(console.registration.view().poses, 1, "nothing half-captured was kept");
     console.reset_emergency_stop(&alice()).unwrap();
 
     // A joint sensor reading NaN is refused, not averaged into the solve.
@@ -847,7 +852,7 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     let err = console.capture_registration_pose(&alice()).unwrap_err().to_string();
     assert!(err.contains("non-finite"), "{err}");
     *faults.drift.lock().unwrap() = 0.0;
-    assert_eq!(console.registration().poses, 1);
+    assert_eq!(console.registration.view().poses, 1);
 
     // A panic inside a capture holds the robot, and the control thread
     // (which carries the e-stop) goes on.
@@ -892,7 +897,7 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
             "delay {delay_ms} ms: the abort was refused: {aborted:?}"
         );
         assert!(console.wait_idle(), "delay {delay_ms} ms: the trial was booked");
-        let trials = console.trials(id).unwrap();
+        let trials = console.sessions.trials(id).unwrap();
         match approved {
             Ok(()) => {
                 let t = trials.last().expect("an approved trial is listed");
@@ -911,7 +916,7 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
                 // The abort dropped the plan before the approval took it.
                 assert!(matches!(e, ConsoleError::NothingPending(_)), "delay {delay_ms} ms: {e}");
                 assert!(trials.is_empty(), "delay {delay_ms} ms: {trials:?}");
-                assert_eq!(console.session(id).unwrap().rejected.len(), 1);
+                assert_eq!(console.sessions.view(id).unwrap().rejected.len(), 1);
             }
         }
         console.shutdown(Duration::from_secs(10));
@@ -956,15 +961,16 @@ fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
             .unwrap();
     }
     let console = common::server::console(dir.path());
-    let t = console.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(id).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "interrupted", "{t:?}");
     assert_eq!(t.samples, samples);
     let file = dir.path().join(format!("sessions/{id:06}/trial-001.json"));
     assert_eq!(std::fs::read(&file).unwrap(), data_file, "the data file is untouched");
-    let (data, _, _) = console.trial_data(id, 1).unwrap();
+    let (data, _, _) = console.sessions.trial_data(id, 1).unwrap();
     assert_eq!(data.times_s.len(), samples);
     assert_eq!(data.measured_poses.map(|p| p.len()), Some(samples), "every pose kept");
     let row = console
+        .sessions
         .journal_kind(Some(id), EntryKind::TrialInterrupted, 10)
         .unwrap()
         .pop()
@@ -983,11 +989,11 @@ fn a_panic_in_the_idle_heartbeat_holds_and_the_control_thread_goes_on() {
     let (hw, faults) = faulty_hardware(Pacing::Fast);
     let console = Console::new(options(dir.path()), hw).unwrap();
     let id = session(&console);
-    let ticks = console.hardware_status().idle_ticks;
+    let ticks = console.trials.status().idle_ticks;
     let holds = faults.holds.load(Ordering::SeqCst);
     faults.panic_on_state.store(true, Ordering::SeqCst);
     let deadline = Instant::now() + Duration::from_secs(10);
-    while faults.panic_on_state.load(Ordering::SeqCst) || console.hardware_status().idle_ticks < ticks + 2 {
+    while faults.panic_on_state.load(Ordering::SeqCst) || console.trials.status().idle_ticks < ticks + 2 {
         assert!(Instant::now() < deadline, "the idle heartbeat stopped after the panic");
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -1021,9 +1027,12 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
             .approve(&alice(), id, Some(&preview.plan_id), false)
             .unwrap_err();
         assert!(refused.to_string().contains("cannot create"), "{refused}");
-        assert_eq!(console.session(id).unwrap().state, SessionState::PendingApproval);
-        assert!(!console.trial_running(), "the robot is free again");
-        let rows = console.journal_kind(Some(id), EntryKind::TrialNotStarted, 10).unwrap();
+        assert_eq!(console.sessions.view(id).unwrap().state, SessionState::PendingApproval);
+        assert!(!console.trials.busy(), "the robot is free again");
+        let rows = console
+            .sessions
+            .journal_kind(Some(id), EntryKind::TrialNotStarted, 10)
+            .unwrap();
         assert_eq!(rows.len(), 1, "{rows:?}");
         console.shutdown(Duration::from_secs(10));
         (id, folder)
@@ -1031,10 +1040,10 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
     std::fs::remove_file(&folder).unwrap();
     let console = Console::new(options(dir.path()), sim_hardware(Pacing::Fast)).unwrap();
     assert!(
-        console.trials(id).unwrap().is_empty(),
+        console.sessions.trials(id).unwrap().is_empty(),
         "no trial was booked for the start that failed"
     );
-    console.take_control(&alice(), None).unwrap();
+    console.access.take_control(&alice(), None).unwrap();
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
 }
 

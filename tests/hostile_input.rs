@@ -275,7 +275,7 @@ async fn a_gone_holder_is_taken_over_after_the_idle_limit_or_by_force_with_a_rea
     );
     let deadline = std::time::Instant::now() + Duration::from_secs(5);
     loop {
-        let rows = console.journal_entries(None, 100).unwrap();
+        let rows = console.sessions.journal_entries(None, 100).unwrap();
         let takes: Vec<_> = rows.iter().filter(|r| r.kind == "control_taken").collect();
         if takes.len() == 3 {
             // Written on threads of their own: in any order.
@@ -435,7 +435,7 @@ async fn an_audit_flood_is_bounded_counted_and_never_pinned_on_a_session() {
     );
     let deadline = std::time::Instant::now() + Duration::from_secs(10);
     let rows = loop {
-        let rows = console.journal_kind(None, EntryKind::Audit, 10_000).unwrap();
+        let rows = console.sessions.journal_kind(None, EntryKind::Audit, 10_000).unwrap();
         if rows.len() as u64 + dropped >= 600 {
             break rows;
         }
@@ -448,7 +448,13 @@ async fn an_audit_flood_is_bounded_counted_and_never_pinned_on_a_session() {
         assert!(r.detail["path"].as_str().unwrap().chars().count() <= 256);
         assert_eq!(r.detail["truncated"], true);
     }
-    assert!(console.journal_kind(Some(1), EntryKind::Audit, 10).unwrap().is_empty());
+    assert!(
+        console
+            .sessions
+            .journal_kind(Some(1), EntryKind::Audit, 10)
+            .unwrap()
+            .is_empty()
+    );
     // The API pages newest first, from a cursor.
     let seqs = |v: &serde_json::Value| {
         v.as_array()

@@ -134,7 +134,7 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .unwrap()
             .is_empty()
     );
-    assert!(!console.trial_running());
+    assert!(!console.trials.busy());
     // An approval must name the exact plan: a wrong or missing id is refused.
     assert_eq!(preview["plan_id"].as_str().unwrap().len(), 64);
     for body in [Some(json!({"plan_id": "0".repeat(64)})), None] {
@@ -279,9 +279,9 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
     drop(console);
     let restarted = common::server::console(dir.path());
     assert!(
-        restarted.restore_failures().is_empty(),
+        restarted.sessions.restore_failures().is_empty(),
         "{:?}",
-        restarted.restore_failures()
+        restarted.sessions.restore_failures()
     );
     let api2 = Api {
         base: spawn(restarted.clone()).await,

@@ -289,6 +289,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         .await
         .unwrap();
     let ended = console
+        .sessions
         .journal_kind(None, ilc_console::journal::EntryKind::SweepEnded, 10)
         .unwrap();
     assert_eq!(ended.len(), 3, "{ended:?}");
@@ -301,12 +302,12 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
     drop(console);
     let console = common::server::console(dir.path());
     assert!(
-        console.restore_failures().is_empty(),
+        console.sessions.restore_failures().is_empty(),
         "{:?}",
-        console.restore_failures()
+        console.sessions.restore_failures()
     );
-    assert_eq!(console.models().active, Some(1));
-    assert_eq!(console.session(2).unwrap().trials.len(), 1);
+    assert_eq!(console.models.view().active, Some(1));
+    assert_eq!(console.sessions.view(2).unwrap().trials.len(), 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

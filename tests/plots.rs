@@ -23,7 +23,7 @@ fn run_task(console: &std::sync::Arc<Console>, task: &str, trials: usize) -> u64
         name: "alice".into(),
         role: Role::Operator,
     };
-    console.take_control(&op, None).unwrap();
+    console.access.take_control(&op, None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": task, "max_trials": trials})).unwrap();
     let id = console.create_session(&op, req).unwrap().id;
     for _ in 0..trials {

@@ -188,6 +188,7 @@ async fn a_person_signs_in_and_writes_only_with_the_csrf_token_from_this_console
     // The journal names the person: the takeover, the sign-ins, the sign-out.
     let has = |kind: &str, actor: &str| {
         console
+            .sessions
             .journal_entries(None, 1000)
             .unwrap()
             .iter()
@@ -254,6 +255,7 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
     );
     let failed = || {
         console
+            .sessions
             .journal_entries(None, 1000)
             .unwrap()
             .into_iter()
@@ -277,7 +279,7 @@ async fn wrong_passwords_are_throttled_with_retry_after_and_journalled() {
         Some(12),
         "{unknown:?}"
     );
-    let everything = serde_json::to_string(&console.journal_entries(None, 10_000).unwrap()).unwrap();
+    let everything = serde_json::to_string(&console.sessions.journal_entries(None, 10_000).unwrap()).unwrap();
     assert!(
         !everything.to_lowercase().contains("tr0ub4dor3"),
         "a name nobody has is never kept in clear"
@@ -418,7 +420,7 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
     }
     // Each closed connection is journalled: who watched, how, from when to when.
     let watched = |via: &str| {
-        console.journal_entries(None, 1000).unwrap().iter().any(|e| {
+        console.sessions.journal_entries(None, 1000).unwrap().iter().any(|e| {
             e.kind == "watched"
                 && e.actor == "vic"
                 && e.detail["via"] == via

@@ -102,7 +102,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         ..ConsoleOptions::new(robot, data_dir.clone(), tokens)
     };
     let console = Console::new(options, hardware)?;
-    for f in console.restore_failures() {
+    for f in console.sessions.restore_failures() {
         eprintln!("warning: session {} not restored: {}", f.session, f.reason);
     }
     let grace = Duration::from_secs_f64(server.shutdown_grace_s.max(0.0));

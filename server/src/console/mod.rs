@@ -10,7 +10,10 @@
 //! - `registration`: held poses for mocap registration;
 //! - `renderer`: the warm plot renderer.
 //!
-//! What spans components (approve → start a trial → book it) is a short
+//! Each component is a public field (`console.access`, `console.sessions`,
+//! …): a caller that needs one component calls it there, and the front has
+//! no method that only forwards. What spans components (approve → start a
+//! trial → book it; check control, then change a session) is a short
 //! function here that calls them in order. Shared infrastructure (the
 //! journal and its writer, the event bus) is handed to each at start.
 
@@ -40,20 +43,17 @@ use self::renderer::Renderer;
 use self::sessions::{AbortTarget, Sessions, SessionsOptions};
 use self::sweeps::{SweepTwin, Sweeps};
 use self::trials::{TrialJob, Trials};
-use crate::access::{ControlLease, Principal, Role, Takeover, TokenStore};
+use crate::access::{ControlLease, Principal, Role, TokenStore};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::foxglove::{FEED_CAPACITY, LiveFeed};
-use crate::journal::{Entry, EntryKind, Journal, JournalRow, JournalWriter, Page};
+use crate::journal::{Entry, EntryKind, Journal, JournalWriter};
 use crate::learning::PlanId;
-use crate::recording::{OpenRecording, SessionStore, TrialData, open_file};
+use crate::recording::{OpenRecording, SessionStore, open_file};
 use crate::registration::RegistrationView;
-use crate::session::{
-    Comparison, CreateSession, Note, NoteRequest, Preview, RestoreFailure, SessionView, SettingsPatch, TrialView,
-};
+use crate::session::{Comparison, CreateSession, Note, NoteRequest, Preview, SessionView, SettingsPatch};
 use crate::trial::{ExecOptions, RealtimeRequest, StopRequest};
-use ilc_core::kinematics::Pose;
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -114,13 +114,13 @@ pub struct Console {
     rate_hz: f64,
     events: EventBus,
     writer: JournalWriter,
-    access: Access,
-    sessions: Arc<Sessions>,
-    trials: Trials,
-    models: Models,
-    sweeps: Sweeps,
-    registration: Registration,
-    renderer: Renderer,
+    pub access: Access,
+    pub sessions: Arc<Sessions>,
+    pub trials: Trials,
+    pub models: Models,
+    pub sweeps: Sweeps,
+    pub registration: Registration,
+    pub renderer: Renderer,
     feed: LiveFeed,
 }
 
@@ -176,11 +176,6 @@ impl Console {
         }))
     }
 
-    /// Sessions that could not be restored, with the reason.
-    pub fn restore_failures(&self) -> &[RestoreFailure] {
-        self.sessions.restore_failures()
-    }
-
     pub fn events(&self) -> &EventBus {
         &self.events
     }
@@ -190,115 +185,7 @@ impl Console {
         &self.feed
     }
 
-    pub fn robot(&self) -> &LoadedRobot {
-        self.sessions.robot()
-    }
-
     // ----- access -----
-
-    pub fn authenticate(&self, token: &str) -> Option<(Principal, crate::access::Credential)> {
-        self.access.authenticate(token)
-    }
-
-    /// The caller of a request (token, proxy header or sign-in cookie).
-    pub fn identify(
-        &self,
-        c: &Credentials<'_>,
-        header: impl Fn(&str) -> Option<String>,
-    ) -> Result<(Principal, crate::access::Credential)> {
-        self.access.identify(c, header)
-    }
-
-    /// Checks a password (slow: call it off the async runtime); a sign-in.
-    pub fn sign_in(
-        &self,
-        name: &str,
-        password: &str,
-        peer: Option<std::net::IpAddr>,
-    ) -> Result<(Principal, crate::access::NewLogin)> {
-        self.access.sign_in(name, password, peer)
-    }
-
-    pub fn sign_out(&self, cookie: &str) -> Option<Principal> {
-        self.access.sign_out(cookie)
-    }
-
-    /// The person and CSRF token behind a live sign-in cookie.
-    pub fn sign_in_csrf(&self, cookie: &str) -> Option<(Principal, String)> {
-        self.access.sign_in_csrf(cookie)
-    }
-
-    pub fn login_lifetime(&self) -> crate::access::LoginLifetime {
-        self.access.login_lifetime()
-    }
-
-    /// Sign-ins open now.
-    pub fn signed_in(&self) -> usize {
-        self.access.signed_in()
-    }
-
-    /// Registers a live connection (journalled when it ends).
-    pub fn watch(&self, p: &Principal, how: Watch) -> Watching {
-        self.access.watch(p, how)
-    }
-
-    /// Whether an open WebSocket's caller may still be served.
-    pub fn still_allowed(&self, p: &Principal, credential: &crate::access::Credential) -> bool {
-        self.access.still_allowed(p, credential)
-    }
-
-    /// The client behind a request (behind a trusted proxy, the one it names).
-    pub fn client_address(
-        &self,
-        peer: Option<std::net::IpAddr>,
-        unix_socket: bool,
-        forwarded_for: &[&str],
-    ) -> Option<std::net::IpAddr> {
-        self.access.client_address(peer, unix_socket, forwarded_for)
-    }
-
-    pub fn take_control(&self, p: &Principal, force: Option<&str>) -> Result<Takeover> {
-        self.access.take_control(p, force)
-    }
-
-    pub fn release_control(&self, p: &Principal) -> Result<()> {
-        self.access.release_control(p)
-    }
-
-    pub fn control_holder(&self) -> Option<String> {
-        self.access.control_holder()
-    }
-
-    pub fn ws_ticket(
-        &self,
-        p: &Principal,
-        credential: crate::access::Credential,
-        purpose: crate::access::TicketPurpose,
-    ) -> String {
-        self.access.ws_ticket(p, credential, purpose)
-    }
-
-    pub fn redeem_ticket(
-        &self,
-        ticket: &str,
-        what: crate::access::TicketPurpose,
-    ) -> Option<(Principal, crate::access::Credential)> {
-        self.access.redeem_ticket(ticket, what)
-    }
-
-    /// Whether a browser page from `origin` may open the WebSocket of a
-    /// console reached as `host`.
-    pub fn origin_allowed_any_port(&self, origin: &str, host: &str) -> bool {
-        self.access.origin_allowed_any_port(origin, host)
-    }
-
-    pub fn origin_allowed(&self, origin: &str, host: &str) -> bool {
-        self.access.origin_allowed(origin, host)
-    }
-
-    pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {
-        self.access.audit(who, method, path, route, status)
-    }
 
     /// Audit entries not logged since start (over a caller's rate, or the
     /// journal's queue full), and other journal entries the full queue lost.
@@ -358,28 +245,7 @@ impl Console {
         Ok(())
     }
 
-    pub fn estop_latched(&self) -> bool {
-        self.trials.latched()
-    }
-
-    /// From the newest e-stop to the hold the control thread sent for it (ms).
-    pub fn last_estop_to_hold_ms(&self) -> Option<f64> {
-        self.trials.last_estop_to_hold_ms()
-    }
-
     // ----- sessions -----
-
-    pub fn sessions(&self) -> Vec<SessionView> {
-        self.sessions.views()
-    }
-
-    pub fn session_count(&self) -> usize {
-        self.sessions.count()
-    }
-
-    pub fn session(&self, id: u64) -> Result<SessionView> {
-        self.sessions.view(id)
-    }
 
     pub fn create_session(&self, p: &Principal, req: CreateSession) -> Result<SessionView> {
         self.access.require(p)?;
@@ -422,10 +288,6 @@ impl Console {
         Ok(planned.preview)
     }
 
-    pub fn pending(&self, id: u64) -> Result<Preview> {
-        self.sessions.pending(id)
-    }
-
     pub fn reject(&self, p: &Principal, id: u64, reason: Option<String>) -> Result<SessionView> {
         self.access.require(p)?;
         self.sessions.drop_plan(&p.name, id, reason)
@@ -459,7 +321,7 @@ impl Console {
         let sessions = self.sessions.clone();
         let ctx = launch.ctx;
         let job = TrialJob {
-            model: Some(Box::new(self.robot().model.clone())),
+            model: Some(Box::new(self.sessions.robot().model.clone())),
             commands: launch.commands,
             observer: launch.observer,
             stop_check: launch.stop_check,
@@ -505,55 +367,12 @@ impl Console {
         }
     }
 
-    pub fn hardware_status(&self) -> HardwareStatus {
-        self.trials.status()
-    }
-
-    pub fn trial_running(&self) -> bool {
-        self.trials.busy()
-    }
-
     /// Waits until no trial is running or being booked; false on timeout.
     pub fn wait_idle(&self) -> bool {
         self.trials.wait_idle(Duration::from_secs(120))
     }
 
     // ----- reading sessions -----
-
-    pub fn trials(&self, id: u64) -> Result<Vec<TrialView>> {
-        self.sessions.trials(id)
-    }
-
-    /// A trial's data, the joint names and the reference poses.
-    pub fn trial_data(&self, id: u64, trial: usize) -> Result<(TrialData, Vec<String>, Vec<Pose>)> {
-        self.sessions.trial_data(id, trial)
-    }
-
-    /// A trial's MCAP; read-only sessions' recordings too.
-    pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
-        self.sessions.trial_recording(id, trial)
-    }
-
-    pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<crate::plots::PlotData> {
-        self.sessions.plot_data(id, trial)
-    }
-
-    pub fn session_floor(&self, id: u64) -> Result<FloorView> {
-        self.sessions.session_floor(id)
-    }
-
-    pub fn journal_entries(&self, session: Option<u64>, limit: usize) -> Result<Vec<JournalRow>> {
-        self.sessions.journal_entries(session, limit)
-    }
-
-    pub fn journal_kind(&self, session: Option<u64>, kind: EntryKind, limit: usize) -> Result<Vec<JournalRow>> {
-        self.sessions.journal_kind(session, kind, limit)
-    }
-
-    /// One page of the journal (newest first from a cursor, or oldest first).
-    pub fn journal_page(&self, session: Option<u64>, kind: Option<EntryKind>, page: Page) -> Result<Vec<JournalRow>> {
-        self.sessions.journal_page(session, kind, page)
-    }
 
     /// `ids` (2 to `MAX_COMPARED`, distinct; checked by the caller) side by side.
     pub fn compare(&self, ids: &[u64], target_e_norm: f64) -> Result<Comparison> {
@@ -562,16 +381,6 @@ impl Console {
             .map(|&id| self.sessions.view(id))
             .collect::<Result<Vec<_>>>()?;
         Ok(Comparison::of(views, target_e_norm))
-    }
-
-    /// The warm plot renderer (created on first use).
-    pub fn renderer(&self) -> Result<Arc<ilc_plot::Renderer>> {
-        self.renderer.get()
-    }
-
-    /// `fig` rendered on the warm renderer, as a PNG stamped with its dpi.
-    pub fn render_png(&self, fig: &ilc_plot::Figure) -> Result<Vec<u8>> {
-        self.renderer.png(fig)
     }
 
     // ----- mocap registration -----
@@ -590,14 +399,9 @@ impl Console {
         self.registration.check_room()?;
         let pose = self
             .trials
-            .capture(&self.robot().model)
+            .capture(&self.sessions.robot().model)
             .map_err(|e| ConsoleError::Registration(e.to_string()))?;
         self.registration.keep(pose)
-    }
-
-    /// The held poses so far and, once they determine it, the registration.
-    pub fn registration(&self) -> RegistrationView {
-        self.registration.view()
     }
 
     pub fn clear_registration(&self, p: &Principal) -> Result<RegistrationView> {
@@ -606,10 +410,6 @@ impl Console {
     }
 
     // ----- models -----
-
-    pub fn models(&self) -> ModelsView {
-        self.models.view()
-    }
 
     /// Makes `model` (or, with `None`, the robot config's own) the one new
     /// sessions use. Sessions already created keep theirs.
@@ -633,23 +433,13 @@ impl Console {
         self.models.calibrate(&p.name, sessions, &paths, &render)
     }
 
-    /// The calibration report of model `id`.
-    pub fn model_report(&self, id: u32) -> Result<PathBuf> {
-        self.models.report(id)
-    }
-
     // ----- sweeps -----
-
-    /// The sweep running or last run.
-    pub fn sweep(&self) -> Result<SweepView> {
-        self.sweeps.view()
-    }
 
     /// Starts a sweep on worker threads; refused while one runs.
     pub fn start_sweep(&self, p: &Principal, req: SweepRequest) -> Result<SweepView> {
         self.access.require(p)?;
         let twin = SweepTwin {
-            plant: self.robot().clone(),
+            plant: self.sessions.robot().clone(),
             model: self.models.existing(req.model)?,
             rate_hz: self.rate_hz,
         };

@@ -31,7 +31,10 @@ impl Console {
                 seen.push(entry);
             }
         };
-        for r in self.journal_page(None, Some(crate::journal::EntryKind::Watched), page)? {
+        for r in self
+            .sessions
+            .journal_page(None, Some(crate::journal::EntryKind::Watched), page)?
+        {
             let (from, to) = (
                 r.detail["from_unix_s"].as_f64().unwrap_or(f64::INFINITY),
                 r.detail["to_unix_s"].as_f64().unwrap_or(f64::NEG_INFINITY),
@@ -51,28 +54,28 @@ impl Console {
 
     /// The report and the bundle's files for session `id`.
     pub fn report(&self, id: u64) -> Result<Built> {
-        let view = self.session(id)?;
-        let data = self.plot_data(id, None)?;
+        let view = self.sessions.view(id)?;
+        let data = self.sessions.plot_data(id, None)?;
         let mut plots = Vec::new();
         for kind in PlotKind::ALL {
             let height = if kind == PlotKind::Joints { 900 } else { 620 };
-            let png = self.render_png(&figure(kind, &data, 1100, height, 96.0))?;
+            let png = self.renderer.png(&figure(kind, &data, 1100, height, 96.0))?;
             plots.push((kind.title().to_string(), png));
         }
         let learned = view
             .best_trial
-            .and_then(|t| self.trial_data(id, t).ok().map(|(d, _, _)| (t, d)));
+            .and_then(|t| self.sessions.trial_data(id, t).ok().map(|(d, _, _)| (t, d)));
         // A trial that failed before its recording began has none.
         let recordings = view
             .trials
             .iter()
-            .filter_map(|t| Some((t.trial, self.trial_recording(id, t.trial).ok()?)))
+            .filter_map(|t| Some((t.trial, self.sessions.trial_recording(id, t.trial).ok()?)))
             .filter(|(_, path)| path.is_file())
             .collect();
         let watchers = self.watchers_of(&view)?;
         Ok(build(ReportInput {
             watchers,
-            robot: self.robot().path.display().to_string(),
+            robot: self.sessions.robot().path.display().to_string(),
             audit: {
                 // The newest rows, shown in the order they happened.
                 let page = crate::journal::Page {
@@ -80,7 +83,9 @@ impl Console {
                     newest_first: true,
                     before: None,
                 };
-                let mut rows = self.journal_page(Some(id), Some(crate::journal::EntryKind::Audit), page)?;
+                let mut rows = self
+                    .sessions
+                    .journal_page(Some(id), Some(crate::journal::EntryKind::Audit), page)?;
                 rows.reverse();
                 rows
             },

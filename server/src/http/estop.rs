@@ -66,7 +66,7 @@ async fn cors(State(s): State<AppState>, req: Request, next: Next) -> Response {
         .and_then(|h| h.to_str().ok())
         .unwrap_or("");
     // The console's page comes from the same host, another port.
-    if !s.console.origin_allowed_any_port(&origin, host) {
+    if !s.console.access.origin_allowed_any_port(&origin, host) {
         return (StatusCode::FORBIDDEN, "origin not allowed").into_response();
     }
     let is_preflight = req.method() == Method::OPTIONS;

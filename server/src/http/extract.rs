@@ -60,9 +60,9 @@ fn same_origin(headers: &HeaderMap, state: &AppState) -> Option<bool> {
     let origin = headers.get("origin").and_then(|v| v.to_str().ok())?;
     let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
     Some(if state.estop_listener {
-        state.console.origin_allowed_any_port(origin, host)
+        state.console.access.origin_allowed_any_port(origin, host)
     } else {
-        state.console.origin_allowed(origin, host)
+        state.console.access.origin_allowed(origin, host)
     })
 }
 
@@ -90,6 +90,7 @@ pub fn identify(
     };
     let identified = state
         .console
+        .access
         .identify(&credentials, |name| {
             // A header sent twice (a client's own beside the proxy's) names nobody.
             let mut values = headers.get_all(name).iter();
@@ -129,7 +130,7 @@ impl FromRequestParts<AppState> for Peer {
             .filter_map(|v| v.to_str().ok())
             .collect();
         let unix_socket = parts.extensions.get::<FromUnixSocket>().is_some();
-        Ok(Peer(state.console.client_address(
+        Ok(Peer(state.console.access.client_address(
             peer(&parts.extensions),
             unix_socket,
             &forwarded,
@@ -158,7 +159,7 @@ fn origin_allowed(headers: &HeaderMap, state: &AppState) -> bool {
         return true; // not a browser
     };
     let host = headers.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
-    state.console.origin_allowed(origin, host)
+    state.console.access.origin_allowed(origin, host)
 }
 
 /// The caller of the WebSocket upgrade: the bearer header, a single-use
@@ -180,6 +181,7 @@ impl FromRequestParts<AppState> for WsCaller {
         if let Some(ticket) = query_param(parts, "ticket") {
             return state
                 .console
+                .access
                 .redeem_ticket(&ticket, crate::access::TicketPurpose::Events)
                 .map(|(p, c)| WsCaller(p, c))
                 .ok_or_else(|| {
@@ -195,6 +197,7 @@ impl FromRequestParts<AppState> for WsCaller {
             .ok_or_else(ApiError::unauthorized)?;
         state
             .console
+            .access
             .authenticate(&token)
             .map(|(p, c)| WsCaller(p, c))
             .ok_or_else(ApiError::unauthorized)

@@ -87,9 +87,11 @@ pub async fn upgrade(
         return ApiError::bad_request("Sec-WebSocket-Protocol: offer foxglove.websocket.v1 (or foxglove.sdk.v1)")
             .into_response();
     }
-    let Some((p, credential)) =
-        ticket(&uri).and_then(|t| s.console.redeem_ticket(&t, crate::access::TicketPurpose::Foxglove))
-    else {
+    let Some((p, credential)) = ticket(&uri).and_then(|t| {
+        s.console
+            .access
+            .redeem_ticket(&t, crate::access::TicketPurpose::Foxglove)
+    }) else {
         return ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
@@ -112,11 +114,11 @@ pub async fn upgrade(
         .max_frame_size(foxglove::MAX_CLIENT_MESSAGE_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
-            let _watching = s.console.watch(&p, crate::console::Watch::Foxglove);
+            let _watching = s.console.access.watch(&p, crate::console::Watch::Foxglove);
             let console = s.console.clone();
             let who = p.clone();
             serve(socket, live, events, description, move || {
-                console.still_allowed(&who, &credential)
+                console.access.still_allowed(&who, &credential)
             })
             .await;
             tracing::info!(who = %p.name, "Foxglove client left");

@@ -66,6 +66,7 @@ pub(super) async fn audit(
     if let Some(who) = who {
         state
             .console
+            .access
             .audit(&who, &method, &path, route.as_deref(), resp.status().as_u16());
     }
     resp

@@ -114,8 +114,8 @@ pub async fn sign_in(
         ));
     }
     let console = s.console.clone();
-    let (user, login) = blocking(move || console.sign_in(&body.name, &body.password, peer)).await??;
-    let lifetime = s.console.login_lifetime();
+    let (user, login) = blocking(move || console.access.sign_in(&body.name, &body.password, peer)).await??;
+    let lifetime = s.console.access.login_lifetime();
     let max_age_s = lifetime.absolute.as_secs();
     let mut r = Json(SignedInBody {
         user,
@@ -147,7 +147,7 @@ pub async fn sign_out(State(s): State<AppState>, headers: HeaderMap) -> Result<R
         return Err(foreign_origin());
     }
     if let Some(c) = cookie(&headers, s.cookie_name()) {
-        s.console.sign_out(c);
+        s.console.access.sign_out(c);
     }
     let mut r = StatusCode::NO_CONTENT.into_response();
     r.headers_mut().insert(header::SET_COOKIE, session_cookie(&s, "", 0));
@@ -173,7 +173,7 @@ pub async fn me(
     let (user, via) = identify(&s, &headers, &axum::http::Method::GET, &extensions)?;
     let csrf_token = match via.via() {
         Via::SignIn => cookie(&headers, s.cookie_name())
-            .and_then(|c| s.console.sign_in_csrf(c))
+            .and_then(|c| s.console.access.sign_in_csrf(c))
             .map(|(_, csrf)| csrf),
         Via::Token | Via::Proxy => None,
     };
@@ -231,7 +231,7 @@ pub async fn ws_ticket(
     let q = q.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
     let purpose = q.0.purpose.unwrap_or(crate::access::TicketPurpose::Events);
     Ok(Json(TicketBody {
-        ticket: s.console.ws_ticket(&p, via, purpose),
+        ticket: s.console.access.ws_ticket(&p, via, purpose),
         expires_in_s: crate::access::TICKET_LIFETIME.as_secs(),
     }))
 }

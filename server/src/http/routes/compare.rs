@@ -101,7 +101,8 @@ pub async fn compare(State(s): State<AppState>, Caller(_): Caller, query: QueryR
 }
 
 fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8>, ConsoleError> {
-    c.render_png(&crate::plots::comparison_figure(comparison, 1100, 620, 96.0))
+    c.renderer
+        .png(&crate::plots::comparison_figure(comparison, 1100, 620, 96.0))
 }
 
 #[utoipa::path(

@@ -47,7 +47,7 @@ pub async fn take_control(
     let force = force.map(str::to_owned);
     let caller = p.clone();
     // The journal entry is on disk before the answer: off the async workers.
-    let how = blocking(move || s.console.take_control(&caller, force.as_deref())).await??;
+    let how = blocking(move || s.console.access.take_control(&caller, force.as_deref())).await??;
     let taken_from = match how {
         crate::access::Takeover::Free => None,
         crate::access::Takeover::FromIdle { previous } | crate::access::Takeover::Forced { previous, .. } => {
@@ -74,7 +74,7 @@ pub async fn take_control(
 )]
 pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<ControlBody>> {
     // The journal entry is on disk before the answer: off the async workers.
-    blocking(move || s.console.release_control(&p)).await??;
+    blocking(move || s.console.access.release_control(&p)).await??;
     Ok(Json(ControlBody {
         control_holder: None,
         taken_from: None,

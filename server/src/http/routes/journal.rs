@@ -88,6 +88,6 @@ pub async fn journal(
         before: q.before,
     };
     let c = s.console.clone();
-    let rows = blocking(move || c.journal_page(q.session, q.kind, page)).await??;
+    let rows = blocking(move || c.sessions.journal_page(q.session, q.kind, page)).await??;
     Ok(Json(rows))
 }

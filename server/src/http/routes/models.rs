@@ -45,7 +45,7 @@ pub struct ActiveModelBody {
 )]
 pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<ModelsView>> {
     let c = s.console.clone();
-    Ok(Json(blocking(move || c.models()).await?))
+    Ok(Json(blocking(move || c.models.view()).await?))
 }
 
 #[utoipa::path(
@@ -121,7 +121,7 @@ pub async fn model_report(
 ) -> ApiResult<Response> {
     let c = s.console.clone();
     let html = blocking(move || {
-        let path = c.model_report(id)?;
+        let path = c.models.report(id)?;
         std::fs::read_to_string(&path)
             .map_err(|e| crate::error::ConsoleError::Storage(format!("{}: {e}", path.display())))
     })

@@ -100,8 +100,8 @@ pub async fn plot_png(
     let slot = render_slot().await?;
     let png = blocking(move || -> Result<Vec<u8>, crate::error::ConsoleError> {
         let _slot = slot;
-        let data = c.plot_data(id, q.trial)?;
-        c.render_png(&crate::plots::figure(kind, &data, w, h, dpi))
+        let data = c.sessions.plot_data(id, q.trial)?;
+        c.renderer.png(&crate::plots::figure(kind, &data, w, h, dpi))
     })
     .await??;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())

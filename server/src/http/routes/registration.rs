@@ -27,7 +27,7 @@ pub async fn registration(
 ) -> ApiResult<Json<crate::registration::RegistrationView>> {
     let c = s.console.clone();
     // The solve is small (a few poses, 12 unknowns) but not free: off the runtime.
-    Ok(Json(blocking(move || c.registration()).await?))
+    Ok(Json(blocking(move || c.registration.view()).await?))
 }
 
 #[utoipa::path(

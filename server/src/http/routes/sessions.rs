@@ -29,7 +29,7 @@ use axum::response::{IntoResponse, Response};
 pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Response> {
     let c = s.console.clone();
     // A custom task's rows are in its view: serialised off the async workers.
-    let json = blocking(move || serde_json::to_vec(&c.sessions())).await?;
+    let json = blocking(move || serde_json::to_vec(&c.sessions.views())).await?;
     let json = json.map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string()))?;
     Ok(([(header::CONTENT_TYPE, "application/json")], json).into_response())
 }
@@ -79,7 +79,7 @@ pub async fn get_session(
     Caller(_): Caller,
     Params(id): Params<u64>,
 ) -> ApiResult<Json<SessionView>> {
-    Ok(Json(s.console.session(id)?))
+    Ok(Json(s.console.sessions.view(id)?))
 }
 
 #[utoipa::path(
@@ -131,7 +131,7 @@ pub async fn session_floor(
     Params(id): Params<u64>,
 ) -> ApiResult<Json<FloorView>> {
     let c = s.console.clone();
-    Ok(Json(blocking(move || c.session_floor(id)).await??))
+    Ok(Json(blocking(move || c.sessions.session_floor(id)).await??))
 }
 
 #[utoipa::path(

@@ -25,14 +25,14 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
     let (audit_dropped, journal_dropped) = c.journal_dropped();
     Json(StatusBody {
         caller: p,
-        hardware: c.hardware_status(),
-        control_holder: c.control_holder(),
-        estop_latched: c.estop_latched(),
-        estop_to_hold_ms: c.last_estop_to_hold_ms(),
+        hardware: c.trials.status(),
+        control_holder: c.access.control_holder(),
+        estop_latched: c.trials.latched(),
+        estop_to_hold_ms: c.trials.last_estop_to_hold_ms(),
         estop_port: s.estop_port,
-        trial_running: c.trial_running(),
-        sessions: c.session_count(),
-        restore_failures: c.restore_failures().to_vec(),
+        trial_running: c.trials.busy(),
+        sessions: c.sessions.count(),
+        restore_failures: c.sessions.restore_failures().to_vec(),
         viewers: c.events().subscribers(),
         audit_dropped,
         journal_dropped,
@@ -55,7 +55,7 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
     security(("bearer" = []))
 )]
 pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBody> {
-    let r = s.console.robot();
+    let r = s.console.sessions.robot();
     let finite = |v: f64| v.is_finite().then_some(v);
     let joints = r
         .model
@@ -119,7 +119,7 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
     security(("bearer" = []))
 )]
 pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<TaskBody>> {
-    let r = s.console.robot();
+    let r = s.console.sessions.robot();
     let task = |name: &str, description: &str, duration_s: Option<f64>| TaskBody {
         name: name.into(),
         description: description.into(),
@@ -159,5 +159,5 @@ pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<Tas
     security(("bearer" = []))
 )]
 pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<RestoreFailure>> {
-    Json(s.console.restore_failures().to_vec())
+    Json(s.console.sessions.restore_failures().to_vec())
 }

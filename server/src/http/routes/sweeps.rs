@@ -24,7 +24,7 @@ use axum::response::{IntoResponse, Response};
     security(("bearer" = []))
 )]
 pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<SweepView>> {
-    Ok(Json(s.console.sweep()?))
+    Ok(Json(s.console.sweeps.view()?))
 }
 
 #[utoipa::path(

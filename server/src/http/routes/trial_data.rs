@@ -37,7 +37,7 @@ pub async fn trial_json(
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
-    let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
+    let (data, names, reference) = blocking(move || c.sessions.trial_data(id, trial)).await??;
     // Serialised on the download's own thread, streamed as it is written.
     let body = stream(slot, "trial.json", move |out| {
         let n = data.times_s.len();
@@ -81,7 +81,7 @@ pub async fn trial_csv(
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
-    let (data, names, reference) = blocking(move || c.trial_data(id, trial)).await??;
+    let (data, names, reference) = blocking(move || c.sessions.trial_data(id, trial)).await??;
     let body = stream(slot, "data.csv", move |out| write_csv(out, &data, &names, &reference));
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
 }
@@ -165,7 +165,7 @@ pub async fn trial_mcap(
     Params((id, trial)): Params<(u64, usize)>,
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
-    let path = s.console.trial_recording(id, trial)?;
+    let path = s.console.sessions.trial_recording(id, trial)?;
     let file = blocking(move || std::fs::File::open(&path))
         .await?
         .map_err(|_| ApiError::not_found(format!("trial {trial} of session {id} has no recording")))?;

@@ -56,7 +56,7 @@ pub async fn pending(
     Caller(_): Caller,
     Params(id): Params<u64>,
 ) -> ApiResult<Json<Preview>> {
-    Ok(Json(s.console.pending(id)?))
+    Ok(Json(s.console.sessions.pending(id)?))
 }
 
 #[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
@@ -186,5 +186,5 @@ pub async fn trials(
     Caller(_): Caller,
     Params(id): Params<u64>,
 ) -> ApiResult<Json<Vec<TrialMeta>>> {
-    Ok(Json(s.console.trials(id)?))
+    Ok(Json(s.console.sessions.trials(id)?))
 }
