@@ -10,6 +10,7 @@ use crate::common;
 
 use ilc_console::events::EventBus;
 use ilc_console::fanout::{Sinks, spawn};
+use ilc_console::ids::SessionId;
 use ilc_console::recording::{LiveRecording, RecordingHeader, open_file};
 use ilc_console::trial::{LiveSample, sample_queue};
 use ilc_core::tasks::Trajectory;
@@ -26,7 +27,7 @@ fn median_push_ns(viewers: usize, dir: &std::path::Path) -> f64 {
         sample_period_s: 1.0 / 120.0,
     });
     let header = RecordingHeader {
-        session_id: 1,
+        session_id: SessionId(1),
         trial: viewers,
         joint_names: robot.model.joint_names().map(String::from).collect(),
         reference: Arc::new(reference.poses.clone()),
@@ -52,7 +53,7 @@ fn median_push_ns(viewers: usize, dir: &std::path::Path) -> f64 {
             events: events.clone(),
             reference,
             decimate: 1,
-            session: 1,
+            session: SessionId(1),
             trial: viewers,
         },
     )

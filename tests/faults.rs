@@ -14,6 +14,7 @@ use common::server::*;
 use ilc_console::access::{Principal, Role};
 use ilc_console::console::{Console, Hardware};
 use ilc_console::error::ConsoleError;
+use ilc_console::ids::SessionId;
 use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
 use ilc_console::recording::{OpenRecording, RecordingFile};
 use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
@@ -223,15 +224,17 @@ fn viewer() -> Principal {
 fn session(console: &Arc<Console>) -> u64 {
     console.access.take_control(&alice(), None).unwrap();
     let req = serde_json::from_value(serde_json::json!({"task": "glass", "max_trials": 30})).unwrap();
-    console.create_session(&alice(), req).unwrap().id
+    (console.create_session(&alice(), req).unwrap().id).0
 }
 
 /// Plans and approves the next trial, waits for it to be booked, returns its row.
 fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::session::TrialMeta {
-    let preview = console.plan(&alice(), id).unwrap();
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    let preview = console.plan(&alice(), SessionId(id)).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     assert!(console.wait_idle(), "the trial was booked");
-    console.sessions.trials(id).unwrap().last().unwrap().clone()
+    console.sessions.trials(SessionId(id)).unwrap().last().unwrap().clone()
 }
 
 /// Blocks until the trial streams sample `index` (seen on the event bus).
@@ -283,7 +286,7 @@ fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
         "the robot was told to hold"
     );
     assert!(!console.trials.busy());
-    assert_eq!(console.sessions.view(id).unwrap().state, SessionState::Ready);
+    assert_eq!(console.sessions.view(SessionId(id)).unwrap().state, SessionState::Ready);
     // The e-stop still works and resets; the next trial runs normally.
     console.emergency_stop(&viewer());
     console.reset_emergency_stop(&alice()).unwrap();
@@ -329,7 +332,7 @@ fn a_disk_that_refuses_writes_fails_the_trial_and_the_session_goes_on() {
     // Writes work again: the next trial records and completes.
     budget.store(u64::MAX, Ordering::SeqCst);
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
-    let bytes = std::fs::read(console.sessions.trial_recording(id, 2).unwrap()).unwrap();
+    let bytes = std::fs::read(console.sessions.trial_recording(SessionId(id), 2).unwrap()).unwrap();
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
 }
 
@@ -370,13 +373,15 @@ fn a_fault_reported_by_the_robot_aborts_the_trial_with_the_reason() {
     let console = console_with(dir.path(), hw);
     let id = session(&console);
     let mut events = console.events().subscribe();
-    let preview = console.plan(&alice(), id).unwrap();
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    let preview = console.plan(&alice(), SessionId(id)).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     wait_for_sample(&mut events, 30);
     let sends = faults.sends.load(Ordering::SeqCst);
     faults.fault_from_send.store(sends + 1, Ordering::SeqCst);
     assert!(console.wait_idle());
-    let t = console.sessions.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert_eq!(t.abort_reason.as_deref(), Some("the robot reports a fault"));
     assert!(t.samples > 0 && t.samples < 721);
@@ -410,37 +415,45 @@ fn an_approval_is_bound_to_the_exact_plan() {
     let dir = tempfile::tempdir().unwrap();
     let console = console(dir.path());
     let id = session(&console);
-    let first = console.plan(&alice(), id).unwrap();
-    console.approve(&alice(), id, Some(&first.plan_id), false).unwrap();
+    let first = console.plan(&alice(), SessionId(id)).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&first.plan_id), false)
+        .unwrap();
     assert!(console.wait_idle());
     // Trial 2's command is another command: trial 1's id does not approve it.
-    let second = console.plan(&alice(), id).unwrap();
+    let second = console.plan(&alice(), SessionId(id)).unwrap();
     assert_ne!(first.plan_id, second.plan_id);
-    let stale = console.approve(&alice(), id, Some(&first.plan_id), false).unwrap_err();
+    let stale = console
+        .approve(&alice(), SessionId(id), Some(&first.plan_id), false)
+        .unwrap_err();
     assert!(
         matches!(stale, ilc_console::error::ConsoleError::StalePlan { .. }),
         "{stale}"
     );
     assert!(matches!(
-        console.approve(&alice(), id, None, false).unwrap_err(),
+        console.approve(&alice(), SessionId(id), None, false).unwrap_err(),
         ilc_console::error::ConsoleError::MissingPlanId { .. }
     ));
     assert!(!console.trials.busy(), "nothing ran");
     // plan -> reject -> change gamma -> plan: gamma acts on the next update,
     // so the command and its id are the same; the id names a command, not an event.
-    console.reject(&alice(), id, Some("check gamma".into())).unwrap();
+    console
+        .reject(&alice(), SessionId(id), Some("check gamma".into()))
+        .unwrap();
     let patch = serde_json::from_value(serde_json::json!({"gamma": 0.6})).unwrap();
-    console.update_settings(&alice(), id, patch).unwrap();
-    let again = console.plan(&alice(), id).unwrap();
+    console.update_settings(&alice(), SessionId(id), patch).unwrap();
+    let again = console.plan(&alice(), SessionId(id)).unwrap();
     assert_eq!(again.plan_id, second.plan_id);
-    console.approve(&alice(), id, Some(&again.plan_id), false).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&again.plan_id), false)
+        .unwrap();
     assert!(console.wait_idle());
-    let t = console.sessions.trials(id).unwrap()[1].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[1].clone();
     assert_eq!(t.plan_id.as_ref(), Some(&again.plan_id));
     // Trial 3's plan, after the gamma change took effect, differs again.
-    let third = console.plan(&alice(), id).unwrap();
+    let third = console.plan(&alice(), SessionId(id)).unwrap();
     assert_ne!(third.plan_id, again.plan_id);
-    let v = console.sessions.view(id).unwrap();
+    let v = console.sessions.view(SessionId(id)).unwrap();
     assert_eq!(v.rejected[0].plan_id.as_ref(), Some(&second.plan_id));
     let approvals: Vec<_> = console
         .sessions
@@ -473,7 +486,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
 
     // While planning: the plan completes, but cannot be approved.
     let c = console.clone();
-    let planning = std::thread::spawn(move || c.plan(&alice(), id));
+    let planning = std::thread::spawn(move || c.plan(&alice(), SessionId(id)));
     let before = faults.holds.load(Ordering::SeqCst);
     let at = Instant::now();
     console.emergency_stop(&viewer());
@@ -481,7 +494,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     assert!(delay < 3 * period, "hold {delay:?} after the e-stop while planning");
     let preview = planning.join().unwrap().unwrap();
     let refused = console
-        .approve(&alice(), id, Some(&preview.plan_id), false)
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
         .unwrap_err();
     assert_eq!(refused, ilc_console::error::ConsoleError::EstopLatched);
     console.reset_emergency_stop(&alice()).unwrap();
@@ -492,12 +505,18 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     console.emergency_stop(&viewer());
     let delay = holds_within(before, at);
     assert!(delay < 3 * period, "hold {delay:?} after the e-stop while pending");
-    assert!(console.approve(&alice(), id, Some(&preview.plan_id), false).is_err());
+    assert!(
+        console
+            .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+            .is_err()
+    );
     console.reset_emergency_stop(&alice()).unwrap();
 
     // During the move to the start pose (the approach lasts at least 1 s).
     let sends = faults.sends.load(Ordering::SeqCst);
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     wait_until("the approach", Duration::from_secs(5), || {
         faults.sends.load(Ordering::SeqCst) > sends + 10
     });
@@ -510,7 +529,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
         "hold {delay:?} after the e-stop during the approach"
     );
     assert!(console.wait_idle());
-    let t = console.sessions.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert_eq!(t.abort_reason.as_deref(), Some("emergency stop"));
     assert_eq!(t.samples, 0, "stopped before the trial itself");
@@ -518,8 +537,10 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
 
     // During the trial.
     let mut events = console.events().subscribe();
-    let preview = console.plan(&alice(), id).unwrap();
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    let preview = console.plan(&alice(), SessionId(id)).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     wait_for_sample(&mut events, 30);
     let before = faults.holds.load(Ordering::SeqCst);
     let at = Instant::now();
@@ -527,7 +548,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     let delay = holds_within(before, at);
     assert!(delay < 3 * period, "hold {delay:?} after the e-stop during the trial");
     assert!(console.wait_idle());
-    let t = console.sessions.trials(id).unwrap()[1].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[1].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert!(t.samples > 0 && t.samples < 721, "{}", t.samples);
     let ms = console.trials.last_estop_to_hold_ms().unwrap();
@@ -552,8 +573,10 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     let dir = tempfile::tempdir().unwrap();
     let console = console_with(dir.path(), sim_hardware(Pacing::Realtime));
     let id = session(&console);
-    let preview = console.plan(&alice(), id).unwrap();
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    let preview = console.plan(&alice(), SessionId(id)).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     let session_dir = dir.path().join(format!("sessions/{id:06}"));
     wait_until("the recording", Duration::from_secs(5), || {
         session_dir.join("trial-001.mcap").exists()
@@ -563,11 +586,11 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     std::fs::create_dir_all(session_dir.join("trial-001.tmp")).unwrap();
     console.emergency_stop(&viewer());
     assert!(console.wait_idle());
-    let t = console.sessions.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "failed", "{t:?}");
     assert!(t.abort_reason.as_deref().unwrap().contains("not stored"), "{t:?}");
     console.reset_emergency_stop(&alice()).unwrap();
-    assert_eq!(console.sessions.view(id).unwrap().state, SessionState::Ready);
+    assert_eq!(console.sessions.view(SessionId(id)).unwrap().state, SessionState::Ready);
     assert!(!console.trials.busy());
 }
 
@@ -591,7 +614,7 @@ fn a_session_that_fails_to_restore_is_listed_with_its_reason_and_its_id_is_never
     let console = console(dir.path());
     let failures = console.sessions.restore_failures();
     assert_eq!(failures.len(), 1);
-    assert_eq!(failures[0].session, 1);
+    assert_eq!(failures[0].session, SessionId(1));
     assert!(failures[0].reason.contains("does not parse"), "{}", failures[0].reason);
     assert!(console.sessions.views().is_empty());
     // The next session does not take the damaged one's id (or its files).
@@ -621,7 +644,7 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
         console.access.take_control(&alice(), None).unwrap();
         let req = serde_json::from_value(serde_json::json!({"task": "custom", "points": points})).unwrap();
         let id = console.create_session(&alice(), req).unwrap().id;
-        assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
+        assert_eq!(run_trial(&console, id.0).outcome.as_str(), "completed");
         session(&console); // and a glass session, which stays runnable
     }
     // The console restarts with a stricter bound: tasks of at most 2 s.
@@ -635,20 +658,23 @@ fn a_stored_session_that_breaks_a_new_bound_is_loaded_read_only_with_a_note() {
     );
     let sessions = console.sessions.views();
     assert_eq!(sessions.len(), 2, "nothing is dropped");
-    let stored = console.sessions.view(1).unwrap();
+    let stored = console.sessions.view(SessionId(1)).unwrap();
     assert_eq!(stored.state, SessionState::ReadOnly);
     let note = stored.read_only.clone().unwrap();
     assert!(note.contains("max_task_duration_s") && note.contains("4 s"), "{note}");
     assert_eq!(stored.trials.len(), 1, "its trials are still listed");
-    assert!(console.sessions.view(2).unwrap().read_only.is_none());
+    assert!(console.sessions.view(SessionId(2)).unwrap().read_only.is_none());
     // Shown, never run: every action refuses with the note.
     console.access.take_control(&alice(), None).unwrap();
-    match console.plan(&alice(), 1) {
-        Err(ConsoleError::ReadOnly { session: 1, note: n }) => assert_eq!(n, note),
+    match console.plan(&alice(), SessionId(1)) {
+        Err(ConsoleError::ReadOnly {
+            session: SessionId(1),
+            note: n,
+        }) => assert_eq!(n, note),
         other => panic!("plan on a read-only session: {other:?}"),
     }
     // Its recording can still be fetched, and the other session runs.
-    assert!(console.sessions.trial_recording(1, 1).unwrap().is_file());
+    assert!(console.sessions.trial_recording(SessionId(1), 1).unwrap().is_file());
     assert_eq!(run_trial(&console, 2).outcome.as_str(), "completed");
     let journalled = console
         .sessions
@@ -713,7 +739,7 @@ fn the_tool_check_lets_uncalibrated_robots_learn() {
         for task in ["glass", "lemniscate"] {
             let req = serde_json::from_value(serde_json::json!({"task": task})).unwrap();
             let id = console.create_session(&alice(), req).unwrap().id;
-            let t = run_trial(&console, id);
+            let t = run_trial(&console, id.0);
             assert_eq!(
                 t.outcome.as_str(),
                 "completed",
@@ -738,12 +764,14 @@ fn recording_times_are_the_trials_own_wall_clock_times() {
             .unwrap()
             .as_nanos() as u64
     };
-    let preview = console.plan(&alice(), id).unwrap();
+    let preview = console.plan(&alice(), SessionId(id)).unwrap();
     let before = unix_ns();
-    console.approve(&alice(), id, Some(&preview.plan_id), false).unwrap();
+    console
+        .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
+        .unwrap();
     assert!(console.wait_idle());
     let after = unix_ns();
-    let t = console.sessions.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
     let bytes = std::fs::read(dir.path().join(format!("sessions/{id:06}/trial-001.mcap"))).unwrap();
     let mut commanded = Vec::new();
@@ -883,21 +911,21 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
         let dir = tempfile::tempdir().unwrap();
         let console = Console::new(options(dir.path()), sim_hardware(Pacing::Realtime)).unwrap();
         let id = session(&console);
-        let preview = console.plan(&alice(), id).unwrap();
+        let preview = console.plan(&alice(), SessionId(id)).unwrap();
         let approving = {
             let console = console.clone();
             let plan_id = preview.plan_id.clone();
-            std::thread::spawn(move || console.approve(&alice(), id, Some(&plan_id), false))
+            std::thread::spawn(move || console.approve(&alice(), SessionId(id), Some(&plan_id), false))
         };
         std::thread::sleep(Duration::from_millis(delay_ms));
-        let aborted = console.abort(&alice(), id);
+        let aborted = console.abort(&alice(), SessionId(id));
         let approved = approving.join().unwrap();
         assert!(
             aborted.is_ok(),
             "delay {delay_ms} ms: the abort was refused: {aborted:?}"
         );
         assert!(console.wait_idle(), "delay {delay_ms} ms: the trial was booked");
-        let trials = console.sessions.trials(id).unwrap();
+        let trials = console.sessions.trials(SessionId(id)).unwrap();
         match approved {
             Ok(()) => {
                 let t = trials.last().expect("an approved trial is listed");
@@ -916,7 +944,7 @@ fn an_abort_sent_while_a_trial_starts_stops_that_trial() {
                 // The abort dropped the plan before the approval took it.
                 assert!(matches!(e, ConsoleError::NothingPending(_)), "delay {delay_ms} ms: {e}");
                 assert!(trials.is_empty(), "delay {delay_ms} ms: {trials:?}");
-                assert_eq!(console.sessions.view(id).unwrap().rejected.len(), 1);
+                assert_eq!(console.sessions.view(SessionId(id)).unwrap().rejected.len(), 1);
             }
         }
         console.shutdown(Duration::from_secs(10));
@@ -943,7 +971,12 @@ fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
     // The state a crash between the data file and the commit leaves.
     {
         let journal = Journal::open(dir.path()).unwrap();
-        let (_, manifest) = journal.sessions().unwrap().into_iter().find(|(i, _)| *i == id).unwrap();
+        let (_, manifest) = journal
+            .sessions()
+            .unwrap()
+            .into_iter()
+            .find(|(i, _)| *i == SessionId(id))
+            .unwrap();
         let mut manifest = manifest.unwrap();
         let t = manifest.trials.pop().unwrap();
         manifest.in_flight = Some(InFlight {
@@ -956,17 +989,19 @@ fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
         journal
             .commit(
                 &manifest,
-                &Entry::new(EntryKind::TrialStarted, "test").session(id).trial(1),
+                &Entry::new(EntryKind::TrialStarted, "test")
+                    .session(SessionId(id))
+                    .trial(1),
             )
             .unwrap();
     }
     let console = common::server::console(dir.path());
-    let t = console.sessions.trials(id).unwrap()[0].clone();
+    let t = console.sessions.trials(SessionId(id)).unwrap()[0].clone();
     assert_eq!(t.outcome.as_str(), "interrupted", "{t:?}");
     assert_eq!(t.samples, samples);
     let file = dir.path().join(format!("sessions/{id:06}/trial-001.json"));
     assert_eq!(std::fs::read(&file).unwrap(), data_file, "the data file is untouched");
-    let (data, _, _) = console.sessions.trial_data(id, 1).unwrap();
+    let (data, _, _) = console.sessions.trial_data(SessionId(id), 1).unwrap();
     assert_eq!(data.times_s.len(), samples);
     assert_eq!(data.measured_poses.map(|p| p.len()), Some(samples), "every pose kept");
     let row = console
@@ -1018,16 +1053,19 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
     let (id, folder) = {
         let console = Console::new(options(dir.path()), sim_hardware(Pacing::Fast)).unwrap();
         let id = session(&console);
-        let preview = console.plan(&alice(), id).unwrap();
+        let preview = console.plan(&alice(), SessionId(id)).unwrap();
         // A file where the session's folder goes: the recording cannot be made.
         let folder = dir.path().join(format!("sessions/{id:06}"));
         assert!(!folder.exists());
         std::fs::write(&folder, b"in the way").unwrap();
         let refused = console
-            .approve(&alice(), id, Some(&preview.plan_id), false)
+            .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
             .unwrap_err();
         assert!(refused.to_string().contains("cannot create"), "{refused}");
-        assert_eq!(console.sessions.view(id).unwrap().state, SessionState::PendingApproval);
+        assert_eq!(
+            console.sessions.view(SessionId(id)).unwrap().state,
+            SessionState::PendingApproval
+        );
         assert!(!console.trials.busy(), "the robot is free again");
         let rows = console
             .sessions
@@ -1040,7 +1078,7 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
     std::fs::remove_file(&folder).unwrap();
     let console = Console::new(options(dir.path()), sim_hardware(Pacing::Fast)).unwrap();
     assert!(
-        console.sessions.trials(id).unwrap().is_empty(),
+        console.sessions.trials(SessionId(id)).unwrap().is_empty(),
         "no trial was booked for the start that failed"
     );
     console.access.take_control(&alice(), None).unwrap();

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use axum::http::StatusCode;
 use common::server::*;
 use ilc_console::http::{AppState, app};
+use ilc_console::ids::SessionId;
 use serde_json::{Value, json};
 
 /// Plans, approves and waits for one trial; returns its e_norm.
@@ -307,7 +308,7 @@ async fn calibrate_switch_model_stop_at_floor_and_sweep() {
         console.sessions.restore_failures()
     );
     assert_eq!(console.models.view().active, Some(1));
-    assert_eq!(console.sessions.view(2).unwrap().trials.len(), 1);
+    assert_eq!(console.sessions.view(SessionId(2)).unwrap().trials.len(), 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

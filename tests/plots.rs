@@ -31,7 +31,7 @@ fn run_task(console: &std::sync::Arc<Console>, task: &str, trials: usize) -> u64
         console.approve(&op, id, Some(&preview.plan_id), false).unwrap();
         console.wait_idle();
     }
-    id
+    id.0
 }
 
 async fn get(router: &axum::Router, uri: &str) -> (StatusCode, Vec<u8>, String) {

@@ -4,6 +4,7 @@
 //! `recording`), so this file depends on nothing but the lease's refusals.
 
 use crate::access::LeaseError;
+use crate::ids::SessionId;
 use crate::learning::PlanId;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -27,15 +28,15 @@ pub enum ConsoleError {
     #[error("too many failed sign-ins; try again in {retry_after_s} s")]
     Throttled { retry_after_s: u64 },
     #[error("no session {0}")]
-    NoSession(u64),
+    NoSession(SessionId),
     /// A stored session loaded for reading only.
     #[error("session {session} is {note}")]
-    ReadOnly { session: u64, note: String },
+    ReadOnly { session: SessionId, note: String },
     #[error("session {session} has no trial {trial}")]
-    NoTrial { session: u64, trial: usize },
+    NoTrial { session: SessionId, trial: usize },
     /// An action on (or a read of) the pending plan, with none pending.
     #[error("session {0} has no command awaiting approval; plan first")]
-    NothingPending(u64),
+    NothingPending(SessionId),
     /// The action does not fit the session's phase.
     #[error("cannot {action} while the session is {phase}")]
     WrongPhase { action: &'static str, phase: &'static str },

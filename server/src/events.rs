@@ -4,6 +4,7 @@
 use serde::Serialize;
 use tokio::sync::broadcast;
 
+use crate::ids::SessionId;
 use crate::learning::SweepState;
 use crate::session::{Outcome, SessionState};
 
@@ -11,19 +12,19 @@ use crate::session::{Outcome, SessionState};
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
     SessionState {
-        session: u64,
+        session: SessionId,
         state: SessionState,
         trial: usize,
     },
     TrialStarted {
-        session: u64,
+        session: SessionId,
         trial: usize,
         samples: usize,
         approved_by: String,
     },
     /// Decimated live sample: tool position (m) and the reference at the same instant.
     Sample {
-        session: u64,
+        session: SessionId,
         trial: usize,
         index: usize,
         time_s: f64,
@@ -37,14 +38,14 @@ pub enum Event {
         joints: Vec<f64>,
     },
     TrialCompleted {
-        session: u64,
+        session: SessionId,
         trial: usize,
         outcome: Outcome,
         e_norm: Option<f64>,
         learned_from: bool,
     },
     SettingsChanged {
-        session: u64,
+        session: SessionId,
         by: String,
         field: String,
         value: serde_json::Value,
@@ -60,7 +61,7 @@ pub enum Event {
         reason: Option<String>,
     },
     NoteAdded {
-        session: u64,
+        session: SessionId,
         trial: Option<usize>,
         by: String,
         text: String,

@@ -12,6 +12,7 @@ use ilc_core::tasks::Trajectory;
 
 use crate::events::{Event, EventBus};
 use crate::foxglove::LiveTrial;
+use crate::ids::SessionId;
 use crate::recording::LiveRecording;
 use crate::trial::SampleConsumer;
 
@@ -29,7 +30,7 @@ pub struct Sinks {
     pub reference: Arc<Trajectory>,
     /// Every `decimate`-th sample goes to viewers (all to the recording).
     pub decimate: usize,
-    pub session: u64,
+    pub session: SessionId,
     pub trial: usize,
 }
 
@@ -53,7 +54,7 @@ pub fn spawn(mut queue: SampleConsumer, sinks: Sinks) -> std::io::Result<std::th
             if dropped > 0 {
                 tracing::error!(
                     dropped,
-                    session = sinks.session,
+                    session = %sinks.session,
                     trial = sinks.trial,
                     "live samples dropped: the fan-out fell behind"
                 );

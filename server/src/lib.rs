@@ -47,6 +47,7 @@ pub mod events;
 pub mod fanout;
 pub mod foxglove;
 pub mod http;
+pub mod ids;
 pub mod journal;
 pub mod learning;
 pub mod listeners;

@@ -119,7 +119,7 @@ impl TrialFiles {
         let mut metadata = self.metadata.clone();
         metadata.insert("trial".into(), trial.to_string());
         let header = RecordingHeader {
-            session_id: 0,
+            session_id: crate::ids::SessionId(0),
             trial,
             joint_names: self.joint_names.clone(),
             reference: self.reference.clone(),

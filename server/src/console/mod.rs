@@ -48,6 +48,7 @@ use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::foxglove::{FEED_CAPACITY, LiveFeed};
+use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind, Journal, JournalWriter};
 use crate::learning::PlanId;
 use crate::recording::{OpenRecording, SessionStore, open_file};
@@ -252,19 +253,19 @@ impl Console {
         self.sessions.create(&p.name, req, self.models.active())
     }
 
-    pub fn update_settings(&self, p: &Principal, id: u64, patch: SettingsPatch) -> Result<SessionView> {
+    pub fn update_settings(&self, p: &Principal, id: SessionId, patch: SettingsPatch) -> Result<SessionView> {
         self.access.require(p)?;
         self.sessions.update_settings(&p.name, id, patch)
     }
 
-    pub fn add_note(&self, p: &Principal, id: u64, req: NoteRequest) -> Result<Note> {
+    pub fn add_note(&self, p: &Principal, id: SessionId, req: NoteRequest) -> Result<Note> {
         self.access.require_operator(p)?;
         self.sessions.add_note(&p.name, id, req)
     }
 
     /// Runs the law and the IK for the next trial and holds the command for
     /// approval; within the session's auto-approval bounds it starts at once.
-    pub fn plan(&self, p: &Principal, id: u64) -> Result<Preview> {
+    pub fn plan(&self, p: &Principal, id: SessionId) -> Result<Preview> {
         self.access.require(p)?;
         let planned = self.sessions.plan(id)?;
         if let Some(bounds) = planned.auto {
@@ -273,7 +274,7 @@ impl Console {
                 role: Role::Operator,
             };
             tracing::info!(
-                session = id,
+                session = %id,
                 trial = planned.preview.trial,
                 ?bounds,
                 "auto-approved within bounds"
@@ -288,14 +289,20 @@ impl Console {
         Ok(planned.preview)
     }
 
-    pub fn reject(&self, p: &Principal, id: u64, reason: Option<String>) -> Result<SessionView> {
+    pub fn reject(&self, p: &Principal, id: SessionId, reason: Option<String>) -> Result<SessionView> {
         self.access.require(p)?;
         self.sessions.drop_plan(&p.name, id, reason)
     }
 
     /// Approves exactly the pending command named by `plan_id`; the trial
     /// runs on the control thread once the approval is durable.
-    pub fn approve(&self, p: &Principal, id: u64, plan_id: Option<&PlanId>, learn_despite_gaps: bool) -> Result<()> {
+    pub fn approve(
+        &self,
+        p: &Principal,
+        id: SessionId,
+        plan_id: Option<&PlanId>,
+        learn_despite_gaps: bool,
+    ) -> Result<()> {
         self.access.require(p)?;
         self.start_trial(id, plan_id, learn_despite_gaps, p, ApprovedBy::Operator)
     }
@@ -305,7 +312,7 @@ impl Console {
     /// its record booked by the session when the trial ends.
     fn start_trial(
         &self,
-        id: u64,
+        id: SessionId,
         plan_id: Option<&PlanId>,
         learn_despite_gaps: bool,
         by: &Principal,
@@ -343,7 +350,7 @@ impl Console {
 
     /// Asks the running trial to stop (robot holds, partial data kept) or
     /// drops a pending plan. A plan approved while this runs is stopped.
-    pub fn abort(&self, p: &Principal, id: u64) -> Result<SessionView> {
+    pub fn abort(&self, p: &Principal, id: SessionId) -> Result<SessionView> {
         self.access.require(p)?;
         match self.sessions.abort_target(id)? {
             AbortTarget::Nothing(view) => Ok(*view),
@@ -375,7 +382,7 @@ impl Console {
     // ----- reading sessions -----
 
     /// `ids` (2 to `MAX_COMPARED`, distinct; checked by the caller) side by side.
-    pub fn compare(&self, ids: &[u64], target_e_norm: f64) -> Result<Comparison> {
+    pub fn compare(&self, ids: &[SessionId], target_e_norm: f64) -> Result<Comparison> {
         let views = ids
             .iter()
             .map(|&id| self.sessions.view(id))
@@ -420,7 +427,7 @@ impl Console {
 
     /// Calibrates the robot from the completed trials of `sessions` and
     /// keeps the result as a new model (not made active).
-    pub fn calibrate_sessions(&self, p: &Principal, sessions: &[u64]) -> Result<ModelView> {
+    pub fn calibrate_sessions(&self, p: &Principal, sessions: &[SessionId]) -> Result<ModelView> {
         self.access.require(p)?;
         if sessions.is_empty() || sessions.len() > MAX_CALIBRATION_SESSIONS {
             return Err(ConsoleError::invalid(

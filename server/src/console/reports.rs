@@ -2,6 +2,7 @@
 //! by `crate::report`. Slow (plots, file reads): call off the async runtime.
 
 use super::{Console, Result};
+use crate::ids::SessionId;
 use crate::plots::{PlotKind, figure};
 use crate::report::{Built, ReportInput, build};
 
@@ -53,7 +54,7 @@ impl Console {
     }
 
     /// The report and the bundle's files for session `id`.
-    pub fn report(&self, id: u64) -> Result<Built> {
+    pub fn report(&self, id: SessionId) -> Result<Built> {
         let view = self.sessions.view(id)?;
         let data = self.sessions.plot_data(id, None)?;
         let mut plots = Vec::new();
@@ -85,7 +86,7 @@ impl Console {
                 };
                 let mut rows = self
                     .sessions
-                    .journal_page(Some(id), Some(crate::journal::EntryKind::Audit), page)?;
+                    .journal_page(Some(id.0), Some(crate::journal::EntryKind::Audit), page)?;
                 rows.reverse();
                 rows
             },

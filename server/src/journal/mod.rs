@@ -17,6 +17,7 @@ use rusqlite::{Connection, params};
 use serde::Serialize;
 
 use crate::error::ConsoleError;
+use crate::ids::SessionId;
 use crate::session::Manifest;
 
 mod writer;
@@ -167,8 +168,8 @@ impl Entry {
             detail: serde_json::Value::Null,
         }
     }
-    pub fn session(mut self, id: u64) -> Entry {
-        self.session = Some(id);
+    pub fn session(mut self, id: SessionId) -> Entry {
+        self.session = Some(id.0);
         self
     }
     pub fn trial(mut self, trial: usize) -> Entry {
@@ -194,7 +195,7 @@ pub struct JournalRow {
 }
 
 /// A stored session as read back: its manifest, or why it did not parse.
-pub type StoredSession = (u64, Result<Manifest, String>);
+pub type StoredSession = (SessionId, Result<Manifest, String>);
 
 pub struct Journal {
     path: PathBuf,
@@ -354,8 +355,8 @@ impl Journal {
         &self,
         created_unix_s: f64,
         actor: &str,
-        taken: &dyn Fn(u64) -> bool,
-        build: impl FnOnce(u64) -> Manifest,
+        taken: &dyn Fn(SessionId) -> bool,
+        build: impl FnOnce(SessionId) -> Manifest,
     ) -> Result<Manifest, JournalError> {
         let mut conn = self.conn();
         let tx = conn.transaction().map_err(|e| self.err(e))?;
@@ -367,12 +368,12 @@ impl Journal {
                 params![created_unix_s],
             )
             .map_err(|e| self.err(e))?;
-            id = tx.last_insert_rowid() as u64;
+            id = SessionId(tx.last_insert_rowid() as u64);
             if !taken(id) || skipped == MAX_SKIPPED_IDS {
                 break;
             }
             // AUTOINCREMENT keeps the id spent: the next insert gets a new one.
-            tx.execute("DELETE FROM sessions WHERE id = ?1", params![id as i64])
+            tx.execute("DELETE FROM sessions WHERE id = ?1", params![id.0 as i64])
                 .map_err(|e| self.err(e))?;
             skipped += 1;
         }
@@ -382,7 +383,7 @@ impl Journal {
         if skipped > 0 {
             tracing::warn!(
                 skipped,
-                id,
+                %id,
                 "session ids skipped: their folders exist without a journal row"
             );
         }
@@ -391,7 +392,7 @@ impl Journal {
             "UPDATE sessions SET manifest = ?1 WHERE id = ?2",
             params![
                 serde_json::to_string(&manifest).expect("manifests serialise"),
-                id as i64
+                id.0 as i64
             ],
         )
         .map_err(|e| self.err(e))?;
@@ -412,7 +413,7 @@ impl Journal {
                 "UPDATE sessions SET manifest = ?1 WHERE id = ?2",
                 params![
                     serde_json::to_string(manifest).expect("manifests serialise"),
-                    manifest.id as i64
+                    manifest.id.0 as i64
                 ],
             )
             .map_err(|e| self.err(e))?;
@@ -450,7 +451,9 @@ impl Journal {
             .prepare("SELECT id, manifest FROM sessions ORDER BY id")
             .map_err(|e| self.err(e))?;
         let rows = stmt
-            .query_map([], |r| Ok((r.get::<_, i64>(0)? as u64, r.get::<_, String>(1)?)))
+            .query_map([], |r| {
+                Ok((SessionId(r.get::<_, i64>(0)? as u64), r.get::<_, String>(1)?))
+            })
             .map_err(|e| self.err(e))?;
         let mut out = Vec::new();
         for row in rows {
@@ -541,7 +544,7 @@ mod tests {
     use crate::session::{SettingsSpec, TaskSpec};
     use std::sync::Arc;
 
-    fn manifest(id: u64) -> Manifest {
+    fn manifest(id: SessionId) -> Manifest {
         Manifest {
             id,
             created_unix_s: 1.0,
@@ -581,12 +584,15 @@ mod tests {
         let j = Journal::open(dir.path()).unwrap();
         let a = j.create_session(1.0, "alice", &|_| false, manifest).unwrap();
         let b = j.create_session(2.0, "alice", &|_| false, manifest).unwrap();
-        assert_eq!((a.id, b.id), (1, 2));
+        assert_eq!((a.id, b.id), (SessionId(1), SessionId(2)));
         // Even if the newest session's row is lost, its id is not handed out again.
         j.conn().execute("DELETE FROM sessions WHERE id = 2", []).unwrap();
         drop(j);
         let j = Journal::open(dir.path()).unwrap();
-        assert_eq!(j.create_session(3.0, "bob", &|_| false, manifest).unwrap().id, 3);
+        assert_eq!(
+            j.create_session(3.0, "bob", &|_| false, manifest).unwrap().id,
+            SessionId(3)
+        );
         j.append(&Entry::new(EntryKind::EmergencyStop, "victor")).unwrap();
         let rows = j.entries(None, None, 100).unwrap();
         assert_eq!(rows.iter().filter(|r| r.kind == "session_created").count(), 3);
@@ -628,25 +634,35 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let s7 = dir.path().join("sessions/000007");
         std::fs::create_dir_all(&s7).unwrap();
-        std::fs::write(s7.join("manifest.json"), serde_json::to_vec(&manifest(7)).unwrap()).unwrap();
+        std::fs::write(
+            s7.join("manifest.json"),
+            serde_json::to_vec(&manifest(SessionId(7))).unwrap(),
+        )
+        .unwrap();
         let j = Journal::open(dir.path()).unwrap();
         let sessions = j.sessions().unwrap();
         assert_eq!(sessions.len(), 1);
-        assert_eq!(sessions[0].1.as_ref().unwrap().id, 7);
+        assert_eq!(sessions[0].1.as_ref().unwrap().id, SessionId(7));
         assert!(s7.join("manifest.json.migrated").exists());
-        assert_eq!(j.create_session(1.0, "a", &|_| false, manifest).unwrap().id, 8);
+        assert_eq!(
+            j.create_session(1.0, "a", &|_| false, manifest).unwrap().id,
+            SessionId(8)
+        );
     }
 
     #[test]
     fn ids_with_folders_left_behind_are_skipped() {
         let dir = tempfile::tempdir().unwrap();
         let j = Journal::open(dir.path()).unwrap();
-        let taken = |id: u64| id <= 3;
+        let taken = |id: SessionId| id.0 <= 3;
         let m = j.create_session(1.0, "alice", &taken, manifest).unwrap();
-        assert_eq!(m.id, 4);
+        assert_eq!(m.id, SessionId(4));
         assert_eq!(j.sessions().unwrap().len(), 1, "the skipped ids leave no rows");
-        assert_eq!(j.create_session(2.0, "alice", &taken, manifest).unwrap().id, 5);
-        let all = |_: u64| true;
+        assert_eq!(
+            j.create_session(2.0, "alice", &taken, manifest).unwrap().id,
+            SessionId(5)
+        );
+        let all = |_: SessionId| true;
         assert!(matches!(
             j.create_session(3.0, "alice", &all, manifest),
             Err(JournalError::IdsTaken { .. })

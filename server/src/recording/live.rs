@@ -32,6 +32,7 @@ use serde_json::{Value, json};
 
 use super::RecordingError;
 use super::schemas::{self, error_json, frame, joints_json, link_transforms, pose_json, stamp};
+use crate::ids::SessionId;
 use crate::trial::{QueuedFrame, TrialRecord};
 
 /// The longest a written sample waits in memory before it is on disk.
@@ -83,7 +84,7 @@ impl Seek for Durable {
 
 /// What is known before the trial moves.
 pub struct RecordingHeader {
-    pub session_id: u64,
+    pub session_id: SessionId,
     pub trial: usize,
     pub joint_names: Vec<String>,
     pub reference: Arc<Vec<Pose>>,

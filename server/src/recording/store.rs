@@ -5,6 +5,7 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::ids::SessionId;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error)]
@@ -68,17 +69,17 @@ impl SessionStore {
         Ok(SessionStore { root })
     }
 
-    pub fn session_dir(&self, id: u64) -> PathBuf {
+    pub fn session_dir(&self, id: SessionId) -> PathBuf {
         self.root.join(format!("{id:06}"))
     }
-    pub fn trial_mcap(&self, id: u64, trial: usize) -> PathBuf {
+    pub fn trial_mcap(&self, id: SessionId, trial: usize) -> PathBuf {
         self.session_dir(id).join(format!("trial-{trial:03}.mcap"))
     }
-    fn trial_json(&self, id: u64, trial: usize) -> PathBuf {
+    fn trial_json(&self, id: SessionId, trial: usize) -> PathBuf {
         self.session_dir(id).join(format!("trial-{trial:03}.json"))
     }
 
-    pub fn save_trial(&self, id: u64, data: &TrialData) -> Result<(), StoreError> {
+    pub fn save_trial(&self, id: SessionId, data: &TrialData) -> Result<(), StoreError> {
         let dir = self.session_dir(id);
         std::fs::create_dir_all(&dir).map_err(|source| StoreError::Io {
             path: dir.clone(),
@@ -88,7 +89,7 @@ impl SessionStore {
         write_atomic(&self.trial_json(id, data.trial), &bytes)
     }
 
-    pub fn load_trial(&self, id: u64, trial: usize) -> Result<TrialData, StoreError> {
+    pub fn load_trial(&self, id: SessionId, trial: usize) -> Result<TrialData, StoreError> {
         let path = self.trial_json(id, trial);
         let text = std::fs::read(&path).map_err(|source| StoreError::Io {
             path: path.clone(),

@@ -24,7 +24,8 @@ pub struct Comparison {
 /// One session of a comparison.
 #[derive(Debug, Clone, Serialize, PartialEq, utoipa::ToSchema)]
 pub struct ComparedSession {
-    pub id: u64,
+    #[schema(value_type = u64)]
+    pub id: crate::ids::SessionId,
     pub task: String,
     pub created_unix_s: f64,
     /// Settings at the end of the session (after every change).

@@ -146,7 +146,7 @@ pub struct TrialMeta {
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Manifest {
-    pub id: u64,
+    pub id: crate::ids::SessionId,
     pub created_unix_s: f64,
     pub created_by: String,
     pub robot: String,

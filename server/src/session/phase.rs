@@ -6,6 +6,7 @@ use std::sync::Arc;
 use ilc_core::ilc::StopReason;
 
 use crate::error::ConsoleError;
+use crate::ids::SessionId;
 use crate::learning::PlanId;
 
 /// `P` is what a pending plan carries (the command and its preview).
@@ -105,7 +106,11 @@ impl<P> Phase<P> {
     }
 
     /// Checks that `given` approves exactly the pending plan, without changing phase.
-    pub fn check_approval(&self, session: u64, given: Option<&PlanId>) -> Result<(&Arc<P>, &PlanId), ConsoleError> {
+    pub fn check_approval(
+        &self,
+        session: SessionId,
+        given: Option<&PlanId>,
+    ) -> Result<(&Arc<P>, &PlanId), ConsoleError> {
         let (plan, plan_id) = self.pending().ok_or(ConsoleError::NothingPending(session))?;
         match given {
             None => Err(ConsoleError::MissingPlanId {
@@ -135,7 +140,7 @@ impl<P> Phase<P> {
     }
 
     /// AwaitingApproval → Ready, handing back the dropped plan.
-    pub fn drop_pending(&mut self, session: u64) -> Result<(Arc<P>, PlanId), ConsoleError> {
+    pub fn drop_pending(&mut self, session: SessionId) -> Result<(Arc<P>, PlanId), ConsoleError> {
         match std::mem::replace(self, Phase::Ready) {
             Phase::AwaitingApproval { plan, plan_id } => Ok((plan, plan_id)),
             other => {
@@ -211,10 +216,10 @@ mod tests {
         assert!(p.check_settings_change().is_err());
         p.planned(Arc::new("cmd"), PlanId::parse("a"));
         assert_eq!(p.name(), "pending_approval");
-        p.check_approval(1, Some(&PlanId::parse("a"))).unwrap();
+        p.check_approval(SessionId(1), Some(&PlanId::parse("a"))).unwrap();
         assert_eq!(*p.execute(1).unwrap(), "cmd");
         assert!(p.is_executing());
-        assert!(p.drop_pending(1).is_err());
+        assert!(p.drop_pending(SessionId(1)).is_err());
         p.trial_ended(None);
         assert_eq!(p.name(), "ready");
         p.begin_planning().unwrap();
@@ -226,20 +231,20 @@ mod tests {
     fn approval_is_bound_to_the_plan_id() {
         let mut p = P::Ready;
         pending(&mut p, "first", "id-1");
-        let (plan, _) = p.drop_pending(1).unwrap();
+        let (plan, _) = p.drop_pending(SessionId(1)).unwrap();
         assert_eq!(*plan, "first");
         // A new plan after the rejection: the old id no longer approves anything.
         pending(&mut p, "second", "id-2");
         assert!(matches!(
-            p.check_approval(1, Some(&PlanId::parse("id-1"))),
+            p.check_approval(SessionId(1), Some(&PlanId::parse("id-1"))),
             Err(ConsoleError::StalePlan { .. })
         ));
         assert!(matches!(
-            p.check_approval(1, None),
+            p.check_approval(SessionId(1), None),
             Err(ConsoleError::MissingPlanId { .. })
         ));
         assert_eq!(p.name(), "pending_approval", "a refused approval changes nothing");
-        assert!(p.check_approval(1, Some(&PlanId::parse("id-2"))).is_ok());
+        assert!(p.check_approval(SessionId(1), Some(&PlanId::parse("id-2"))).is_ok());
     }
 
     #[test]

@@ -12,13 +12,15 @@ use crate::learning::PlanId;
 /// A session that could not be restored, and why.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct RestoreFailure {
-    pub session: u64,
+    #[schema(value_type = u64)]
+    pub session: crate::ids::SessionId,
     pub reason: String,
 }
 
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct SessionView {
-    pub id: u64,
+    #[schema(value_type = u64)]
+    pub id: crate::ids::SessionId,
     pub state: SessionState,
     pub task: String,
     pub robot: String,

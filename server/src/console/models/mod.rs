@@ -125,7 +125,7 @@ impl Models {
     pub fn calibrate(
         &self,
         by: &str,
-        sessions: &[u64],
+        sessions: &[crate::ids::SessionId],
         paths: &[PathBuf],
         render: &dyn Fn(&ilc_plot::Figure) -> std::result::Result<Vec<u8>, String>,
     ) -> Result<ModelView> {

@@ -17,7 +17,8 @@ pub struct ModelView {
     pub created_unix_s: f64,
     pub created_by: String,
     /// The sessions whose completed trials it was calibrated from.
-    pub sessions: Vec<u64>,
+    #[schema(value_type = Vec<u64>)]
+    pub sessions: Vec<crate::ids::SessionId>,
     pub trials: usize,
     pub parameters: usize,
     pub identified: usize,

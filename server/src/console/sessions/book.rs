@@ -16,6 +16,7 @@ use crate::error::ConsoleError;
 use crate::events::Event;
 use crate::fanout::Sinks;
 use crate::foxglove::LiveTrial;
+use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::PlanId;
 use crate::recording::{
@@ -30,7 +31,7 @@ const LIVE_QUEUE_SAMPLES: usize = 8192;
 
 /// What the bookkeeping of one trial needs.
 pub struct TrialContext {
-    session: u64,
+    session: SessionId,
     entry: Arc<SessionEntry>,
     planned: Arc<Pending>,
     plan_id: PlanId,
@@ -46,7 +47,7 @@ pub struct TrialContext {
 
 /// What puts a session back on approval when its trial never started.
 pub struct StartUndo {
-    session: u64,
+    session: SessionId,
     entry: Arc<SessionEntry>,
     pending: Arc<Pending>,
     plan_id: PlanId,
@@ -83,7 +84,7 @@ impl Sessions {
     /// before auto-approval was turned off never starts by itself.
     pub fn begin_trial<T>(
         &self,
-        id: u64,
+        id: SessionId,
         plan_id: Option<&PlanId>,
         approval: (&str, bool),
         learn_despite_gaps: bool,
@@ -249,7 +250,7 @@ impl Sessions {
     fn observer(
         &self,
         entry: &SessionEntry,
-        session: u64,
+        session: SessionId,
         trial: usize,
         recording: Arc<LiveRecording>,
     ) -> Result<(Box<dyn FnMut(LiveSample<'_>) + Send>, std::thread::JoinHandle<()>)> {
@@ -298,7 +299,7 @@ impl Sessions {
             };
             (core.phase.state(), trial, core.manifest.clone())
         };
-        tracing::error!(session = undo.session, trial, error = %why, "trial not started");
+        tracing::error!(session = %undo.session, trial, error = %why, "trial not started");
         let entry = Entry::new(EntryKind::TrialNotStarted, "console")
             .session(undo.session)
             .trial(trial)
@@ -329,10 +330,10 @@ impl Sessions {
             )),
         };
         if let Some(reason) = failure {
-            tracing::error!(session = ctx.session, trial = ctx.planned.planned.trial, %reason, "trial bookkeeping failed");
+            tracing::error!(session = %ctx.session, trial = ctx.planned.planned.trial, %reason, "trial bookkeeping failed");
             let fallback = catch_unwind(AssertUnwindSafe(|| self.book_failure(&ctx, &record, reason)));
             if fallback.is_err() {
-                tracing::error!(session = ctx.session, "booking the failed trial panicked too");
+                tracing::error!(session = %ctx.session, "booking the failed trial panicked too");
             }
         }
     }
@@ -514,7 +515,7 @@ impl TrialContext {
         if let Some(fanout) = lock(&self.fanout).take()
             && fanout.join().is_err()
         {
-            tracing::error!(session = self.session, "the live fan-out panicked");
+            tracing::error!(session = %self.session, "the live fan-out panicked");
         }
         let rec = lock(&self.recording).take()?;
         match Arc::try_unwrap(rec) {

@@ -7,12 +7,14 @@ use serde::Serialize;
 use super::replay::record_from;
 use super::{Result, Sessions, lock};
 use crate::error::ConsoleError;
+use crate::ids::SessionId;
 use crate::session::Outcome;
 
 /// What `GET /api/sessions/{id}/floor` reports.
 #[derive(Debug, Clone, Serialize, PartialEq, utoipa::ToSchema)]
 pub struct FloorView {
-    pub session: u64,
+    #[schema(value_type = u64)]
+    pub session: SessionId,
     /// The repeats it was measured from.
     pub trials: Vec<usize>,
     /// e_norm of the non-repeatable error: what learning cannot go below.
@@ -26,7 +28,7 @@ pub struct FloorView {
 
 impl Sessions {
     /// The floor from the session's last run of completed repeat trials (at least 2).
-    pub fn session_floor(&self, id: u64) -> Result<FloorView> {
+    pub fn session_floor(&self, id: SessionId) -> Result<FloorView> {
         let entry = self.entry(id)?;
         let manifest = lock(&entry.core).manifest.clone();
         let mut spec = manifest.initial.clone();

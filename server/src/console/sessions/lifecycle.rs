@@ -11,6 +11,7 @@ use super::{Result, Sessions, lock};
 use crate::config::LoadedRobot;
 use crate::error::ConsoleError;
 use crate::events::Event;
+use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::Session;
 use crate::session::{
@@ -45,7 +46,7 @@ impl Sessions {
         let learning = Session::new(model.solver(), reference.clone(), settings_from(&spec))
             .map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
         let created = crate::clock::unix_s_now();
-        let taken = |id: u64| self.store.session_dir(id).exists();
+        let taken = |id: SessionId| self.store.session_dir(id).exists();
         let manifest = self.journal.create_session(created, by, &taken, |id| Manifest {
             id,
             created_unix_s: created,
@@ -107,7 +108,7 @@ impl Sessions {
         }
     }
 
-    pub fn update_settings(&self, by: &str, id: u64, patch: SettingsPatch) -> Result<SessionView> {
+    pub fn update_settings(&self, by: &str, id: SessionId, patch: SettingsPatch) -> Result<SessionView> {
         let entry = self.entry(id)?;
         let changes = patch.changes()?;
         let _write = lock(&entry.write);
@@ -175,7 +176,7 @@ impl Sessions {
 
     /// Runs the law and the IK for the next trial and holds the command for
     /// approval. Slow: call it off the async runtime.
-    pub fn plan(&self, id: u64) -> Result<Planned> {
+    pub fn plan(&self, id: SessionId) -> Result<Planned> {
         let entry = self.entry(id)?;
         lock(&entry.core).phase.begin_planning()?;
         let (planned, preview) = match plan_next(&entry) {
@@ -204,7 +205,7 @@ impl Sessions {
         Ok(Planned { preview, auto })
     }
 
-    pub fn pending(&self, id: u64) -> Result<Preview> {
+    pub fn pending(&self, id: SessionId) -> Result<Preview> {
         let entry = self.entry(id)?;
         let core = lock(&entry.core);
         core.phase
@@ -214,7 +215,7 @@ impl Sessions {
     }
 
     /// Drops the pending plan, recording who and why.
-    pub fn drop_plan(&self, by: &str, id: u64, reason: Option<String>) -> Result<SessionView> {
+    pub fn drop_plan(&self, by: &str, id: SessionId, reason: Option<String>) -> Result<SessionView> {
         let entry = self.entry(id)?;
         let _write = lock(&entry.write);
         let (manifest, trial, plan_id) = {
@@ -244,7 +245,7 @@ impl Sessions {
     }
 
     /// What an abort of session `id` acts on now.
-    pub fn abort_target(&self, id: u64) -> Result<AbortTarget> {
+    pub fn abort_target(&self, id: SessionId) -> Result<AbortTarget> {
         let entry = self.entry(id)?;
         let core = lock(&entry.core);
         Ok(if core.phase.is_executing() {
@@ -257,7 +258,7 @@ impl Sessions {
     }
 
     /// Adds a note; any phase, a trial running included.
-    pub fn add_note(&self, by: &str, id: u64, req: NoteRequest) -> Result<Note> {
+    pub fn add_note(&self, by: &str, id: SessionId, req: NoteRequest) -> Result<Note> {
         let text = note_text(&req.text)?;
         let entry = self.entry(id)?;
         let _write = lock(&entry.write);

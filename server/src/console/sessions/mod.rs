@@ -33,6 +33,7 @@ use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
 use crate::events::EventBus;
 use crate::foxglove::LiveFeed;
+use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind, Journal, JournalRow, Page};
 use crate::recording::{OpenRecording, SessionStore};
 use crate::session::{Manifest, RestoreFailure, SessionView};
@@ -63,9 +64,9 @@ pub struct Sessions {
     journal: Arc<Journal>,
     events: EventBus,
     feed: LiveFeed,
-    registry: Mutex<BTreeMap<u64, Arc<SessionEntry>>>,
+    registry: Mutex<BTreeMap<SessionId, Arc<SessionEntry>>>,
     /// Stored sessions this console shows but never runs.
-    read_only: BTreeMap<u64, ReadOnlySession>,
+    read_only: BTreeMap<SessionId, ReadOnlySession>,
     restore_failures: Vec<RestoreFailure>,
 }
 
@@ -112,9 +113,9 @@ impl Sessions {
         Ok(sessions)
     }
 
-    fn keep_read_only(&mut self, id: u64, manifest: Manifest, broken: ConsoleError) {
+    fn keep_read_only(&mut self, id: SessionId, manifest: Manifest, broken: ConsoleError) {
         let note = format!("read-only: it breaks a bound of this console ({broken})");
-        tracing::warn!(session = id, %note, "session loaded read-only");
+        tracing::warn!(session = %id, %note, "session loaded read-only");
         let entry = Entry::new(EntryKind::RestoreFailed, "console")
             .session(id)
             .detail(serde_json::json!({"reason": note, "read_only": true}));
@@ -124,8 +125,8 @@ impl Sessions {
         self.read_only.insert(id, ReadOnlySession { manifest, note });
     }
 
-    fn note_restore_failure(&mut self, id: u64, reason: String) {
-        tracing::error!(session = id, %reason, "session not restored");
+    fn note_restore_failure(&mut self, id: SessionId, reason: String) {
+        tracing::error!(session = %id, %reason, "session not restored");
         let entry = Entry::new(EntryKind::RestoreFailed, "console")
             .session(id)
             .detail(serde_json::json!({"reason": reason}));
@@ -145,7 +146,7 @@ impl Sessions {
     }
 
     /// A live session; a read-only one is refused with its note.
-    fn entry(&self, id: u64) -> Result<Arc<SessionEntry>> {
+    fn entry(&self, id: SessionId) -> Result<Arc<SessionEntry>> {
         if let Some(r) = self.read_only.get(&id) {
             return Err(ConsoleError::ReadOnly {
                 session: id,
@@ -170,7 +171,7 @@ impl Sessions {
         lock(&self.registry).len()
     }
 
-    pub fn view(&self, id: u64) -> Result<SessionView> {
+    pub fn view(&self, id: SessionId) -> Result<SessionView> {
         if let Some(r) = self.read_only.get(&id) {
             return Ok(r.view());
         }

@@ -11,17 +11,18 @@ use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use super::entry::SessionEntry;
 use super::{Result, Sessions, lock};
 use crate::error::ConsoleError;
+use crate::ids::SessionId;
 use crate::plots::PlotData;
 use crate::recording::TrialData;
 use crate::session::{Manifest, Outcome, TrialView};
 
 impl Sessions {
-    pub fn trials(&self, id: u64) -> Result<Vec<TrialView>> {
+    pub fn trials(&self, id: SessionId) -> Result<Vec<TrialView>> {
         let entry = self.entry(id)?;
         Ok(lock(&entry.core).manifest.trials.clone())
     }
 
-    fn has_trial(&self, id: u64, trial: usize) -> Result<Arc<SessionEntry>> {
+    fn has_trial(&self, id: SessionId, trial: usize) -> Result<Arc<SessionEntry>> {
         let entry = self.entry(id)?;
         if !lock(&entry.core).manifest.trials.iter().any(|t| t.trial == trial) {
             return Err(ConsoleError::NoTrial { session: id, trial });
@@ -30,7 +31,7 @@ impl Sessions {
     }
 
     /// A trial's data, the joint names and the reference poses.
-    pub fn trial_data(&self, id: u64, trial: usize) -> Result<(TrialData, Vec<String>, Vec<Pose>)> {
+    pub fn trial_data(&self, id: SessionId, trial: usize) -> Result<(TrialData, Vec<String>, Vec<Pose>)> {
         let entry = self.has_trial(id, trial)?;
         let names = self.robot.model.joint_names().map(String::from).collect();
         let data = self.store.load_trial(id, trial)?;
@@ -38,7 +39,7 @@ impl Sessions {
     }
 
     /// A trial's MCAP; read-only sessions' recordings too.
-    pub fn trial_recording(&self, id: u64, trial: usize) -> Result<PathBuf> {
+    pub fn trial_recording(&self, id: SessionId, trial: usize) -> Result<PathBuf> {
         if !self.has_stored_trial(id, trial)? {
             return Err(ConsoleError::NoTrial { session: id, trial });
         }
@@ -47,7 +48,7 @@ impl Sessions {
 
     /// Recorded data for the session's plots: trial 1 against `trial` (by
     /// default the best trial, else the latest evaluated one).
-    pub fn plot_data(&self, id: u64, trial: Option<usize>) -> Result<PlotData> {
+    pub fn plot_data(&self, id: SessionId, trial: Option<usize>) -> Result<PlotData> {
         let entry = self.entry(id)?;
         let (meta, best) = {
             let core = lock(&entry.core);
@@ -107,7 +108,7 @@ impl Sessions {
     /// Whether session `id` (runnable or read-only) recorded `trial`:
     /// checked in place, since a manifest may hold 100 000 task rows and
     /// callers run on the async runtime.
-    fn has_stored_trial(&self, id: u64, trial: usize) -> Result<bool> {
+    fn has_stored_trial(&self, id: SessionId, trial: usize) -> Result<bool> {
         let has = |m: &Manifest| m.trials.iter().any(|t| t.trial == trial);
         match self.read_only.get(&id) {
             Some(r) => Ok(has(&r.manifest)),
@@ -116,7 +117,7 @@ impl Sessions {
     }
 
     /// The recordings of the completed trials of `ids`, for a calibration.
-    pub fn completed_recordings(&self, ids: &[u64]) -> Result<Vec<PathBuf>> {
+    pub fn completed_recordings(&self, ids: &[SessionId]) -> Result<Vec<PathBuf>> {
         let mut paths = Vec::new();
         for &id in ids {
             for t in self.view(id)?.trials.iter().filter(|t| t.outcome == Outcome::Completed) {

@@ -206,7 +206,7 @@ impl Sessions {
             .detail(detail);
         self.journal.commit(manifest, &entry)?;
         tracing::warn!(
-            session = manifest.id,
+            session = %manifest.id,
             trial = f.trial,
             samples,
             poses,

@@ -9,6 +9,7 @@ use crate::http::bodies::ErrorBody;
 use crate::http::error::ApiError;
 use crate::http::extract::Caller;
 use crate::http::responses::{Binary, RenderUnavailable, Unauthorized};
+use crate::ids::SessionId;
 use crate::session::{Comparison, DEFAULT_TARGET_E_NORM, MAX_COMPARED};
 use axum::Json;
 use axum::extract::State;
@@ -38,14 +39,15 @@ pub struct CompareQuery {
 
 impl CompareQuery {
     /// The ids and the target, or a 400 naming the field.
-    fn parse(&self) -> ApiResult<(Vec<u64>, f64)> {
+    fn parse(&self) -> ApiResult<(Vec<SessionId>, f64)> {
         let mut ids = Vec::new();
         for part in self.sessions.split(',') {
-            let id: u64 = part
+            let id = part
                 .trim()
-                .parse()
+                .parse::<u64>()
                 .ok()
                 .filter(|id| *id <= MAX_SESSION_ID)
+                .map(SessionId)
                 .ok_or_else(|| {
                     ApiError::bad_request(format!(
                         "sessions: `{part}` is not a session id (0 to {MAX_SESSION_ID})"
@@ -76,7 +78,7 @@ impl CompareQuery {
 
 type QueryResult = Result<axum::extract::Query<CompareQuery>, axum::extract::rejection::QueryRejection>;
 
-fn parsed(query: QueryResult) -> ApiResult<(Vec<u64>, f64)> {
+fn parsed(query: QueryResult) -> ApiResult<(Vec<SessionId>, f64)> {
     let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
     q.parse()
 }

@@ -71,7 +71,8 @@ pub async fn calibrate(
     Body(body): Body<CalibrateBody>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
-    let view = blocking(move || c.calibrate_sessions(&p, &body.sessions)).await??;
+    let sessions: Vec<crate::ids::SessionId> = body.sessions.iter().map(|&s| crate::ids::SessionId(s)).collect();
+    let view = blocking(move || c.calibrate_sessions(&p, &sessions)).await??;
     Ok((StatusCode::CREATED, Json(view)).into_response())
 }
 

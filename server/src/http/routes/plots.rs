@@ -8,6 +8,7 @@ use crate::http::extract::{Caller, Params};
 use crate::http::responses::{
     Binary, Conflict, Malformed, NoSuchSession, OutOfBounds, RenderUnavailable, Unauthorized,
 };
+use crate::ids::SessionId;
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -66,7 +67,7 @@ impl utoipa::ToSchema for PlotFile {}
 pub async fn plot_png(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params((id, file)): Params<(u64, String)>,
+    Params((id, file)): Params<(SessionId, String)>,
     query: Result<axum::extract::Query<PlotQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let axum::extract::Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;

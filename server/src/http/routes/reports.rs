@@ -8,6 +8,7 @@ use crate::http::extract::{Caller, Params};
 use crate::http::responses::{
     Binary, Conflict, Malformed, NoSuchSession, RenderUnavailable, TooManyDownloads, Unauthorized,
 };
+use crate::ids::SessionId;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
@@ -27,7 +28,11 @@ use axum::response::{IntoResponse, Response};
     ),
     security(("bearer" = []))
 )]
-pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+pub async fn report_html(
+    State(s): State<AppState>,
+    Caller(_): Caller,
+    Params(id): Params<SessionId>,
+) -> ApiResult<Response> {
     let c = s.console.clone();
     let slot = render_slot().await?;
     let built = blocking(move || {
@@ -54,7 +59,11 @@ pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, Params(id
     ),
     security(("bearer" = []))
 )]
-pub async fn bundle_zip(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Response> {
+pub async fn bundle_zip(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<SessionId>,
+) -> ApiResult<Response> {
     let download = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
     let slot = render_slot().await?;

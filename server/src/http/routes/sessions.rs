@@ -10,6 +10,7 @@ use crate::http::extract::{Body, Caller, Params};
 use crate::http::responses::{
     Conflict, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, Unauthorized,
 };
+use crate::ids::SessionId;
 use crate::session::{CreateSession, Note, NoteRequest, SessionView, SettingsPatch};
 use axum::Json;
 use axum::extract::State;
@@ -77,7 +78,7 @@ pub async fn create_session(
 pub async fn get_session(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
 ) -> ApiResult<Json<SessionView>> {
     Ok(Json(s.console.sessions.view(id)?))
 }
@@ -104,7 +105,7 @@ pub async fn get_session(
 pub async fn update_settings(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
     Body(patch): Body<SettingsPatch>,
 ) -> ApiResult<Json<SessionView>> {
     let c = s.console.clone();
@@ -128,7 +129,7 @@ pub async fn update_settings(
 pub async fn session_floor(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
 ) -> ApiResult<Json<FloorView>> {
     let c = s.console.clone();
     Ok(Json(blocking(move || c.sessions.session_floor(id)).await??))
@@ -155,7 +156,7 @@ pub async fn session_floor(
 pub async fn add_note(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
     Body(req): Body<NoteRequest>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();

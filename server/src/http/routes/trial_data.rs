@@ -10,6 +10,7 @@ use crate::http::extract::{Caller, Params};
 use crate::http::responses::{
     Binary, Conflict, DownloadsBusy, Malformed, NoSuchSession, TooManyDownloads, Unauthorized,
 };
+use crate::ids::SessionId;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
@@ -33,7 +34,7 @@ use ilc_core::kinematics::pose_error;
 pub async fn trial_json(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params((id, trial)): Params<(u64, usize)>,
+    Params((id, trial)): Params<(SessionId, usize)>,
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
@@ -77,7 +78,7 @@ pub async fn trial_json(
 pub async fn trial_csv(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params((id, trial)): Params<(u64, usize)>,
+    Params((id, trial)): Params<(SessionId, usize)>,
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
     let c = s.console.clone();
@@ -162,7 +163,7 @@ fn write_csv(
 pub async fn trial_mcap(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params((id, trial)): Params<(u64, usize)>,
+    Params((id, trial)): Params<(SessionId, usize)>,
 ) -> ApiResult<Response> {
     let slot = DOWNLOADS.take(&p)?;
     let path = s.console.sessions.trial_recording(id, trial)?;

@@ -8,6 +8,7 @@ use crate::http::extract::{Caller, OptionalBody, Params};
 use crate::http::responses::{
     Conflict, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, TooLarge, Unauthorized,
 };
+use crate::ids::SessionId;
 use crate::session::{Preview, SessionView, TrialMeta};
 use axum::Json;
 use axum::extract::State;
@@ -32,7 +33,11 @@ use serde::Deserialize;
     ),
     security(("bearer" = []))
 )]
-pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Params<u64>) -> ApiResult<Json<Preview>> {
+pub async fn plan(
+    State(s): State<AppState>,
+    Caller(p): Caller,
+    Params(id): Params<SessionId>,
+) -> ApiResult<Json<Preview>> {
     let c = s.console.clone();
     Ok(Json(blocking(move || c.plan(&p, id)).await??))
 }
@@ -54,7 +59,7 @@ pub async fn plan(State(s): State<AppState>, Caller(p): Caller, Params(id): Para
 pub async fn pending(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
 ) -> ApiResult<Json<Preview>> {
     Ok(Json(s.console.sessions.pending(id)?))
 }
@@ -92,7 +97,7 @@ pub struct ApproveBody {
 pub async fn approve(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
     OptionalBody(body): OptionalBody<ApproveBody>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
@@ -135,7 +140,7 @@ pub struct RejectBody {
 pub async fn reject(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
     OptionalBody(body): OptionalBody<RejectBody>,
 ) -> ApiResult<Json<SessionView>> {
     check_reason(body.reason.as_deref())?;
@@ -161,7 +166,7 @@ pub async fn reject(
 pub async fn abort(
     State(s): State<AppState>,
     Caller(p): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
 ) -> ApiResult<Json<SessionView>> {
     let c = s.console.clone();
     Ok(Json(blocking(move || c.abort(&p, id)).await??))
@@ -184,7 +189,7 @@ pub async fn abort(
 pub async fn trials(
     State(s): State<AppState>,
     Caller(_): Caller,
-    Params(id): Params<u64>,
+    Params(id): Params<SessionId>,
 ) -> ApiResult<Json<Vec<TrialMeta>>> {
     Ok(Json(s.console.sessions.trials(id)?))
 }
