@@ -35,7 +35,6 @@
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
-pub mod accounts;
 pub mod calibration;
 pub mod cli;
 pub mod clock;

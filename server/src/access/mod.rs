@@ -1,9 +1,10 @@
-//! Who may do what: bearer tokens, people's sign-ins, a sign-on proxy's
-//! word, and roles, and the control lease (only one
-//! operator drives the robot at a time). The config and the console both
+//! Who may do what: bearer tokens, people's sign-ins (and their accounts
+//! in the database, `accounts`), a sign-on proxy's word, roles, and the
+//! control lease (only one operator drives the robot at a time). The config and the console both
 //! use these types; neither depends on the other for them. WebSocket
 //! tickets stand in for tokens where a URL must carry the credential.
 
+pub mod accounts;
 mod directory;
 mod hosts;
 mod lease;
@@ -14,6 +15,7 @@ mod throttle;
 mod tickets;
 mod tokens;
 
+pub use accounts::{AccountError, AccountStore, TokenRow, UserRow};
 pub use directory::{Directory, MAX_NAME_CHARS, UserRecord, valid_name};
 pub use hosts::{host_name, origin_host};
 pub use lease::{ControlLease, LeaseError, Takeover};

@@ -7,8 +7,8 @@ use std::io::{BufRead as _, IsTerminal as _, Write as _};
 use std::path::PathBuf;
 
 use super::anyhow_lite::Result;
+use crate::access::AccountStore;
 use crate::access::{Role, hash_password};
-use crate::accounts::AccountStore;
 use crate::config::{ConfigSource, load_server_from};
 use crate::journal::{Entry, EntryKind, Journal};
 
@@ -146,7 +146,7 @@ fn when(unix_s: f64) -> String {
 pub fn user(command: &UserCommand) -> Result<()> {
     match command {
         UserCommand::Add { name, role, at } => {
-            crate::accounts::valid_name(name)?;
+            crate::access::accounts::valid_name(name)?;
             let (j, store) = open(at)?;
             if store.has_user(name)? {
                 return Err(

@@ -14,12 +14,12 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
+use crate::access::AccountStore;
 use crate::access::{
     ControlLease, Credential, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
     SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, sha256_hex,
     verify_nobody, verify_password,
 };
-use crate::accounts::AccountStore;
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, JournalWriter};

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use rusqlite::{Connection, OptionalExtension, params};
 
-use crate::access::{Directory, MAX_NAME_CHARS, Principal, Role, UserRecord, generate_token, sha256_hex};
+use super::{Directory, MAX_NAME_CHARS, Principal, Role, UserRecord, generate_token, sha256_hex};
 
 #[derive(Debug, thiserror::Error)]
 pub enum AccountError {
