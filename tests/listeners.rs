@@ -41,6 +41,9 @@ fn p99(mut ms: Vec<f64>) -> f64 {
     ms[((ms.len() as f64 * 0.99).ceil() as usize).max(1) - 1]
 }
 
+// Timed: run alone after the rest (tests/run.sh), not beside 130 other
+// tests on two cores, whose load is not the flood's.
+#[ignore = "timed: tests/run.sh runs it alone"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_flood_of_idle_and_slow_connections_cannot_take_the_stop_away() {
     let own = raise_own_open_files();

@@ -5,7 +5,8 @@
 #    opens in it; the ROS 2 tests drive a fake ros2_control robot on Cyclone
 #    DDS (loopback only);
 # 2. every Rust test (unit, integration, sockets, child processes killed
-#    and signalled, robot-sim process, images);
+#    and signalled, robot-sim process, images), then the timed connection
+#    flood test alone;
 # 3. the browser tests in headless Chromium (tests/browser/run.sh installs
 #    Chromium and playwright-core when they are missing);
 # 4. schemathesis against a live server: every check, the stateful phase,
@@ -25,6 +26,9 @@ export ILC_TEST_PYTHON="$PWD/target/test-venv/bin/python"
 export ILC_REQUIRE_PYTHON_MCAP=1
 export ILC_REQUIRE_CYCLONEDDS=1
 cargo test --workspace --locked "$@"
+# The timed flood test, alone: its stops must answer within 50 ms, measured
+# without the rest of the suite competing for the two cores.
+cargo test --locked --test integration -- --ignored --test-threads=1
 # The binary the integration tests just used: no second build.
 export ILC_CONSOLE_BIN="$PWD/target/debug/ilc-console"
 tests/browser/run.sh
