@@ -101,6 +101,18 @@ async fn sign_in(router: &Router, name: &str, password: &str) -> (String, String
     (pair, body["csrf_token"].as_str().unwrap().to_string(), headers)
 }
 
+/// A WebSocket ticket for `purpose`, asked with a sign-in's cookie and CSRF token.
+async fn ws_ticket(router: &Router, cookie: &str, csrf: &str, purpose: &str) -> String {
+    let uri = format!("/api/ws-ticket?for={purpose}");
+    let mut r = Req::new("POST", &uri);
+    r.cookie = Some(cookie);
+    r.csrf = Some(csrf);
+    r.origin = Some(SAME);
+    let (status, _, t) = r.send(router).await;
+    assert_eq!(status, StatusCode::OK, "{t}");
+    t["ticket"].as_str().unwrap().to_string()
+}
+
 #[tokio::test]
 async fn a_person_signs_in_and_writes_only_with_the_csrf_token_from_this_console_s_page() {
     let dir = tempfile::tempdir().unwrap();
@@ -357,19 +369,7 @@ async fn a_removed_person_or_a_new_password_ends_the_sign_ins_and_script_tokens_
         let (_, _, me) = r.send(&router).await;
         ((), me["csrf_token"].as_str().unwrap().to_string())
     };
-    let ticket = |purpose: &'static str| {
-        let (router, vic, vcsrf) = (router.clone(), vic.clone(), vcsrf.clone());
-        async move {
-            let uri = format!("/api/ws-ticket?for={purpose}");
-            let mut r = Req::new("POST", &uri);
-            r.cookie = Some(&vic);
-            r.csrf = Some(&vcsrf);
-            r.origin = Some(SAME);
-            let (status, _, t) = r.send(&router).await;
-            assert_eq!(status, StatusCode::OK, "{t}");
-            t["ticket"].as_str().unwrap().to_string()
-        }
-    };
+    let ticket = |purpose: &'static str| ws_ticket(&router, &vic, &vcsrf, purpose);
     let ws_url = base.replace("http://", "ws://");
     let (mut events, _) =
         tokio_tungstenite::connect_async(format!("{ws_url}/api/ws?ticket={}", ticket("events").await))
@@ -516,19 +516,7 @@ async fn a_socket_ends_with_its_own_credential_and_pings_count_against_foxglove_
 
     // A socket opened from a sign-in ends when that sign-in does.
     let (vic, vcsrf, _) = sign_in(&router, "vic", VIC_PASSWORD).await;
-    let ticket = |purpose: &'static str| {
-        let (router, vic, vcsrf) = (router.clone(), vic.clone(), vcsrf.clone());
-        async move {
-            let uri = format!("/api/ws-ticket?for={purpose}");
-            let mut r = Req::new("POST", &uri);
-            r.cookie = Some(&vic);
-            r.csrf = Some(&vcsrf);
-            r.origin = Some(SAME);
-            let (status, _, t) = r.send(&router).await;
-            assert_eq!(status, StatusCode::OK, "{t}");
-            t["ticket"].as_str().unwrap().to_string()
-        }
-    };
+    let ticket = |purpose: &'static str| ws_ticket(&router, &vic, &vcsrf, purpose);
     let fox = |ticket: String| {
         let ws_url = ws_url.clone();
         async move {
