@@ -16,14 +16,15 @@ use std::time::{Duration, Instant};
 use futures_util::StreamExt;
 use ilc_console::access::{Principal, Role, TokenStore};
 use ilc_console::cli::hardware::safety_limits;
+use ilc_console::clock::Pacing;
+use ilc_console::clock::{Pacer, RealTime};
 use ilc_console::config::{load_robot, load_simulation};
-use ilc_console::console::{Console, ConsoleOptions, Hardware};
+use ilc_console::console::{Console, ConsoleOptions};
+use ilc_console::control::Hardware;
 use ilc_console::http::{AppState, app};
 use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
 use ilc_console::sim::remote::serve_robot;
 use ilc_console::sim::{Scenario, simulate};
-use ilc_console::trial::Pacing;
-use ilc_console::trial::{Pacer, RealTime};
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -153,7 +154,7 @@ fn fan_out(config: &Path) {
         }
         let c = console.clone();
         tokio::task::spawn_blocking(move || c.wait_idle()).await.unwrap();
-        let status = console.trials.status();
+        let status = console.control.status();
         let trial = &console.sessions.trials(session.id).unwrap()[0];
         println!(
             "fan-out: 50 WebSocket viewers during a {:.1} s 120 Hz trial ({} samples): missed command periods {}, jitter p50 {:.3} ms, p99 {:.3} ms; {} messages delivered ({} per viewer); trial {}",

@@ -44,12 +44,13 @@ use std::time::{Duration, Instant};
 use futures_util::StreamExt;
 use ilc_console::access::{Principal, Role, TokenStore};
 use ilc_console::cli::hardware::safety_limits;
+use ilc_console::clock::Pacing;
 use ilc_console::config::{load_robot, load_simulation};
-use ilc_console::console::{Console, ConsoleOptions, Hardware};
+use ilc_console::console::{Console, ConsoleOptions};
+use ilc_console::control::Hardware;
 use ilc_console::http::{AppState, app};
 use ilc_console::robot::SafeLink;
 use ilc_console::sim::{Scenario, simulate};
-use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 
 const OP: &str = "bench-operator";
@@ -383,12 +384,12 @@ fn jitter_under_cpu_load(config: &Path, realtime: bool, lock_memory: bool) {
         let preview = console.plan(&op, session.id).unwrap();
         console.approve(&op, session.id, Some(&preview.plan_id), false).unwrap();
         assert!(console.wait_idle());
-        let st = console.trials.status();
+        let st = console.control.status();
         p99.push(st.jitter_p99_ms.unwrap());
         worst = worst.max(st.jitter_max_ms.unwrap_or(0.0));
         missed += st.trial_missed_periods.unwrap_or(0);
     }
-    let st = console.trials.status();
+    let st = console.control.status();
     println!(
         "jitter with 4 CPU-bound processes, 3 glass trials at 120 Hz, control thread {} ({}): period jitter p99 per trial {:?} ms, worst {worst:.3} ms; missed periods {missed}",
         if realtime {

@@ -8,11 +8,11 @@ use std::time::{Duration, Instant};
 
 use crate::common;
 
+use ilc_console::control::{LiveSample, sample_queue};
 use ilc_console::events::EventBus;
 use ilc_console::fanout::{Sinks, spawn};
 use ilc_console::ids::SessionId;
 use ilc_console::recording::{LiveRecording, RecordingHeader, open_file};
-use ilc_console::trial::{LiveSample, sample_queue};
 use ilc_core::tasks::Trajectory;
 
 /// The median time of the control thread's push per sample (ns), with

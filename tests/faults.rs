@@ -12,14 +12,15 @@ use std::time::{Duration, Instant};
 
 use common::server::*;
 use ilc_console::access::{Principal, Role};
-use ilc_console::console::{Console, Hardware};
+use ilc_console::clock::Pacing;
+use ilc_console::console::Console;
+use ilc_console::control::Hardware;
 use ilc_console::error::ConsoleError;
 use ilc_console::ids::SessionId;
 use ilc_console::mocap::{MocapError, MocapFrame, MocapSource};
 use ilc_console::recording::{OpenRecording, RecordingFile};
 use ilc_console::robot::{JointState, LinkError, RobotLink, RobotStatus};
 use ilc_console::session::SessionState;
-use ilc_console::trial::Pacing;
 
 /// What a test tells the doubles to do, and what they saw.
 #[derive(Default)]
@@ -285,7 +286,7 @@ fn a_panic_in_the_trial_thread_fails_the_trial_holds_and_the_console_goes_on() {
         faults.holds.load(Ordering::SeqCst) > holds_before,
         "the robot was told to hold"
     );
-    assert!(!console.trials.busy());
+    assert!(!console.control.busy());
     assert_eq!(console.sessions.view(SessionId(id)).unwrap().state, SessionState::Ready);
     // The e-stop still works and resets; the next trial runs normally.
     console.emergency_stop(&viewer());
@@ -397,9 +398,9 @@ fn a_robot_moved_while_held_is_refused_before_anything_moves() {
     let id = session(&console);
     assert_eq!(run_trial(&console, id).outcome.as_str(), "completed");
     // The control thread takes the held position at its next heartbeat.
-    let ticks = console.trials.status().idle_ticks;
+    let ticks = console.control.status().idle_ticks;
     wait_until("a heartbeat after the trial", Duration::from_secs(5), || {
-        console.trials.status().idle_ticks > ticks
+        console.control.status().idle_ticks > ticks
     });
     *faults.drift.lock().unwrap() = 0.2;
     let sends = faults.sends.load(Ordering::SeqCst);
@@ -434,7 +435,7 @@ fn an_approval_is_bound_to_the_exact_plan() {
         console.approve(&alice(), SessionId(id), None, false).unwrap_err(),
         ilc_console::error::ConsoleError::MissingPlanId { .. }
     ));
-    assert!(!console.trials.busy(), "nothing ran");
+    assert!(!console.control.busy(), "nothing ran");
     // plan -> reject -> change gamma -> plan: gamma acts on the next update,
     // so the command and its id are the same; the id names a command, not an event.
     console
@@ -551,7 +552,7 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     let t = console.sessions.trials(SessionId(id)).unwrap()[1].clone();
     assert_eq!(t.outcome.as_str(), "aborted");
     assert!(t.samples > 0 && t.samples < 721, "{}", t.samples);
-    let ms = console.trials.last_estop_to_hold_ms().unwrap();
+    let ms = console.control.last_estop_to_hold_ms().unwrap();
     assert!(ms < 3.0 * 1000.0 / 120.0, "{ms} ms from e-stop to hold");
     wait_until("the e-stops journalled", Duration::from_secs(5), || {
         console
@@ -591,7 +592,7 @@ fn a_failed_bookkeeping_never_wedges_the_console() {
     assert!(t.abort_reason.as_deref().unwrap().contains("not stored"), "{t:?}");
     console.reset_emergency_stop(&alice()).unwrap();
     assert_eq!(console.sessions.view(SessionId(id)).unwrap().state, SessionState::Ready);
-    assert!(!console.trials.busy());
+    assert!(!console.control.busy());
 }
 
 #[test]
@@ -825,7 +826,7 @@ fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
     let console = console_with(dir.path(), hw);
     let id = session(&console);
     let clean = run_trial(&console, id);
-    assert_eq!(console.trials.status().last_mocap_jumps, 0);
+    assert_eq!(console.control.status().last_mocap_jumps, 0);
     // Mid-trial, one frame jumps 1 m (a marker swap): far beyond what the
     // arm can move in one mocap period.
     faults
@@ -834,7 +835,7 @@ fn a_mocap_pose_that_jumps_beyond_the_joints_speeds_is_marked_invalid() {
     let t = run_trial(&console, id);
     assert_eq!(t.outcome.as_str(), "completed", "{t:?}");
     assert_eq!(faults.jump_from_poll.load(Ordering::SeqCst), 0, "the jump was injected");
-    let hw = console.trials.status();
+    let hw = console.control.status();
     assert_eq!(hw.last_mocap_jumps, 1, "{hw:?}");
     // The learner never saw it: the error stays that of a clean trial, not
     // one with a metre in it.
@@ -870,7 +871,7 @@ fn a_registration_capture_stops_at_the_estop_and_a_panic_in_it_holds_the_robot()
     let polled = faults.polls.load(Ordering::SeqCst) - before;
     assert!(polled < window / 2, "{polled} polls of a {window}-poll window");
     wait_until("the e-stop's hold", Duration::from_secs(5), || {
-        console.trials.last_estop_to_hold_ms().is_some()
+        console.control.last_estop_to_hold_ms().is_some()
     });
     assert_eq!(console.registration.view().poses, 1, "nothing half-captured was kept");
     console.reset_emergency_stop(&alice()).unwrap();
@@ -972,7 +973,7 @@ fn recovery_never_overwrites_a_trial_the_bookkeeping_wrote_whole() {
     {
         let journal = Journal::open(dir.path()).unwrap();
         let (_, manifest) = journal
-            .sessions()
+            .sessions::<ilc_console::session::Manifest>()
             .unwrap()
             .into_iter()
             .find(|(i, _)| *i == SessionId(id))
@@ -1024,11 +1025,11 @@ fn a_panic_in_the_idle_heartbeat_holds_and_the_control_thread_goes_on() {
     let (hw, faults) = faulty_hardware(Pacing::Fast);
     let console = Console::new(options(dir.path()), hw).unwrap();
     let id = session(&console);
-    let ticks = console.trials.status().idle_ticks;
+    let ticks = console.control.status().idle_ticks;
     let holds = faults.holds.load(Ordering::SeqCst);
     faults.panic_on_state.store(true, Ordering::SeqCst);
     let deadline = Instant::now() + Duration::from_secs(10);
-    while faults.panic_on_state.load(Ordering::SeqCst) || console.trials.status().idle_ticks < ticks + 2 {
+    while faults.panic_on_state.load(Ordering::SeqCst) || console.control.status().idle_ticks < ticks + 2 {
         assert!(Instant::now() < deadline, "the idle heartbeat stopped after the panic");
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -1066,7 +1067,7 @@ fn a_trial_that_cannot_start_is_stored_as_not_started() {
             console.sessions.view(SessionId(id)).unwrap().state,
             SessionState::PendingApproval
         );
-        assert!(!console.trials.busy(), "the robot is free again");
+        assert!(!console.control.busy(), "the robot is free again");
         let rows = console
             .sessions
             .journal_kind(Some(id), EntryKind::TrialNotStarted, 10)

@@ -198,7 +198,7 @@ async fn one_caller_cannot_open_sockets_without_bound() {
             role: Role::Viewer,
         },
     );
-    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let console = Console::new(options, sim_hardware(ilc_console::clock::Pacing::Fast)).unwrap();
     let ws = spawn(console).await.replace("http://", "ws://");
     let url = format!("{ws}/api/ws?token=socket-hoarder-token");
     let mut open = Vec::new();
@@ -229,7 +229,7 @@ async fn a_gone_holder_is_taken_over_after_the_idle_limit_or_by_force_with_a_rea
     let dir = tempfile::tempdir().unwrap();
     let mut options = options(dir.path());
     options.control_idle_takeover = Duration::from_millis(300);
-    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let console = Console::new(options, sim_hardware(ilc_console::clock::Pacing::Fast)).unwrap();
     let mut events = console.events().subscribe();
     let router = router_for(console.clone());
     assert_eq!(
@@ -483,7 +483,7 @@ async fn configured_origins_are_the_only_ones_let_in() {
     let dir = tempfile::tempdir().unwrap();
     let mut options = options(dir.path());
     options.allowed_origins = vec!["https://console.lab.example/".into()];
-    let console = Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let console = Console::new(options, sim_hardware(ilc_console::clock::Pacing::Fast)).unwrap();
     let base = spawn(console).await;
     let ws = base.replace("http://", "ws://");
     let open = |origin: String| {

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use common::server::*;
 use futures_util::StreamExt;
-use ilc_console::trial::Pacing;
+use ilc_console::clock::Pacing;
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -134,7 +134,7 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .unwrap()
             .is_empty()
     );
-    assert!(!console.trials.busy());
+    assert!(!console.control.busy());
     // An approval must name the exact plan: a wrong or missing id is refused.
     assert_eq!(preview["plan_id"].as_str().unwrap().len(), 64);
     for body in [Some(json!({"plan_id": "0".repeat(64)})), None] {

@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use common::humanoid;
 use common::server::*;
 use ilc_console::cli::hardware::safety_limits;
-use ilc_console::console::Hardware;
+use ilc_console::clock::Pacing;
+use ilc_console::control::Hardware;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{SafeLink, UdpLink, UdpLinkOptions};
-use ilc_console::trial::Pacing;
 
 use crate::robot_sim::{LINK_KEY, call, free_udp_port, plan_and_approve, short_task, start_robot_sim, wait_trials};
 

@@ -5,10 +5,11 @@ use crate::common;
 
 use common::*;
 use ilc_console::cli::learn::load_task;
+use ilc_console::clock::FreeRunning;
 use ilc_console::config::load_simulation;
+use ilc_console::control::ExecOptions;
 use ilc_console::learning::{FilterSettings, Session, SessionSettings, run_headless};
 use ilc_console::sim::{Scenario, SimConfig, simulate};
-use ilc_console::trial::{ExecOptions, FreeRunning};
 use ilc_core::ilc::{Gain, LawKind, StopRule};
 
 fn settings(law: LawKind, max_trials: usize) -> SessionSettings {

@@ -17,10 +17,11 @@ use crate::common::server::*;
 use crate::common::*;
 use crate::robot_sim::{LINK_KEY, Sim, call, free_udp_port, plan_and_approve, short_task, udp_options, wait_trials};
 use ilc_console::cli::hardware::safety_limits;
-use ilc_console::console::{Console, Hardware};
+use ilc_console::clock::Pacing;
+use ilc_console::console::Console;
+use ilc_console::control::Hardware;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{SafeLink, UdpLink};
-use ilc_console::trial::Pacing;
 use serde_json::Value;
 
 /// Datagram types (byte 4 of the header).

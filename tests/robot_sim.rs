@@ -10,11 +10,11 @@ use std::time::{Duration, Instant};
 use common::server::*;
 use common::*;
 use ilc_console::cli::hardware::safety_limits;
-use ilc_console::console::Hardware;
+use ilc_console::clock::Pacing;
+use ilc_console::control::Hardware;
 use ilc_console::mocap::MocapSource;
 use ilc_console::mocap::natnet::{NatNetClient, NatNetConfig};
 use ilc_console::robot::{RobotLink, SafeLink, UdpLink, UdpLinkOptions};
-use ilc_console::trial::Pacing;
 use serde_json::{Value, json};
 
 pub(crate) fn free_udp_port() -> u16 {
@@ -446,7 +446,7 @@ fn robot_sim_serves_the_version_the_console_forces_and_its_rigid_body_by_name() 
 /// Moves robot-sim's arm to `target` over `seconds` as a teach pendant
 /// would (straight in joint space, one command per period), then holds.
 fn jog(udp: &mut UdpLink, from: &[f64], target: &[f64], seconds: f64, seq: &mut u64) {
-    use ilc_console::trial::{Pacer, RealTime};
+    use ilc_console::clock::{Pacer, RealTime};
     let periods = (seconds * 120.0) as usize;
     let mut pacer = RealTime::new();
     for k in 1..=periods {
@@ -473,9 +473,9 @@ fn jog(udp: &mut UdpLink, from: &[f64], target: &[f64], seconds: f64, seq: &mut 
 
 #[test]
 fn registration_recovers_a_hidden_y_up_mocap_world_and_tool_offset_from_held_poses() {
+    use ilc_console::clock::RealTime;
     use ilc_console::mocap::{Offset, UpAxis};
     use ilc_console::registration::{CaptureSettings, capture_held_pose, solve};
-    use ilc_console::trial::RealTime;
     use ilc_core::kinematics::pose_error;
     // robot-sim streams Motive-style: a Y-up world 1.5 m in front of and
     // rotated about the robot, and the rigid body 4 cm off the tool. Its

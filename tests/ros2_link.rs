@@ -16,11 +16,11 @@ use std::time::{Duration, Instant};
 use common::server::*;
 use common::*;
 use ilc_console::cli::hardware::safety_limits;
-use ilc_console::console::Hardware;
+use ilc_console::clock::Pacing;
+use ilc_console::control::Hardware;
 use ilc_console::mocap::{Ros2Mocap, Ros2MocapConfig};
 use ilc_console::robot::{LinkError, Ros2Link, Ros2LinkConfig, Ros2Mode, SafeLink};
 use ilc_console::ros2::{Discovery, Participant, Reliability, Ros2Config};
-use ilc_console::trial::Pacing;
 use serde_json::Value;
 
 use crate::robot_sim::{call, plan_and_approve, short_task, wait_trials};

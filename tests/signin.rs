@@ -13,9 +13,9 @@ use axum::body::Body;
 use axum::extract::ConnectInfo;
 use axum::http::{Request, StatusCode};
 use common::server::*;
+use ilc_console::access::AccessOptions;
 use ilc_console::access::AccountStore;
 use ilc_console::access::{ProxyAuth, Role, hash_password};
-use ilc_console::console::AccessOptions;
 use ilc_console::http::{AppState, app};
 use serde_json::{Value, json};
 
@@ -573,7 +573,7 @@ async fn the_proxy_s_user_header_counts_only_from_a_trusted_address() {
         },
         ..AccessOptions::default()
     };
-    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::clock::Pacing::Fast)).unwrap();
     let router = app(AppState::new(console));
     let as_user =
         |peer: &'static str, user: &'static str, groups: &'static str, write: bool, origin: Option<&'static str>| {
@@ -626,7 +626,7 @@ async fn behind_a_loopback_proxy_the_shared_secret_is_required_and_ranges_are_tr
         },
         ..AccessOptions::default()
     };
-    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::trial::Pacing::Fast)).unwrap();
+    let console = ilc_console::console::Console::new(options, sim_hardware(ilc_console::clock::Pacing::Fast)).unwrap();
     let router = app(AppState::new(console));
     let as_grace = |peer: &'static str, secret: Option<&'static str>| {
         let router = router.clone();

@@ -4,6 +4,7 @@
 //! `recording`), so this file depends on nothing but the lease's refusals.
 
 use crate::access::LeaseError;
+use crate::control::ControlError;
 use crate::ids::SessionId;
 use crate::learning::PlanId;
 
@@ -92,6 +93,40 @@ impl ConsoleError {
         ConsoleError::Invalid {
             field: field.to_string(),
             message: message.to_string(),
+        }
+    }
+}
+
+impl From<ControlError> for ConsoleError {
+    fn from(e: ControlError) -> ConsoleError {
+        match e {
+            ControlError::ShuttingDown => ConsoleError::ShuttingDown,
+            ControlError::EstopLatched => ConsoleError::EstopLatched,
+            ControlError::LinkNotReady(reason) => ConsoleError::LinkNotReady(reason),
+            ControlError::RobotBusy => ConsoleError::RobotBusy,
+            ControlError::TrialStopping => ConsoleError::TrialStopping,
+            ControlError::ThreadGone => ConsoleError::Internal(e.to_string()),
+        }
+    }
+}
+
+impl From<crate::journal::JournalError> for ConsoleError {
+    fn from(e: crate::journal::JournalError) -> ConsoleError {
+        ConsoleError::Storage(e.to_string())
+    }
+}
+
+impl From<crate::access::AccessError> for ConsoleError {
+    fn from(e: crate::access::AccessError) -> ConsoleError {
+        use crate::access::AccessError as A;
+        match e {
+            A::Unauthenticated(why) => ConsoleError::Unauthenticated(why),
+            A::Forbidden(why) => ConsoleError::Forbidden(why),
+            A::SignInsBusy => ConsoleError::SignInsBusy,
+            A::Throttled { retry_after_s } => ConsoleError::Throttled { retry_after_s },
+            A::Lease(e) => ConsoleError::Access(e),
+            A::Storage(why) => ConsoleError::Storage(why),
+            A::Unavailable(why) => ConsoleError::Unavailable(why),
         }
     }
 }

@@ -10,11 +10,11 @@ use std::time::Duration;
 
 use ilc_core::tasks::Trajectory;
 
+use crate::control::SampleConsumer;
 use crate::events::{Event, EventBus};
 use crate::foxglove::LiveTrial;
 use crate::ids::SessionId;
 use crate::recording::LiveRecording;
-use crate::trial::SampleConsumer;
 
 /// How often the fan-out looks for samples when the queue is empty: well
 /// inside a 120 Hz period's worth of live-view latency, and no wake-up from
@@ -62,7 +62,7 @@ pub fn spawn(mut queue: SampleConsumer, sinks: Sinks) -> std::io::Result<std::th
         })
 }
 
-fn deliver(sinks: &Sinks, s: &crate::trial::QueuedSample<'_>) {
+fn deliver(sinks: &Sinks, s: &crate::control::QueuedSample<'_>) {
     sinks.recording.sample(s);
     sinks.live.sample(s);
     if s.index.is_multiple_of(sinks.decimate) && sinks.events.subscribers() > 0 {

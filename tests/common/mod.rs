@@ -84,12 +84,13 @@ pub mod server {
     use axum::http::{HeaderMap, Request, StatusCode};
     use ilc_console::access::{Principal, Role, TokenStore};
     use ilc_console::cli::hardware::safety_limits;
+    use ilc_console::clock::Pacing;
     use ilc_console::config::load_simulation;
-    use ilc_console::console::{Console, ConsoleOptions, Hardware};
+    use ilc_console::console::{Console, ConsoleOptions};
+    use ilc_console::control::Hardware;
     use ilc_console::http::{AppState, app};
     use ilc_console::robot::SafeLink;
     use ilc_console::sim::{Scenario, simulate};
-    use ilc_console::trial::Pacing;
     use serde_json::Value;
     use tower::ServiceExt;
 

@@ -11,6 +11,15 @@ use std::time::{Duration, Instant};
 
 use super::tokens::{Principal, Role};
 
+/// Who holds control after a change, as the console broadcasts it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ControlChange {
+    pub holder: Option<String>,
+    /// Set when control was taken over from someone.
+    pub taken_from: Option<String>,
+    pub reason: Option<String>,
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LeaseError {
     #[error("viewers are read-only; this needs an operator token")]

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use super::anyhow_lite::Result;
 use crate::config::{ConfigSource, load_robot_from, load_server_from};
-use crate::trial::{RealtimeRequest, enter_realtime};
+use crate::control::{RealtimeRequest, enter_realtime};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DoctorArgs {

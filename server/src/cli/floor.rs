@@ -8,9 +8,10 @@ use serde_json::json;
 use super::anyhow_lite::Result;
 use super::learn::TrialFiles;
 use super::twin::{SimSetup, TwinArgs};
+use crate::clock::FreeRunning;
+use crate::control::ExecOptions;
 use crate::learning::{CONTROL_RATE_HZ, MAX_FLOOR_REPEATS, floor_command, measure_floor};
 use crate::sim::simulate;
-use crate::trial::{ExecOptions, FreeRunning};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct FloorArgs {

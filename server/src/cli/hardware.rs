@@ -2,14 +2,14 @@
 //! the simulator) inside its `SafeLink`, and the mocap source.
 
 use super::anyhow_lite::Result;
+use crate::clock::Pacing;
 use crate::config::{ConfigSource, LinkConfig, LoadedRobot, MocapConfig, ServerConfig, load_simulation_from};
-use crate::console::Hardware;
+use crate::control::Hardware;
 use crate::mocap::natnet::NatNetClient;
 use crate::mocap::{MocapSource, Ros2Mocap};
 use crate::robot::{RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::ros2::Participant;
 use crate::sim::{Scenario, simulate};
-use crate::trial::Pacing;
 use ilc_formats::link::LinkKey;
 use std::time::Duration;
 

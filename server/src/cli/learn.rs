@@ -10,12 +10,12 @@ use serde_json::json;
 use super::anyhow_lite::Result;
 use super::twin::{SimSetup, TwinArgs};
 use crate::config::LoadedRobot;
+use crate::control::{TrialOutcome, TrialRecord};
 pub use crate::learning::{CONTROL_RATE_HZ, load_task};
 use crate::learning::{
     FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, defaults, run_simulated,
 };
 use crate::recording::{RecordedRobot, RecordingHeader, RecordingTail, write_finished_trial};
-use crate::trial::{TrialOutcome, TrialRecord};
 use ilc_formats::csv::write_rows;
 
 #[derive(Debug, Clone, clap::Args)]

@@ -5,12 +5,13 @@
 use super::anyhow_lite::Result;
 use super::hardware::{DDS_NOTICE, INSECURE_NOTICE, build_hardware};
 use super::tokens::tokens;
+use crate::clock::Pacing;
 use crate::config::{ConfigSource, MocapConfig, ServerConfig, load_robot_from, load_server_from};
 use crate::console::{Console, ConsoleOptions};
+use crate::control::ExecOptions;
 use crate::http::{AppState, app};
 use crate::robot::LinkSecurity;
 use crate::tls::Tls;
-use crate::trial::{ExecOptions, Pacing};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -90,7 +91,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
         allowed_origins: server.allowed_origins.clone(),
         audit_retention: (server.audit_retention_days > 0.0)
             .then(|| Duration::from_secs_f64(server.audit_retention_days * 86_400.0)),
-        access: crate::console::AccessOptions {
+        access: crate::access::AccessOptions {
             lifetime: server.auth.lifetime(),
             proxy: server.auth.proxy(server.unix_socket.is_some())?,
         },

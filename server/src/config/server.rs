@@ -7,7 +7,8 @@ use serde::Deserialize;
 use super::error::ConfigError;
 use super::source::ConfigSource;
 use crate::access::Role;
-use crate::trial::{Pacing, RealtimeRequest};
+use crate::clock::Pacing;
+use crate::control::RealtimeRequest;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

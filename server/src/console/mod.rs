@@ -17,34 +17,31 @@
 //! function here that calls them in order. Shared infrastructure (the
 //! journal and its writer, the event bus) is handed to each at start.
 
-mod access;
 mod models;
 mod registration;
 mod renderer;
 mod reports;
 mod sessions;
 mod sweeps;
-mod trials;
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use access::{AccessOptions, Credentials, MAX_CONCURRENT_SIGN_INS, Watch, Watching};
 pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
 pub use sessions::FloorView;
 pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
-pub use trials::{Hardware, HardwareStatus};
 
-use self::access::Access;
 use self::models::Models;
 use self::registration::Registration;
 use self::renderer::Renderer;
 use self::sessions::{AbortTarget, Sessions, SessionsOptions};
 use self::sweeps::{SweepTwin, Sweeps};
-use self::trials::{TrialJob, Trials};
-use crate::access::{ControlLease, Principal, Role, TokenStore};
+use crate::access::{Access, AccessOptions, ControlChange, ControlLease, Principal, Role, TokenStore};
 use crate::config::{InputLimits, LoadedRobot};
+use crate::control::{
+    Control, ControlError, ExecOptions, Hardware, HardwareStatus, RealtimeRequest, StopRequest, TrialJob,
+};
 use crate::error::ConsoleError;
 use crate::events::{Event, EventBus};
 use crate::foxglove::{FEED_CAPACITY, LiveFeed};
@@ -54,7 +51,6 @@ use crate::learning::PlanId;
 use crate::recording::{OpenRecording, SessionStore, open_file};
 use crate::registration::RegistrationView;
 use crate::session::{Comparison, CreateSession, Note, NoteRequest, Preview, SessionView, SettingsPatch};
-use crate::trial::{ExecOptions, RealtimeRequest, StopRequest};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -117,7 +113,7 @@ pub struct Console {
     writer: JournalWriter,
     pub access: Access,
     pub sessions: Arc<Sessions>,
-    pub trials: Trials,
+    pub control: Control,
     pub models: Models,
     pub sweeps: Sweeps,
     pub registration: Registration,
@@ -138,7 +134,7 @@ impl Console {
             .map_err(|e| storage("cannot start the journal writer", e))?;
         let events = EventBus::new(4096);
         let status = HardwareStatus::of(&hardware, options.control_rate_hz);
-        let trials = Trials::start(hardware, options.exec, options.realtime, status)
+        let control = Control::start(hardware, options.exec, options.realtime, status)
             .map_err(|e| ConsoleError::Unavailable(format!("cannot start the control thread: {e}")))?;
         let models = Models::open(&options.data_dir, &options.robot, journal.clone())?;
         let feed = LiveFeed::new(FEED_CAPACITY, Some(&options.robot.display_urdf));
@@ -158,7 +154,7 @@ impl Console {
             lease,
             options.allowed_origins,
             writer.clone(),
-            events.clone(),
+            announce_control(events.clone()),
         )
         .with_accounts(&options.data_dir, options.access)?;
         access.remember_sign_ins(&journal)?;
@@ -166,7 +162,7 @@ impl Console {
             rate_hz: options.control_rate_hz,
             access,
             sessions: Arc::new(sessions),
-            trials,
+            control,
             models,
             sweeps: Sweeps::new(journal, events.clone()),
             registration: Registration::new(options.mocap_up_axis),
@@ -203,7 +199,7 @@ impl Console {
         // Told and journalled once per latch (one atomic swap decides, so
         // two stops at once, as the browser sends them, count once):
         // pressing it again holds the robot again, but floods no one.
-        if self.trials.trip(StopRequest::EmergencyStop) {
+        if self.control.trip(StopRequest::EmergencyStop) {
             self.events.publish(&Event::EmergencyStop {
                 by: p.name.clone(),
                 latched: true,
@@ -217,8 +213,8 @@ impl Console {
     /// motion may follow it. Blocks: call it off the async workers.
     pub fn reset_emergency_stop(&self, p: &Principal) -> Result<()> {
         self.access.require(p)?;
-        self.trials.can_reset()?;
-        let trips = self.trials.trips();
+        self.control.can_reset()?;
+        let trips = self.control.trips();
         if !self.writer.durable(
             Entry::new(EntryKind::EmergencyStopReset, p.name.clone()),
             crate::journal::DURABLE_DEADLINE,
@@ -229,15 +225,15 @@ impl Console {
         }
         // A stop pressed while the reset was being written wins: the latch
         // stays, and the journal says so after the reset it already has.
-        if let Err(e) = self.trials.reset_unless_tripped_since(trips) {
-            if matches!(e, ConsoleError::EstopLatched) {
+        if let Err(e) = self.control.reset_unless_tripped_since(trips) {
+            if matches!(e, ControlError::EstopLatched) {
                 self.writer.urgent(
                     Entry::new(EntryKind::EmergencyStop, "console").detail(serde_json::json!({
                         "reason": "a stop arrived while the reset was being written; the reset did not take effect"
                     })),
                 );
             }
-            return Err(e);
+            return Err(e.into());
         }
         self.events.publish(&Event::EmergencyStop {
             by: p.name.clone(),
@@ -318,12 +314,12 @@ impl Console {
         by: &Principal,
         how: ApprovedBy,
     ) -> Result<()> {
-        self.trials.check_accepting()?;
+        self.control.check_accepting()?;
         let auto = how == ApprovedBy::AutoApproval;
         let (launch, token) = self
             .sessions
             .begin_trial(id, plan_id, (&by.name, auto), learn_despite_gaps, || {
-                self.trials.begin()
+                self.control.begin().map_err(ConsoleError::from)
             })?;
         let sessions = self.sessions.clone();
         let ctx = launch.ctx;
@@ -338,8 +334,9 @@ impl Console {
                 drop(token);
             }),
         };
-        if let Err(refused) = self.trials.run(job) {
+        if let Err(refused) = self.control.run(job) {
             let (e, job) = *refused;
+            let e = ConsoleError::from(e);
             self.sessions.undo_start(launch.undo, &e);
             // The robot's token goes with the job, after the undo.
             drop(job);
@@ -355,7 +352,7 @@ impl Console {
         match self.sessions.abort_target(id)? {
             AbortTarget::Nothing(view) => Ok(*view),
             AbortTarget::Executing => {
-                let _ = self.trials.trip(StopRequest::OperatorAbort);
+                let _ = self.control.trip(StopRequest::OperatorAbort);
                 self.sessions.view(id)
             }
             AbortTarget::Pending => match self
@@ -365,7 +362,7 @@ impl Console {
                 // Approved meanwhile: stop that trial, if it is still this session's.
                 Err(ConsoleError::NothingPending(_)) => {
                     if matches!(self.sessions.abort_target(id)?, AbortTarget::Executing) {
-                        let _ = self.trials.trip(StopRequest::OperatorAbort);
+                        let _ = self.control.trip(StopRequest::OperatorAbort);
                     }
                     self.sessions.view(id)
                 }
@@ -376,7 +373,7 @@ impl Console {
 
     /// Waits until no trial is running or being booked; false on timeout.
     pub fn wait_idle(&self) -> bool {
-        self.trials.wait_idle(Duration::from_secs(120))
+        self.control.wait_idle(Duration::from_secs(120))
     }
 
     // ----- reading sessions -----
@@ -397,15 +394,15 @@ impl Console {
     /// off the async runtime.
     pub fn capture_registration_pose(&self, p: &Principal) -> Result<RegistrationView> {
         self.access.require(p)?;
-        if self.trials.latched() {
+        if self.control.latched() {
             return Err(ConsoleError::EstopLatched);
         }
-        if self.trials.busy() {
+        if self.control.busy() {
             return Err(ConsoleError::RobotBusy);
         }
         self.registration.check_room()?;
         let pose = self
-            .trials
+            .control
             .capture(&self.sessions.robot().model)
             .map_err(|e| ConsoleError::Registration(e.to_string()))?;
         self.registration.keep(pose)
@@ -467,14 +464,14 @@ impl Console {
     /// and the shutdown is journalled. New approvals are refused from the
     /// first instant.
     pub fn shutdown(&self, deadline: Duration) {
-        let _ = self.trials.trip(StopRequest::Shutdown);
-        if !self.trials.wait_idle(deadline) {
+        let _ = self.control.trip(StopRequest::Shutdown);
+        if !self.control.wait_idle(deadline) {
             tracing::error!("trial bookkeeping did not finish before the shutdown deadline");
         }
         if !self.sweeps.stop(deadline) {
             tracing::error!("the sweep did not stop before the shutdown deadline");
         }
-        self.trials.stop();
+        self.control.stop();
         // What was queued (the e-stop, control changes, audit rows) lands
         // before the shutdown's own entry.
         // Open connections are journalled as ended before the last flush.
@@ -484,4 +481,15 @@ impl Console {
         }
         self.sessions.journal_now(&Entry::new(EntryKind::Shutdown, "console"));
     }
+}
+
+/// Control changes go out on the event bus, as every other change does.
+fn announce_control(events: EventBus) -> crate::access::Announce {
+    Box::new(move |c: ControlChange| {
+        events.publish(&Event::Control {
+            holder: c.holder,
+            taken_from: c.taken_from,
+            reason: c.reason,
+        })
+    })
 }

@@ -12,9 +12,9 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
 use super::channels::Topic;
+use crate::control::QueuedSample;
 use crate::recording::RecordingHeader;
 use crate::recording::schemas::{error_json, frame, joints_json, link_transforms, stamp};
-use crate::trial::QueuedSample;
 
 /// Messages waiting for the slowest client before it skips (about 4 s of
 /// a 120 Hz trial at 8 messages a period).

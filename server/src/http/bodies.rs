@@ -6,7 +6,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use crate::access::Principal;
-use crate::console::HardwareStatus;
+use crate::control::HardwareStatus;
 use crate::recording::TrialData;
 use crate::session::RestoreFailure;
 

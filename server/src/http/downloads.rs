@@ -40,7 +40,7 @@ pub fn stream(
     let runtime = tokio::runtime::Handle::current();
     tokio::task::spawn_blocking(move || {
         let _slot = slot;
-        crate::trial::bulk_priority();
+        crate::control::bulk_priority();
         let mut sink = ChannelWriter::new(tx.clone(), runtime.clone(), SEND_TIMEOUT);
         match write(&mut sink).and_then(|()| sink.finish()) {
             Ok(()) => {}

@@ -41,6 +41,12 @@ impl ApiError {
 }
 
 /// The one place console outcomes become status codes.
+impl From<crate::access::AccessError> for ApiError {
+    fn from(e: crate::access::AccessError) -> ApiError {
+        ConsoleError::from(e).into()
+    }
+}
+
 impl From<ConsoleError> for ApiError {
     fn from(e: ConsoleError) -> ApiError {
         use crate::access::LeaseError;

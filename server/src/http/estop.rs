@@ -141,7 +141,7 @@ pub fn spawn(
 pub const ESTOP_THREAD_PRIORITY: i32 = 10;
 
 fn above_ordinary_threads() {
-    let got = crate::trial::enter_realtime(&crate::trial::RealtimeRequest {
+    let got = crate::control::enter_realtime(&crate::control::RealtimeRequest {
         enabled: true,
         priority: ESTOP_THREAD_PRIORITY,
         lock_memory: false,

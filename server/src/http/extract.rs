@@ -79,7 +79,7 @@ pub fn identify(
     extensions: &axum::http::Extensions,
 ) -> Result<(Principal, crate::access::Credential), ApiError> {
     use axum::http::Method;
-    let credentials = crate::console::Credentials {
+    let credentials = crate::access::Credentials {
         bearer: bearer_of(headers),
         cookie: cookie(headers, state.cookie_name()),
         csrf: headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok()),

@@ -114,7 +114,7 @@ pub async fn upgrade(
         .max_frame_size(foxglove::MAX_CLIENT_MESSAGE_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
-            let _watching = s.console.access.watch(&p, crate::console::Watch::Foxglove);
+            let _watching = s.console.access.watch(&p, crate::access::Watch::Foxglove);
             let console = s.console.clone();
             let who = p.clone();
             serve(socket, live, events, description, move || {

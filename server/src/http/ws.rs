@@ -51,13 +51,13 @@ pub async fn upgrade(
     // Subscribe before the upgrade completes so nothing published after the
     // 101 response is missed.
     let rx = s.console.events().subscribe();
-    let hello = json!({"type": HELLO, "caller": p, "control_holder": s.console.access.control_holder(), "estop_latched": s.console.trials.latched()}).to_string();
+    let hello = json!({"type": HELLO, "caller": p, "control_holder": s.console.access.control_holder(), "estop_latched": s.console.control.latched()}).to_string();
     // Viewers only listen: small messages, and few of them.
     ws.max_message_size(MAX_INCOMING_BYTES)
         .max_frame_size(MAX_INCOMING_BYTES)
         .on_upgrade(move |socket| async move {
             let _slot = slot;
-            let _watching = s.console.access.watch(&p, crate::console::Watch::Console);
+            let _watching = s.console.access.watch(&p, crate::access::Watch::Console);
             let console = s.console.clone();
             forward(socket, rx, hello, move || console.access.still_allowed(&p, &credential)).await
         })

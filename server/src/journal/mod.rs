@@ -16,9 +16,7 @@ use std::sync::{Mutex, MutexGuard};
 use rusqlite::{Connection, params};
 use serde::Serialize;
 
-use crate::error::ConsoleError;
 use crate::ids::SessionId;
-use crate::session::Manifest;
 
 mod writer;
 pub use writer::{DURABLE_DEADLINE, JournalWriter};
@@ -43,10 +41,22 @@ pub enum JournalError {
     IdsTaken { skipped: u32 },
 }
 
-impl From<JournalError> for ConsoleError {
-    fn from(e: JournalError) -> ConsoleError {
-        ConsoleError::Storage(e.to_string())
-    }
+/// What the journal keeps as a session's manifest. The journal stores it
+/// as JSON and knows nothing of its fields beyond these two, so it sits
+/// below the session types rather than beside them.
+pub trait StoredManifest: Serialize + serde::de::DeserializeOwned {
+    fn id(&self) -> SessionId;
+    /// A word for the `session_created` entry (the task's name).
+    fn label(&self) -> String;
+}
+
+/// Why a stored manifest was not read back.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ManifestError {
+    #[error("stored manifest does not parse: {0}")]
+    Parse(String),
+    #[error("stored manifest names session {0}")]
+    WrongId(SessionId),
 }
 
 /// What a journal entry records.
@@ -195,7 +205,7 @@ pub struct JournalRow {
 }
 
 /// A stored session as read back: its manifest, or why it did not parse.
-pub type StoredSession = (SessionId, Result<Manifest, String>);
+pub type StoredSession<M> = (SessionId, Result<M, ManifestError>);
 
 pub struct Journal {
     path: PathBuf,
@@ -351,13 +361,13 @@ impl Journal {
     /// Creates a session: its id comes from the database, never reused, and
     /// skips any id `taken` says is in use elsewhere (a session folder left
     /// by a journal that was moved aside). `build` makes the manifest.
-    pub fn create_session(
+    pub fn create_session<M: StoredManifest>(
         &self,
         created_unix_s: f64,
         actor: &str,
         taken: &dyn Fn(SessionId) -> bool,
-        build: impl FnOnce(SessionId) -> Manifest,
-    ) -> Result<Manifest, JournalError> {
+        build: impl FnOnce(SessionId) -> M,
+    ) -> Result<M, JournalError> {
         let mut conn = self.conn();
         let tx = conn.transaction().map_err(|e| self.err(e))?;
         let mut id;
@@ -398,14 +408,14 @@ impl Journal {
         .map_err(|e| self.err(e))?;
         let entry = Entry::new(EntryKind::SessionCreated, actor)
             .session(id)
-            .detail(serde_json::json!({"task": manifest.task.name()}));
+            .detail(serde_json::json!({"task": manifest.label()}));
         Self::insert_entry(&tx, &entry).map_err(|e| self.err(e))?;
         tx.commit().map_err(|e| self.err(e))?;
         Ok(manifest)
     }
 
     /// Stores `manifest` and appends `entry` in one durable transaction.
-    pub fn commit(&self, manifest: &Manifest, entry: &Entry) -> Result<(), JournalError> {
+    pub fn commit(&self, manifest: &impl StoredManifest, entry: &Entry) -> Result<(), JournalError> {
         let mut conn = self.conn();
         let tx = conn.transaction().map_err(|e| self.err(e))?;
         let changed = tx
@@ -413,7 +423,7 @@ impl Journal {
                 "UPDATE sessions SET manifest = ?1 WHERE id = ?2",
                 params![
                     serde_json::to_string(manifest).expect("manifests serialise"),
-                    manifest.id.0 as i64
+                    manifest.id().0 as i64
                 ],
             )
             .map_err(|e| self.err(e))?;
@@ -445,7 +455,7 @@ impl Journal {
     }
 
     /// Every stored session in id order.
-    pub fn sessions(&self) -> Result<Vec<StoredSession>, JournalError> {
+    pub fn sessions<M: StoredManifest>(&self) -> Result<Vec<StoredSession<M>>, JournalError> {
         let conn = self.conn();
         let mut stmt = conn
             .prepare("SELECT id, manifest FROM sessions ORDER BY id")
@@ -458,13 +468,13 @@ impl Journal {
         let mut out = Vec::new();
         for row in rows {
             let (id, text) = row.map_err(|e| self.err(e))?;
-            let parsed = serde_json::from_str::<Manifest>(&text)
-                .map_err(|e| format!("stored manifest does not parse: {e}"))
+            let parsed = serde_json::from_str::<M>(&text)
+                .map_err(|e| ManifestError::Parse(e.to_string()))
                 .and_then(|m| {
-                    if m.id == id {
+                    if m.id() == id {
                         Ok(m)
                     } else {
-                        Err(format!("stored manifest names session {}", m.id))
+                        Err(ManifestError::WrongId(m.id()))
                     }
                 });
             out.push((id, parsed));
@@ -541,40 +551,29 @@ impl Journal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::session::{SettingsSpec, TaskSpec};
     use std::sync::Arc;
 
-    fn manifest(id: SessionId) -> Manifest {
-        Manifest {
-            id,
-            created_unix_s: 1.0,
-            created_by: "alice".into(),
-            robot: "r".into(),
-            model: None,
-            task: TaskSpec::Builtin { name: "glass".into() },
-            initial: spec(),
-            current: spec(),
-            changes: vec![],
-            trials: vec![],
-            rejected: vec![],
-            in_flight: None,
-            notes: vec![],
+    /// The journal's view of a manifest is its id and a label; the rest
+    /// is the session's business.
+    #[derive(Debug, serde::Serialize, serde::Deserialize)]
+    struct TestManifest {
+        id: SessionId,
+        task: String,
+    }
+
+    impl StoredManifest for TestManifest {
+        fn id(&self) -> SessionId {
+            self.id
+        }
+        fn label(&self) -> String {
+            self.task.clone()
         }
     }
-    fn spec() -> SettingsSpec {
-        SettingsSpec {
-            law: crate::session::LawName::Paper,
-            gamma: crate::session::Gamma(ilc_core::ilc::Gain::uniform(0.3).unwrap()),
-            filter_enabled: true,
-            filter_order: 2,
-            filter_cutoff_hz: 1.0,
-            filter_padlen: 120,
-            patience: 3,
-            max_trials: 30,
-            max_gap_fraction: 0.05,
-            auto_approve: None,
-            floor: None,
-            repeat: false,
+
+    fn manifest(id: SessionId) -> TestManifest {
+        TestManifest {
+            id,
+            task: "glass".into(),
         }
     }
 
@@ -640,7 +639,7 @@ mod tests {
         )
         .unwrap();
         let j = Journal::open(dir.path()).unwrap();
-        let sessions = j.sessions().unwrap();
+        let sessions = j.sessions::<TestManifest>().unwrap();
         assert_eq!(sessions.len(), 1);
         assert_eq!(sessions[0].1.as_ref().unwrap().id, SessionId(7));
         assert!(s7.join("manifest.json.migrated").exists());
@@ -657,7 +656,11 @@ mod tests {
         let taken = |id: SessionId| id.0 <= 3;
         let m = j.create_session(1.0, "alice", &taken, manifest).unwrap();
         assert_eq!(m.id, SessionId(4));
-        assert_eq!(j.sessions().unwrap().len(), 1, "the skipped ids leave no rows");
+        assert_eq!(
+            j.sessions::<TestManifest>().unwrap().len(),
+            1,
+            "the skipped ids leave no rows"
+        );
         assert_eq!(
             j.create_session(2.0, "alice", &taken, manifest).unwrap().id,
             SessionId(5)

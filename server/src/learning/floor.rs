@@ -6,9 +6,10 @@ use ilc_core::ilc::{FloorError, RepeatabilityFloor, repeatability_floor, trackin
 use ilc_core::tasks::Trajectory;
 
 use super::session::{PlanError, PlannedCommand, Session, SessionSettings};
+use crate::clock::Pacer;
+use crate::control::{ExecOptions, TrialRecord, run_trial};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
-use crate::trial::{ExecOptions, Pacer, TrialRecord, run_trial};
 
 /// The most repeats one measurement runs.
 pub const MAX_FLOOR_REPEATS: usize = 50;

@@ -1,9 +1,10 @@
 //! A whole learning session on a link and mocap, without an operator.
 
 use super::session::{PlanError, PlannedCommand, Session, TrialSummary};
+use crate::clock::Pacer;
+use crate::control::{ExecOptions, TrialRecord, run_trial};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
-use crate::trial::{ExecOptions, Pacer, TrialRecord, run_trial};
 use ilc_core::ilc::TrialUpdate;
 
 pub struct HeadlessReport {

@@ -9,7 +9,7 @@ use ilc_core::ilc::{Gain, LawKind, LearnError, Learner, StopReason, StopRule, St
 use ilc_core::kinematics::Pose;
 use ilc_core::tasks::Trajectory;
 
-use crate::trial::{TrialOutcome, TrialRecord};
+use crate::control::{TrialOutcome, TrialRecord};
 
 /// The zero-phase filter's settings (the paper's by default).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,9 +5,10 @@
 
 use super::headless::{HeadlessReport, TrialDone, run_headless};
 use super::session::{PlanError, Session, SessionSettings};
+use crate::clock::FreeRunning;
 use crate::config::LoadedRobot;
+use crate::control::ExecOptions;
 use crate::sim::{Scenario, SimConfig, simulate};
-use crate::trial::{ExecOptions, FreeRunning};
 use ilc_core::tasks::Trajectory;
 
 /// Control rate of the simulated link (Hz).

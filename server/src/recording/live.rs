@@ -32,8 +32,8 @@ use serde_json::{Value, json};
 
 use super::RecordingError;
 use super::schemas::{self, error_json, frame, joints_json, link_transforms, pose_json, stamp};
+use crate::control::{QueuedFrame, TrialRecord};
 use crate::ids::SessionId;
-use crate::trial::{QueuedFrame, TrialRecord};
 
 /// The longest a written sample waits in memory before it is on disk.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
@@ -214,7 +214,7 @@ pub fn write_finished_trial(
 ) -> Result<(), RecordingError> {
     let recording = LiveRecording::start(path, header, open_file()).map_err(|e| RecordingError::io(path, e))?;
     for (j, (commanded, measured)) in record.commanded.iter().zip(&record.measured_joints).enumerate() {
-        recording.sample(&crate::trial::QueuedSample {
+        recording.sample(&crate::control::QueuedSample {
             index: j,
             time_s: record.times_s.get(j).copied().unwrap_or(j as f64 * period_s),
             unix_ns: sample_unix_ns(record.started_unix_ns, j, period_s),
@@ -311,7 +311,7 @@ impl LiveRecording {
     }
 
     /// Never waits on the recorder (called by the fan-out thread).
-    pub fn sample(&self, s: &crate::trial::QueuedSample<'_>) {
+    pub fn sample(&self, s: &crate::control::QueuedSample<'_>) {
         let sample = Sample {
             index: s.index,
             unix_ns: s.unix_ns,

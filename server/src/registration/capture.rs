@@ -7,9 +7,9 @@ use ilc_core::kinematics::{Pose, RobotModel};
 use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use ilc_core::registration::HeldPose;
 
+use crate::clock::Pacer;
 use crate::mocap::MocapSource;
 use crate::robot::{RobotLink, RobotStatus};
-use crate::trial::Pacer;
 
 /// How a held pose is captured.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -167,6 +167,15 @@ pub struct Manifest {
     pub notes: Vec<Note>,
 }
 
+impl crate::journal::StoredManifest for Manifest {
+    fn id(&self) -> crate::ids::SessionId {
+        self.id
+    }
+    fn label(&self) -> String {
+        self.task.name().to_string()
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct Rejection {
     pub trial: usize,

@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 use ilc_core::nalgebra::Point3;
 
 use super::world::{SimLink, SimMocap};
+use crate::clock::{Pacer, RealTime};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
-use crate::trial::{Pacer, RealTime};
 use ilc_formats::link::{LinkKey, Payload, Received, Refusal, RefusalCounter, Responder, RobotStatus};
 use ilc_formats::natnet::{self, Frame, LabeledMarker, RigidBody, ServerInfo, Version};
 

@@ -9,11 +9,11 @@
 use std::time::Instant;
 
 use super::world::{SimLink, SimMocap};
+use crate::clock::{Pacer, RealTime};
 use crate::mocap::MocapSource;
 use crate::robot::RobotLink;
 use crate::ros2::msgs::{self, Float64MultiArray, Header, JointState, JointTrajectory, PoseStamped};
 use crate::ros2::{Participant, Publisher, Qos, Ros2Error, Subscription};
-use crate::trial::{Pacer, RealTime};
 
 /// The topics robot-sim serves.
 #[derive(Debug, Clone)]

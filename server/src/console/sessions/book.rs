@@ -12,6 +12,7 @@ use std::sync::{Arc, Mutex};
 use super::entry::{LearnerView, Pending, SessionEntry};
 use super::replay::{pose_row, record_from};
 use super::{Result, Sessions, lock};
+use crate::control::{Fault, LiveSample, StopCause, StopRequest, TrialOutcome, TrialRecord, sample_queue};
 use crate::error::ConsoleError;
 use crate::events::Event;
 use crate::fanout::Sinks;
@@ -23,7 +24,6 @@ use crate::recording::{
     LiveRecording, LogLevel, LogLine, RecordedRobot, RecordingHeader, RecordingTail, TrialData, settings_metadata,
 };
 use crate::session::{InFlight, Manifest, Note, Outcome, Phase, SessionState, TrialMeta};
-use crate::trial::{Fault, LiveSample, StopCause, StopRequest, TrialOutcome, TrialRecord, sample_queue};
 
 /// Live samples the control thread may queue ahead of the fan-out: 68 s at
 /// 120 Hz (the fan-out, at normal priority, only has to keep up on average).

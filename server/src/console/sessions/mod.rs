@@ -95,7 +95,7 @@ impl Sessions {
             read_only: BTreeMap::new(),
             restore_failures: Vec::new(),
         };
-        for (id, manifest) in sessions.journal.sessions()? {
+        for (id, manifest) in sessions.journal.sessions::<Manifest>()? {
             let restored = manifest
                 .map_err(|e| e.to_string())
                 .and_then(|m| match sessions.check_bounds(&m) {

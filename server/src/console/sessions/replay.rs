@@ -4,10 +4,10 @@
 use ilc_core::kinematics::Pose;
 use ilc_core::nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
+use crate::control::{Fault, StopCause, TrialOutcome, TrialRecord};
 use crate::mocap::AlignedPoses;
 use crate::recording::TrialData;
 use crate::session::Outcome;
-use crate::trial::{Fault, StopCause, TrialOutcome, TrialRecord};
 
 /// A stored trial as the learner's record.
 pub fn record_from(data: &TrialData, outcome: Outcome) -> TrialRecord {

@@ -9,6 +9,7 @@ use ilc_core::tasks::Trajectory;
 use super::entry::{LearnerView, SessionCore, SessionEntry};
 use super::replay::{pose_row, record_from};
 use super::{ModelFor, Result, Sessions, lock};
+use crate::control::{ExecOptions, Fault, TrialRecord};
 use crate::error::ConsoleError;
 use crate::journal::{Entry, EntryKind};
 use crate::learning::{Session, custom_task, load_task};
@@ -17,7 +18,6 @@ use crate::recording::{Recovered, TrialData, recover};
 use crate::session::{
     InFlight, Manifest, Outcome, Phase, TaskSpec, TrialMeta, check_points, settings_from, validate_spec,
 };
-use crate::trial::{ExecOptions, Fault, TrialRecord};
 
 impl Sessions {
     /// The reference trajectory a task names, at the control rate.

@@ -212,7 +212,7 @@ impl Drop for Job {
 
 impl Job {
     fn run(self, plan: &SweepPlan<'_>) {
-        crate::trial::bulk_priority();
+        crate::control::bulk_priority();
         let progress = |done: usize, total: usize| {
             if let Some(j) = lock(&self.slot).as_mut().filter(|j| j.view.id == self.id) {
                 j.view.done = done;

@@ -26,7 +26,7 @@ pub(crate) type ApiResult<T> = Result<T, ApiError>;
 /// never holds a runtime thread, and yields the CPU to the ones answering.
 pub(super) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
     tokio::task::spawn_blocking(move || {
-        crate::trial::bulk_priority();
+        crate::control::bulk_priority();
         f()
     })
     .await

@@ -25,12 +25,12 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
     let (audit_dropped, journal_dropped) = c.journal_dropped();
     Json(StatusBody {
         caller: p,
-        hardware: c.trials.status(),
+        hardware: c.control.status(),
         control_holder: c.access.control_holder(),
-        estop_latched: c.trials.latched(),
-        estop_to_hold_ms: c.trials.last_estop_to_hold_ms(),
+        estop_latched: c.control.latched(),
+        estop_to_hold_ms: c.control.last_estop_to_hold_ms(),
         estop_port: s.estop_port,
-        trial_running: c.trials.busy(),
+        trial_running: c.control.busy(),
         sessions: c.sessions.count(),
         restore_failures: c.sessions.restore_failures().to_vec(),
         viewers: c.events().subscribers(),

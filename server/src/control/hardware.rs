@@ -2,9 +2,10 @@
 
 use serde::Serialize;
 
+use crate::clock::Pacing;
+use crate::control::RealtimeStatus;
 use crate::mocap::MocapSource;
 use crate::robot::{LinkSecurity, LinkStats, RobotLink, RobotStatus};
-use crate::trial::{Pacing, RealtimeStatus};
 
 pub struct Hardware {
     pub link: Box<dyn RobotLink>,

@@ -7,32 +7,27 @@
 //! its writer thread, never here. Password hashing (tens of ms) runs in
 //! [`Access::sign_in`], which callers run off the async runtime.
 
-use std::collections::HashMap;
 use std::net::IpAddr;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, RwLock};
 use std::time::{Duration, Instant};
 
-use crate::access::AccountStore;
-use crate::access::{
-    ControlLease, Credential, Directory, Login, LoginLifetime, Logins, NewLogin, Principal, ProxyAuth, ProxyVerdict,
-    SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore, host_name, origin_host, same_secret, sha256_hex,
-    verify_nobody, verify_password,
+use super::audit::AuditLog;
+use super::watchers::{Watch, Watchers, Watching};
+use super::{
+    AccessError, AccountStore, ControlChange, ControlLease, Credential, Directory, Login, LoginLifetime, Logins,
+    NewLogin, Principal, ProxyAuth, ProxyVerdict, SignInThrottle, Takeover, TicketPurpose, Tickets, TokenStore,
+    host_name, origin_host, same_secret, sha256_hex, verify_nobody, verify_password,
 };
-use crate::error::ConsoleError;
-use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, JournalWriter};
-use crate::sync::lock;
 
-type Result<T> = std::result::Result<T, ConsoleError>;
+type Result<T> = std::result::Result<T, AccessError>;
 
-/// Audited requests one caller may log per second, on average…
-pub const AUDIT_RATE_PER_S: f64 = 20.0;
-/// …and in a burst.
-pub const AUDIT_BURST: f64 = 200.0;
-/// A logged path keeps at most this many characters.
-pub const MAX_AUDIT_PATH_CHARS: usize = 256;
+/// Tells the rest of the console who holds control now (the console
+/// broadcasts it); called after the change is journalled.
+pub type Announce = Box<dyn Fn(ControlChange) + Send + Sync>;
+
 /// Password checks running at once at most (each takes 19 MiB and tens of
 /// milliseconds); more sign-ins meanwhile are asked to retry.
 pub const MAX_CONCURRENT_SIGN_INS: usize = 4;
@@ -72,98 +67,16 @@ pub struct Access {
     lease: ControlLease,
     /// Pages that may open the WebSocket; empty: the console's own host.
     allowed_origins: Vec<String>,
-    writer: JournalWriter,
-    events: EventBus,
-    /// Each caller's audit budget: tokens left, and when it was last filled.
-    audit_budget: Budgets,
-    /// Audit entries not logged: over a caller's rate, or the queue full.
-    audit_dropped: Arc<AtomicU64>,
+    audit: AuditLog,
+    announce: Announce,
     /// People and script tokens from the database, as last read.
     directory: Arc<RwLock<Arc<Directory>>>,
     logins: Logins,
     throttle: SignInThrottle,
     proxy: ProxyAuth,
     signing_in: AtomicUsize,
-    /// Live connections now: who, how, since when (Unix s).
-    watching: Watchers,
-    next_watch: AtomicU64,
-}
-
-/// Live connections: who, how, since when (Unix s), by id.
-type Watchers = Arc<Mutex<HashMap<u64, (Principal, Watch, f64)>>>;
-
-/// How someone watches live.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Watch {
-    /// The console's page (`/api/ws`).
-    Console,
-    Foxglove,
-}
-
-impl Watch {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Watch::Console => "console",
-            Watch::Foxglove => "Foxglove",
-        }
-    }
-}
-
-/// Each caller's journal budget: tokens left, and when it was last filled.
-type Budgets = Arc<Mutex<HashMap<String, (f64, Instant)>>>;
-/// Budgets kept at most (full ones are forgotten first).
-const MAX_BUDGETS: usize = 10_000;
-
-/// A token bucket per key: [`AUDIT_BURST`] at once, then
-/// [`AUDIT_RATE_PER_S`].
-fn spend(budgets: &Budgets, who: &str) -> bool {
-    let now = Instant::now();
-    let mut budgets = lock(budgets);
-    if budgets.len() >= MAX_BUDGETS && !budgets.contains_key(who) {
-        // A bucket refilled to the brim is the same as none.
-        let full = std::time::Duration::from_secs_f64(AUDIT_BURST / AUDIT_RATE_PER_S);
-        budgets.retain(|_, (_, at)| now.duration_since(*at) < full);
-        if budgets.len() >= MAX_BUDGETS {
-            return false;
-        }
-    }
-    let (tokens, at) = budgets.entry(who.to_string()).or_insert((AUDIT_BURST, now));
-    *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * AUDIT_RATE_PER_S).min(AUDIT_BURST);
-    *at = now;
-    if *tokens >= 1.0 {
-        *tokens -= 1.0;
-        true
-    } else {
-        false
-    }
-}
-
-/// A live connection, registered while it lasts; journalled (`watched`,
-/// from when to when) when dropped, within the caller's journal budget.
-pub struct Watching {
-    id: u64,
-    watching: Watchers,
-    writer: JournalWriter,
-    budget: Budgets,
-    dropped: Arc<AtomicU64>,
-}
-
-impl Drop for Watching {
-    fn drop(&mut self) {
-        let Some((p, how, since)) = lock(&self.watching).remove(&self.id) else {
-            return;
-        };
-        if !spend(&self.budget, &p.name) {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-        let entry = Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
-            "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": crate::clock::unix_s_now(),
-        }));
-        if !self.writer.later_audit(entry) {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-    }
+    /// Live connections now: who, how, since when.
+    watchers: Watchers,
 }
 
 impl Access {
@@ -172,7 +85,7 @@ impl Access {
         lease: ControlLease,
         allowed_origins: Vec<String>,
         writer: JournalWriter,
-        events: EventBus,
+        announce: Announce,
     ) -> Access {
         Access {
             tokens,
@@ -182,17 +95,14 @@ impl Access {
                 .into_iter()
                 .map(|o| o.trim_end_matches('/').to_ascii_lowercase())
                 .collect(),
-            writer,
-            events,
-            audit_budget: Budgets::default(),
-            audit_dropped: Arc::default(),
+            audit: AuditLog::new(writer),
+            announce,
             directory: Arc::default(),
             logins: Logins::new(LoginLifetime::default()),
             throttle: SignInThrottle::default(),
             proxy: ProxyAuth::default(),
             signing_in: AtomicUsize::new(0),
-            watching: Arc::default(),
-            next_watch: AtomicU64::new(0),
+            watchers: Watchers::default(),
         }
     }
 
@@ -200,10 +110,10 @@ impl Access {
     /// `data_dir`, read now and then again whenever another process
     /// (`ilc-console user …`) changes them.
     pub fn with_accounts(mut self, data_dir: &Path, options: AccessOptions) -> Result<Access> {
-        let store = AccountStore::open(data_dir).map_err(|e| ConsoleError::Storage(e.to_string()))?;
+        let store = AccountStore::open(data_dir).map_err(|e| AccessError::Storage(e.to_string()))?;
         // The version first: a change made while the first read runs is read again.
         let version = store.data_version().ok();
-        let first = store.directory().map_err(|e| ConsoleError::Storage(e.to_string()))?;
+        let first = store.directory().map_err(|e| AccessError::Storage(e.to_string()))?;
         *self.directory.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(first);
         self.logins = Logins::new(options.lifetime);
         self.proxy = options.proxy;
@@ -211,7 +121,7 @@ impl Access {
         std::thread::Builder::new()
             .name("accounts-watch".into())
             .spawn(move || watch_accounts(store, shared, version))
-            .map_err(|e| ConsoleError::Unavailable(format!("cannot watch the accounts: {e}")))?;
+            .map_err(|e| AccessError::Unavailable(format!("cannot watch the accounts: {e}")))?;
         Ok(self)
     }
 
@@ -271,38 +181,38 @@ impl Access {
         if let Some(token) = c.bearer {
             return self
                 .authenticate(token)
-                .ok_or_else(|| ConsoleError::Unauthenticated("the bearer token is not valid".into()));
+                .ok_or_else(|| AccessError::Unauthenticated("the bearer token is not valid".into()));
         }
         match self.proxy.judge(c.peer, c.unix_socket, header) {
             ProxyVerdict::Principal(p) => {
                 // The proxy's cookie rides along on any request to it: a
                 // write must come from this console's own page.
                 if c.write && c.same_origin != Some(true) {
-                    return Err(ConsoleError::Forbidden(
+                    return Err(AccessError::Forbidden(
                         "a write through the sign-on proxy needs this console's Origin".into(),
                     ));
                 }
                 return Ok((p, Credential::Proxy));
             }
-            ProxyVerdict::Refused(why) => return Err(ConsoleError::Forbidden(why)),
+            ProxyVerdict::Refused(why) => return Err(AccessError::Forbidden(why)),
             ProxyVerdict::NotApplicable => {}
         }
         let Some(cookie) = c.cookie else {
-            return Err(ConsoleError::Unauthenticated("sign in, or send a bearer token".into()));
+            return Err(AccessError::Unauthenticated("sign in, or send a bearer token".into()));
         };
         let directory = self.directory();
         let login = self
             .logins
             .check(cookie, |l| still_valid(&directory, l))
-            .ok_or_else(|| ConsoleError::Unauthenticated("the sign-in has ended; sign in again".into()))?;
+            .ok_or_else(|| AccessError::Unauthenticated("the sign-in has ended; sign in again".into()))?;
         if c.write {
             if !c.csrf.is_some_and(|t| same_secret(t, &login.csrf)) {
-                return Err(ConsoleError::Forbidden(
+                return Err(AccessError::Forbidden(
                     "X-CSRF-Token: a write with the sign-in cookie needs the token the sign-in returned".into(),
                 ));
             }
             if c.same_origin != Some(true) {
-                return Err(ConsoleError::Forbidden(
+                return Err(AccessError::Forbidden(
                     "Origin: a write with the sign-in cookie must come from this console's page".into(),
                 ));
             }
@@ -343,7 +253,7 @@ impl Access {
         }
         let place = Checking(&self.signing_in);
         if self.signing_in.fetch_add(1, Ordering::AcqRel) >= MAX_CONCURRENT_SIGN_INS {
-            return Err(ConsoleError::SignInsBusy);
+            return Err(AccessError::SignInsBusy);
         }
         let directory = self.directory();
         let user = directory.users.get(name);
@@ -364,7 +274,7 @@ impl Access {
                     role: u.role,
                 };
                 let login = self.logins.open(principal.clone(), u.generation);
-                self.writer.later(
+                self.audit.writer().later(
                     Entry::new(EntryKind::SignedIn, name)
                         .detail(serde_json::json!({"role": u.role, "address": address})),
                 );
@@ -384,7 +294,7 @@ impl Access {
                 };
                 // Bounded like the audit log: per address, a burst then a rate.
                 let from = peer.map(crate::access::address_prefix);
-                if self.audit_allowed(&format!("sign-in failures from {from:?}")) {
+                if self.audit.allowed(&format!("sign-in failures from {from:?}")) {
                     tracing::warn!(name = %actor, ?name_sha256, ?address, "sign-in failed");
                     let entry = Entry::new(EntryKind::SignInFailed, actor).detail(serde_json::json!({
                         "address": address,
@@ -392,15 +302,15 @@ impl Access {
                         "name_sha256": name_sha256,
                         "wait_s": wait.map(|w| w.as_secs()),
                     }));
-                    if !self.writer.later_audit(entry) {
-                        self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+                    if !self.audit.writer().later_audit(entry) {
+                        self.audit.count_dropped();
                     }
                 } else {
-                    self.audit_dropped.fetch_add(1, Ordering::Relaxed);
+                    self.audit.count_dropped();
                 }
                 Err(match wait {
                     Some(w) => throttled(w),
-                    None => ConsoleError::Unauthenticated("wrong name or password".into()),
+                    None => AccessError::Unauthenticated("wrong name or password".into()),
                 })
             }
         }
@@ -409,7 +319,9 @@ impl Access {
     /// Ends the sign-in behind `cookie` (journalled).
     pub fn sign_out(&self, cookie: &str) -> Option<Principal> {
         let p = self.logins.close(cookie)?;
-        self.writer.later(Entry::new(EntryKind::SignedOut, p.name.clone()));
+        self.audit
+            .writer()
+            .later(Entry::new(EntryKind::SignedOut, p.name.clone()));
         Some(p)
     }
 
@@ -442,36 +354,28 @@ impl Access {
 
     /// Registers a live connection of `p` until the guard drops.
     pub fn watch(&self, p: &Principal, how: Watch) -> Watching {
-        let id = self.next_watch.fetch_add(1, Ordering::Relaxed);
-        lock(&self.watching).insert(id, (p.clone(), how, crate::clock::unix_s_now()));
-        Watching {
-            id,
-            watching: self.watching.clone(),
-            writer: self.writer.clone(),
-            budget: self.audit_budget.clone(),
-            dropped: self.audit_dropped.clone(),
-        }
+        self.watchers.watch(p, how, &self.audit)
     }
 
-    /// Journals every open connection as ended now (shutdown: before the
-    /// journal's last flush; their guards then find nothing to write).
+    /// Journals every open connection as ended now (shutdown).
     pub fn end_watches(&self) {
-        let open: Vec<(Principal, Watch, f64)> = lock(&self.watching).drain().map(|(_, w)| w).collect();
-        let now = crate::clock::unix_s_now();
-        for (p, how, since) in open {
-            self.writer
-                .later(Entry::new(EntryKind::Watched, p.name).detail(serde_json::json!({
-                    "via": how.as_str(), "role": p.role, "from_unix_s": since, "to_unix_s": now,
-                })));
-        }
+        self.watchers.end_all(&self.audit)
     }
 
     /// Who watches now: (name, how, since when).
     pub fn watchers(&self) -> Vec<(String, Watch, f64)> {
-        lock(&self.watching)
-            .values()
-            .map(|(p, how, since)| (p.name.clone(), *how, *since))
-            .collect()
+        self.watchers.list()
+    }
+
+    /// Records an authenticated write through the API (see [`AuditLog::request`]).
+    pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {
+        self.audit.request(who, method, path, route, status)
+    }
+
+    /// Audit entries not logged since start (over a caller's rate, or the
+    /// journal's queue full).
+    pub fn audit_dropped(&self) -> u64 {
+        self.audit.dropped()
     }
 
     /// Sign-ins open now.
@@ -504,7 +408,7 @@ impl Access {
         }
         // On disk before the answer: who holds control is evidence. If the
         // journal cannot take it, nobody holds control (nobody can approve).
-        if !self.writer.durable(
+        if !self.audit.writer().durable(
             Entry::new(EntryKind::ControlTaken, p.name.clone())
                 .detail(serde_json::json!({"taken_from": previous, "reason": reason})),
             crate::journal::DURABLE_DEADLINE,
@@ -512,7 +416,7 @@ impl Access {
             // A holder taking again keeps what it had (and was journalled).
             if !held_already {
                 match self.lease.release(p) {
-                    Ok(()) => self.events.publish(&Event::Control {
+                    Ok(()) => (self.announce)(ControlChange {
                         holder: None,
                         taken_from: None,
                         reason: Some("the journal could not record the takeover".into()),
@@ -520,11 +424,11 @@ impl Access {
                     Err(e) => tracing::error!("control could not be given up after a journal failure: {e}"),
                 }
             }
-            return Err(ConsoleError::Unavailable(
+            return Err(AccessError::Unavailable(
                 "the control change could not be journalled".into(),
             ));
         }
-        self.events.publish(&Event::Control {
+        (self.announce)(ControlChange {
             holder: Some(p.name.clone()),
             taken_from: previous,
             reason,
@@ -536,11 +440,11 @@ impl Access {
         self.lease.release(p)?;
         // Releasing cannot make anything move: it stands even if the
         // journal fails (logged by the writer).
-        let _ = self.writer.durable(
+        let _ = self.audit.writer().durable(
             Entry::new(EntryKind::ControlReleased, p.name.clone()),
             crate::journal::DURABLE_DEADLINE,
         );
-        self.events.publish(&Event::Control {
+        (self.announce)(ControlChange {
             holder: None,
             taken_from: None,
             reason: None,
@@ -592,42 +496,6 @@ impl Access {
     pub fn redeem_ticket(&self, ticket: &str, what: TicketPurpose) -> Option<(Principal, Credential)> {
         self.tickets.redeem(ticket, what)
     }
-
-    /// Records an authenticated write through the API (off the caller's
-    /// thread). `route` is the route it matched (`None`: no route, and so
-    /// no session either); the path is kept to [`MAX_AUDIT_PATH_CHARS`].
-    /// Past a caller's rate, or with the queue full, it is counted instead.
-    pub fn audit(&self, who: &Principal, method: &str, path: &str, route: Option<&str>, status: u16) {
-        if !self.audit_allowed(&who.name) {
-            self.audit_dropped.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-        // `/api/sessions/{id}/…` belongs to that session.
-        let session = route.filter(|r| r.starts_with("/api/sessions/{id}")).and_then(|_| {
-            path.strip_prefix("/api/sessions/")
-                .and_then(|rest| rest.split('/').next())
-                .and_then(|id| id.parse::<u64>().ok())
-        });
-        let kept: String = path.chars().take(MAX_AUDIT_PATH_CHARS).collect();
-        let mut entry = Entry::new(EntryKind::Audit, who.name.clone()).detail(serde_json::json!({
-            "method": method, "path": kept, "truncated": kept.len() < path.len(),
-            "route": route, "status": status, "role": who.role,
-        }));
-        entry.session = session;
-        if !self.writer.later_audit(entry) {
-            self.audit_dropped.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-
-    fn audit_allowed(&self, who: &str) -> bool {
-        spend(&self.audit_budget, who)
-    }
-
-    /// Audit entries not logged since start (over a caller's rate, or the
-    /// journal's queue full).
-    pub fn audit_dropped(&self) -> u64 {
-        self.audit_dropped.load(Ordering::Relaxed)
-    }
 }
 
 /// A sign-in stands while its person exists with the same role and password.
@@ -638,8 +506,8 @@ fn still_valid(directory: &Directory, l: &Login) -> bool {
         .is_some_and(|u| u.generation == l.generation && u.role == l.principal.role)
 }
 
-fn throttled(wait: Duration) -> ConsoleError {
-    ConsoleError::Throttled {
+fn throttled(wait: Duration) -> AccessError {
+    AccessError::Throttled {
         retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
     }
 }

@@ -13,13 +13,13 @@ use std::time::{Duration, Instant};
 
 use super::hardware::{Hardware, HardwareStatus, jitter_summary};
 use super::interlock::Interlock;
-use crate::registration::{CaptureError, CaptureSettings, capture_held_pose};
-use crate::robot::RobotLink;
-use crate::sync::lock as guard;
-use crate::trial::{
+use crate::control::{
     ExecOptions, Fault, LiveSample, RealtimeRequest, StopCause, StopRequest, TrialPlan, TrialRecord, enter_realtime,
     run_trial_into,
 };
+use crate::registration::{CaptureError, CaptureSettings, capture_held_pose};
+use crate::robot::RobotLink;
+use crate::sync::lock as guard;
 
 /// Heartbeats while idle: the protocol asks for at least 10 Hz.
 const HEARTBEAT: Duration = Duration::from_millis(100);
@@ -325,7 +325,7 @@ fn run_job(
     }
     let refused = |cause| {
         let mut r = TrialRecord::empty(0);
-        r.outcome = crate::trial::TrialOutcome::Aborted { cause, samples: 0 };
+        r.outcome = crate::control::TrialOutcome::Aborted { cause, samples: 0 };
         r
     };
     let record = if interlock.latched() {
@@ -380,7 +380,7 @@ fn run_job(
             record.commanded.truncate(n);
             record.measured_joints.truncate(n);
             record.poses = None;
-            record.outcome = crate::trial::TrialOutcome::Failed {
+            record.outcome = crate::control::TrialOutcome::Failed {
                 fault: Fault::Panic(text),
                 samples: n,
             };
@@ -406,8 +406,8 @@ fn run_job(
             );
         }
         st.last_mocap_gap_fraction = record.poses.as_ref().map(|p| p.gap_fraction());
-        if let crate::trial::TrialOutcome::Aborted {
-            cause: crate::trial::StopCause::Link(e),
+        if let crate::control::TrialOutcome::Aborted {
+            cause: crate::control::StopCause::Link(e),
             ..
         } = &record.outcome
         {

@@ -1,4 +1,4 @@
-//! The `Trials` component: the robot side of the console. It owns the
+//! The `Control` component: the robot side of the console. It owns the
 //! control thread (`runner`, which alone owns the link and the mocap), the
 //! e-stop latch and stop requests (`interlock`, atomics only) and the
 //! one-trial-at-a-time token (`activity`).
@@ -7,48 +7,40 @@
 //! runner's status mutex (a copy). The e-stop path takes neither: `trip`
 //! touches atomics and a channel.
 
-mod activity;
-mod hardware;
-mod interlock;
-mod runner;
-
 use std::sync::Arc;
 use std::time::Duration;
 
 use ilc_core::kinematics::RobotModel;
 use ilc_core::registration::HeldPose;
 
-pub use activity::ActivityToken;
-pub use hardware::{Hardware, HardwareStatus};
-pub use runner::TrialJob;
-
-use self::activity::Activity;
-use self::interlock::Interlock;
-use self::runner::TrialRunner;
-use crate::error::ConsoleError;
+use super::activity::{Activity, ActivityToken};
+use super::error::ControlError;
+use super::hardware::{Hardware, HardwareStatus};
+use super::interlock::Interlock;
+use super::runner::{self, TrialJob, TrialRunner};
+use super::{ExecOptions, RealtimeRequest, StopRequest};
 use crate::registration::CaptureError;
-use crate::trial::{ExecOptions, RealtimeRequest, StopRequest};
 
-type Result<T> = std::result::Result<T, ConsoleError>;
+type Result<T> = std::result::Result<T, ControlError>;
 
-pub struct Trials {
+pub struct Control {
     runner: TrialRunner,
     interlock: Arc<Interlock>,
     activity: Arc<Activity>,
 }
 
-impl Trials {
+impl Control {
     /// Starts the control thread on `hardware`.
     pub fn start(
         hardware: Hardware,
         exec: ExecOptions,
         realtime: RealtimeRequest,
         status: HardwareStatus,
-    ) -> std::io::Result<Trials> {
+    ) -> std::io::Result<Control> {
         let channel = runner::channel();
         let interlock = Arc::new(Interlock::new(runner::waker(&channel.0)));
         let runner = TrialRunner::start(hardware, interlock.clone(), exec, realtime, status, channel)?;
-        Ok(Trials {
+        Ok(Control {
             runner,
             interlock,
             activity: Arc::new(Activity::default()),
@@ -58,13 +50,13 @@ impl Trials {
     /// Whether a new trial may be approved at all.
     pub fn check_accepting(&self) -> Result<()> {
         if self.interlock.shutting_down() {
-            return Err(ConsoleError::ShuttingDown);
+            return Err(ControlError::ShuttingDown);
         }
         if self.interlock.latched() {
-            return Err(ConsoleError::EstopLatched);
+            return Err(ControlError::EstopLatched);
         }
         if let Some(reason) = self.runner.status().link_not_ready {
-            return Err(ConsoleError::LinkNotReady(reason));
+            return Err(ControlError::LinkNotReady(reason));
         }
         Ok(())
     }
@@ -73,7 +65,7 @@ impl Trials {
     /// is cleared here, before the caller marks the session executing: a
     /// stop sent once the session shows the trial stops that trial.
     pub fn begin(&self) -> Result<ActivityToken> {
-        let token = self.activity.begin().ok_or(ConsoleError::RobotBusy)?;
+        let token = self.activity.begin().ok_or(ControlError::RobotBusy)?;
         self.interlock.clear_request();
         // An e-stop between the caller's check and here still latches.
         self.check_accepting()?;
@@ -83,10 +75,10 @@ impl Trials {
     /// Hands an approved trial to the control thread; with the control
     /// thread gone, the job comes back (so its caller undoes the start
     /// before the robot's token, inside the job, is released).
-    pub fn run(&self, job: TrialJob) -> std::result::Result<(), Box<(ConsoleError, TrialJob)>> {
+    pub fn run(&self, job: TrialJob) -> std::result::Result<(), Box<(ControlError, TrialJob)>> {
         self.runner
             .run(job)
-            .map_err(|job| Box::new((ConsoleError::Internal("the control thread has stopped".into()), job)))
+            .map_err(|job| Box::new((ControlError::ThreadGone, job)))
     }
 
     /// Stops any trial at once (the control thread holds within a period).
@@ -99,15 +91,15 @@ impl Trials {
     /// while a trial is still stopping.
     pub fn can_reset(&self) -> Result<()> {
         if self.interlock.shutting_down() {
-            return Err(ConsoleError::ShuttingDown);
+            return Err(ControlError::ShuttingDown);
         }
         if self.activity.busy() {
-            return Err(ConsoleError::TrialStopping);
+            return Err(ControlError::TrialStopping);
         }
         Ok(())
     }
 
-    /// Stops requested since start (a snapshot for [`Trials::reset_unless_tripped_since`]).
+    /// Stops requested since start (a snapshot for [`Control::reset_unless_tripped_since`]).
     pub fn trips(&self) -> u64 {
         self.interlock.trips()
     }
@@ -117,7 +109,7 @@ impl Trials {
     pub fn reset_unless_tripped_since(&self, trips: u64) -> Result<()> {
         self.can_reset()?;
         if !self.interlock.reset_if_trips(trips) {
-            return Err(ConsoleError::EstopLatched);
+            return Err(ControlError::EstopLatched);
         }
         Ok(())
     }

@@ -5,7 +5,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 
-use crate::trial::StopRequest;
+use crate::control::StopRequest;
 
 pub struct Interlock {
     latched: AtomicBool,

@@ -2,6 +2,10 @@
 //! adapter so that robot states and mocap frames share one timeline, and the
 //! wall clock that records and journals are stamped with.
 
+mod pacing;
+
+pub use pacing::{FreeRunning, Pacer, Pacing, RealTime};
+
 use std::sync::OnceLock;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 

@@ -8,7 +8,7 @@ use ilc_core::kinematics::{Pose, RobotModel, pose_error};
 use ilc_core::tasks::minimum_jerk;
 
 use super::outcome::{Fault, LikelyCause, StopCause, TrialOutcome, TrialRecord};
-use super::pacing::Pacer;
+use crate::clock::Pacer;
 use crate::mocap::{MocapFrame, MocapSource, align_to_timeline};
 use crate::robot::{JointState, LinkError, RobotLink, RobotStatus};
 
