@@ -10,11 +10,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ilc_console::calibration::{CalibrationJob, load_samples, run_calibration};
 use ilc_console::cli::learn::TrialFiles;
 use ilc_console::config::{load_robot, load_simulation};
-use ilc_console::learning::{
-    SessionSettings, SimulatedRun, SweepPlan, SweepSetting, TrialDone, load_task, run_simulated, run_sweep,
-};
+use ilc_console::learning::{LearnerSettings, SimulatedRun, TrialDone, load_task, run_simulated};
 use ilc_console::recording::find_recordings;
 use ilc_console::sim::Scenario;
+use ilc_console::sweep::{SweepPlan, SweepSetting, run_sweep};
 use ilc_core::ilc::{LawKind, StopRule};
 
 fn benches(c: &mut Criterion) {
@@ -26,13 +25,13 @@ fn benches(c: &mut Criterion) {
         let mut sim = load_simulation(config).unwrap();
         sim.payload_kg = payload;
         let mut files = TrialFiles::new(&dir.path().join(task), "bench", &robot, &robot, &reference).unwrap();
-        let settings = SessionSettings {
+        let settings = LearnerSettings {
             stop: StopRule {
                 patience: 10,
                 max_trials: 4,
                 ..StopRule::default()
             },
-            ..SessionSettings::default()
+            ..LearnerSettings::default()
         };
         let run = SimulatedRun {
             plant: &robot,

@@ -10,9 +10,9 @@ use crate::common;
 
 use ilc_console::control::{LiveSample, sample_queue};
 use ilc_console::events::EventBus;
-use ilc_console::fanout::{Sinks, spawn};
 use ilc_console::ids::SessionId;
 use ilc_console::recording::{LiveRecording, RecordingHeader, open_file};
+use ilc_console::session::fanout::{Sinks, spawn};
 use ilc_core::tasks::Trajectory;
 
 /// The median time of the control thread's push per sample (ns), with
@@ -50,7 +50,7 @@ fn median_push_ns(viewers: usize, dir: &std::path::Path) -> f64 {
                 header: recording.header(),
             },
             recording: recording.clone(),
-            events: events.clone(),
+            events: Arc::new(events.clone()),
             reference,
             decimate: 1,
             session: SessionId(1),

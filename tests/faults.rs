@@ -239,13 +239,13 @@ fn run_trial(console: &Arc<Console>, id: u64) -> ilc_console::session::TrialMeta
 }
 
 /// Blocks until the trial streams sample `index` (seen on the event bus).
-fn wait_for_sample(events: &mut tokio::sync::broadcast::Receiver<Arc<str>>, index: u64) {
+fn wait_for_sample(events: &mut tokio::sync::broadcast::Receiver<Arc<ilc_console::events::Published>>, index: u64) {
     let end = Instant::now() + Duration::from_secs(30);
     loop {
         assert!(Instant::now() < end, "no live sample {index} within 30 s");
         match events.try_recv() {
-            Ok(text) => {
-                let e: serde_json::Value = serde_json::from_str(&text).unwrap();
+            Ok(published) => {
+                let e: serde_json::Value = serde_json::from_str(&published.json).unwrap();
                 if e["type"] == "sample" && e["index"].as_u64().unwrap() >= index {
                     return;
                 }

@@ -267,7 +267,7 @@ async fn a_gone_holder_is_taken_over_after_the_idle_limit_or_by_force_with_a_rea
     // Broadcast, and journalled with the reasons.
     let mut seen = Vec::new();
     while let Ok(e) = events.try_recv() {
-        seen.push(serde_json::from_str::<Value>(&e).unwrap());
+        seen.push(serde_json::from_str::<Value>(&e.json).unwrap());
     }
     assert!(
         seen.iter()

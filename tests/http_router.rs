@@ -424,10 +424,11 @@ fn normalise(p: &std::path::Path) -> String {
 /// to it.
 #[test]
 fn the_documents_bounds_are_the_servers() {
+    use ilc_console::calibration::MAX_CALIBRATION_SESSIONS;
     use ilc_console::config::InputLimits;
-    use ilc_console::console::{MAX_CALIBRATION_SESSIONS, MAX_SEEDS, MAX_SWEEP_TRIALS, MAX_VALUES};
     use ilc_console::learning::defaults::MAX_SESSION_TRIALS;
     use ilc_console::session::{MAX_COMPARED, MAX_NOTE_CHARS};
+    use ilc_console::sweep::{MAX_SEEDS, MAX_SWEEP_TRIALS, MAX_VALUES};
     let doc: Value = serde_json::from_str(ilc_console::http::openapi::json()).unwrap();
     let field = |schema: &str, name: &str| doc["components"]["schemas"][schema]["properties"][name].clone();
     let n = |v: &Value, key: &str| v[key].as_f64().unwrap_or_else(|| panic!("no {key} in {v}"));

@@ -8,12 +8,12 @@ use ilc_console::cli::learn::load_task;
 use ilc_console::clock::FreeRunning;
 use ilc_console::config::load_simulation;
 use ilc_console::control::ExecOptions;
-use ilc_console::learning::{FilterSettings, Session, SessionSettings, run_headless};
+use ilc_console::learning::{FilterSettings, Learner, LearnerSettings, run_headless};
 use ilc_console::sim::{Scenario, SimConfig, simulate};
 use ilc_core::ilc::{Gain, LawKind, StopRule};
 
-fn settings(law: LawKind, max_trials: usize) -> SessionSettings {
-    SessionSettings {
+fn settings(law: LawKind, max_trials: usize) -> LearnerSettings {
+    LearnerSettings {
         law,
         gain: Gain::uniform(law.default_gain()).unwrap(),
         filter: FilterSettings::default(),
@@ -50,12 +50,12 @@ fn run_session(
     law: LawKind,
     max_trials: usize,
     tweak: impl FnOnce(&mut SimConfig),
-) -> Session {
+) -> Learner {
     let mut sim = load_simulation(&robot.path).unwrap();
     let (reference, payload) = load_task(robot, task, 120.0).unwrap();
     sim.payload_kg = payload;
     tweak(&mut sim);
-    let mut session = Session::new(robot.solver(), reference, settings(law, max_trials)).unwrap();
+    let mut session = Learner::new(robot.solver(), reference, settings(law, max_trials)).unwrap();
     let (mut link, mut mocap) = simulate(&robot.model, &sim, scenario, 1, 1.0 / 120.0);
     run_headless(
         &mut session,

@@ -130,3 +130,9 @@ impl From<crate::access::AccessError> for ConsoleError {
         }
     }
 }
+
+impl From<crate::registration::PosesFull> for ConsoleError {
+    fn from(e: crate::registration::PosesFull) -> ConsoleError {
+        ConsoleError::invalid("poses", e.to_string())
+    }
+}

@@ -1,55 +1,19 @@
-//! Events fanned out to every WebSocket viewer. Messages are serialised once;
-//! a slow viewer misses messages instead of slowing anyone down.
+//! Events fanned out to every WebSocket viewer and Foxglove client. Each is
+//! serialised once and carried with its typed value; a slow viewer misses
+//! messages instead of slowing anyone down. A session's own events are its
+//! room's (`session::SessionEvent`); the bus carries them as they are.
+
+use std::sync::Arc;
 
 use serde::Serialize;
 use tokio::sync::broadcast;
 
-use crate::ids::SessionId;
-use crate::learning::SweepState;
-use crate::session::{Outcome, SessionState};
+use crate::session::{Announcer, SessionEvent};
+use crate::sweep::SweepState;
 
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
-    SessionState {
-        session: SessionId,
-        state: SessionState,
-        trial: usize,
-    },
-    TrialStarted {
-        session: SessionId,
-        trial: usize,
-        samples: usize,
-        approved_by: String,
-    },
-    /// Decimated live sample: tool position (m) and the reference at the same instant.
-    Sample {
-        session: SessionId,
-        trial: usize,
-        index: usize,
-        time_s: f64,
-        tool: Option<[f64; 3]>,
-        reference: [f64; 3],
-        /// `X_ref − X_act` from the newest mocap pose: position (m), rotation
-        /// vector (rad). A live estimate (the pose is up to one mocap period
-        /// old); the trial's own errors come from aligned poses at its end.
-        error: Option<[f64; 6]>,
-        /// The measured joints (config order): what the 3D view poses.
-        joints: Vec<f64>,
-    },
-    TrialCompleted {
-        session: SessionId,
-        trial: usize,
-        outcome: Outcome,
-        e_norm: Option<f64>,
-        learned_from: bool,
-    },
-    SettingsChanged {
-        session: SessionId,
-        by: String,
-        field: String,
-        value: serde_json::Value,
-    },
     EmergencyStop {
         by: String,
         latched: bool,
@@ -60,12 +24,6 @@ pub enum Event {
         taken_from: Option<String>,
         reason: Option<String>,
     },
-    NoteAdded {
-        session: SessionId,
-        trial: Option<usize>,
-        by: String,
-        text: String,
-    },
     /// Progress of the offline tuning sweep.
     Sweep {
         id: u64,
@@ -73,6 +31,9 @@ pub enum Event {
         done: usize,
         total: usize,
     },
+    /// What a session tells viewers, written as its own `type`.
+    #[serde(untagged)]
+    Session(SessionEvent),
 }
 
 impl Event {
@@ -93,22 +54,25 @@ impl Event {
     /// This event's `type` (the match keeps [`Event::TYPES`] complete).
     pub fn type_name(&self) -> &'static str {
         match self {
-            Event::SessionState { .. } => "session_state",
-            Event::TrialStarted { .. } => "trial_started",
-            Event::Sample { .. } => "sample",
-            Event::TrialCompleted { .. } => "trial_completed",
-            Event::SettingsChanged { .. } => "settings_changed",
+            Event::Session(e) => e.type_name(),
             Event::EmergencyStop { .. } => "emergency_stop",
             Event::Control { .. } => "control",
-            Event::NoteAdded { .. } => "note_added",
             Event::Sweep { .. } => "sweep",
         }
     }
 }
 
+/// One event as published: the typed value, for consumers that translate
+/// it (Foxglove), and its JSON, written once for every WebSocket viewer.
+#[derive(Debug)]
+pub struct Published {
+    pub event: Event,
+    pub json: Box<str>,
+}
+
 #[derive(Clone)]
 pub struct EventBus {
-    tx: broadcast::Sender<std::sync::Arc<str>>,
+    tx: broadcast::Sender<Arc<Published>>,
 }
 
 impl EventBus {
@@ -118,17 +82,27 @@ impl EventBus {
         }
     }
     /// Never blocks; with no subscriber the event is dropped.
-    pub fn publish(&self, event: &Event) {
+    pub fn publish(&self, event: Event) {
         if self.tx.receiver_count() > 0 {
-            let text: std::sync::Arc<str> = serde_json::to_string(event).expect("events serialise").into();
-            let _ = self.tx.send(text);
+            let json = serde_json::to_string(&event).expect("events serialise").into();
+            let _ = self.tx.send(Arc::new(Published { event, json }));
         }
     }
-    pub fn subscribe(&self) -> broadcast::Receiver<std::sync::Arc<str>> {
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<Published>> {
         self.tx.subscribe()
     }
     pub fn subscribers(&self) -> usize {
         self.tx.receiver_count()
+    }
+}
+
+/// Sessions announce through the bus without knowing it.
+impl Announcer for EventBus {
+    fn announce(&self, event: SessionEvent) {
+        self.publish(Event::Session(event));
+    }
+    fn listening(&self) -> bool {
+        self.subscribers() > 0
     }
 }
 
@@ -146,5 +120,17 @@ mod tests {
         let v = serde_json::to_value(&e).unwrap();
         assert_eq!(v["type"], e.type_name());
         assert!(Event::TYPES.contains(&e.type_name()));
+        // A session's event keeps its own tag, with no wrapper around it.
+        let e = Event::Session(crate::session::SessionEvent::SessionState {
+            session: crate::ids::SessionId(3),
+            state: crate::session::SessionState::Ready,
+            trial: 2,
+        });
+        let v = serde_json::to_value(&e).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"type": "session_state", "session": 3, "state": "ready", "trial": 2})
+        );
+        assert_eq!(e.type_name(), "session_state");
     }
 }

@@ -13,7 +13,7 @@ use crate::config::LoadedRobot;
 use crate::control::{TrialOutcome, TrialRecord};
 pub use crate::learning::{CONTROL_RATE_HZ, load_task};
 use crate::learning::{
-    FilterSettings, SessionSettings, SimulatedRun, TrialDone, TrialSummary, defaults, run_simulated,
+    FilterSettings, LearnerSettings, SimulatedRun, TrialDone, TrialSummary, defaults, run_simulated,
 };
 use crate::recording::{RecordedRobot, RecordingHeader, RecordingTail, write_finished_trial};
 use ilc_formats::csv::write_rows;
@@ -215,7 +215,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         return Err("--max-trials must be at least 1".into());
     }
     sim.mocap.dropout_probability = args.mocap_dropout;
-    let settings = SessionSettings {
+    let settings = LearnerSettings {
         law,
         gain,
         filter: FilterSettings::with_cutoff(args.cutoff_hz),

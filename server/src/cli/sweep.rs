@@ -13,7 +13,8 @@ use serde_json::json;
 
 use super::anyhow_lite::Result;
 use super::twin::{SimSetup, TwinArgs};
-use crate::learning::{MAX_SWEEP_SESSIONS, SettingSummary, SweepPlan, SweepSetting, defaults, recommend, run_sweep};
+use crate::learning::defaults;
+use crate::sweep::{MAX_SWEEP_SESSIONS, SettingSummary, SweepPlan, SweepSetting, recommend, run_sweep};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {

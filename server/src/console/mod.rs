@@ -2,13 +2,17 @@
 //! and import neither the front nor each other (the way Clarabel's `Solver`
 //! calls `data`, `variables`, `residuals` and `kktsystem` in turn):
 //!
-//! - `access`: tokens, tickets, the control lease, the audit log;
-//! - `sessions`: every session, its locks, its durable record;
-//! - `trials`: the control thread, the e-stop interlock, one trial at a time;
-//! - `models`: calibrated models and the one new sessions use;
-//! - `sweeps`: the offline tuning job;
-//! - `registration`: held poses for mocap registration;
-//! - `renderer`: the warm plot renderer.
+//! - `access` (`crate::access::Access`): tokens, tickets, the control lease, the audit log;
+//! - `sessions` (`crate::session::Sessions`): every session, its locks, its durable record;
+//! - `control` (`crate::control::Control`): the control thread, the e-stop interlock, one trial at a time;
+//! - `models` (`crate::calibration::Models`): calibrated models and the one new sessions use;
+//! - `sweeps` (`crate::sweep::Sweeps`): the offline tuning job;
+//! - `registration` (`crate::registration::Registration`): held poses for mocap registration;
+//! - `renderer` (`crate::plots::Renderer`): the warm plot renderer.
+//!
+//! Each lives in its concept's room; this folder holds only the front and
+//! what spans components (`export.rs`: a session's report and bundle,
+//! gathered from several).
 //!
 //! Each component is a public field (`console.access`, `console.sessions`,
 //! …): a caller that needs one component calls it there, and the front has
@@ -17,27 +21,14 @@
 //! function here that calls them in order. Shared infrastructure (the
 //! journal and its writer, the event bus) is handed to each at start.
 
-mod models;
-mod registration;
-mod renderer;
-mod reports;
-mod sessions;
-mod sweeps;
+mod export;
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use models::{MAX_CALIBRATION_SESSIONS, MAX_CALIBRATION_TRIALS, ModelView, ModelsView};
-pub use sessions::FloorView;
-pub use sweeps::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
-
-use self::models::Models;
-use self::registration::Registration;
-use self::renderer::Renderer;
-use self::sessions::{AbortTarget, Sessions, SessionsOptions};
-use self::sweeps::{SweepTwin, Sweeps};
 use crate::access::{Access, AccessOptions, ControlChange, ControlLease, Principal, Role, TokenStore};
+use crate::calibration::{MAX_CALIBRATION_SESSIONS, ModelView, Models, ModelsView};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::control::{
     Control, ControlError, ExecOptions, Hardware, HardwareStatus, RealtimeRequest, StopRequest, TrialJob,
@@ -48,9 +39,14 @@ use crate::foxglove::{FEED_CAPACITY, LiveFeed};
 use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind, Journal, JournalWriter};
 use crate::learning::PlanId;
+use crate::plots::Renderer;
 use crate::recording::{OpenRecording, SessionStore, open_file};
-use crate::registration::RegistrationView;
-use crate::session::{Comparison, CreateSession, Note, NoteRequest, Preview, SessionView, SettingsPatch};
+use crate::registration::{Registration, RegistrationView};
+use crate::session::{
+    AbortTarget, Comparison, CreateSession, Note, NoteRequest, Preview, SessionView, Sessions, SessionsOptions,
+    SettingsPatch,
+};
+use crate::sweep::{SweepProgress, SweepRequest, SweepTwin, SweepView, Sweeps};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -145,7 +141,7 @@ impl Console {
             limits: options.limits,
             open_recording: options.open_recording,
         };
-        let sessions = Sessions::open(sessions, store, journal.clone(), events.clone(), &|m| {
+        let sessions = Sessions::open(sessions, store, journal.clone(), Arc::new(events.clone()), &|m| {
             models.model_for(m)
         })?;
         let lease = ControlLease::new(options.control_idle_takeover);
@@ -164,7 +160,7 @@ impl Console {
             sessions: Arc::new(sessions),
             control,
             models,
-            sweeps: Sweeps::new(journal, events.clone()),
+            sweeps: Sweeps::new(journal, announce_sweep(events.clone())),
             registration: Registration::new(options.mocap_up_axis),
             renderer: Renderer::default(),
             events,
@@ -200,7 +196,7 @@ impl Console {
         // two stops at once, as the browser sends them, count once):
         // pressing it again holds the robot again, but floods no one.
         if self.control.trip(StopRequest::EmergencyStop) {
-            self.events.publish(&Event::EmergencyStop {
+            self.events.publish(Event::EmergencyStop {
                 by: p.name.clone(),
                 latched: true,
             });
@@ -235,7 +231,7 @@ impl Console {
             }
             return Err(e.into());
         }
-        self.events.publish(&Event::EmergencyStop {
+        self.events.publish(Event::EmergencyStop {
             by: p.name.clone(),
             latched: false,
         });
@@ -405,7 +401,7 @@ impl Console {
             .control
             .capture(&self.sessions.robot().model)
             .map_err(|e| ConsoleError::Registration(e.to_string()))?;
-        self.registration.keep(pose)
+        Ok(self.registration.keep(pose)?)
     }
 
     pub fn clear_registration(&self, p: &Principal) -> Result<RegistrationView> {
@@ -486,10 +482,22 @@ impl Console {
 /// Control changes go out on the event bus, as every other change does.
 fn announce_control(events: EventBus) -> crate::access::Announce {
     Box::new(move |c: ControlChange| {
-        events.publish(&Event::Control {
+        events.publish(Event::Control {
             holder: c.holder,
             taken_from: c.taken_from,
             reason: c.reason,
+        })
+    })
+}
+
+/// A sweep's progress goes out on the event bus.
+fn announce_sweep(events: EventBus) -> crate::sweep::Announce {
+    Arc::new(move |p: SweepProgress| {
+        events.publish(Event::Sweep {
+            id: p.id,
+            state: p.state,
+            done: p.done,
+            total: p.total,
         })
     })
 }

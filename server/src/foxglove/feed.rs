@@ -14,7 +14,7 @@ use tokio::sync::broadcast;
 use super::channels::Topic;
 use crate::control::QueuedSample;
 use crate::recording::RecordingHeader;
-use crate::recording::schemas::{error_json, frame, joints_json, link_transforms, stamp};
+use crate::recording::schemas::{error_json, frame, joints_json, link_transforms};
 
 /// Messages waiting for the slowest client before it skips (about 4 s of
 /// a 120 Hz trial at 8 messages a period).
@@ -122,127 +122,5 @@ impl LiveTrial {
         if let (Some(p), Some(r)) = (&s.latest_pose, reference) {
             f.publish(Topic::ErrorRaw, ns, &error_json(ns, j, &pose_error(r, p), false));
         }
-    }
-}
-
-/// Log levels of `foxglove.Log`.
-const INFO: u8 = 2;
-const WARNING: u8 = 3;
-const ERROR: u8 = 4;
-
-fn log(ns: u64, level: u8, message: String) -> (Topic, Value) {
-    (
-        Topic::Log,
-        json!({"timestamp": stamp(ns), "level": level, "message": message, "name": "ilc-console", "file": "", "line": 0}),
-    )
-}
-
-/// The Foxglove messages a console event (its WebSocket JSON) stands for;
-/// none for live samples (the feed carries those) and state changes.
-pub fn event_messages(text: &str, ns: u64) -> Vec<(Topic, Value)> {
-    // The tag comes first: samples, the only frequent events, are skipped unparsed.
-    if text.starts_with(r#"{"type":"sample""#) || text.starts_with(r#"{"type":"session_state""#) {
-        return Vec::new();
-    }
-    let Ok(e) = serde_json::from_str::<Value>(text) else {
-        return Vec::new();
-    };
-    let s = |k: &str| e[k].as_str().map(str::to_string).unwrap_or_default();
-    let n = |k: &str| e[k].as_u64().unwrap_or(0);
-    match e["type"].as_str().unwrap_or("") {
-        "trial_started" => vec![log(
-            ns,
-            INFO,
-            format!(
-                "session {} trial {}: approved by {}, started ({} samples)",
-                n("session"),
-                n("trial"),
-                s("approved_by"),
-                n("samples")
-            ),
-        )],
-        "trial_completed" => {
-            let e_norm = e["e_norm"].as_f64();
-            vec![
-                (
-                    Topic::TrialMetrics,
-                    json!({"session_id": n("session"), "trial": n("trial"), "outcome": e["outcome"], "e_norm": e_norm}),
-                ),
-                log(
-                    ns,
-                    INFO,
-                    format!(
-                        "session {} trial {}: {}{}",
-                        n("session"),
-                        n("trial"),
-                        s("outcome"),
-                        e_norm.map(|v| format!(", e_norm {v:.4}")).unwrap_or_default()
-                    ),
-                ),
-            ]
-        }
-        "emergency_stop" => vec![log(
-            ns,
-            ERROR,
-            if e["latched"].as_bool() == Some(true) {
-                format!("EMERGENCY STOP by {}", s("by"))
-            } else {
-                format!("emergency stop reset by {}", s("by"))
-            },
-        )],
-        "note_added" => vec![log(
-            ns,
-            INFO,
-            format!(
-                "note by {} on session {}{}: {}",
-                s("by"),
-                n("session"),
-                e["trial"].as_u64().map(|t| format!(" trial {t}")).unwrap_or_default(),
-                s("text")
-            ),
-        )],
-        "settings_changed" => vec![log(
-            ns,
-            INFO,
-            format!(
-                "session {}: {} set {} = {}",
-                n("session"),
-                s("by"),
-                s("field"),
-                e["value"]
-            ),
-        )],
-        "control" => vec![log(
-            ns,
-            if e["taken_from"].is_string() { WARNING } else { INFO },
-            match (e["holder"].as_str(), e["taken_from"].as_str()) {
-                (Some(h), Some(from)) => format!("control taken by {h} from {from} ({})", s("reason")),
-                (Some(h), None) => format!("control taken by {h}"),
-                (None, _) => "control released".to_string(),
-            },
-        )],
-        _ => Vec::new(),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn console_events_become_logs_and_metrics() {
-        let m = event_messages(
-            r#"{"type":"trial_completed","session":3,"trial":2,"outcome":"completed","e_norm":0.0125,"learned_from":true}"#,
-            1,
-        );
-        assert_eq!(m[0].0, Topic::TrialMetrics);
-        assert_eq!(m[0].1["e_norm"], 0.0125);
-        assert!(m[1].1["message"].as_str().unwrap().contains("e_norm 0.0125"));
-        let m = event_messages(r#"{"type":"emergency_stop","by":"vic","latched":true}"#, 1);
-        assert_eq!(
-            (m[0].1["level"].as_u64(), m[0].1["message"].as_str()),
-            (Some(4), Some("EMERGENCY STOP by vic"))
-        );
-        assert!(event_messages(r#"{"type":"sample","session":1}"#, 1).is_empty());
     }
 }

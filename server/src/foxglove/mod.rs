@@ -12,7 +12,7 @@ mod feed;
 mod protocol;
 
 pub use channels::{Channel, Topic, channels};
-pub use feed::{FEED_CAPACITY, LiveFeed, LiveMessage, LiveTrial, event_messages};
+pub use feed::{FEED_CAPACITY, LiveFeed, LiveMessage, LiveTrial};
 pub use protocol::{
     ClientOp, ERROR, INFO, MAX_CLIENT_MESSAGE_BYTES, MAX_SUBSCRIPTIONS, SUBPROTOCOLS, Subscriptions, WARNING,
     advertise, message_data, parse_client, server_info, status,

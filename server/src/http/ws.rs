@@ -112,7 +112,7 @@ pub(super) async fn close_revoked(socket: &mut WebSocket) {
 
 async fn forward(
     mut socket: WebSocket,
-    mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<str>>,
+    mut rx: tokio::sync::broadcast::Receiver<std::sync::Arc<crate::events::Published>>,
     hello: String,
     allowed: impl Fn() -> bool,
 ) {
@@ -128,8 +128,8 @@ async fn forward(
                 return;
             },
             event = rx.recv() => match event {
-                Ok(text) => {
-                    if !send(&mut socket, Message::Text(text.as_ref().into())).await {
+                Ok(published) => {
+                    if !send(&mut socket, Message::Text(published.json.as_ref().into())).await {
                         return;
                     }
                 }

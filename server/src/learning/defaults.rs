@@ -1,6 +1,6 @@
 //! A learning session's defaults, in one place: the `learn` and `sweep`
 //! commands, the console's sessions and sweeps, and
-//! `SessionSettings::default()` all read these.
+//! `LearnerSettings::default()` all read these.
 
 use ilc_core::ilc::{FloorTarget, LawKind, StopRule};
 

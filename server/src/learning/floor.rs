@@ -5,7 +5,7 @@ use ilc_core::ik::Ik;
 use ilc_core::ilc::{FloorError, RepeatabilityFloor, repeatability_floor, tracking_errors};
 use ilc_core::tasks::Trajectory;
 
-use super::session::{PlanError, PlannedCommand, Session, SessionSettings};
+use super::learner::{Learner, LearnerSettings, PlanError, PlannedCommand};
 use crate::clock::Pacer;
 use crate::control::{ExecOptions, TrialRecord, run_trial};
 use crate::mocap::MocapSource;
@@ -28,7 +28,7 @@ pub enum FloorRunError {
 
 /// The command the floor is measured with: trial 1 of a session on `reference`.
 pub fn floor_command(ik: Ik, reference: &Trajectory) -> Result<PlannedCommand, PlanError> {
-    Session::new(ik, reference.clone(), SessionSettings::default())?.plan()
+    Learner::new(ik, reference.clone(), LearnerSettings::default())?.plan()
 }
 
 /// Runs `command` `repeats` times and measures the floor; `on_repeat` sees

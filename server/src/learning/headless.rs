@@ -1,6 +1,6 @@
 //! A whole learning session on a link and mocap, without an operator.
 
-use super::session::{PlanError, PlannedCommand, Session, TrialSummary};
+use super::learner::{Learner, PlanError, PlannedCommand, TrialSummary};
 use crate::clock::Pacer;
 use crate::control::{ExecOptions, TrialRecord, run_trial};
 use crate::mocap::MocapSource;
@@ -24,7 +24,7 @@ pub struct TrialDone<'a> {
 /// Plans, runs and learns until the stop rule fires. `on_trial` sees each
 /// trial as it completes.
 pub fn run_headless(
-    session: &mut Session,
+    session: &mut Learner,
     link: &mut dyn RobotLink,
     mocap: &mut dyn MocapSource,
     pacer: &mut dyn Pacer,

@@ -4,7 +4,7 @@
 //! and the learner believe (for example a calibrated one).
 
 use super::headless::{HeadlessReport, TrialDone, run_headless};
-use super::session::{PlanError, Session, SessionSettings};
+use super::learner::{Learner, LearnerSettings, PlanError};
 use crate::clock::FreeRunning;
 use crate::config::LoadedRobot;
 use crate::control::ExecOptions;
@@ -24,15 +24,15 @@ pub struct SimulatedRun<'a> {
     /// What the IK and the learner use.
     pub model: &'a LoadedRobot,
     pub reference: Trajectory,
-    pub settings: SessionSettings,
+    pub settings: LearnerSettings,
 }
 
 /// Runs the whole session, trial after trial, until its stop rule fires.
 pub fn run_simulated(
     run: &SimulatedRun<'_>,
     on_trial: &mut dyn FnMut(TrialDone<'_>),
-) -> Result<(Session, HeadlessReport), PlanError> {
-    let mut session = Session::new(run.model.solver(), run.reference.clone(), run.settings.clone())?;
+) -> Result<(Learner, HeadlessReport), PlanError> {
+    let mut session = Learner::new(run.model.solver(), run.reference.clone(), run.settings.clone())?;
     let (mut link, mut mocap) = simulate(&run.plant.model, run.sim, run.scenario, run.seed, 1.0 / CONTROL_RATE_HZ);
     let report = run_headless(
         &mut session,

@@ -9,6 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 pub use bundle::{BundleEntry, EntrySource, write_zip};
+pub use compare::comparison_figure;
 
 use crate::journal::JournalRow;
 use crate::recording::TrialData;

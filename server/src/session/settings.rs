@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::preview::Preview;
 use crate::error::ConsoleError;
-use crate::learning::{FilterSettings, Session, SessionSettings, defaults};
+use crate::learning::{FilterSettings, Learner, LearnerSettings, defaults};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
 
@@ -158,7 +158,7 @@ impl SettingChange {
     }
 
     /// Applies the change to the spec and to the live learner.
-    pub fn apply(&self, spec: &mut SettingsSpec, learning: &mut Session) -> Result<()> {
+    pub fn apply(&self, spec: &mut SettingsSpec, learning: &mut Learner) -> Result<()> {
         self.apply_to(spec);
         let settings = settings_from(spec);
         match self {
@@ -178,8 +178,8 @@ impl SettingChange {
 }
 
 /// The learner's settings for a stored spec.
-pub fn settings_from(spec: &SettingsSpec) -> SessionSettings {
-    SessionSettings {
+pub fn settings_from(spec: &SettingsSpec) -> LearnerSettings {
+    LearnerSettings {
         law: spec.law.kind(),
         gain: spec.gamma.0,
         filter: FilterSettings {

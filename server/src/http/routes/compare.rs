@@ -104,7 +104,7 @@ pub async fn compare(State(s): State<AppState>, Caller(_): Caller, query: QueryR
 
 fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8>, ConsoleError> {
     c.renderer
-        .png(&crate::plots::comparison_figure(comparison, 1100, 620, 96.0))
+        .png(&crate::report::comparison_figure(comparison, 1100, 620, 96.0))
 }
 
 #[utoipa::path(

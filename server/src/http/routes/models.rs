@@ -2,7 +2,7 @@
 
 use super::ApiResult;
 use super::{blocking, report_page};
-use crate::console::{ModelView, ModelsView};
+use crate::calibration::{ModelView, ModelsView};
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
 use crate::http::extract::{Body, Caller, Params};

@@ -2,7 +2,6 @@
 
 use super::ApiResult;
 use super::blocking;
-use crate::console::FloorView;
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
 use crate::http::error::ApiError;
@@ -11,6 +10,7 @@ use crate::http::responses::{
     Conflict, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, Unauthorized,
 };
 use crate::ids::SessionId;
+use crate::session::FloorView;
 use crate::session::{CreateSession, Note, NoteRequest, SessionView, SettingsPatch};
 use axum::Json;
 use axum::extract::State;

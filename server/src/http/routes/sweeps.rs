@@ -2,11 +2,11 @@
 
 use super::ApiResult;
 use super::blocking;
-use crate::console::{SweepRequest, SweepView};
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
 use crate::http::extract::{Body, Caller};
 use crate::http::responses::{JsonBody, OperatorsOnly, OutOfBounds, Unauthorized};
+use crate::sweep::{SweepRequest, SweepView};
 use axum::Json;
 use axum::extract::State;
 use axum::http::StatusCode;

@@ -6,7 +6,7 @@ use ilc_core::ilc::StopReason;
 use ilc_core::tasks::Trajectory;
 
 use crate::config::LoadedRobot;
-use crate::learning::{PlannedCommand, Session};
+use crate::learning::{Learner, PlannedCommand};
 use crate::session::{ExecutingTrial, Manifest, Phase, Preview, SessionState, SessionView};
 
 /// A plan awaiting approval.
@@ -23,7 +23,7 @@ pub struct LearnerView {
 }
 
 impl LearnerView {
-    pub fn of(learning: &Session) -> LearnerView {
+    pub fn of(learning: &Learner) -> LearnerView {
         LearnerView {
             best: learning.best(),
             stopped: learning.stopped(),
@@ -70,7 +70,7 @@ impl SessionCore {
 pub struct SessionEntry {
     pub write: Mutex<()>,
     pub core: Mutex<SessionCore>,
-    pub learner: Mutex<Session>,
+    pub learner: Mutex<Learner>,
     pub reference: Arc<Trajectory>,
     /// The model the session's IK uses (the one it was created with).
     pub model: Arc<LoadedRobot>,

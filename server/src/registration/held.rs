@@ -6,22 +6,14 @@ use std::sync::Mutex;
 
 use ilc_core::registration::HeldPose;
 
-use crate::error::ConsoleError;
+use super::{MAX_POSES, PosesFull, RegistrationView};
 use crate::mocap::UpAxis;
-use crate::registration::{MAX_POSES, RegistrationView};
 use crate::sync::lock;
 
 pub struct Registration {
     poses: Mutex<Vec<HeldPose>>,
     /// The mocap world's vertical axis, for the settings it suggests.
     up_axis: UpAxis,
-}
-
-fn full() -> ConsoleError {
-    ConsoleError::invalid(
-        "poses",
-        format!("at most {MAX_POSES} held poses; clear them to start again"),
-    )
 }
 
 impl Registration {
@@ -34,19 +26,19 @@ impl Registration {
 
     /// Refuses a capture that could not be kept: checked before the
     /// half-second capture, and again by [`Registration::keep`].
-    pub fn check_room(&self) -> Result<(), ConsoleError> {
+    pub fn check_room(&self) -> Result<(), PosesFull> {
         if lock(&self.poses).len() >= MAX_POSES {
-            return Err(full());
+            return Err(PosesFull);
         }
         Ok(())
     }
 
     /// Keeps a captured pose; the registration is solved outside the lock.
-    pub fn keep(&self, pose: HeldPose) -> Result<RegistrationView, ConsoleError> {
+    pub fn keep(&self, pose: HeldPose) -> Result<RegistrationView, PosesFull> {
         let poses = {
             let mut kept = lock(&self.poses);
             if kept.len() >= MAX_POSES {
-                return Err(full());
+                return Err(PosesFull);
             }
             kept.push(pose);
             kept.clone()

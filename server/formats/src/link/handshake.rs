@@ -157,17 +157,17 @@ impl Window {
     }
 }
 
-/// Which end a [`Session`] is.
+/// Which end a [`Epoch`] is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum End {
     Console,
     Robot,
 }
 
-/// One session as one end sees it: its epoch and keys, this end's sending
+/// One session of the link as one end sees it: its epoch and keys, this end's sending
 /// counter, and what it has accepted from the other end.
 #[derive(Debug, Clone)]
-pub struct Session {
+pub struct Epoch {
     epoch: u64,
     console_nonce: Nonce,
     /// The welcome's send time (robot clock), echoed in the confirm.
@@ -178,8 +178,8 @@ pub struct Session {
     received: Window,
 }
 
-impl Session {
-    fn derive(key: Option<&LinkKey>, console: &Nonce, robot: &Nonce, end: End) -> Session {
+impl Epoch {
+    fn derive(key: Option<&LinkKey>, console: &Nonce, robot: &Nonce, end: End) -> Epoch {
         let (epoch_bytes, to_robot, to_console) = match key {
             Some(k) => (
                 k.tag_parts(&[b"ILC2 epoch", console, robot]),
@@ -203,7 +203,7 @@ impl Session {
         };
         // Epoch 0 is the hello's.
         let epoch = u64::from_le_bytes(epoch_bytes[..8].try_into().expect("8 bytes")).max(1);
-        Session {
+        Epoch {
             epoch,
             console_nonce: *console,
             welcome_time_ns: 0,
@@ -268,7 +268,7 @@ struct PendingHello {
 pub struct Initiator {
     key: Option<LinkKey>,
     hellos: VecDeque<PendingHello>,
-    session: Option<Session>,
+    session: Option<Epoch>,
     /// The robot has sent something under the current session: it switched.
     heard_in_session: bool,
 }
@@ -354,7 +354,7 @@ impl Initiator {
                 age_ms: round_trip / 1_000_000,
             });
         }
-        let mut session = Session::derive(self.key.as_ref(), &console_nonce, &robot_nonce, End::Console);
+        let mut session = Epoch::derive(self.key.as_ref(), &console_nonce, &robot_nonce, End::Console);
         if session.epoch != d.epoch {
             return Err(Refusal::Unauthenticated);
         }
@@ -408,7 +408,7 @@ pub struct Responder {
     /// The console nonce of each session confirmed in this run, with its
     /// welcome's time; kept while a confirm of that age could still pass.
     confirmed: HashMap<Nonce, u64>,
-    active: Option<(Session, SocketAddr)>,
+    active: Option<(Epoch, SocketAddr)>,
 }
 
 impl Responder {
@@ -453,7 +453,7 @@ impl Responder {
                     return Err(Refusal::WrongDirection(d.payload.kind()));
                 };
                 let robot_nonce = self.robot_nonce(&nonce, arrival_ns);
-                let session = Session::derive(self.key.as_ref(), &nonce, &robot_nonce, End::Robot);
+                let session = Epoch::derive(self.key.as_ref(), &nonce, &robot_nonce, End::Robot);
                 let welcome = Datagram {
                     epoch: session.epoch,
                     seq: 0,
@@ -505,7 +505,7 @@ impl Responder {
         // The welcome time is authentic once the tag verifies: it is part
         // of the robot nonce the session key comes from.
         let robot_nonce = self.robot_nonce(&console_nonce, welcome_time_ns);
-        let mut session = Session::derive(self.key.as_ref(), &console_nonce, &robot_nonce, End::Robot);
+        let mut session = Epoch::derive(self.key.as_ref(), &console_nonce, &robot_nonce, End::Robot);
         if session.epoch != epoch {
             return Err(Refusal::UnknownSession { epoch });
         }

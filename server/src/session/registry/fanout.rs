@@ -1,6 +1,6 @@
 //! A trial's live samples, from the control thread's queue to the live
 //! recording, the WebSocket viewers and Foxglove clients, on a thread of normal priority: the
-//! control thread only pushes into the queue (see `trial::samples`), so
+//! control thread only pushes into the queue (see `control/samples.rs`), so
 //! its work per period is the same whatever the number of viewers, and a
 //! viewer that falls behind skips messages (`lagged`) without slowing
 //! anyone.
@@ -11,10 +11,10 @@ use std::time::Duration;
 use ilc_core::tasks::Trajectory;
 
 use crate::control::SampleConsumer;
-use crate::events::{Event, EventBus};
 use crate::foxglove::LiveTrial;
 use crate::ids::SessionId;
 use crate::recording::LiveRecording;
+use crate::session::{Announcer, SessionEvent};
 
 /// How often the fan-out looks for samples when the queue is empty: well
 /// inside a 120 Hz period's worth of live-view latency, and no wake-up from
@@ -26,7 +26,7 @@ pub struct Sinks {
     pub recording: Arc<LiveRecording>,
     /// Foxglove clients get every sample.
     pub live: LiveTrial,
-    pub events: EventBus,
+    pub events: Arc<dyn Announcer>,
     pub reference: Arc<Trajectory>,
     /// Every `decimate`-th sample goes to viewers (all to the recording).
     pub decimate: usize,
@@ -65,10 +65,10 @@ pub fn spawn(mut queue: SampleConsumer, sinks: Sinks) -> std::io::Result<std::th
 fn deliver(sinks: &Sinks, s: &crate::control::QueuedSample<'_>) {
     sinks.recording.sample(s);
     sinks.live.sample(s);
-    if s.index.is_multiple_of(sinks.decimate) && sinks.events.subscribers() > 0 {
+    if s.index.is_multiple_of(sinks.decimate) && sinks.events.listening() {
         let reference = &sinks.reference;
         let r = &reference.poses[s.index.min(reference.len() - 1)];
-        sinks.events.publish(&Event::Sample {
+        sinks.events.announce(SessionEvent::Sample {
             session: sinks.session,
             trial: sinks.trial,
             index: s.index,

@@ -1,11 +1,15 @@
-//! Session state: plan a command, learn from its trial, decide when to stop.
+//! The learner: plan a command, learn from its trial, decide when to stop.
+//! It wraps the core's law state (`ilc_core::ilc::Learner`, here `LawState`)
+//! with the IK, the filter and the stop rule.
 
 use std::time::Instant;
 
 use super::defaults;
 use ilc_core::filter::{FilterError, ZeroPhaseFilter};
 use ilc_core::ik::{Ik, IkError, IkStatus, IkTrajectory};
-use ilc_core::ilc::{Gain, LawKind, LearnError, Learner, StopReason, StopRule, StopTracker, TrialMetrics, TrialUpdate};
+use ilc_core::ilc::{
+    Gain, LawKind, LearnError, Learner as LawState, StopReason, StopRule, StopTracker, TrialMetrics, TrialUpdate,
+};
 use ilc_core::kinematics::Pose;
 use ilc_core::tasks::Trajectory;
 
@@ -54,7 +58,7 @@ impl FilterSettings {
 }
 
 #[derive(Debug, Clone, PartialEq)]
-pub struct SessionSettings {
+pub struct LearnerSettings {
     pub law: LawKind,
     pub gain: Gain,
     pub filter: FilterSettings,
@@ -63,10 +67,10 @@ pub struct SessionSettings {
     pub max_gap_fraction: f64,
 }
 
-impl Default for SessionSettings {
+impl Default for LearnerSettings {
     /// The paper's law, gain and filter; the stop rule of `defaults`.
     fn default() -> Self {
-        SessionSettings {
+        LearnerSettings {
             law: defaults::LAW,
             gain: Gain::uniform(defaults::LAW.default_gain()).expect("the default gain is valid"),
             filter: FilterSettings::default(),
@@ -167,10 +171,10 @@ pub struct TrialSummary {
     pub outcome: TrialOutcome,
 }
 
-pub struct Session {
+pub struct Learner {
     ik: Ik,
-    learner: Learner,
-    settings: SessionSettings,
+    learner: LawState,
+    settings: LearnerSettings,
     stop: StopTracker,
     reference: Trajectory,
     trials: Vec<TrialSummary>,
@@ -182,8 +186,8 @@ pub struct Session {
     repeating: bool,
 }
 
-impl Session {
-    pub fn new(ik: Ik, reference: Trajectory, settings: SessionSettings) -> Result<Session, PlanError> {
+impl Learner {
+    pub fn new(ik: Ik, reference: Trajectory, settings: LearnerSettings) -> Result<Learner, PlanError> {
         let filter = settings.filter.build(1.0 / reference.sample_period_s)?;
         if let Some(f) = &filter
             && reference.len() <= f.padlen
@@ -194,8 +198,8 @@ impl Session {
             }
             .into());
         }
-        let learner = Learner::new(reference.poses.clone(), settings.law, settings.gain, filter)?;
-        Ok(Session {
+        let learner = LawState::new(reference.poses.clone(), settings.law, settings.gain, filter)?;
+        Ok(Learner {
             ik,
             learner,
             stop: StopTracker::new(settings.stop),
@@ -212,7 +216,7 @@ impl Session {
     pub fn reference(&self) -> &Trajectory {
         &self.reference
     }
-    pub fn settings(&self) -> &SessionSettings {
+    pub fn settings(&self) -> &LearnerSettings {
         &self.settings
     }
     pub fn trials(&self) -> &[TrialSummary] {

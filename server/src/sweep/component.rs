@@ -6,19 +6,17 @@
 //! Locks: `slot` (the job's view), held to copy or update it, by handlers
 //! and by the sweep's thread; never while a session runs.
 
-mod request;
-
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
-pub use request::{MAX_SEEDS, MAX_SERVER_SWEEP_SESSIONS, MAX_SWEEP_TRIALS, MAX_VALUES, SweepRequest, SweepView};
-
+use super::engine::{SweepPlan, SweepState, recommend, run_sweep};
+use super::request::{self, SweepRequest, SweepView};
+use super::{Announce, SweepProgress};
 use crate::config::{LoadedRobot, load_simulation_from};
 use crate::error::ConsoleError;
-use crate::events::{Event, EventBus};
 use crate::journal::{Entry, EntryKind, Journal};
-use crate::learning::{SweepPlan, SweepState, load_task, recommend, run_sweep};
+use crate::learning::load_task;
 use crate::sim::Scenario;
 use crate::sync::lock;
 
@@ -36,7 +34,7 @@ type Slot = Arc<Mutex<Option<SweepJob>>>;
 pub struct Sweeps {
     slot: Slot,
     journal: Arc<Journal>,
-    events: EventBus,
+    announce: Announce,
 }
 
 /// What one sweep runs on: the plant (the robot config and its
@@ -48,11 +46,11 @@ pub struct SweepTwin {
 }
 
 impl Sweeps {
-    pub fn new(journal: Arc<Journal>, events: EventBus) -> Sweeps {
+    pub fn new(journal: Arc<Journal>, announce: Announce) -> Sweeps {
         Sweeps {
             slot: Arc::default(),
             journal,
-            events,
+            announce,
         }
     }
 
@@ -79,7 +77,7 @@ impl Sweeps {
         if let Err(e) = self.journal.append(&entry) {
             tracing::error!(error = %e, "sweep start not journalled");
         }
-        self.events.publish(&Event::Sweep {
+        (self.announce)(SweepProgress {
             id: view.id,
             state: SweepState::Running,
             done: 0,
@@ -89,7 +87,7 @@ impl Sweeps {
             id: view.id,
             slot: self.slot.clone(),
             journal: self.journal.clone(),
-            events: self.events.clone(),
+            announce: self.announce.clone(),
             cancel,
             ended,
         };
@@ -197,7 +195,7 @@ struct Job {
     id: u64,
     slot: Slot,
     journal: Arc<Journal>,
-    events: EventBus,
+    announce: Announce,
     cancel: Arc<AtomicBool>,
     ended: Arc<(Mutex<bool>, Condvar)>,
 }
@@ -217,7 +215,7 @@ impl Job {
             if let Some(j) = lock(&self.slot).as_mut().filter(|j| j.view.id == self.id) {
                 j.view.done = done;
             }
-            self.events.publish(&Event::Sweep {
+            (self.announce)(SweepProgress {
                 id: self.id,
                 state: SweepState::Running,
                 done,
@@ -253,7 +251,7 @@ impl Job {
         if let Err(e) = self.journal.append(&entry) {
             tracing::error!(error = %e, "sweep end not journalled");
         }
-        self.events.publish(&Event::Sweep {
+        (self.announce)(SweepProgress {
             id: self.id,
             state,
             done: view.done,

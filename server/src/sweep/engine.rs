@@ -10,9 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use ilc_core::ilc::{Gain, LawKind, StopRule};
 
-use super::session::{FilterSettings, SessionSettings};
-use super::simulated::{SimulatedRun, run_simulated};
 use crate::config::LoadedRobot;
+use crate::learning::{FilterSettings, LearnerSettings, SimulatedRun, run_simulated};
 use crate::sim::{Scenario, SimConfig};
 use ilc_core::tasks::Trajectory;
 
@@ -114,12 +113,12 @@ fn run_one(plan: &SweepPlan<'_>, setting: SweepSetting, seed: u64) -> SeedResult
         seed,
         model: plan.model,
         reference: plan.reference.clone(),
-        settings: SessionSettings {
+        settings: LearnerSettings {
             law: setting.law,
             gain,
             filter,
             stop: plan.stop,
-            max_gap_fraction: super::defaults::MAX_GAP_FRACTION,
+            max_gap_fraction: crate::learning::defaults::MAX_GAP_FRACTION,
         },
     };
     match run_simulated(&run, &mut |_| {}) {

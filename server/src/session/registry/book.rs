@@ -10,12 +10,11 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex};
 
 use super::entry::{LearnerView, Pending, SessionEntry};
+use super::fanout::Sinks;
 use super::replay::{pose_row, record_from};
 use super::{Result, Sessions, lock};
 use crate::control::{Fault, LiveSample, StopCause, StopRequest, TrialOutcome, TrialRecord, sample_queue};
 use crate::error::ConsoleError;
-use crate::events::Event;
-use crate::fanout::Sinks;
 use crate::foxglove::LiveTrial;
 use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind};
@@ -23,6 +22,7 @@ use crate::learning::PlanId;
 use crate::recording::{
     LiveRecording, LogLevel, LogLine, RecordedRobot, RecordingHeader, RecordingTail, TrialData, settings_metadata,
 };
+use crate::session::SessionEvent;
 use crate::session::{InFlight, Manifest, Note, Outcome, Phase, SessionState, TrialMeta};
 
 /// Live samples the control thread may queue ahead of the fan-out: 68 s at
@@ -195,13 +195,13 @@ impl Sessions {
         // Published before the hand-off: once the control thread has the job,
         // its samples and its end are published from there, and a viewer must
         // hear of the start first.
-        self.events.publish(&Event::TrialStarted {
+        self.events.announce(SessionEvent::TrialStarted {
             session: id,
             trial,
             samples: pending.planned.ik.samples.len(),
             approved_by: ctx.approved_by.clone(),
         });
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: id,
             state: SessionState::Executing,
             trial,
@@ -268,7 +268,7 @@ impl Sessions {
             session,
             trial,
         };
-        let fanout = crate::fanout::spawn(consumer, sinks)
+        let fanout = super::fanout::spawn(consumer, sinks)
             .map_err(|e| ConsoleError::Unavailable(format!("cannot start the live fan-out: {e}")))?;
         Ok((
             Box::new(move |sample: LiveSample<'_>| {
@@ -308,7 +308,7 @@ impl Sessions {
             tracing::error!(error = %e, "the trial that did not start was not journalled");
         }
         // Viewers may have been told it started.
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: undo.session,
             state,
             trial,
@@ -448,14 +448,14 @@ impl Sessions {
                 "e_norm": meta.e_norm, "learned_from": meta.learned_from,
             }));
         let stored = self.journal.commit(&manifest, &entry);
-        self.events.publish(&Event::TrialCompleted {
+        self.events.announce(SessionEvent::TrialCompleted {
             session: id,
             trial: meta.trial,
             outcome: meta.outcome,
             e_norm: meta.e_norm,
             learned_from: meta.learned_from,
         });
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: id,
             state,
             trial: meta.trial + 1,

@@ -12,7 +12,7 @@ use super::{ModelFor, Result, Sessions, lock};
 use crate::control::{ExecOptions, Fault, TrialRecord};
 use crate::error::ConsoleError;
 use crate::journal::{Entry, EntryKind};
-use crate::learning::{Session, custom_task, load_task};
+use crate::learning::{Learner, custom_task, load_task};
 use crate::mocap::{MocapFrame, align_to_timeline};
 use crate::recording::{Recovered, TrialData, recover};
 use crate::session::{
@@ -81,8 +81,8 @@ impl Sessions {
         manifest: &Manifest,
         model: &crate::config::LoadedRobot,
         reference: &Trajectory,
-    ) -> Result<Session> {
-        let mut learning = Session::new(model.solver(), reference.clone(), settings_from(&manifest.initial))
+    ) -> Result<Learner> {
+        let mut learning = Learner::new(model.solver(), reference.clone(), settings_from(&manifest.initial))
             .map_err(|e| ConsoleError::Internal(e.to_string()))?;
         let mut spec = manifest.initial.clone();
         for meta in &manifest.trials {

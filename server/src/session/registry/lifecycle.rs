@@ -10,10 +10,10 @@ use super::entry::{LearnerView, Pending, SessionCore, SessionEntry};
 use super::{Result, Sessions, lock};
 use crate::config::LoadedRobot;
 use crate::error::ConsoleError;
-use crate::events::Event;
 use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind};
-use crate::learning::Session;
+use crate::learning::Learner;
+use crate::session::SessionEvent;
 use crate::session::{
     AutoApprove, Change, CreateSession, MAX_NOTES, Manifest, Note, NoteRequest, Phase, Preview, Rejection,
     SessionState, SessionView, SettingsPatch, TaskName, TaskSpec, check_points, note_text, settings_from, spec_for,
@@ -43,7 +43,7 @@ impl Sessions {
         let reference = self.reference(&task)?;
         validate_spec(&spec, self.rate_hz, reference.len())?;
         let (model_id, model) = model;
-        let learning = Session::new(model.solver(), reference.clone(), settings_from(&spec))
+        let learning = Learner::new(model.solver(), reference.clone(), settings_from(&spec))
             .map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
         let created = crate::clock::unix_s_now();
         let taken = |id: SessionId| self.store.session_dir(id).exists();
@@ -76,7 +76,7 @@ impl Sessions {
         });
         let v = entry.view();
         lock(&self.registry).insert(id, entry);
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: id,
             state: SessionState::Ready,
             trial: 1,
@@ -164,7 +164,7 @@ impl Sessions {
             core.view(&entry.reference)
         };
         for c in changes {
-            self.events.publish(&Event::SettingsChanged {
+            self.events.announce(SessionEvent::SettingsChanged {
                 session: id,
                 by: by.to_string(),
                 field: c.field().into(),
@@ -197,7 +197,7 @@ impl Sessions {
             core.phase.planned(Arc::new(pending), plan_id);
             auto
         };
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: id,
             state: SessionState::PendingApproval,
             trial: preview.trial,
@@ -236,7 +236,7 @@ impl Sessions {
             .trial(trial)
             .detail(serde_json::json!({"plan_id": plan_id, "reason": reason}));
         self.journal.commit(&manifest, &journal_entry)?;
-        self.events.publish(&Event::SessionState {
+        self.events.announce(SessionEvent::SessionState {
             session: id,
             state: SessionState::Ready,
             trial,
@@ -286,7 +286,7 @@ impl Sessions {
             .detail(serde_json::to_value(&note).expect("serialises"));
         self.journal.commit(&manifest, &journal_entry)?;
         lock(&entry.core).manifest.notes = manifest.notes;
-        self.events.publish(&Event::NoteAdded {
+        self.events.announce(SessionEvent::NoteAdded {
             session: id,
             trial: note.trial,
             by: note.by.clone(),

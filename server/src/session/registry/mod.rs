@@ -1,4 +1,4 @@
-//! The `Sessions` component: every session of this console, live or
+//! The `Sessions` component, the registry of every session of this console, live or
 //! read-only, with the durable record behind them (the journal and the
 //! session store). It owns the registry and each session's locks (see
 //! [`SessionEntry`]); it knows nothing of the robot: a trial's start and
@@ -8,6 +8,7 @@
 //! - `restore`: rebuilding sessions at start, recovering interrupted trials;
 //! - `lifecycle`: create, settings, plan, approve (the session's side), reject, notes;
 //! - `book`: a trial's recording while it runs, and its bookkeeping after;
+//! - `fanout`: a trial's live samples, to its recording and its viewers;
 //! - `replay`: stored trial data ↔ the learner's records;
 //! - `queries`, `floor`: read models for plots, downloads and reports.
 //!
@@ -16,6 +17,7 @@
 
 mod book;
 mod entry;
+pub mod fanout;
 mod floor;
 mod lifecycle;
 mod queries;
@@ -31,11 +33,11 @@ pub use lifecycle::AbortTarget;
 use self::entry::{ReadOnlySession, SessionEntry};
 use crate::config::{InputLimits, LoadedRobot};
 use crate::error::ConsoleError;
-use crate::events::EventBus;
 use crate::foxglove::LiveFeed;
 use crate::ids::SessionId;
 use crate::journal::{Entry, EntryKind, Journal, JournalRow, Page};
 use crate::recording::{OpenRecording, SessionStore};
+use crate::session::Announcer;
 use crate::session::{Manifest, RestoreFailure, SessionView};
 use crate::sync::lock;
 
@@ -62,7 +64,7 @@ pub struct Sessions {
     open_recording: OpenRecording,
     store: SessionStore,
     journal: Arc<Journal>,
-    events: EventBus,
+    events: Arc<dyn Announcer>,
     feed: LiveFeed,
     registry: Mutex<BTreeMap<SessionId, Arc<SessionEntry>>>,
     /// Stored sessions this console shows but never runs.
@@ -79,7 +81,7 @@ impl Sessions {
         options: SessionsOptions,
         store: SessionStore,
         journal: Arc<Journal>,
-        events: EventBus,
+        events: Arc<dyn Announcer>,
         model_for: ModelFor<'_>,
     ) -> Result<Sessions> {
         let mut sessions = Sessions {

@@ -4,6 +4,8 @@
 //! any page may connect with one (the Foxglove app's origin is not ours),
 //! and nobody without one. See `crate::foxglove` for the protocol.
 
+mod events;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -20,8 +22,8 @@ use super::bodies::ErrorBody;
 use super::error::ApiError;
 use super::slots::Slots;
 use crate::foxglove::{
-    self, ClientOp, LiveMessage, SUBPROTOCOLS, Subscriptions, Topic, advertise, channels, event_messages, message_data,
-    parse_client, server_info, status,
+    self, ClientOp, LiveMessage, SUBPROTOCOLS, Subscriptions, Topic, advertise, channels, message_data, parse_client,
+    server_info, status,
 };
 
 /// Foxglove connections one person may hold…
@@ -137,7 +139,7 @@ fn frame(subs: &Subscriptions, m: &LiveMessage) -> Option<Message> {
 async fn serve(
     mut socket: WebSocket,
     mut live: tokio::sync::broadcast::Receiver<Arc<LiveMessage>>,
-    mut events: tokio::sync::broadcast::Receiver<Arc<str>>,
+    mut events: tokio::sync::broadcast::Receiver<Arc<crate::events::Published>>,
     description: Option<Arc<LiveMessage>>,
     allowed: impl Fn() -> bool,
 ) {
@@ -183,9 +185,9 @@ async fn serve(
                 }
             }
             e = events.recv() => match e {
-                Ok(text) => {
+                Ok(published) => {
                     let ns = crate::clock::unix_ns_now();
-                    let batch: Vec<Message> = event_messages(&text, ns)
+                    let batch: Vec<Message> = events::event_messages(&published.event, ns)
                         .into_iter()
                         .filter_map(|(topic, v)| {
                             let sub = subs.of(topic.id())?;

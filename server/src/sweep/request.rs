@@ -4,8 +4,9 @@
 use ilc_core::ilc::{FloorTarget, StopRule};
 use serde::{Deserialize, Serialize};
 
+use super::engine::{SettingSummary, SweepSetting, SweepState};
 use crate::error::ConsoleError;
-use crate::learning::{SettingSummary, SweepSetting, SweepState, defaults};
+use crate::learning::defaults;
 use crate::session::{BuiltinTask, LawName, json};
 
 type Result<T> = std::result::Result<T, ConsoleError>;
