@@ -310,3 +310,43 @@ fn the_check_finds_cycles_between_modules_and_inside_folders() {
     assert!(found[1].starts_with("in c/: x → y → x"), "{found:?}");
     assert!(found[2].starts_with("in d/: p → q → p"), "{found:?}");
 }
+
+/// A route's documented refusals follow from what its signature takes: a
+/// handler taking `Holder` lists 403 (`OperatorsOnly`) and 409; one
+/// taking `Operator` lists 403; one taking neither does not say viewers are
+/// refused (they may call it).
+#[test]
+fn routes_document_the_refusals_their_extractors_make() {
+    let dir = repo().join("server/src/http/routes");
+    let (mut checked, mut wrong) = (0, Vec::new());
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut rest = text.as_str();
+        while let Some(at) = rest.find("#[utoipa::path(") {
+            rest = &rest[at..];
+            let attr_end = rest.find("pub async fn ").expect("a handler after its attribute");
+            let attr = &rest[..attr_end];
+            let sig_end = rest[attr_end..].find('{').unwrap() + attr_end;
+            let sig = &rest[attr_end..sig_end];
+            let name = sig["pub async fn ".len()..].split('(').next().unwrap();
+            let at = format!("{}: {name}", path.display());
+            let (holder, operator) = (sig.contains("Holder("), sig.contains("Operator("));
+            let forbidden = attr.contains("OperatorsOnly") || attr.contains("status = 403");
+            let conflict = attr.contains("Conflict") || attr.contains("status = 409");
+            if holder && !(forbidden && conflict) {
+                wrong.push(format!("{at} takes Holder: list 403 (OperatorsOnly) and 409"));
+            } else if operator && !forbidden {
+                wrong.push(format!("{at} takes Operator: list 403 (OperatorsOnly)"));
+            } else if !holder && !operator && attr.contains("OperatorsOnly") {
+                wrong.push(format!(
+                    "{at} lists OperatorsOnly but takes neither Holder nor Operator"
+                ));
+            }
+            checked += 1;
+            rest = &rest[sig_end..];
+        }
+    }
+    assert!(checked > 30, "only {checked} routes found");
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}

@@ -35,6 +35,7 @@
 //! - `cli`: the `ilc-console` subcommands.
 
 pub mod access;
+pub mod bad_setting;
 pub mod calibration;
 pub mod cli;
 pub mod clock;

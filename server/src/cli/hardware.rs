@@ -9,7 +9,7 @@ use crate::mocap::natnet::NatNetClient;
 use crate::mocap::{MocapSource, Ros2Mocap};
 use crate::robot::{RobotLink, Ros2Link, Ros2LinkConfig, SafeLink, SafetyLimits, UdpLink, UdpLinkOptions};
 use crate::ros2::Participant;
-use crate::sim::{Scenario, simulate};
+use crate::sim::simulate;
 use ilc_formats::link::LinkKey;
 use std::time::Duration;
 
@@ -40,13 +40,7 @@ pub fn build_hardware(config: &ConfigSource, robot: &LoadedRobot, server: &Serve
         (LinkConfig::Sim, MocapConfig::Sim) => {
             let mut sim = load_simulation_from(config)?;
             sim.payload_kg = payload_for(robot, "glass");
-            let scenario = Scenario::parse(&server.scenario).ok_or_else(|| {
-                format!(
-                    "[server] scenario `{}` is not `identified` or `pot-miscalibration`",
-                    server.scenario
-                )
-            })?;
-            let (link, mocap) = simulate(&robot.model, &sim, scenario, server.seed, period);
+            let (link, mocap) = simulate(&robot.model, &sim, server.scenario, server.seed, period);
             Ok(Hardware {
                 link: Box::new(SafeLink::new(link, safety_limits(robot))),
                 mocap: Box::new(mocap),

@@ -13,6 +13,12 @@ pub enum ConfigError {
     Parse { path: PathBuf, message: String },
     #[error("{path}: {source}")]
     Model { path: PathBuf, source: ModelError },
+    /// A setting outside its bounds, named by its key.
+    #[error("{path}: {source}")]
+    Setting {
+        path: PathBuf,
+        source: crate::bad_setting::BadSetting,
+    },
     #[error("{path}: [ik] {message}")]
     Ik { path: PathBuf, message: String },
 }

@@ -1,5 +1,6 @@
 //! The `[server]` section: bind address, data folder, tokens and backends.
 
+use crate::bad_setting::BadSetting;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -79,16 +80,17 @@ impl Default for AuthConfig {
 impl AuthConfig {
     /// The proxy's trust, its secret read from `proxy_secret_file`;
     /// `unix_socket` when the console serves one.
-    pub fn proxy(&self, unix_socket: bool) -> Result<crate::access::ProxyAuth, String> {
+    pub fn proxy(&self, unix_socket: bool) -> Result<crate::access::ProxyAuth, BadSetting> {
         let secret = match &self.proxy_secret_file {
             Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .map_err(|e| format!("[server.auth] proxy_secret_file {}: {e}", path.display()))?;
+                let text = std::fs::read_to_string(path).map_err(|e| {
+                    BadSetting::new("[server.auth] proxy_secret_file", format!("{}: {e}", path.display()))
+                })?;
                 let secret = text.trim().as_bytes().to_vec();
                 if secret.len() < 16 {
-                    return Err(format!(
-                        "[server.auth] proxy_secret_file {}: the secret must be at least 16 characters",
-                        path.display()
+                    return Err(BadSetting::new(
+                        "[server.auth] proxy_secret_file",
+                        format!("{}: the secret must be at least 16 characters", path.display()),
                     ));
                 }
                 Some(secret)
@@ -125,17 +127,17 @@ impl AuthConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), BadSetting> {
         if !(self.session_idle_min.is_finite() && (1.0..=1440.0).contains(&self.session_idle_min)) {
-            return Err(format!(
-                "[server.auth] session_idle_min must be between 1 and 1440, got {}",
-                self.session_idle_min
+            return Err(BadSetting::new(
+                "[server.auth] session_idle_min",
+                format!("must be between 1 and 1440, got {}", self.session_idle_min),
             ));
         }
         if !(self.session_max_hours.is_finite() && (1.0..=720.0).contains(&self.session_max_hours)) {
-            return Err(format!(
-                "[server.auth] session_max_hours must be between 1 and 720, got {}",
-                self.session_max_hours
+            return Err(BadSetting::new(
+                "[server.auth] session_max_hours",
+                format!("must be between 1 and 720, got {}", self.session_max_hours),
             ));
         }
         for (key, h) in [
@@ -144,11 +146,17 @@ impl AuthConfig {
             ("proxy_secret_header", &self.proxy_secret_header),
         ] {
             if axum::http::HeaderName::from_bytes(h.as_bytes()).is_err() {
-                return Err(format!("[server.auth] {key} `{h}` is not a header name"));
+                return Err(BadSetting::new(
+                    format!("[server.auth] {key}"),
+                    format!("`{h}` is not a header name"),
+                ));
             }
         }
         if let Some(bad) = self.users.keys().find(|u| !crate::access::valid_name(u)) {
-            return Err(format!("[server.auth.users] `{bad}` is not a valid user name"));
+            return Err(BadSetting::new(
+                "[server.auth.users]",
+                format!("`{bad}` is not a valid user name"),
+            ));
         }
         Ok(())
     }
@@ -229,7 +237,7 @@ pub struct ServerConfig {
     pub data_dir: Option<PathBuf>,
     pub pacing: Pacing,
     /// The simulated robot's scenario and seed.
-    pub scenario: String,
+    pub scenario: crate::sim::Scenario,
     pub seed: u64,
     pub control_rate_hz: f64,
     pub tokens: Vec<TokenConfig>,
@@ -277,7 +285,7 @@ impl Default for ServerConfig {
             audit_retention_days: 90.0,
             data_dir: None,
             pacing: Pacing::Realtime,
-            scenario: "identified".into(),
+            scenario: crate::sim::Scenario::Identified,
             seed: 1,
             control_rate_hz: 120.0,
             tokens: Vec::new(),
@@ -333,12 +341,12 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
         tls.cert = base.join(&tls.cert);
         tls.key = base.join(&tls.key);
     }
-    if let Err(message) = s.auth.validate().and_then(|_| s.connections.validate()) {
-        return Err(ConfigError::Parse {
-            path: source.path(),
-            message,
-        });
-    }
+    let setting = |source_error: BadSetting| ConfigError::Setting {
+        path: source.path(),
+        source: source_error,
+    };
+    s.auth.validate().map_err(setting)?;
+    s.connections.validate().map_err(setting)?;
     if let LinkConfig::Udp {
         key_hex,
         insecure_no_key,
@@ -359,17 +367,17 @@ pub fn load_server_from(source: &ConfigSource) -> Result<ServerConfig, ConfigErr
             });
         }
     }
-    let ros2_message = match (&s.robot_link, &s.mocap) {
-        (LinkConfig::Ros2(link), _) if link.validate().is_err() => link.validate().err(),
-        (_, MocapConfig::Ros2(mocap)) if mocap.validate().is_err() => mocap.validate().err(),
-        (LinkConfig::Ros2(_), _) | (_, MocapConfig::Ros2(_)) => s.ros2.validate().err().map(|e| e.to_string()),
-        _ => None,
-    };
-    if let Some(message) = ros2_message {
-        return Err(ConfigError::Parse {
+    if let LinkConfig::Ros2(link) = &s.robot_link {
+        link.validate().map_err(setting)?;
+    }
+    if let MocapConfig::Ros2(mocap) = &s.mocap {
+        mocap.validate().map_err(setting)?;
+    }
+    if matches!(s.robot_link, LinkConfig::Ros2(_)) || matches!(s.mocap, MocapConfig::Ros2(_)) {
+        s.ros2.validate().map_err(|e| ConfigError::Parse {
             path: source.path(),
-            message,
-        });
+            message: e.to_string(),
+        })?;
     }
     if !(s.audit_retention_days.is_finite() && (0.0..=36_500.0).contains(&s.audit_retention_days)) {
         return Err(ConfigError::Parse {

@@ -116,6 +116,34 @@ impl FromRequestParts<AppState> for Caller {
     }
 }
 
+/// A caller who holds control: what a route that changes what the robot
+/// will do needs. A viewer gets 403, an operator without control 409 (the
+/// routes list both: `OperatorsOnly`, `Conflict`). The console checks again
+/// when it acts, since control may change hands in between.
+pub struct Holder(pub Principal);
+
+impl FromRequestParts<AppState> for Holder {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        let Caller(p) = Caller::from_request_parts(parts, state).await?;
+        state.console.access.require(&p)?;
+        Ok(Holder(p))
+    }
+}
+
+/// An operator, holding control or not (notes, taking control). A viewer
+/// gets 403 (the routes list `OperatorsOnly`).
+pub struct Operator(pub Principal);
+
+impl FromRequestParts<AppState> for Operator {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        let Caller(p) = Caller::from_request_parts(parts, state).await?;
+        state.console.access.require_operator(&p)?;
+        Ok(Operator(p))
+    }
+}
+
 /// The client of a request, for the sign-in throttle: the TCP peer, or
 /// behind a trusted proxy the address it forwards.
 pub struct Peer(pub Option<std::net::IpAddr>);

@@ -20,7 +20,10 @@ use super::{routes, web};
     // Every other route is declared once, in `http::api`.
     paths(web::file),
     components(schemas(routes::plots::PlotFile, web::WebFile, crate::journal::EntryKind)),
-    modifiers(&Bearer)
+    modifiers(&Bearer),
+    // Every route needs the bearer token unless it says otherwise
+    // (`security(())`: the page, its files, this document, signing in).
+    security(("bearer" = []))
 )]
 pub struct ApiDoc;
 
@@ -82,7 +85,8 @@ fn optional_bodies(doc: &mut serde_json::Value) {
 }
 
 #[utoipa::path(get, path = "/api/openapi.json", operation_id = "get_openapi_document", tag = "console", summary = "This document",
-    responses((status = 200, description = "the OpenAPI 3.1 document", body = Object)))]
+    responses((status = 200, description = "the OpenAPI 3.1 document", body = Object)),
+    security(()))]
 pub async fn document() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], json())
 }

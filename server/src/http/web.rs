@@ -40,7 +40,8 @@ const JS: &str = "text/javascript; charset=utf-8";
 const CSS: &str = "text/css; charset=utf-8";
 
 #[utoipa::path(get, path = "/", operation_id = "get_console_page", tag = "console", summary = "The browser console",
-    responses((status = 200, description = "the page", body = String, content_type = "text/html")))]
+    responses((status = 200, description = "the page", body = String, content_type = "text/html")),
+    security(()))]
 pub async fn index() -> impl IntoResponse {
     (
         [
@@ -71,7 +72,8 @@ impl utoipa::ToSchema for WebFile {}
     responses(
         (status = 200, description = "the file: a script or the style sheet", content((String = "text/javascript"), (String = "text/css"))),
         (status = 404, description = "no such file", body = ErrorBody)
-    ))]
+    ),
+    security(()))]
 pub async fn file(Path(file): Path<String>) -> Response {
     match FILES.iter().find(|f| f.0 == file) {
         Some((_, content_type, text)) => (

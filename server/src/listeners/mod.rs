@@ -31,6 +31,7 @@ pub use guarded::serve_unix;
 pub use guarded::{Guarded, serve};
 pub use registry::{Conn, Connections, ListenerStats};
 
+use crate::bad_setting::BadSetting;
 use std::time::Duration;
 
 use serde::Deserialize;
@@ -75,28 +76,29 @@ impl Default for ConnectionLimits {
 
 impl ConnectionLimits {
     /// The first bound broken, named as in the config.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), BadSetting> {
         for (key, v, hi) in [
             ("request_head_timeout_s", self.request_head_timeout_s, 60.0),
             ("tls_handshake_timeout_s", self.tls_handshake_timeout_s, 60.0),
             ("keep_alive_idle_s", self.keep_alive_idle_s, 600.0),
         ] {
             if !(v.is_finite() && (1.0..=hi).contains(&v)) {
-                return Err(format!(
-                    "[server.connections] {key} must be between 1 and {hi}, got {v}"
+                return Err(BadSetting::new(
+                    format!("[server.connections] {key}"),
+                    format!("must be between 1 and {hi}, got {v}"),
                 ));
             }
         }
         if !(8..=65_536).contains(&self.estop) {
-            return Err(format!(
-                "[server.connections] estop must be between 8 and 65536, got {}",
-                self.estop
+            return Err(BadSetting::new(
+                "[server.connections] estop",
+                format!("must be between 8 and 65536, got {}", self.estop),
             ));
         }
         if !(32..=65_536).contains(&self.reserve) {
-            return Err(format!(
-                "[server.connections] reserve must be between 32 and 65536, got {}",
-                self.reserve
+            return Err(BadSetting::new(
+                "[server.connections] reserve",
+                format!("must be between 32 and 65536, got {}", self.reserve),
             ));
         }
         Ok(())

@@ -3,6 +3,7 @@
 //! pose is `base_from_world · world_from_body · body_from_tool`, the capture
 //! time the message's `header.stamp` on the console's clock.
 
+use crate::bad_setting::BadSetting;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -55,12 +56,13 @@ impl Ros2MocapConfig {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
-        crate::ros2::dds_topic_name(&self.pose_topic).map_err(|e| format!("[server.mocap] pose_topic: {e}"))?;
+    pub fn validate(&self) -> Result<(), BadSetting> {
+        crate::ros2::dds_topic_name(&self.pose_topic)
+            .map_err(|e| BadSetting::new("[server.mocap] pose_topic:", e.to_string()))?;
         if !(self.rate_hz.is_finite() && (1.0..=2000.0).contains(&self.rate_hz)) {
-            return Err(format!(
-                "[server.mocap] rate_hz must be within 1–2000, got {}",
-                self.rate_hz
+            return Err(BadSetting::new(
+                "[server.mocap] rate_hz",
+                format!("must be within 1–2000, got {}", self.rate_hz),
             ));
         }
         Ok(())
@@ -112,7 +114,7 @@ fn world_from_body(m: &PoseStamped) -> Option<Pose> {
 
 impl Ros2Mocap {
     pub fn open(participant: &Participant, config: &Ros2MocapConfig) -> Result<Ros2Mocap, MocapError> {
-        config.validate().map_err(MocapError::Io)?;
+        config.validate().map_err(|e| MocapError::Io(e.to_string()))?;
         let qos = Qos {
             reliability: config.qos,
             depth: READER_DEPTH,

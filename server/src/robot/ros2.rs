@@ -15,6 +15,7 @@
 //! then that position (trajectory). Nothing is published while no
 //! controller listens: the link reports it, and approval is refused.
 
+use crate::bad_setting::BadSetting;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -77,24 +78,25 @@ pub struct Ros2LinkConfig {
 
 impl Ros2LinkConfig {
     /// The bounds above, and topic names ROS 2 accepts.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), BadSetting> {
         for (field, topic) in [
             ("command_topic", &self.command_topic),
             ("trajectory_topic", &self.trajectory_topic),
             ("state_topic", &self.state_topic),
         ] {
-            crate::ros2::dds_topic_name(topic).map_err(|e| format!("[server.robot_link] {field}: {e}"))?;
+            crate::ros2::dds_topic_name(topic)
+                .map_err(|e| BadSetting::new(format!("[server.robot_link] {field}:"), e.to_string()))?;
         }
         if !(self.silence_timeout_ms.is_finite() && (1.0..=10_000.0).contains(&self.silence_timeout_ms)) {
-            return Err(format!(
-                "[server.robot_link] silence_timeout_ms must be within 1–10000, got {}",
-                self.silence_timeout_ms
+            return Err(BadSetting::new(
+                "[server.robot_link] silence_timeout_ms",
+                format!("must be within 1–10000, got {}", self.silence_timeout_ms),
             ));
         }
         if !(self.connect_timeout_s.is_finite() && (0.1..=120.0).contains(&self.connect_timeout_s)) {
-            return Err(format!(
-                "[server.robot_link] connect_timeout_s must be within 0.1–120, got {}",
-                self.connect_timeout_s
+            return Err(BadSetting::new(
+                "[server.robot_link] connect_timeout_s",
+                format!("must be within 0.1–120, got {}", self.connect_timeout_s),
             ));
         }
         Ok(())
@@ -187,7 +189,7 @@ impl Ros2Link {
         joints: Vec<String>,
         period_s: f64,
     ) -> Result<Ros2Link, LinkError> {
-        config.validate().map_err(LinkError::Io)?;
+        config.validate().map_err(|e| LinkError::Io(e.to_string()))?;
         let commands = match config.mode {
             Ros2Mode::Stream => {
                 Commands::Stream(Publisher::new(participant, &config.command_topic, Qos::DEFAULT).map_err(dds)?)

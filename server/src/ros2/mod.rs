@@ -11,4 +11,6 @@ mod topic;
 
 pub use discovery::{Discovery, MAX_DOMAIN_ID, Participant, Ros2Config, Ros2Error};
 pub use stamps::{MAX_STAMP_SKEW_S, StampClock};
-pub use topic::{MAX_TOPIC_CHARS, Publisher, Qos, Reliability, Subscription, TopicHealth, dds_topic_name};
+pub use topic::{
+    BadTopicName, MAX_TOPIC_CHARS, Publisher, Qos, Reliability, Subscription, TopicHealth, dds_topic_name,
+};

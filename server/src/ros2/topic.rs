@@ -72,9 +72,14 @@ impl Qos {
     }
 }
 
+/// A name ROS 2 would not accept as a topic.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a ROS 2 topic name (letters, digits, `_` and `/`, at most {MAX_TOPIC_CHARS} characters)")]
+pub struct BadTopicName(pub String);
+
 /// Checks a ROS 2 topic name (`/joint_states`, `ns/pose`) and returns the
 /// DDS topic name, `rt/` and the name without its leading slash.
-pub fn dds_topic_name(ros: &str) -> Result<String, String> {
+pub fn dds_topic_name(ros: &str) -> Result<String, BadTopicName> {
     let bare = ros.strip_prefix('/').unwrap_or(ros);
     let ok = !bare.is_empty()
         && bare.len() <= MAX_TOPIC_CHARS
@@ -85,9 +90,7 @@ pub fn dds_topic_name(ros: &str) -> Result<String, String> {
     if ok {
         Ok(format!("rt/{bare}"))
     } else {
-        Err(format!(
-            "`{ros}` is not a ROS 2 topic name (letters, digits, `_` and `/`, at most {MAX_TOPIC_CHARS} characters)"
-        ))
+        Err(BadTopicName(ros.to_string()))
     }
 }
 
@@ -134,9 +137,9 @@ impl Names {
     fn new(topic: &str, qos: Qos) -> Result<Names, Ros2Error> {
         Ok(Names {
             ros: format!("/{}", topic.strip_prefix('/').unwrap_or(topic)),
-            dds: dds_topic_name(topic).map_err(|message| Ros2Error::Config {
+            dds: dds_topic_name(topic).map_err(|e| Ros2Error::Config {
                 field: "topic",
-                message,
+                message: e.to_string(),
             })?,
             qos,
         })

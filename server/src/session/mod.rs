@@ -29,5 +29,7 @@ pub use phase::{Phase, SessionState};
 pub use preview::{IkFailure, IkJump, PlaneView, Preview};
 pub use registry::{AbortTarget, FloorView, ModelFor, Sessions, SessionsOptions, fanout};
 pub use requests::{BuiltinTask, CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
-pub use settings::{AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec, settings_from, validate_spec};
+pub use settings::{
+    AutoApprove, FloorSpec, Gamma, LawName, SettingChange, SettingsSpec, changed, settings_from, validate_spec,
+};
 pub use view::{ExecutingTrial, RestoreFailure, SessionView, TrialView};

@@ -157,9 +157,15 @@ impl SettingChange {
         }
     }
 
-    /// Applies the change to the spec and to the live learner.
+    /// Applies the change to the spec and to the live learner (replaying
+    /// a stored session's changes, one at a time between its trials).
     pub fn apply(&self, spec: &mut SettingsSpec, learning: &mut Learner) -> Result<()> {
         self.apply_to(spec);
+        self.retune(spec, learning)
+    }
+
+    /// Tells the live learner about this change, which `spec` already has.
+    pub fn retune(&self, spec: &SettingsSpec, learning: &mut Learner) -> Result<()> {
         let settings = settings_from(spec);
         match self {
             SettingChange::Law(_) => learning.set_law(settings.law),
@@ -175,6 +181,16 @@ impl SettingChange {
         }
         Ok(())
     }
+}
+
+/// `spec` with `changes` made, in order: what a patch asks for, to be
+/// checked whole (`validate_spec`) before anything takes it.
+pub fn changed(spec: &SettingsSpec, changes: &[SettingChange]) -> SettingsSpec {
+    let mut out = spec.clone();
+    for c in changes {
+        c.apply_to(&mut out);
+    }
+    out
 }
 
 /// The learner's settings for a stored spec.

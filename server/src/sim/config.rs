@@ -14,13 +14,6 @@ pub enum Scenario {
 }
 
 impl Scenario {
-    pub fn parse(name: &str) -> Option<Scenario> {
-        match name {
-            "identified" => Some(Scenario::Identified),
-            "pot-miscalibration" => Some(Scenario::PotMiscalibration),
-            _ => None,
-        }
-    }
     pub fn as_str(self) -> &'static str {
         match self {
             Scenario::Identified => "identified",

@@ -162,8 +162,7 @@ pub async fn sign_out(State(s): State<AppState>, headers: HeaderMap) -> Result<R
     responses(
         (status = 200, description = "the caller and how it was recognised", body = MeBody),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn me(
     State(s): State<AppState>,
@@ -216,8 +215,7 @@ pub struct TicketQuery {
         (status = 200, description = "a single-use WebSocket ticket valid for 30 s (a caller's 32 newest are kept)", body = TicketBody),
         Malformed,
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn ws_ticket(
     State(s): State<AppState>,

@@ -93,8 +93,7 @@ fn parsed(query: QueryResult) -> ApiResult<(Vec<SessionId>, f64)> {
         (status = 400, description = "malformed query; the message names the field", body = ErrorBody),
         Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn compare(State(s): State<AppState>, Caller(_): Caller, query: QueryResult) -> ApiResult<Json<Comparison>> {
     let (ids, target) = parsed(query)?;
@@ -118,8 +117,7 @@ fn render(c: &crate::console::Console, comparison: &Comparison) -> Result<Vec<u8
         Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn convergence_png(State(s): State<AppState>, Caller(_): Caller, query: QueryResult) -> ApiResult<Response> {
     let (ids, target) = parsed(query)?;
@@ -144,8 +142,7 @@ pub async fn convergence_png(State(s): State<AppState>, Caller(_): Caller, query
         Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn report_html(State(s): State<AppState>, Caller(_): Caller, query: QueryResult) -> ApiResult<Response> {
     let (ids, target) = parsed(query)?;

@@ -4,7 +4,7 @@ use super::blocking;
 use super::{ApiResult, check_reason};
 use crate::http::AppState;
 use crate::http::bodies::{ControlBody, EstopBody};
-use crate::http::extract::{Caller, OptionalBody};
+use crate::http::extract::{Caller, Holder, Operator, OptionalBody};
 use crate::http::responses::{Conflict, Malformed, OperatorsOnly, OutOfBounds, TooLarge, Unauthorized};
 use axum::Json;
 use axum::extract::State;
@@ -34,12 +34,11 @@ pub struct TakeControlBody {
         Conflict,
         TooLarge,
         OutOfBounds
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn take_control(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Operator(p): Operator,
     OptionalBody(body): OptionalBody<TakeControlBody>,
 ) -> ApiResult<Json<ControlBody>> {
     check_reason(body.reason.as_deref())?;
@@ -69,10 +68,9 @@ pub async fn take_control(
         Unauthorized,
         OperatorsOnly,
         Conflict
-    ),
-    security(("bearer" = []))
+    )
 )]
-pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<ControlBody>> {
+pub async fn release_control(State(s): State<AppState>, Operator(p): Operator) -> ApiResult<Json<ControlBody>> {
     // The journal entry is on disk before the answer: off the async workers.
     blocking(move || s.console.access.release_control(&p)).await??;
     Ok(Json(ControlBody {
@@ -88,8 +86,7 @@ pub async fn release_control(State(s): State<AppState>, Caller(p): Caller) -> Ap
     responses(
         (status = 200, description = "the e-stop is latched and the robot holds", body = EstopBody),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBody> {
     s.console.emergency_stop(&p);
@@ -108,10 +105,9 @@ pub async fn estop(State(s): State<AppState>, Caller(p): Caller) -> Json<EstopBo
         Unauthorized,
         OperatorsOnly,
         Conflict
-    ),
-    security(("bearer" = []))
+    )
 )]
-pub async fn reset_estop(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<EstopBody>> {
+pub async fn reset_estop(State(s): State<AppState>, Holder(p): Holder) -> ApiResult<Json<EstopBody>> {
     // The journal entry is on disk before the answer: off the async workers.
     blocking(move || s.console.reset_emergency_stop(&p)).await??;
     Ok(Json(EstopBody {

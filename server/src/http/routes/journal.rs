@@ -51,8 +51,7 @@ pub struct JournalQuery {
         Malformed,
         Unauthorized,
         OutOfBounds
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn journal(
     State(s): State<AppState>,

@@ -36,6 +36,30 @@ pub(super) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + '
 /// Session ids the API documents (and the journal filter checks).
 pub const MAX_SESSION_ID: u64 = i32::MAX as u64;
 
+/// The path of a route on one session, declared once for all of them
+/// (`params(SessionPath)`); the handler parses it with `Params<SessionId>`.
+#[derive(utoipa::IntoParams)]
+#[into_params(parameter_in = Path)]
+#[allow(dead_code)] // Documentation only.
+pub struct SessionPath {
+    /// session id
+    #[param(minimum = 0, maximum = 2147483647)]
+    id: u64,
+}
+
+/// The path of a route on one trial of a session.
+#[derive(utoipa::IntoParams)]
+#[into_params(parameter_in = Path)]
+#[allow(dead_code)] // Documentation only.
+pub struct TrialPath {
+    /// session id
+    #[param(minimum = 0, maximum = 2147483647)]
+    id: u64,
+    /// trial number
+    #[param(minimum = 1, maximum = 1000)]
+    trial: usize,
+}
+
 /// Plots rendered at once. Each 4096² plot needs about 200 MB (target,
 /// read-back and PNG); two keep a burst under half a gigabyte.
 pub const MAX_RENDERS: usize = 2;

@@ -5,7 +5,7 @@ use super::{blocking, report_page};
 use crate::calibration::{ModelView, ModelsView};
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
-use crate::http::extract::{Body, Caller, Params};
+use crate::http::extract::{Body, Caller, Holder, Params};
 use crate::http::responses::{JsonBody, OperatorsOnly, Unauthorized};
 use axum::Json;
 use axum::extract::State;
@@ -40,8 +40,7 @@ pub struct ActiveModelBody {
     responses(
         (status = 200, description = "the models kept, and the active one (null: the robot config's)", body = ModelsView),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<ModelsView>> {
     let c = s.console.clone();
@@ -62,12 +61,11 @@ pub async fn models(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<J
         (status = 409, description = "no control, or the trials cannot calibrate (too few tracked samples)", body = ErrorBody),
         JsonBody,
         (status = 422, description = "no sessions, more than 16, or more than 64 trials", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn calibrate(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Body(body): Body<CalibrateBody>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
@@ -90,12 +88,11 @@ pub async fn calibrate(
         (status = 409, description = "no control, or the model controls other joints", body = ErrorBody),
         JsonBody,
         (status = 422, description = "a field of the wrong type, or an unknown field", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn set_active_model(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Body(body): Body<ActiveModelBody>,
 ) -> ApiResult<Json<ModelsView>> {
     let c = s.console.clone();
@@ -112,8 +109,7 @@ pub async fn set_active_model(
         (status = 400, description = "malformed path parameter", body = ErrorBody),
         Unauthorized,
         (status = 404, description = "no such model", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn model_report(
     State(s): State<AppState>,

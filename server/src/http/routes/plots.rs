@@ -1,6 +1,7 @@
 //! A session's figures as PNG, rendered on a blocking thread within the render slots.
 
 use super::ApiResult;
+use super::SessionPath;
 use super::{blocking, render_slot};
 use crate::http::AppState;
 use crate::http::error::ApiError;
@@ -52,7 +53,7 @@ impl utoipa::ToSchema for PlotFile {}
     get,
     path = "/api/sessions/{id}/plots/{file}", operation_id = "render_session_plot", tag = "plots",
     summary = "A plot",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("file" = PlotFile, Path, description = "the plot"), PlotQuery),
+    params(SessionPath, ("file" = PlotFile, Path, description = "the plot"), PlotQuery),
     responses(
         (status = 200, description = "the plot, rendered on the GPU (or llvmpipe)", content((Binary = "image/png"), (Binary = "application/octet-stream"))),
         Malformed,
@@ -61,8 +62,7 @@ impl utoipa::ToSchema for PlotFile {}
         Conflict,
         OutOfBounds,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn plot_png(
     State(s): State<AppState>,

@@ -4,7 +4,7 @@ use super::ApiResult;
 use super::blocking;
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
-use crate::http::extract::Caller;
+use crate::http::extract::{Caller, Holder};
 use crate::http::responses::{OperatorsOnly, Unauthorized};
 use axum::Json;
 use axum::extract::State;
@@ -18,8 +18,7 @@ use axum::response::{IntoResponse, Response};
     responses(
         (status = 200, description = "held poses captured, and the registration once they determine it", body = crate::registration::RegistrationView),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn registration(
     State(s): State<AppState>,
@@ -41,10 +40,9 @@ pub async fn registration(
         OperatorsOnly,
         (status = 409, description = "no control, the e-stop latched, a trial running, or the capture failed (robot moving, tool untracked)", body = ErrorBody),
         (status = 422, description = "64 held poses already", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
-pub async fn capture_registration_pose(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Response> {
+pub async fn capture_registration_pose(State(s): State<AppState>, Holder(p): Holder) -> ApiResult<Response> {
     let c = s.console.clone();
     let view = blocking(move || c.capture_registration_pose(&p)).await??;
     Ok((StatusCode::CREATED, Json(view)).into_response())
@@ -59,12 +57,11 @@ pub async fn capture_registration_pose(State(s): State<AppState>, Caller(p): Cal
         Unauthorized,
         OperatorsOnly,
         (status = 409, description = "no control", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn clear_registration(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
 ) -> ApiResult<Json<crate::registration::RegistrationView>> {
     Ok(Json(s.console.clear_registration(&p)?))
 }

@@ -1,6 +1,7 @@
 //! A session's HTML report and its ZIP bundle.
 
 use super::ApiResult;
+use super::SessionPath;
 use super::{blocking, render_slot, report_page};
 use crate::http::AppState;
 use crate::http::downloads::{DOWNLOADS, stream};
@@ -17,7 +18,7 @@ use axum::response::{IntoResponse, Response};
     get,
     path = "/api/sessions/{id}/report.html", operation_id = "get_session_report", tag = "reports",
     summary = "The session report",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "a self-contained HTML report", body = String, content_type = "text/html"),
         Malformed,
@@ -25,8 +26,7 @@ use axum::response::{IntoResponse, Response};
         NoSuchSession,
         Conflict,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn report_html(
     State(s): State<AppState>,
@@ -47,7 +47,7 @@ pub async fn report_html(
     get,
     path = "/api/sessions/{id}/bundle.zip", operation_id = "download_session_bundle", tag = "reports",
     summary = "The session bundle",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "report, summary, learned command and recordings as a streamed ZIP (ZIP64 past 4 GiB)", content((Binary = "application/zip"), (Binary = "application/octet-stream"))),
         Malformed,
@@ -56,8 +56,7 @@ pub async fn report_html(
         Conflict,
         RenderUnavailable,
         TooManyDownloads
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn bundle_zip(
     State(s): State<AppState>,

@@ -1,11 +1,12 @@
 //! Sessions as a resource: list, create, read, change settings, the repeatability floor, notes.
 
 use super::ApiResult;
+use super::SessionPath;
 use super::blocking;
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
 use crate::http::error::ApiError;
-use crate::http::extract::{Body, Caller, Params};
+use crate::http::extract::{Body, Caller, Holder, Operator, Params};
 use crate::http::responses::{
     Conflict, JsonBody, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, Unauthorized,
 };
@@ -24,8 +25,7 @@ use axum::response::{IntoResponse, Response};
     responses(
         (status = 200, description = "every session, runnable and read-only", body = Vec<SessionView>),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Response> {
     let c = s.console.clone();
@@ -49,12 +49,11 @@ pub async fn list_sessions(State(s): State<AppState>, Caller(_): Caller) -> ApiR
         JsonBody,
         OutOfBounds,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn create_session(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Body(req): Body<CreateSession>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
@@ -66,14 +65,13 @@ pub async fn create_session(
     get,
     path = "/api/sessions/{id}", operation_id = "get_session", tag = "sessions",
     summary = "A session",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "the session", body = SessionView),
         Malformed,
         Unauthorized,
         NoSuchSession
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn get_session(
     State(s): State<AppState>,
@@ -87,7 +85,7 @@ pub async fn get_session(
     patch,
     path = "/api/sessions/{id}/settings", operation_id = "update_session_settings", tag = "sessions",
     summary = "Change settings between trials",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     request_body = SettingsPatch,
     responses(
         (status = 200, description = "the session with the change recorded", body = SessionView),
@@ -99,12 +97,11 @@ pub async fn get_session(
         JsonBody,
         OutOfBounds,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn update_settings(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Params(id): Params<SessionId>,
     Body(patch): Body<SettingsPatch>,
 ) -> ApiResult<Json<SessionView>> {
@@ -116,15 +113,14 @@ pub async fn update_settings(
     get,
     path = "/api/sessions/{id}/floor", operation_id = "get_session_floor", tag = "sessions",
     summary = "The repeatability floor from the session's repeat trials",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "measured from the last run of completed trials with `repeat` on", body = FloorView),
         (status = 400, description = "malformed path parameter", body = ErrorBody),
         Unauthorized,
         (status = 404, description = "no such session", body = ErrorBody),
         (status = 409, description = "fewer than 2 completed repeat trials, or none tracked in common", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn session_floor(
     State(s): State<AppState>,
@@ -139,7 +135,7 @@ pub async fn session_floor(
     post,
     path = "/api/sessions/{id}/notes", operation_id = "add_session_note", tag = "sessions",
     summary = "Add an operator note to a session or one of its trials",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     request_body = NoteRequest,
     responses(
         (status = 201, description = "stored with the session (journalled); shown in the report and written to the trial's recording", body = Note),
@@ -150,12 +146,11 @@ pub async fn session_floor(
         (status = 409, description = "the session is read-only", body = ErrorBody),
         JsonBody,
         (status = 422, description = "empty, over 2000 characters, control characters, or 1000 notes already", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn add_note(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Operator(p): Operator,
     Params(id): Params<SessionId>,
     Body(req): Body<NoteRequest>,
 ) -> ApiResult<Response> {

@@ -17,8 +17,7 @@ use axum::extract::State;
     responses(
         (status = 200, description = "the caller, hardware, control, e-stop and restore failures", body = StatusBody),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<StatusBody> {
     let c = &s.console;
@@ -51,8 +50,7 @@ pub async fn status(State(s): State<AppState>, Caller(p): Caller) -> Json<Status
     responses(
         (status = 200, description = "the robot model: joints, limits, reference pose, weights", body = RobotBody),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBody> {
     let r = s.console.sessions.robot();
@@ -115,8 +113,7 @@ pub async fn robot(State(s): State<AppState>, Caller(_): Caller) -> Json<RobotBo
     responses(
         (status = 200, description = "the tasks a session can learn", body = Vec<TaskBody>),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<TaskBody>> {
     let r = s.console.sessions.robot();
@@ -155,8 +152,7 @@ pub async fn tasks(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<Tas
     responses(
         (status = 200, description = "stored sessions that could not be restored", body = Vec<RestoreFailure>),
         Unauthorized
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn restore_failures(State(s): State<AppState>, Caller(_): Caller) -> Json<Vec<RestoreFailure>> {
     Json(s.console.sessions.restore_failures().to_vec())

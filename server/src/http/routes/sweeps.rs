@@ -4,7 +4,7 @@ use super::ApiResult;
 use super::blocking;
 use crate::http::AppState;
 use crate::http::bodies::ErrorBody;
-use crate::http::extract::{Body, Caller};
+use crate::http::extract::{Body, Caller, Holder};
 use crate::http::responses::{JsonBody, OperatorsOnly, OutOfBounds, Unauthorized};
 use crate::sweep::{SweepRequest, SweepView};
 use axum::Json;
@@ -20,8 +20,7 @@ use axum::response::{IntoResponse, Response};
         (status = 200, description = "its progress, and its results once done", body = SweepView),
         Unauthorized,
         (status = 404, description = "no sweep has been started", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Json<SweepView>> {
     Ok(Json(s.console.sweeps.view()?))
@@ -42,12 +41,11 @@ pub async fn sweep(State(s): State<AppState>, Caller(_): Caller) -> ApiResult<Js
         JsonBody,
         OutOfBounds,
         (status = 503, description = "the simulation section cannot be read, or no thread can start", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn start_sweep(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Body(req): Body<SweepRequest>,
 ) -> ApiResult<Response> {
     let c = s.console.clone();
@@ -65,9 +63,8 @@ pub async fn start_sweep(
         OperatorsOnly,
         (status = 404, description = "no sweep has been started", body = ErrorBody),
         (status = 409, description = "no control", body = ErrorBody)
-    ),
-    security(("bearer" = []))
+    )
 )]
-pub async fn cancel_sweep(State(s): State<AppState>, Caller(p): Caller) -> ApiResult<Json<SweepView>> {
+pub async fn cancel_sweep(State(s): State<AppState>, Holder(p): Holder) -> ApiResult<Json<SweepView>> {
     Ok(Json(s.console.cancel_sweep(&p)?))
 }

@@ -1,6 +1,7 @@
 //! One trial's data: its JSON, `data.csv` and `recording.mcap`, streamed within the download bounds.
 
 use super::ApiResult;
+use super::TrialPath;
 use super::blocking;
 use crate::http::AppState;
 use crate::http::bodies::TrialBody;
@@ -20,7 +21,7 @@ use ilc_core::kinematics::pose_error;
     get,
     path = "/api/sessions/{id}/trials/{trial}", operation_id = "get_trial", tag = "trials",
     summary = "A trial's data",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    params(TrialPath),
     responses(
         (status = 200, description = "one trial's recorded data", body = TrialBody),
         Malformed,
@@ -28,8 +29,7 @@ use ilc_core::kinematics::pose_error;
         NoSuchSession,
         Conflict,
         TooManyDownloads, DownloadsBusy
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn trial_json(
     State(s): State<AppState>,
@@ -64,7 +64,7 @@ pub async fn trial_json(
     get,
     path = "/api/sessions/{id}/trials/{trial}/data.csv", operation_id = "download_trial_csv", tag = "trials",
     summary = "A trial as CSV",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    params(TrialPath),
     responses(
         (status = 200, description = "the trial as CSV, one row per sample", body = String, content_type = "text/csv"),
         Malformed,
@@ -72,8 +72,7 @@ pub async fn trial_json(
         NoSuchSession,
         Conflict,
         TooManyDownloads, DownloadsBusy
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn trial_csv(
     State(s): State<AppState>,
@@ -149,7 +148,7 @@ fn write_csv(
     get,
     path = "/api/sessions/{id}/trials/{trial}/recording.mcap", operation_id = "download_trial_recording", tag = "trials",
     summary = "A trial's recording",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647), ("trial" = usize, Path, description = "trial number", minimum = 1, maximum = 1000)),
+    params(TrialPath),
     responses(
         (status = 200, description = "the trial's MCAP recording, streamed", body = inline(Binary), content_type = "application/octet-stream"),
         Malformed,
@@ -157,8 +156,7 @@ fn write_csv(
         NoSuchSession,
         TooManyDownloads,
         DownloadsBusy
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn trial_mcap(
     State(s): State<AppState>,

@@ -1,10 +1,11 @@
 //! A session's trials: plan, the pending plan, approve, reject, abort, list.
 
+use super::SessionPath;
 use super::blocking;
 use super::{ApiResult, check_reason};
 use crate::http::AppState;
 use crate::http::bodies::ApprovedBody;
-use crate::http::extract::{Caller, OptionalBody, Params};
+use crate::http::extract::{Caller, Holder, OptionalBody, Params};
 use crate::http::responses::{
     Conflict, Malformed, NoSuchSession, OperatorsOnly, OutOfBounds, RenderUnavailable, TooLarge, Unauthorized,
 };
@@ -20,7 +21,7 @@ use serde::Deserialize;
     post,
     path = "/api/sessions/{id}/plan", operation_id = "plan_trial", tag = "trials",
     summary = "Plan the next trial",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "the next command, awaiting approval", body = Preview),
         Malformed,
@@ -30,12 +31,11 @@ use serde::Deserialize;
         Conflict,
         OutOfBounds,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn plan(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Params(id): Params<SessionId>,
 ) -> ApiResult<Json<Preview>> {
     let c = s.console.clone();
@@ -46,15 +46,14 @@ pub async fn plan(
     get,
     path = "/api/sessions/{id}/pending", operation_id = "get_pending_plan", tag = "trials",
     summary = "The pending command",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "the command awaiting approval", body = Preview),
         Malformed,
         Unauthorized,
         NoSuchSession,
         Conflict
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn pending(
     State(s): State<AppState>,
@@ -79,7 +78,7 @@ pub struct ApproveBody {
     post,
     path = "/api/sessions/{id}/approve", operation_id = "approve_plan", tag = "trials",
     summary = "Approve the pending command",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     request_body = Option<ApproveBody>,
     responses(
         (status = 202, description = "approved: the trial runs", body = ApprovedBody),
@@ -91,12 +90,11 @@ pub struct ApproveBody {
         TooLarge,
         OutOfBounds,
         RenderUnavailable
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn approve(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Params(id): Params<SessionId>,
     OptionalBody(body): OptionalBody<ApproveBody>,
 ) -> ApiResult<Response> {
@@ -123,7 +121,7 @@ pub struct RejectBody {
     post,
     path = "/api/sessions/{id}/reject", operation_id = "reject_plan", tag = "trials",
     summary = "Reject the pending command",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     request_body = Option<RejectBody>,
     responses(
         (status = 200, description = "the plan is dropped", body = SessionView),
@@ -134,12 +132,11 @@ pub struct RejectBody {
         Conflict,
         TooLarge,
         OutOfBounds
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn reject(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Params(id): Params<SessionId>,
     OptionalBody(body): OptionalBody<RejectBody>,
 ) -> ApiResult<Json<SessionView>> {
@@ -152,7 +149,7 @@ pub async fn reject(
     post,
     path = "/api/sessions/{id}/abort", operation_id = "abort_trial", tag = "trials",
     summary = "Abort the running trial",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "the trial stops and the robot holds", body = SessionView),
         Malformed,
@@ -160,12 +157,11 @@ pub async fn reject(
         OperatorsOnly,
         NoSuchSession,
         Conflict
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn abort(
     State(s): State<AppState>,
-    Caller(p): Caller,
+    Holder(p): Holder,
     Params(id): Params<SessionId>,
 ) -> ApiResult<Json<SessionView>> {
     let c = s.console.clone();
@@ -176,15 +172,14 @@ pub async fn abort(
     get,
     path = "/api/sessions/{id}/trials", operation_id = "list_trials", tag = "trials",
     summary = "Trials",
-    params(("id" = u64, Path, description = "session id", minimum = 0, maximum = 2147483647)),
+    params(SessionPath),
     responses(
         (status = 200, description = "every trial of the session", body = Vec<TrialMeta>),
         Malformed,
         Unauthorized,
         NoSuchSession,
         Conflict
-    ),
-    security(("bearer" = []))
+    )
 )]
 pub async fn trials(
     State(s): State<AppState>,

@@ -16,8 +16,8 @@ use crate::learning::Learner;
 use crate::session::SessionEvent;
 use crate::session::{
     AutoApprove, Change, CreateSession, MAX_NOTES, Manifest, Note, NoteRequest, Phase, Preview, Rejection,
-    SessionState, SessionView, SettingsPatch, TaskName, TaskSpec, check_points, note_text, settings_from, spec_for,
-    validate_spec,
+    SessionState, SessionView, SettingsPatch, TaskName, TaskSpec, changed, check_points, note_text, settings_from,
+    spec_for, validate_spec,
 };
 
 /// A plan held for approval, and the auto-approval bounds it stays within.
@@ -117,27 +117,25 @@ impl Sessions {
             core.phase.check_settings_change()?;
             core.manifest.clone()
         };
-        // Validate everything on a copy first: a refused patch changes nothing.
-        let mut spec = before.current.clone();
-        for c in &changes {
-            c.apply_to(&mut spec);
-        }
+        // The new settings, made once and checked whole: a refused patch
+        // changes nothing.
+        let spec = changed(&before.current, &changes);
         validate_spec(&spec, self.rate_hz, entry.reference.len())?;
         let before_trial = before.trials.len() + 1;
         let at = crate::clock::unix_s_now();
         let mut manifest = before.clone();
+        manifest.current = spec;
+        manifest.changes.extend(changes.iter().map(|c| Change {
+            before_trial,
+            by: by.to_string(),
+            at_unix_s: at,
+            change: c.clone(),
+        }));
         let applied = {
             let mut learning = lock(&entry.learner);
-            let applied = changes.iter().try_for_each(|c| {
-                c.apply(&mut manifest.current, &mut learning)?;
-                manifest.changes.push(Change {
-                    before_trial,
-                    by: by.to_string(),
-                    at_unix_s: at,
-                    change: c.clone(),
-                });
-                Ok::<_, ConsoleError>(())
-            });
+            let applied = changes
+                .iter()
+                .try_for_each(|c| c.retune(&manifest.current, &mut learning));
             applied.map(|()| LearnerView::of(&learning))
         };
         let learned = match applied {
