@@ -5,7 +5,8 @@
 //! decoder does not know (assets, type 6) ends decoding, as in the SDK: what
 //! came before it is kept and `stopped_at_type` says so.
 
-use super::{NAT_MODELDEF, PacketError, Reader, Version, put_f32, put_i32};
+use super::reader::{Reader, put_f32, put_i32};
+use super::{NAT_MODELDEF, PacketError, Version};
 
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ModelDefinitions {
