@@ -237,9 +237,6 @@ impl NatNetClient {
     }
 }
 
-/// Sends `datagram` up to ten times until a reply of message `expect`
-/// arrives (other datagrams, e.g. frames, are skipped); `None` if none did.
-
 impl MocapSource for NatNetClient {
     fn poll(&mut self) -> Result<Vec<MocapFrame>, MocapError> {
         let mut s = self.shared.lock().expect("natnet lock");

@@ -11,6 +11,8 @@ use ilc_formats::natnet::{
 
 use crate::mocap::source::MocapError;
 
+/// Sends `datagram` up to ten times until a reply of message `expect`
+/// arrives (other datagrams, e.g. frames, are skipped); `None` if none did.
 pub(super) fn request(
     socket: &UdpSocket,
     server: SocketAddr,
