@@ -3,10 +3,10 @@
 //! process on the default simulated robot in real time; the test talks to
 //! it over HTTP and a WebSocket, then restarts it on the same data folder.
 
-use crate::common;
+use crate::common::{self, repo};
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -27,10 +27,6 @@ impl Drop for Server {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 /// Starts `ilc-console serve` on an ephemeral port and waits for its address.
@@ -62,16 +58,14 @@ fn start(data: &Path) -> Server {
 }
 
 async fn call(base: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
-    let http = reqwest::Client::new();
-    let mut req = http
-        .request(method.parse().unwrap(), format!("{base}{path}"))
-        .bearer_auth(OPERATOR);
-    if let Some(b) = body {
-        req = req.json(&b);
-    }
-    let resp = req.send().await.unwrap();
-    let status = resp.status().as_u16();
-    (status, resp.json().await.unwrap_or(Value::Null))
+    common::request(
+        &reqwest::Client::new(),
+        &format!("{base}{path}"),
+        method,
+        OPERATOR,
+        body,
+    )
+    .await
 }
 
 /// Commanded samples already on disk in a recording that is still being written.

@@ -27,13 +27,7 @@ fn start(data: &std::path::Path) -> Served {
 }
 
 async fn call(http: &reqwest::Client, url: &str, method: &str, body: Option<Value>) -> (u16, Value) {
-    let mut req = http.request(method.parse().unwrap(), url).bearer_auth(OPERATOR);
-    if let Some(b) = body {
-        req = req.json(&b);
-    }
-    let resp = req.send().await.unwrap();
-    let s = resp.status().as_u16();
-    (s, resp.json().await.unwrap_or(Value::Null))
+    common::request(http, url, method, OPERATOR, body).await
 }
 
 fn p99(mut ms: Vec<f64>) -> f64 {

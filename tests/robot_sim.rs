@@ -109,15 +109,7 @@ pub(crate) async fn call(
     path: &str,
     body: Option<Value>,
 ) -> (u16, Value) {
-    let mut req = http
-        .request(method.parse().unwrap(), format!("{base}{path}"))
-        .bearer_auth(OPERATOR);
-    if let Some(b) = body {
-        req = req.json(&b);
-    }
-    let resp = req.send().await.unwrap();
-    let s = resp.status().as_u16();
-    (s, resp.json().await.unwrap_or(Value::Null))
+    common::request(http, &format!("{base}{path}"), method, OPERATOR, body).await
 }
 
 /// Plans trial `trial` and approves exactly that plan.

@@ -36,6 +36,24 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// One request to a running console with `token`: the status and the body
+/// as JSON (`null` when it is not JSON).
+pub async fn request(
+    http: &reqwest::Client,
+    url: &str,
+    method: &str,
+    token: &str,
+    body: Option<serde_json::Value>,
+) -> (u16, serde_json::Value) {
+    let mut req = http.request(method.parse().unwrap(), url).bearer_auth(token);
+    if let Some(b) = body {
+        req = req.json(&b);
+    }
+    let resp = req.send().await.unwrap();
+    let status = resp.status().as_u16();
+    (status, resp.json().await.unwrap_or(serde_json::Value::Null))
+}
+
 /// Runs `script` (which prints one JSON value) with the recording's path as
 /// its argument, in the Python that has the `mcap` reader
 /// (`tests/run.sh` installs it into `target/test-venv`). `None` when the
