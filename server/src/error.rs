@@ -1,9 +1,11 @@
 //! Why a console action was refused, in the console's own terms. The HTTP
-//! layer alone chooses status codes for these (`http/error.rs`). Errors of
-//! the adapters below convert where they are defined (`journal`,
-//! `recording`), so this file depends on nothing but the lease's refusals.
+//! layer alone chooses status codes for these (`http/error.rs`). The
+//! components' own errors (`AccessError`, `ControlError`, `PosesFull`, the
+//! journal's) convert here: access refusals are kept whole
+//! (`ConsoleError::Access`), the robot side's become the console's own
+//! variants.
 
-use crate::access::LeaseError;
+use crate::access::{AccessError, LeaseError};
 use crate::control::ControlError;
 use crate::ids::SessionId;
 use crate::learning::PlanId;
@@ -13,21 +15,9 @@ pub enum ConsoleError {
     /// A request field is out of bounds or malformed.
     #[error("{field}: {message}")]
     Invalid { field: String, message: String },
+    /// Who the caller is, or what they may do, refused it (`AccessError`).
     #[error(transparent)]
-    Access(#[from] LeaseError),
-    /// No credentials, or ones that are not (or no longer) valid.
-    #[error("{0}")]
-    Unauthenticated(String),
-    /// Credentials that do not allow this request (a missing CSRF token, a
-    /// foreign Origin, a proxy user without a role).
-    #[error("{0}")]
-    Forbidden(String),
-    /// More sign-ins at once than passwords may be checked.
-    #[error("too many sign-ins at once; retry in 1 s")]
-    SignInsBusy,
-    /// Too many failed sign-ins; try again after this long.
-    #[error("too many failed sign-ins; try again in {retry_after_s} s")]
-    Throttled { retry_after_s: u64 },
+    Access(AccessError),
     #[error("no session {0}")]
     NoSession(SessionId),
     /// A stored session loaded for reading only.
@@ -116,18 +106,20 @@ impl From<crate::journal::JournalError> for ConsoleError {
     }
 }
 
-impl From<crate::access::AccessError> for ConsoleError {
-    fn from(e: crate::access::AccessError) -> ConsoleError {
-        use crate::access::AccessError as A;
+impl From<AccessError> for ConsoleError {
+    fn from(e: AccessError) -> ConsoleError {
         match e {
-            A::Unauthenticated(why) => ConsoleError::Unauthenticated(why),
-            A::Forbidden(why) => ConsoleError::Forbidden(why),
-            A::SignInsBusy => ConsoleError::SignInsBusy,
-            A::Throttled { retry_after_s } => ConsoleError::Throttled { retry_after_s },
-            A::Lease(e) => ConsoleError::Access(e),
-            A::Storage(why) => ConsoleError::Storage(why),
-            A::Unavailable(why) => ConsoleError::Unavailable(why),
+            // The console's own failures, whichever component met them.
+            AccessError::Storage(why) => ConsoleError::Storage(why),
+            AccessError::Unavailable(why) => ConsoleError::Unavailable(why),
+            refused => ConsoleError::Access(refused),
         }
+    }
+}
+
+impl From<LeaseError> for ConsoleError {
+    fn from(e: LeaseError) -> ConsoleError {
+        ConsoleError::Access(AccessError::Lease(e))
     }
 }
 

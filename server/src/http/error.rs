@@ -49,30 +49,36 @@ impl From<crate::access::AccessError> for ApiError {
 
 impl From<ConsoleError> for ApiError {
     fn from(e: ConsoleError) -> ApiError {
-        use crate::access::LeaseError;
+        use crate::access::{AccessError, LeaseError};
         let message = e.to_string();
         let (status, code) = match &e {
             ConsoleError::Invalid { .. } | ConsoleError::PlanRefused(_) => {
                 (StatusCode::UNPROCESSABLE_ENTITY, "invalid")
             }
-            ConsoleError::Access(LeaseError::NotOperator) | ConsoleError::Forbidden(_) => {
+            ConsoleError::Access(AccessError::Lease(LeaseError::NotOperator) | AccessError::Forbidden(_)) => {
                 (StatusCode::FORBIDDEN, "forbidden")
             }
-            ConsoleError::Unauthenticated(_) => (StatusCode::UNAUTHORIZED, "unauthorized"),
-            ConsoleError::SignInsBusy => {
+            ConsoleError::Access(AccessError::Unauthenticated(_)) => (StatusCode::UNAUTHORIZED, "unauthorized"),
+            ConsoleError::Access(AccessError::SignInsBusy) => {
                 return ApiError {
                     retry_after_s: Some(1),
                     ..ApiError::new(StatusCode::TOO_MANY_REQUESTS, "busy", message)
                 };
             }
-            ConsoleError::Throttled { retry_after_s } => {
+            ConsoleError::Access(AccessError::Throttled { retry_after_s }) => {
                 return ApiError {
                     retry_after_s: Some(*retry_after_s),
                     ..ApiError::new(StatusCode::TOO_MANY_REQUESTS, "throttled", message)
                 };
             }
-            ConsoleError::Access(LeaseError::NoReason) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
-            ConsoleError::Access(_) => (StatusCode::CONFLICT, "no_control"),
+            ConsoleError::Access(AccessError::Lease(LeaseError::NoReason)) => {
+                (StatusCode::UNPROCESSABLE_ENTITY, "invalid")
+            }
+            ConsoleError::Access(AccessError::Lease(_)) => (StatusCode::CONFLICT, "no_control"),
+            // Converted to `Storage` and `Unavailable` on the way in.
+            ConsoleError::Access(AccessError::Storage(_) | AccessError::Unavailable(_)) => {
+                (StatusCode::SERVICE_UNAVAILABLE, "unavailable")
+            }
             ConsoleError::NoSession(_)
             | ConsoleError::NoTrial { .. }
             | ConsoleError::NoModel(_)
