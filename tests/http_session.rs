@@ -108,6 +108,14 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
     assert!(preview["predicted_path"].as_array().unwrap().len() > 100);
     assert_eq!(preview["joint_names"].as_array().unwrap().len(), 15);
     assert!(preview["ik_failures"].as_array().unwrap().is_empty());
+    // Before any trial the dynamics are unknown, and the preview says why.
+    let c = &preview["convergence"];
+    assert_eq!(c["verdict"], "unknown", "{c}");
+    assert_eq!(c["reason"], "too_few_trials (x)", "{c}");
+    assert!(
+        c["worst_factor"].is_null() && c["factor"].as_array().unwrap().is_empty(),
+        "{c}"
+    );
     // "Near a limit" is one rule: /api/robot's margin, applied by the preview.
     let (_, robot) = api.call("GET", "/api/robot", VIEWER, None).await;
     for (k, j) in robot["joints"].as_array().unwrap().iter().enumerate() {
@@ -170,6 +178,17 @@ async fn a_session_learns_to_convergence_through_the_api_and_survives_a_restart(
             .call("POST", &format!("/api/sessions/{id}/plan"), OPERATOR, None)
             .await;
         assert_eq!(s, 200, "{p}");
+        // Every plan carries the check: a verdict, and either its reason
+        // or the factor per axis.
+        let c = &p["convergence"];
+        match c["verdict"].as_str() {
+            Some("unknown") => assert!(c["reason"].is_string(), "{c}"),
+            Some("monotonic" | "not_monotonic") => {
+                assert!(c["worst_factor"].as_f64().is_some_and(f64::is_finite), "{c}");
+                assert_eq!(c["factor"].as_array().unwrap().len(), 6, "{c}");
+            }
+            other => panic!("verdict {other:?}: {c}"),
+        }
         let (s, _) = api
             .call(
                 "POST",

@@ -243,8 +243,10 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         reference,
         settings,
     };
+    let mut convergence = Vec::new();
     let (session, report) = run_simulated(&run, &mut |done: TrialDone<'_>| {
         progress_line(&bar, done.summary);
+        convergence.push(crate::session::ConvergenceView::of(done.convergence));
         files.write(
             done.planned.trial,
             &done.planned.desired,
@@ -289,7 +291,7 @@ pub fn run(args: &LearnArgs) -> Result<()> {
         "gamma": gain.values(),
         "seed": args.seed,
         "model": model.source.path().display().to_string(),
-        "trials": session.trials().iter().map(|t| json!({
+        "trials": session.trials().iter().zip(&convergence).map(|(t, c)| json!({
             "trial": t.trial,
             "e_norm": t.metrics.map(|m| m.e_norm),
             "max_position_error_m": t.metrics.map(|m| m.max_position_error_m),
@@ -298,6 +300,14 @@ pub fn run(args: &LearnArgs) -> Result<()> {
             "ik_failures": t.ik_failures,
             "mocap_gap_fraction": t.mocap_gap_fraction,
             "learned_from": t.learned_from,
+            // The check of the update this trial fed (the next command).
+            "convergence": {
+                "verdict": c.verdict,
+                "worst_factor": c.worst_factor,
+                "worst_hz": c.worst_hz,
+                "worst_axis": c.worst_axis,
+                "reason": c.reason,
+            },
         })).collect::<Vec<_>>(),
         "best_trial": best_trial,
         "stopped_because": report.stopped_because,

@@ -19,6 +19,9 @@ pub struct TrialDone<'a> {
     pub summary: &'a TrialSummary,
     /// What the learner took from it, when it was learned from.
     pub update: Option<&'a TrialUpdate>,
+    /// The convergence check of the next update, on the dynamics the
+    /// trials so far identify.
+    pub convergence: &'a ilc_core::ilc::Convergence,
 }
 
 /// Plans, runs and learns until the stop rule fires. `on_trial` sees each
@@ -35,11 +38,13 @@ pub fn run_headless(
         let planned = session.plan()?;
         let record = run_trial(link, mocap, &planned.joints(), options, pacer, &|| None);
         let summary = session.complete(&planned, &record, false)?.clone();
+        let convergence = session.convergence();
         on_trial(TrialDone {
             planned: &planned,
             record: &record,
             summary: &summary,
             update: session.last_update(),
+            convergence: &convergence,
         });
         if !record.completed() {
             return Ok(HeadlessReport {

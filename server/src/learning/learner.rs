@@ -225,6 +225,12 @@ impl Learner {
     pub fn stopped(&self) -> Option<StopReason> {
         self.stopped
     }
+    /// The ILC convergence check of the next update on the dynamics
+    /// identified from the trials so far (`unknown` before two).
+    pub fn convergence(&self) -> ilc_core::ilc::Convergence {
+        self.learner.convergence(1.0 / self.reference.sample_period_s)
+    }
+
     pub fn ik(&self) -> &Ik {
         &self.ik
     }

@@ -26,7 +26,7 @@ pub use compare::{ComparedSession, Comparison, ConvergencePoint, DEFAULT_TARGET_
 pub use manifest::{Change, InFlight, Manifest, Outcome, Rejection, TaskSpec, TrialMeta};
 pub use notes::{MAX_NOTE_CHARS, MAX_NOTES, Note, NoteRequest, note_text};
 pub use phase::{Phase, SessionState};
-pub use preview::{IkFailure, IkJump, PlaneView, Preview};
+pub use preview::{ConvergenceVerdict, ConvergenceView, IkFailure, IkJump, PlaneView, Preview};
 pub use registry::{AbortTarget, FloorView, ModelFor, Sessions, SessionsOptions, fanout};
 pub use requests::{BuiltinTask, CreateSession, GammaInput, SettingsPatch, TaskName, TaskRow, check_points, spec_for};
 pub use settings::{

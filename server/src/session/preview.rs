@@ -5,6 +5,72 @@ use serde::Serialize;
 use crate::learning::{PlanId, PlannedCommand};
 use ilc_core::kinematics::RobotModel;
 
+/// The convergence check's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvergenceVerdict {
+    /// The error shrinks at every frequency, across the model's uncertainty.
+    Monotonic,
+    /// The error will grow at `worst_hz` on `worst_axis`.
+    NotMonotonic,
+    /// The trials so far cannot tell (`reason`).
+    Unknown,
+}
+
+/// The ILC convergence condition `|1 − L(ω)·G(ω)| ≤ 1` for this plan's
+/// law, Γ and filter, on the servo dynamics identified from the trials so
+/// far (a delay and a second-order lag per task axis).
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct ConvergenceView {
+    pub verdict: ConvergenceVerdict,
+    /// The largest factor across the model's uncertainty (above 1: growth).
+    pub worst_factor: Option<f64>,
+    pub worst_hz: Option<f64>,
+    /// `x`, `y`, `z`, `rx`, `ry` or `rz`.
+    pub worst_axis: Option<&'static str>,
+    /// Why the verdict is unknown: `too_few_trials`, `not_excited` or
+    /// `poor_fit`, and the axis.
+    pub reason: Option<String>,
+    /// The frequencies (Hz) of `factor`.
+    pub hz: Vec<f64>,
+    /// Per axis, the factor across the uncertainty at each of `hz`.
+    pub factor: Vec<Vec<f64>>,
+}
+
+/// Points per axis a preview carries of the factor's curve.
+const CURVE_POINTS: usize = 64;
+const AXES: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
+
+impl ConvergenceView {
+    pub fn of(c: &ilc_core::ilc::Convergence) -> ConvergenceView {
+        use ilc_core::ilc::Verdict;
+        let stride = (ilc_core::ilc::CHECK_FREQUENCIES / CURVE_POINTS).max(1);
+        ConvergenceView {
+            verdict: match c.verdict {
+                Verdict::Monotonic => ConvergenceVerdict::Monotonic,
+                Verdict::NotMonotonic => ConvergenceVerdict::NotMonotonic,
+                Verdict::Unknown => ConvergenceVerdict::Unknown,
+            },
+            worst_factor: c.worst.map(|w| w.0),
+            worst_hz: c.worst.map(|w| w.2),
+            worst_axis: c.worst.map(|w| AXES[w.1]),
+            reason: c
+                .unknown
+                .map(|(axis, why)| format!("{} ({})", why.as_str(), AXES[axis])),
+            hz: c
+                .axes
+                .first()
+                .map(|a| a.hz.iter().step_by(stride).copied().collect())
+                .unwrap_or_default(),
+            factor: c
+                .axes
+                .iter()
+                .map(|a| a.robust.iter().step_by(stride).copied().collect())
+                .collect(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct IkFailure {
     pub sample: usize,
@@ -56,6 +122,9 @@ pub struct Preview {
     pub ik_seconds: f64,
     /// The reference's own plane (principal axes), to draw the paths in.
     pub plane: Option<PlaneView>,
+    /// Whether the learning that made this command contracts the error, as
+    /// far as the trials so far tell.
+    pub convergence: ConvergenceView,
 }
 
 /// A task plane for drawing: origin and unit axes in the base frame.
@@ -77,6 +146,7 @@ impl Preview {
         reference: &[ilc_core::kinematics::Pose],
         period_s: f64,
         previous: Option<&Vec<Vec<f64>>>,
+        convergence: ConvergenceView,
     ) -> Preview {
         let joints = planned.joints();
         let n = model.dof();
@@ -171,6 +241,7 @@ impl Preview {
                     v_name: ilc_core::tasks::axis_name(&t.v),
                 })
             },
+            convergence,
         }
     }
 

@@ -137,11 +137,16 @@ fn pairs(trials: &[TrialSignals<'_>], axis: usize) -> Vec<(Vec<f64>, Vec<f64>)> 
             if n < 8 {
                 return None;
             }
+            // Each trial starts with the robot settled at its first command,
+            // so the changes are counted from there (a step at t = 0 that
+            // the servo never had to follow is not in the data).
+            let du0 = w[1].commanded[0][axis] - w[0].commanded[0][axis];
+            let dy0 = w[1].measured[0][axis] - w[0].measured[0][axis];
             let du: Vec<f64> = (0..n)
-                .map(|t| w[1].commanded[t][axis] - w[0].commanded[t][axis])
+                .map(|t| w[1].commanded[t][axis] - w[0].commanded[t][axis] - du0)
                 .collect();
             let dy: Vec<f64> = (0..n)
-                .map(|t| w[1].measured[t][axis] - w[0].measured[t][axis])
+                .map(|t| w[1].measured[t][axis] - w[0].measured[t][axis] - dy0)
                 .collect();
             (du.iter().all(|v| v.is_finite()) && dy.iter().all(|v| v.is_finite())).then_some((du, dy))
         })
@@ -182,17 +187,8 @@ fn fit(pairs: &[(Vec<f64>, Vec<f64>)], rate_hz: f64) -> Option<AxisModel> {
                     continue;
                 }
                 let gain = xy / xx;
-                let mut sse = 0.0;
-                for ((_, dy), x) in pairs.iter().zip(&lagged) {
-                    for (t, y) in dy.iter().enumerate() {
-                        let m = if t >= delay_samples {
-                            gain * x[t - delay_samples]
-                        } else {
-                            0.0
-                        };
-                        sse += (y - m) * (y - m);
-                    }
-                }
+                // Σ(y − k·x)² at the least-squares k, with x = 0 before the delay.
+                let sse = sst - xy * xy / xx;
                 let fit = 1.0 - sse / sst;
                 if best.as_ref().is_none_or(|(f, _)| fit > *f) {
                     best = Some((
@@ -305,13 +301,16 @@ mod tests {
             .collect()
     }
 
-    /// A known plant: each axis a delayed second-order lag, plus a
-    /// repeatable error that does not depend on the command, plus noise.
+    /// A known plant: each axis a delayed second-order lag, settled at the
+    /// first command when the trial starts, plus a repeatable error that
+    /// does not depend on the command, plus noise.
     fn run(plant: &AxisModel, commanded: &[Vector6<f64>], noise: f64, rng: &mut Rng) -> Vec<Vector6<f64>> {
         let mut out = vec![Vector6::zeros(); commanded.len()];
         for k in 0..6 {
-            let u: Vec<f64> = commanded.iter().map(|c| c[k]).collect();
-            let y = plant.simulate(&u, RATE);
+            // Settled at the first command when the trial starts.
+            let u0 = commanded[0][k];
+            let u: Vec<f64> = commanded.iter().map(|c| c[k] - u0).collect();
+            let y: Vec<f64> = plant.simulate(&u, RATE).iter().map(|y| y + plant.gain * u0).collect();
             for t in 0..u.len() {
                 let repeatable = 0.01 * (t as f64 / 50.0).cos();
                 out[t][k] = y[t] + repeatable + noise * rng.normal();

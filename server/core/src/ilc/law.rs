@@ -19,6 +19,8 @@
 
 use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 
+use super::convergence::{Convergence, Operator, check};
+use super::dynamics::{Dynamics, TrialSignals, identify};
 use super::gain::Gain;
 use super::metrics::{TrialMetrics, tracking_errors};
 use crate::filter::{FilterError, ZeroPhaseFilter};
@@ -147,7 +149,16 @@ pub struct Learner {
     offsets: Vec<Vector6<f64>>,
     secant: SecantState,
     trials: usize,
+    /// The last [`HISTORY_TRIALS`] learned trials as identification needs
+    /// them: (commanded offsets, measured offsets `X_act ⊖ X_ref`).
+    history: std::collections::VecDeque<(Vec<Vector6<f64>>, Vec<Vector6<f64>>)>,
+    /// The static model the secant law last divided by.
+    last_model: Option<Matrix6<f64>>,
 }
+
+/// Trials kept for identifying the dynamics (the newest; a servo's answer
+/// to the latest changes of command is what the next trial meets).
+pub const HISTORY_TRIALS: usize = 4;
 
 impl Learner {
     /// Starts at `X_des⁰ = X_ref`.
@@ -169,6 +180,8 @@ impl Learner {
             offsets,
             secant: SecantState::default(),
             trials: 0,
+            history: std::collections::VecDeque::new(),
+            last_model: None,
         })
     }
 
@@ -196,6 +209,35 @@ impl Learner {
     }
     pub fn set_law(&mut self, law: LawKind) {
         self.law = law;
+    }
+
+    /// The servo's dynamics identified from the trials learned from so far
+    /// (their commanded and measured offsets), sampled at `rate_hz`.
+    pub fn dynamics(&self, rate_hz: f64) -> Dynamics {
+        let trials: Vec<TrialSignals<'_>> = self
+            .history
+            .iter()
+            .map(|(commanded, measured)| TrialSignals { commanded, measured })
+            .collect();
+        identify(&trials, rate_hz)
+    }
+
+    /// The convergence check of the next update, this law with its gain
+    /// and filter, on the identified dynamics.
+    pub fn convergence(&self, rate_hz: f64) -> Convergence {
+        let dynamics = self.dynamics(rate_hz);
+        let gain = self.gain.values();
+        let filter = self.filter.as_ref();
+        let op = match self.law {
+            LawKind::Paper => Operator::Paper { gain, filter },
+            LawKind::Secant => Operator::Secant {
+                gain,
+                step_scale: self.secant.step_scale,
+                static_gain: std::array::from_fn(|k| self.last_model.map_or(1.0, |g| g[(k, k)])),
+                filter,
+            },
+        };
+        check(&dynamics, &op)
     }
 
     /// The desired offsets `X_des ⊖ X_ref` for the next trial.
@@ -274,6 +316,12 @@ impl Learner {
                 gamma.component_mul(&corrected)
             })
             .collect();
+        if self.history.len() == HISTORY_TRIALS {
+            self.history.pop_front();
+        }
+        self.history
+            .push_back((self.offsets.clone(), errors.iter().map(|e| -e).collect()));
+        self.last_model = model_gain;
         for (d, s) in self.offsets.iter_mut().zip(&step) {
             *d += s;
         }

@@ -19,7 +19,8 @@ pub use dynamics::{AxisModel, Dynamics, TrialSignals, Unidentified, frequency_gr
 pub use floor::{FloorError, RepeatabilityFloor, repeatability_floor};
 pub use gain::{Gain, GainError};
 pub use law::{
-    LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, UnknownLaw, compose, offset_from,
+    HISTORY_TRIALS, LawKind, LearnError, Learner, SECANT_FAST_RATIO, SECANT_MIN_STEP, TrialUpdate, UnknownLaw, compose,
+    offset_from,
 };
 pub use metrics::{TrialMetrics, e_norm, tracking_errors};
 pub use norm_optimal::{MAX_LIFTED_SAMPLES, NormOptimalError, step as norm_optimal_step};

@@ -301,12 +301,14 @@ fn plan_next(entry: &SessionEntry) -> Result<(crate::learning::PlannedCommand, P
     catch_unwind(AssertUnwindSafe(|| {
         let planned = learning.plan().map_err(|e| ConsoleError::PlanRefused(e.to_string()))?;
         let previous = learning.command(planned.trial - 1).cloned();
+        let convergence = crate::session::ConvergenceView::of(&learning.convergence());
         let preview = Preview::build(
             learning.ik().model(),
             &planned,
             &entry.reference.poses,
             entry.reference.sample_period_s,
             previous.as_ref(),
+            convergence,
         );
         Ok((planned, preview))
     }))
