@@ -151,10 +151,13 @@ pub struct Learner {
     trials: usize,
     /// The last [`HISTORY_TRIALS`] learned trials as identification needs
     /// them: (commanded offsets, measured offsets `X_act ⊖ X_ref`).
-    history: std::collections::VecDeque<(Vec<Vector6<f64>>, Vec<Vector6<f64>>)>,
+    history: std::collections::VecDeque<LearnedTrial>,
     /// The static model the secant law last divided by.
     last_model: Option<Matrix6<f64>>,
 }
+
+/// One learned trial's (commanded offsets, measured offsets).
+type LearnedTrial = (Vec<Vector6<f64>>, Vec<Vector6<f64>>);
 
 /// Trials kept for identifying the dynamics (the newest; a servo's answer
 /// to the latest changes of command is what the next trial meets).
