@@ -497,7 +497,10 @@ fn the_estop_works_while_planning_pending_approaching_and_tracking() {
     let refused = console
         .approve(&alice(), SessionId(id), Some(&preview.plan_id), false)
         .unwrap_err();
-    assert_eq!(refused, ilc_console::error::ConsoleError::EstopLatched);
+    assert_eq!(
+        refused,
+        ilc_console::error::ConsoleError::Control(ilc_console::control::ControlError::EstopLatched)
+    );
     console.reset_emergency_stop(&alice()).unwrap();
 
     // While pending.

@@ -1,9 +1,8 @@
 //! Why a console action was refused, in the console's own terms. The HTTP
 //! layer alone chooses status codes for these (`http/error.rs`). The
 //! components' own errors (`AccessError`, `ControlError`, `PosesFull`, the
-//! journal's) convert here: access refusals are kept whole
-//! (`ConsoleError::Access`), the robot side's become the console's own
-//! variants.
+//! journal's) convert here, refusals kept whole (`ConsoleError::Access`,
+//! `ConsoleError::Control`), failures as the console's own.
 
 use crate::access::{AccessError, LeaseError};
 use crate::control::ControlError;
@@ -38,20 +37,13 @@ pub enum ConsoleError {
     StalePlan { expected: PlanId, got: PlanId },
     #[error("approve needs the plan_id of the command you reviewed (pending: {expected})")]
     MissingPlanId { expected: PlanId },
-    #[error("the emergency stop is latched; reset it first")]
-    EstopLatched,
-    /// The link cannot take motion now (no controller listens, say).
-    #[error("the robot link is not ready: {0}")]
-    LinkNotReady(String),
-    #[error("another trial is executing on the robot")]
-    RobotBusy,
+    /// The robot side refused it (`ControlError`: the e-stop latched, the
+    /// link not ready, a trial running or stopping, shutting down).
+    #[error(transparent)]
+    Control(ControlError),
     /// Auto-approval was turned off (or narrowed) while the plan was made.
     #[error("auto-approval no longer admits this plan; approve it by hand")]
     AutoApprovalWithdrawn,
-    #[error("a trial is still stopping")]
-    TrialStopping,
-    #[error("the console is shutting down")]
-    ShuttingDown,
     /// The learner or the IK refused the plan (e.g. an unreachable path).
     #[error("{0}")]
     PlanRefused(String),
@@ -90,12 +82,8 @@ impl ConsoleError {
 impl From<ControlError> for ConsoleError {
     fn from(e: ControlError) -> ConsoleError {
         match e {
-            ControlError::ShuttingDown => ConsoleError::ShuttingDown,
-            ControlError::EstopLatched => ConsoleError::EstopLatched,
-            ControlError::LinkNotReady(reason) => ConsoleError::LinkNotReady(reason),
-            ControlError::RobotBusy => ConsoleError::RobotBusy,
-            ControlError::TrialStopping => ConsoleError::TrialStopping,
             ControlError::ThreadGone => ConsoleError::Internal(e.to_string()),
+            refused => ConsoleError::Control(refused),
         }
     }
 }

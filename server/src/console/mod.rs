@@ -391,10 +391,10 @@ impl Console {
     pub fn capture_registration_pose(&self, p: &Principal) -> Result<RegistrationView> {
         self.access.require(p)?;
         if self.control.latched() {
-            return Err(ConsoleError::EstopLatched);
+            return Err(ControlError::EstopLatched.into());
         }
         if self.control.busy() {
-            return Err(ConsoleError::RobotBusy);
+            return Err(ControlError::RobotBusy.into());
         }
         self.registration.check_room()?;
         let pose = self

@@ -50,6 +50,7 @@ impl From<crate::access::AccessError> for ApiError {
 impl From<ConsoleError> for ApiError {
     fn from(e: ConsoleError) -> ApiError {
         use crate::access::{AccessError, LeaseError};
+        use crate::control::ControlError;
         let message = e.to_string();
         let (status, code) = match &e {
             ConsoleError::Invalid { .. } | ConsoleError::PlanRefused(_) => {
@@ -85,19 +86,21 @@ impl From<ConsoleError> for ApiError {
             | ConsoleError::NoSweep => (StatusCode::NOT_FOUND, "not_found"),
             ConsoleError::WrongPhase { .. }
             | ConsoleError::Converged
-            | ConsoleError::TrialStopping
+            | ConsoleError::Control(ControlError::TrialStopping)
             | ConsoleError::NothingPending(_) => (StatusCode::CONFLICT, "conflict"),
             ConsoleError::StalePlan { .. } | ConsoleError::MissingPlanId { .. } => (StatusCode::CONFLICT, "stale_plan"),
-            ConsoleError::EstopLatched => (StatusCode::CONFLICT, "estop_latched"),
-            ConsoleError::LinkNotReady(_) => (StatusCode::CONFLICT, "link_not_ready"),
+            ConsoleError::Control(ControlError::EstopLatched) => (StatusCode::CONFLICT, "estop_latched"),
+            ConsoleError::Control(ControlError::LinkNotReady(_)) => (StatusCode::CONFLICT, "link_not_ready"),
             ConsoleError::ReadOnly { .. } => (StatusCode::CONFLICT, "read_only"),
-            ConsoleError::RobotBusy => (StatusCode::CONFLICT, "robot_busy"),
+            ConsoleError::Control(ControlError::RobotBusy) => (StatusCode::CONFLICT, "robot_busy"),
             ConsoleError::AutoApprovalWithdrawn => (StatusCode::CONFLICT, "conflict"),
             ConsoleError::Registration(_) => (StatusCode::CONFLICT, "registration"),
             ConsoleError::Calibration(_) => (StatusCode::CONFLICT, "calibration"),
             ConsoleError::Floor(_) => (StatusCode::CONFLICT, "floor"),
             ConsoleError::SweepRunning => (StatusCode::CONFLICT, "busy"),
-            ConsoleError::ShuttingDown => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
+            ConsoleError::Control(ControlError::ShuttingDown) => (StatusCode::SERVICE_UNAVAILABLE, "shutting_down"),
+            // Converted to `Internal` on the way in.
+            ConsoleError::Control(ControlError::ThreadGone) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ConsoleError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             ConsoleError::Storage(_) | ConsoleError::Internal(_) => {
                 // Details go to the log (once, here), not to the caller.
