@@ -144,6 +144,10 @@ impl GammaInput {
     }
 }
 
+/// Filter cutoffs the API takes lie below this (Hz): the Nyquist
+/// frequency of the default 120 Hz (the OpenAPI document says the same).
+pub const MAX_CUTOFF_HZ: f64 = 60.0;
+
 /// Settings an operator may change between trials; at least one. A cutoff
 /// is also checked against the session's task duration.
 #[derive(Debug, Clone, Default, Deserialize, utoipa::ToSchema)]
@@ -202,7 +206,8 @@ impl utoipa::PartialSchema for TaskRow {
 impl utoipa::ToSchema for TaskRow {}
 
 impl SettingsPatch {
-    /// The patch as typed changes, in a fixed order.
+    /// The patch as typed changes, in a fixed order, each within the bounds
+    /// the OpenAPI document gives it.
     pub fn changes(&self) -> Result<Vec<SettingChange>> {
         let mut out = Vec::new();
         if let Some(l) = self.law {
@@ -212,6 +217,14 @@ impl SettingsPatch {
             out.push(SettingChange::Gamma(Gamma(g.gain()?)));
         }
         if let Some(c) = self.filter_cutoff_hz {
+            // The documented bound, whether or not the filter is on now: a
+            // cutoff stored while it is off is used once it is turned on.
+            if !(c > 0.0 && c < MAX_CUTOFF_HZ) {
+                return Err(ConsoleError::invalid(
+                    "filter_cutoff_hz",
+                    format!("{c} Hz is not above 0 and below {MAX_CUTOFF_HZ} Hz"),
+                ));
+            }
             out.push(SettingChange::FilterCutoffHz(c));
         }
         if let Some(e) = self.filter_enabled {
@@ -295,4 +308,29 @@ pub fn spec_for(req: &CreateSession) -> Result<SettingsSpec> {
         floor: req.floor,
         repeat: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cutoff_outside_its_bounds_is_refused_even_with_the_filter_off() {
+        for c in [0.0, -1.0, 60.0, f64::NAN] {
+            let patch = SettingsPatch {
+                filter_cutoff_hz: Some(c),
+                filter_enabled: Some(false),
+                ..SettingsPatch::default()
+            };
+            match patch.changes() {
+                Err(ConsoleError::Invalid { field, .. }) => assert_eq!(field, "filter_cutoff_hz"),
+                other => panic!("{c}: {other:?}"),
+            }
+        }
+        let ok = SettingsPatch {
+            filter_cutoff_hz: Some(2.0),
+            ..SettingsPatch::default()
+        };
+        assert_eq!(ok.changes().unwrap(), vec![SettingChange::FilterCutoffHz(2.0)]);
+    }
 }
